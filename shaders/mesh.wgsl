@@ -1,0 +1,157 @@
+// arsynth mesh shaders. One vertex stage, three fragment stages:
+//  - fs_labels: instance id, NOCS and depth (−Z, metres) at pixel centres, never blended;
+//  - fs_color:  PBR metallic-roughness with an ambient term and one directional light,
+//               linear premultiplied colour + coverage alpha (composited over the frame on the CPU);
+//  - fs_solo:   coverage of one object alone (for visibility).
+
+struct Camera {
+    view: mat4x4<f32>,        // camera_from_world
+    proj: mat4x4<f32>,        // clip_from_camera (see conventions::Intrinsics::clip_from_camera)
+    light_dir: vec4<f32>,     // world direction the light travels in
+    light_color: vec4<f32>,   // irradiance of the directional light, linear RGB
+    ambient: vec4<f32>,       // ambient radiance, linear RGB
+    camera_pos: vec4<f32>,    // world
+};
+
+struct Instance {
+    model: mat4x4<f32>,       // world_from_object (canonical frame, instance scale included)
+    normal_matrix: mat4x4<f32>,
+    nocs: vec4<f32>,          // x: 1 / ‖box diagonal‖ of the canonical (unscaled) mesh
+    id: vec4<u32>,            // x: instance id (mask value)
+};
+
+struct MaterialParams {
+    base_color: vec4<f32>,
+    // metallic, roughness, normal scale, occlusion strength
+    pbr: vec4<f32>,
+};
+
+@group(0) @binding(0) var<uniform> camera: Camera;
+@group(1) @binding(0) var<uniform> instance: Instance;
+@group(2) @binding(0) var<uniform> material: MaterialParams;
+@group(2) @binding(1) var base_color_tex: texture_2d<f32>;
+@group(2) @binding(2) var metallic_roughness_tex: texture_2d<f32>;
+@group(2) @binding(3) var normal_tex: texture_2d<f32>;
+@group(2) @binding(4) var occlusion_tex: texture_2d<f32>;
+@group(2) @binding(5) var tex_sampler: sampler;
+
+struct VertexIn {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) uv: vec2<f32>,
+};
+
+struct VertexOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world_pos: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) uv: vec2<f32>,
+    @location(3) nocs: vec3<f32>,
+    @location(4) depth: f32,
+};
+
+@vertex
+fn vs_main(v: VertexIn) -> VertexOut {
+    let world = instance.model * vec4<f32>(v.position, 1.0);
+    let cam = camera.view * world;
+    var out: VertexOut;
+    out.clip = camera.proj * cam;
+    out.world_pos = world.xyz;
+    out.normal = (instance.normal_matrix * vec4<f32>(v.normal, 0.0)).xyz;
+    out.uv = v.uv;
+    // NOCS is affine in the object-frame position, so perspective-correct interpolation is exact.
+    out.nocs = v.position * instance.nocs.x + vec3<f32>(0.5);
+    out.depth = -cam.z;
+    return out;
+}
+
+struct LabelsOut {
+    @location(0) id: u32,
+    @location(1) nocs: vec4<f32>,
+    @location(2) depth: f32,
+};
+
+@fragment
+fn fs_labels(in: VertexOut) -> LabelsOut {
+    var out: LabelsOut;
+    out.id = instance.id.x;
+    out.nocs = vec4<f32>(in.nocs, 1.0);
+    out.depth = in.depth;
+    return out;
+}
+
+@fragment
+fn fs_solo(in: VertexOut) -> @location(0) u32 {
+    return 1u;
+}
+
+const PI: f32 = 3.14159265;
+
+fn distribution_ggx(n_dot_h: f32, alpha: f32) -> f32 {
+    let a2 = alpha * alpha;
+    let d = n_dot_h * n_dot_h * (a2 - 1.0) + 1.0;
+    return a2 / (PI * d * d);
+}
+
+fn visibility_smith(n_dot_v: f32, n_dot_l: f32, alpha: f32) -> f32 {
+    let k = alpha * 0.5;
+    let gv = n_dot_v / (n_dot_v * (1.0 - k) + k);
+    let gl = n_dot_l / (n_dot_l * (1.0 - k) + k);
+    return gv * gl / max(4.0 * n_dot_v * n_dot_l, 1e-4);
+}
+
+// Normal mapping without stored tangents: a cotangent frame from screen-space derivatives.
+fn perturb_normal(n: vec3<f32>, p: vec3<f32>, uv: vec2<f32>, sampled: vec3<f32>) -> vec3<f32> {
+    let dp1 = dpdx(p);
+    let dp2 = dpdy(p);
+    let duv1 = dpdx(uv);
+    let duv2 = dpdy(uv);
+    let dp2perp = cross(dp2, n);
+    let dp1perp = cross(n, dp1);
+    let t = dp2perp * duv1.x + dp1perp * duv2.x;
+    let b = dp2perp * duv1.y + dp1perp * duv2.y;
+    let scale = max(dot(t, t), dot(b, b));
+    if (scale < 1e-20) {
+        return n;
+    }
+    let invmax = inverseSqrt(scale);
+    let tbn = mat3x3<f32>(t * invmax, b * invmax, n);
+    let m = vec3<f32>(sampled.xy * material.pbr.z, sampled.z);
+    return normalize(tbn * m);
+}
+
+@fragment
+fn fs_color(in: VertexOut) -> @location(0) vec4<f32> {
+    let base_tex = textureSample(base_color_tex, tex_sampler, in.uv);
+    let mr = textureSample(metallic_roughness_tex, tex_sampler, in.uv);
+    let nmap = textureSample(normal_tex, tex_sampler, in.uv).xyz * 2.0 - vec3<f32>(1.0);
+    let occ = textureSample(occlusion_tex, tex_sampler, in.uv).r;
+
+    let albedo = (material.base_color * base_tex).rgb;
+    let metallic = clamp(material.pbr.x * mr.b, 0.0, 1.0);
+    let roughness = clamp(material.pbr.y * mr.g, 0.04, 1.0);
+    let ao = mix(1.0, occ, material.pbr.w);
+
+    let v = normalize(camera.camera_pos.xyz - in.world_pos);
+    var n = normalize(in.normal);
+    // Two-sided: scans are often open and their winding is not to be trusted.
+    if (dot(n, v) < 0.0) {
+        n = -n;
+    }
+    n = perturb_normal(n, in.world_pos, in.uv, nmap);
+    let l = normalize(-camera.light_dir.xyz);
+    let h = normalize(l + v);
+    let n_dot_l = max(dot(n, l), 0.0);
+    let n_dot_v = max(dot(n, v), 1e-3);
+    let n_dot_h = max(dot(n, h), 0.0);
+    let alpha = roughness * roughness;
+    let f0 = mix(vec3<f32>(0.04), albedo, metallic);
+    let fresnel = f0 + (vec3<f32>(1.0) - f0) * pow(1.0 - max(dot(h, v), 0.0), 5.0);
+    let specular = fresnel * distribution_ggx(n_dot_h, alpha) * visibility_smith(n_dot_v, n_dot_l, alpha);
+    let diffuse = (vec3<f32>(1.0) - fresnel) * (1.0 - metallic) * albedo / PI;
+    let direct = (diffuse + specular) * camera.light_color.rgb * n_dot_l;
+    // Ambient: Lambertian irradiance from a uniform environment plus a rough specular share.
+    let ambient = camera.ambient.rgb * ao * ((1.0 - metallic) * albedo + f0 * (1.0 - roughness * 0.7) * 0.5);
+    let color = min(direct + ambient, vec3<f32>(1.0));
+    return vec4<f32>(color, 1.0);
+}

@@ -1,0 +1,184 @@
+//! glTF 2.0 (.gltf, .glb): node transforms, metallic-roughness materials with base colour,
+//! normal, metallic-roughness and occlusion textures, KHR_materials_variants.
+
+use super::{canonical::Axis, compute_normals, decode_texture, Material, Primitive, RawMesh, Texture, Vertex};
+use anyhow::{Context, Result};
+use glam::{Mat3, Mat4, Vec3};
+use std::collections::HashMap;
+use std::path::Path;
+
+pub(super) fn load(path: &Path) -> Result<RawMesh> {
+    let gltf = gltf::Gltf::open(path).with_context(|| format!("parsing glTF {}", path.display()))?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let document = gltf.document;
+    let buffers = gltf::import_buffers(&document, Some(base), gltf.blob)
+        .with_context(|| format!("reading the buffers of {}", path.display()))?;
+    let mut warnings = Vec::new();
+    let variants: Vec<String> =
+        document.variants().map(|vs| vs.map(|v| v.name().to_string()).collect()).unwrap_or_default();
+
+    // Textures are decoded once per (image, colour space).
+    let mut textures: Vec<Texture> = Vec::new();
+    let mut texture_slots: HashMap<(usize, bool), Option<usize>> = HashMap::new();
+    let mut texture_for = |tex: gltf::texture::Texture, srgb: bool, warnings: &mut Vec<String>| -> Option<usize> {
+        let image = tex.source();
+        *texture_slots.entry((image.index(), srgb)).or_insert_with(|| {
+            let (name, bytes) = match image.source() {
+                gltf::image::Source::Uri { uri, .. } => {
+                    let file = base.join(percent_decode(uri));
+                    match std::fs::read(&file) {
+                        Ok(b) => (file.display().to_string(), b),
+                        Err(e) => {
+                            warnings.push(format!(
+                                "mesh {}: texture {} cannot be read ({e}); rendering with the base colour",
+                                path.display(),
+                                file.display()
+                            ));
+                            return None;
+                        }
+                    }
+                }
+                gltf::image::Source::View { view, .. } => {
+                    let data = &buffers[view.buffer().index()];
+                    let bytes = data[view.offset()..view.offset() + view.length()].to_vec();
+                    (format!("{} (embedded image {})", path.display(), image.index()), bytes)
+                }
+            };
+            match decode_texture(&name, &bytes, srgb) {
+                Ok(t) => {
+                    textures.push(t);
+                    Some(textures.len() - 1)
+                }
+                Err(e) => {
+                    warnings.push(format!("mesh {}: {e:#}; rendering with the base colour", path.display()));
+                    None
+                }
+            }
+        })
+    };
+
+    let mut materials: Vec<Material> = Vec::new();
+    for m in document.materials() {
+        let pbr = m.pbr_metallic_roughness();
+        let mut mat = Material::plain(m.name().unwrap_or("material"), pbr.base_color_factor(), pbr.roughness_factor());
+        mat.metallic_factor = pbr.metallic_factor();
+        mat.base_color_texture = pbr.base_color_texture().and_then(|t| texture_for(t.texture(), true, &mut warnings));
+        mat.metallic_roughness_texture =
+            pbr.metallic_roughness_texture().and_then(|t| texture_for(t.texture(), false, &mut warnings));
+        if let Some(n) = m.normal_texture() {
+            mat.normal_scale = n.scale();
+            mat.normal_texture = texture_for(n.texture(), false, &mut warnings);
+        }
+        if let Some(o) = m.occlusion_texture() {
+            mat.occlusion_strength = o.strength();
+            mat.occlusion_texture = texture_for(o.texture(), false, &mut warnings);
+        }
+        materials.push(mat);
+    }
+    let default_material = materials.len();
+    materials.push(Material::plain("default", [0.8, 0.8, 0.8, 1.0], 0.6));
+
+    let mut primitives = Vec::new();
+    let scene = document.default_scene().or_else(|| document.scenes().next());
+    let roots: Vec<gltf::Node> = match scene {
+        Some(s) => s.nodes().collect(),
+        None => document.nodes().collect(),
+    };
+    let mut stack: Vec<(gltf::Node, Mat4)> = roots.into_iter().map(|n| (n, Mat4::IDENTITY)).collect();
+    while let Some((node, parent)) = stack.pop() {
+        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
+        if let Some(mesh) = node.mesh() {
+            let normal_m = Mat3::from_mat4(world).inverse().transpose();
+            for prim in mesh.primitives() {
+                if prim.mode() != gltf::mesh::Mode::Triangles {
+                    warnings.push(format!(
+                        "mesh {}: primitive {} of {:?} is {:?}, not triangles; skipped",
+                        path.display(),
+                        prim.index(),
+                        mesh.name().unwrap_or(""),
+                        prim.mode()
+                    ));
+                    continue;
+                }
+                let reader = prim.reader(|b| Some(&buffers[b.index()]));
+                let Some(positions) = reader.read_positions() else { continue };
+                let positions: Vec<[f32; 3]> = positions.collect();
+                let normals: Option<Vec<[f32; 3]>> = reader.read_normals().map(|n| n.collect());
+                let uvs: Option<Vec<[f32; 2]>> = reader.read_tex_coords(0).map(|t| t.into_f32().collect());
+                let indices: Vec<u32> = match reader.read_indices() {
+                    Some(i) => i.into_u32().collect(),
+                    None => (0..positions.len() as u32).collect(),
+                };
+                let mut vertices: Vec<Vertex> = positions
+                    .iter()
+                    .enumerate()
+                    .map(|(i, p)| Vertex {
+                        position: world.transform_point3(Vec3::from_array(*p)).to_array(),
+                        normal: normals
+                            .as_ref()
+                            .map(|n| (normal_m * Vec3::from_array(n[i])).normalize_or(Vec3::Y).to_array())
+                            .unwrap_or([0.0, 1.0, 0.0]),
+                        uv: uvs.as_ref().map(|u| u[i]).unwrap_or([0.0, 0.0]),
+                    })
+                    .collect();
+                let mut indices = indices;
+                if world.determinant() < 0.0 {
+                    for t in indices.chunks_exact_mut(3) {
+                        t.swap(1, 2);
+                    }
+                }
+                if normals.is_none() {
+                    compute_normals(&mut vertices, &indices);
+                }
+                let mut variant_materials = vec![None; variants.len()];
+                for mapping in prim.mappings() {
+                    let mi = mapping.material().index().unwrap_or(default_material);
+                    for &v in mapping.variants() {
+                        if let Some(slot) = variant_materials.get_mut(v as usize) {
+                            *slot = Some(mi);
+                        }
+                    }
+                }
+                primitives.push(Primitive {
+                    vertices,
+                    indices,
+                    material: prim.material().index().unwrap_or(default_material),
+                    variant_materials,
+                });
+            }
+        }
+        for child in node.children() {
+            stack.push((child, world));
+        }
+    }
+    Ok(RawMesh { primitives, materials, textures, variants, warnings, up_known: Some(Axis::PosY) })
+}
+
+/// glTF URIs are percent-encoded (`My%20Texture.png`).
+fn percent_decode(uri: &str) -> String {
+    let bytes = uri.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        if bytes[i] == b'%' && i + 2 < bytes.len() {
+            if let Ok(v) = u8::from_str_radix(&uri[i + 1..i + 3], 16) {
+                out.push(v);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(bytes[i]);
+        i += 1;
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn percent_decoding() {
+        assert_eq!(super::percent_decode("My%20Tex.png"), "My Tex.png");
+        assert_eq!(super::percent_decode("plain.jpg"), "plain.jpg");
+        assert_eq!(super::percent_decode("bad%zz"), "bad%zz");
+    }
+}

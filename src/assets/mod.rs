@@ -1,0 +1,188 @@
+//! Meshes and materials, brought into the canonical object frame of DESIGN.md
+//! (+y up out of the sole, +z toward the toe, metres, box centred on the origin).
+
+mod canonical;
+mod gltf_loader;
+mod obj_loader;
+pub mod procedural_shoe;
+
+pub use canonical::{category_length_prior, Axis, CanonicalFrame, MeshOverrides, Sidecar};
+
+use anyhow::{bail, Context, Result};
+use glam::{DVec3, Vec3};
+use std::path::{Path, PathBuf};
+
+/// One vertex as the renderer consumes it.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Vertex {
+    pub position: [f32; 3],
+    pub normal: [f32; 3],
+    pub uv: [f32; 2],
+}
+
+/// A decoded RGBA8 texture; `srgb` says how the renderer must sample it.
+#[derive(Clone, Debug)]
+pub struct Texture {
+    pub name: String,
+    pub width: u32,
+    pub height: u32,
+    pub rgba: Vec<u8>,
+    pub srgb: bool,
+}
+
+/// glTF metallic-roughness material; OBJ materials map onto it.
+#[derive(Clone, Debug)]
+pub struct Material {
+    pub name: String,
+    pub base_color_factor: [f32; 4],
+    pub metallic_factor: f32,
+    pub roughness_factor: f32,
+    pub normal_scale: f32,
+    pub occlusion_strength: f32,
+    pub base_color_texture: Option<usize>,
+    /// G = roughness, B = metallic (glTF).
+    pub metallic_roughness_texture: Option<usize>,
+    pub normal_texture: Option<usize>,
+    /// R = occlusion (glTF).
+    pub occlusion_texture: Option<usize>,
+}
+
+impl Material {
+    pub fn plain(name: &str, base_color: [f32; 4], roughness: f32) -> Self {
+        Material {
+            name: name.to_string(),
+            base_color_factor: base_color,
+            metallic_factor: 0.0,
+            roughness_factor: roughness,
+            normal_scale: 1.0,
+            occlusion_strength: 1.0,
+            base_color_texture: None,
+            metallic_roughness_texture: None,
+            normal_texture: None,
+            occlusion_texture: None,
+        }
+    }
+}
+
+/// A triangle list with one material (and, with KHR_materials_variants, one per variant).
+#[derive(Clone, Debug)]
+pub struct Primitive {
+    pub vertices: Vec<Vertex>,
+    pub indices: Vec<u32>,
+    pub material: usize,
+    /// `variant_materials[v]` = material for variant v, where the primitive maps it.
+    pub variant_materials: Vec<Option<usize>>,
+}
+
+/// A mesh in its canonical object frame with its tight box.
+#[derive(Clone, Debug)]
+pub struct MeshAsset {
+    /// Stable identifier written into labels (the file stem, or the config's `id`).
+    pub id: String,
+    pub path: PathBuf,
+    pub category: String,
+    pub primitives: Vec<Primitive>,
+    pub materials: Vec<Material>,
+    pub textures: Vec<Texture>,
+    /// Names of the KHR_materials_variants variants (empty: none).
+    pub variants: Vec<String>,
+    /// Size of the tight box (w, h, d) along the canonical x, y, z.
+    pub box_size: DVec3,
+    pub frame: CanonicalFrame,
+    /// Attribution text from a SOURCE.txt / LICENSE beside the mesh, if any.
+    pub attribution: Option<String>,
+    pub warnings: Vec<String>,
+}
+
+impl MeshAsset {
+    pub fn triangle_count(&self) -> usize {
+        self.primitives.iter().map(|p| p.indices.len() / 3).sum()
+    }
+
+    /// The material a primitive uses for `variant` (falls back to its default).
+    pub fn material_for(&self, primitive: &Primitive, variant: Option<usize>) -> usize {
+        variant.and_then(|v| primitive.variant_materials.get(v).copied().flatten()).unwrap_or(primitive.material)
+    }
+
+    /// All vertex positions (canonical frame), for projection-based bounds.
+    pub fn positions(&self) -> impl Iterator<Item = Vec3> + '_ {
+        self.primitives.iter().flat_map(|p| p.vertices.iter().map(|v| Vec3::from_array(v.position)))
+    }
+}
+
+/// Raw geometry from a loader, in source coordinates, before the canonical transform.
+pub(crate) struct RawMesh {
+    pub primitives: Vec<Primitive>,
+    pub materials: Vec<Material>,
+    pub textures: Vec<Texture>,
+    pub variants: Vec<String>,
+    pub warnings: Vec<String>,
+    /// glTF says +y is up; OBJ says nothing.
+    pub up_known: Option<Axis>,
+}
+
+/// Loads a glTF (.gltf/.glb) or OBJ mesh and moves it into the canonical frame.
+/// `overrides` (from the config) win over a sidecar, which wins over the guess.
+pub fn load_mesh(path: &Path, overrides: &MeshOverrides) -> Result<MeshAsset> {
+    let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
+    let raw = match ext.as_str() {
+        "gltf" | "glb" => gltf_loader::load(path),
+        "obj" => obj_loader::load(path),
+        _ => bail!("mesh {}: unsupported extension {:?} (expected .gltf, .glb or .obj)", path.display(), ext),
+    }
+    .with_context(|| format!("loading mesh {}", path.display()))?;
+    let triangles: usize = raw.primitives.iter().map(|p| p.indices.len() / 3).sum();
+    if triangles == 0 {
+        bail!("mesh {} has no triangles", path.display());
+    }
+    for p in &raw.primitives {
+        if p.vertices.iter().any(|v| !v.position.iter().all(|c| c.is_finite())) {
+            bail!("mesh {} has non-finite vertex positions", path.display());
+        }
+        if let Some(bad) = p.indices.iter().find(|&&i| i as usize >= p.vertices.len()) {
+            bail!("mesh {}: index {bad} is past its {} vertices", path.display(), p.vertices.len());
+        }
+    }
+    let sidecar = Sidecar::find(path)?;
+    let mut asset = canonical::canonicalize(raw, path, overrides, sidecar.as_ref())?;
+    asset.attribution = read_attribution(path);
+    Ok(asset)
+}
+
+/// Attribution from SOURCE.txt (or LICENSE) beside the mesh: third-party assets carry one.
+fn read_attribution(path: &Path) -> Option<String> {
+    let dir = path.parent()?;
+    for name in ["SOURCE.txt", "LICENSE", "LICENSE.txt"] {
+        if let Ok(text) = std::fs::read_to_string(dir.join(name)) {
+            return Some(text.trim().to_string());
+        }
+    }
+    None
+}
+
+/// Decodes an image file into a texture; `Err` carries the reason for the caller's warning.
+pub(crate) fn decode_texture(name: &str, bytes: &[u8], srgb: bool) -> Result<Texture> {
+    let img = image::load_from_memory(bytes).with_context(|| format!("decoding texture {name}"))?;
+    let rgba = img.to_rgba8();
+    if rgba.width() == 0 || rgba.height() == 0 {
+        bail!("texture {name} has zero size");
+    }
+    Ok(Texture { name: name.to_string(), width: rgba.width(), height: rgba.height(), rgba: rgba.into_raw(), srgb })
+}
+
+/// Smooth per-vertex normals (area weighted) for meshes that carry none.
+pub(crate) fn compute_normals(vertices: &mut [Vertex], indices: &[u32]) {
+    let mut acc = vec![Vec3::ZERO; vertices.len()];
+    for t in indices.chunks_exact(3) {
+        let [a, b, c] = [t[0] as usize, t[1] as usize, t[2] as usize];
+        let pa = Vec3::from_array(vertices[a].position);
+        let n = (Vec3::from_array(vertices[b].position) - pa).cross(Vec3::from_array(vertices[c].position) - pa);
+        for i in [a, b, c] {
+            acc[i] += n;
+        }
+    }
+    for (v, n) in vertices.iter_mut().zip(acc) {
+        v.normal = n.normalize_or(Vec3::Y).to_array();
+    }
+}

@@ -1,0 +1,54 @@
+//! `arsynth bench`: the whole generate pipeline on a fixed workload (640×480 bundled scene,
+//! 3 shoes, every output), printing frames/s and per-stage milliseconds per frame.
+
+use crate::config::{Config, MeshEntry};
+use crate::generate::{self, Summary};
+use anyhow::Result;
+use std::path::PathBuf;
+
+pub struct BenchOptions {
+    pub frames: usize,
+    pub mesh: Option<PathBuf>,
+    pub threads: usize,
+    pub config: Option<Config>,
+}
+
+pub fn run(opts: BenchOptions) -> Result<(Summary, Config)> {
+    let mut config = opts.config.unwrap_or_else(Config::bundled);
+    if let Some(mesh) = opts.mesh {
+        config.meshes = vec![MeshEntry { path: mesh, weight: 1.0, overrides: Default::default() }];
+    }
+    config.sequences.per_scene = 1;
+    config.sequences.frames = opts.frames;
+    config.sequences.objects = [3, 3];
+    config.threads = opts.threads;
+    let out = tempfile::Builder::new().prefix("arsynth-bench").tempdir()?;
+    let (scenes, meshes, warnings) = generate::load_inputs(&config)?;
+    let job = generate::plan(config.clone(), scenes, meshes, warnings)?;
+    let summary = generate::run(job, out.path(), true)?;
+    Ok((summary, config))
+}
+
+pub fn report(s: &Summary, triangles: usize) -> String {
+    let per = |ms: f64| ms / s.frames.max(1) as f64;
+    let st = &s.stages;
+    format!(
+        "adapter: {}\nframes: {}  objects labelled: {}  triangles per shoe: {}\n\
+         end to end: {:.2} frames/s ({:.1} ms/frame wall)\n\
+         per frame (ms): placement {:.3} | decode bg {:.2} | render {:.2} | readback {:.2} | composite+labels {:.2} | encode {:.2} | write {:.2}\n\
+         (render and readback run on the calling thread; decode, composite, encode and write overlap them on other threads)",
+        s.adapter,
+        s.frames,
+        s.objects,
+        triangles,
+        s.fps(),
+        s.seconds * 1e3 / s.frames.max(1) as f64,
+        per(s.placement_ms),
+        per(st.decode),
+        per(st.render),
+        per(st.readback),
+        per(st.composite_labels),
+        per(st.encode),
+        per(st.write),
+    )
+}

@@ -1,0 +1,269 @@
+//! The bundled defaults, made by arsynth itself (`arsynth make-assets`): a procedural shoe
+//! and a procedural AR session: a textured wooden floor rendered by arsynth's own renderer
+//! along a handheld-like camera path, or along a real ARKit trajectory when one is given.
+
+use crate::assets::{procedural_shoe, CanonicalFrame, Axis, Material, MeshAsset, Primitive, Texture, Vertex};
+use crate::color::composite_over;
+use crate::config::LightingConfig;
+use crate::conventions::{mat4_to_rows, Intrinsics};
+use crate::lighting::lighting_for;
+use crate::render::{DrawInstance, FrameRequest, GpuContext, Renderer, BackendChoice};
+use crate::scene::{Alignment, DirectionalLight, FrameRecord, LightEstimate, PlaneRecord, SceneFile, SCENE_FILE, SCENE_FORMAT};
+use anyhow::{bail, Context, Result};
+use glam::{DMat3, DMat4, DVec3};
+use std::path::Path;
+
+pub const DEFAULT_SCENE_DIR: &str = "scenes/procedural-floor";
+pub const DEFAULT_MESH_DIR: &str = "meshes/procedural-shoe";
+
+/// Where the camera path comes from.
+pub enum CameraPath<'a> {
+    /// A smooth handheld-like orbit with tremor, looking down at the floor.
+    Handheld { frames: usize },
+    /// A real ARKit trajectory file (`timestamp r11 r12 r13 tx r21 ... tz`, nanoseconds).
+    Arkit { file: &'a Path, start: usize, step: usize, frames: usize },
+}
+
+pub struct SceneSpec<'a> {
+    pub name: String,
+    pub path: CameraPath<'a>,
+    pub width: u32,
+    pub height: u32,
+    pub backend: BackendChoice,
+}
+
+/// Height of the floor below the session origin (ARKit's origin is where the phone started).
+const FLOOR_Y: f64 = -1.3;
+
+pub fn make_shoe(dir: &Path) -> Result<usize> {
+    procedural_shoe::write(dir)
+}
+
+fn hash(x: i64, y: i64, seed: u64) -> f64 {
+    let mut h = (x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (y as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ seed;
+    h ^= h >> 31;
+    h = h.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    h ^= h >> 29;
+    (h >> 11) as f64 / (1u64 << 53) as f64
+}
+
+fn value_noise(x: f64, y: f64, seed: u64) -> f64 {
+    let (xi, yi) = (x.floor(), y.floor());
+    let (fx, fy) = (x - xi, y - yi);
+    let s = |t: f64| t * t * (3.0 - 2.0 * t);
+    let (xi, yi) = (xi as i64, yi as i64);
+    let a = hash(xi, yi, seed) + (hash(xi + 1, yi, seed) - hash(xi, yi, seed)) * s(fx);
+    let b = hash(xi, yi + 1, seed) + (hash(xi + 1, yi + 1, seed) - hash(xi, yi + 1, seed)) * s(fx);
+    a + (b - a) * s(fy)
+}
+
+/// Oak planks, 1024² texels for 2 × 2 m: 8 planks across with staggered seams and grain.
+pub fn floor_texture() -> Texture {
+    let n = 1024u32;
+    let mut rgba = Vec::with_capacity((n * n * 4) as usize);
+    for y in 0..n {
+        for x in 0..n {
+            let u = x as f64 / n as f64 * 8.0; // plank coordinate across
+            let plank = u.floor();
+            let along = y as f64 / n as f64 * 2.0 + hash(plank as i64, 0, 7) * 2.0;
+            let board = along.floor();
+            let tone = 0.82 + 0.3 * hash(plank as i64, board as i64, 11);
+            let grain = value_noise(u * 3.0, along * 40.0, 3) * 0.5 + value_noise(u * 12.0, along * 160.0, 5) * 0.25;
+            let rings = ((u * 9.0 + grain * 2.5 + along * 0.7).sin() * 0.5 + 0.5).powi(4) * 0.1;
+            let seam = (u.fract() < 0.012 || u.fract() > 0.988 || along.fract() < 0.004) as u8 as f64;
+            let k = tone * (0.92 - rings + 0.08 * grain) * (1.0 - 0.55 * seam);
+            let rgb = [0.62 * k, 0.43 * k, 0.27 * k];
+            rgba.extend(rgb.iter().map(|c| (c.clamp(0.0, 1.0) * 255.0) as u8));
+            rgba.push(255);
+        }
+    }
+    Texture { name: "floor (procedural oak)".into(), width: n, height: n, rgba, srgb: true }
+}
+
+fn floor_mesh(half: f64, centre: DVec3) -> MeshAsset {
+    let c = centre.as_vec3();
+    let h = half as f32;
+    let corners = [[-h, -h], [h, -h], [h, h], [-h, h]];
+    let vertices = corners
+        .iter()
+        .map(|[x, z]| Vertex {
+            position: [c.x + x, 0.0, c.z + z],
+            normal: [0.0, 1.0, 0.0],
+            // 2 m per texture tile.
+            uv: [(c.x + x) / 2.0, (c.z + z) / 2.0],
+        })
+        .collect();
+    let mut material = Material::plain("oak", [1.0; 4], 0.55);
+    material.base_color_texture = Some(0);
+    MeshAsset {
+        id: "floor".into(),
+        path: "procedural".into(),
+        category: "floor".into(),
+        primitives: vec![Primitive { vertices, indices: vec![0, 2, 1, 0, 3, 2], material: 0, variant_materials: vec![] }],
+        materials: vec![material],
+        textures: vec![floor_texture()],
+        variants: vec![],
+        box_size: DVec3::new(2.0 * half, 1e-3, 2.0 * half),
+        frame: CanonicalFrame {
+            up: Axis::PosY,
+            front: Axis::PosZ,
+            scale: 1.0,
+            up_from: "procedural".into(),
+            front_from: "procedural".into(),
+            scale_from: "procedural".into(),
+            centre_offset: [0.0; 3],
+        },
+        attribution: None,
+        warnings: vec![],
+    }
+}
+
+fn look_at(eye: DVec3, target: DVec3, roll: f64) -> DMat4 {
+    let f = (target - eye).normalize();
+    let right = f.cross(DVec3::Y).normalize();
+    let up = right.cross(f);
+    let rot = DMat3::from_cols(right, up, -f) * DMat3::from_rotation_z(roll);
+    DMat4::from_translation(eye) * DMat4::from_mat3(rot)
+}
+
+/// (timestamp, world_from_camera) along a smooth orbit with hand tremor.
+fn handheld_path(frames: usize) -> Vec<(f64, DMat4)> {
+    let target = DVec3::new(0.0, FLOOR_Y, -0.8);
+    (0..frames)
+        .map(|i| {
+            let t = i as f64 / 30.0;
+            let s = i as f64 / frames.max(2) as f64 - 0.5;
+            let phi = s * 1.4; // ~80° of orbit
+            let radius = 0.62 + 0.05 * (t * 1.3).sin();
+            let height = 0.72 + 0.04 * (t * 0.9).cos();
+            let eye = target + DVec3::new(radius * phi.sin(), height, radius * phi.cos());
+            // Tremor: a few small incommensurate sines.
+            let jitter = DVec3::new(
+                0.025 * (t * 2.3).sin() + 0.01 * (t * 7.1).sin(),
+                0.02 * (t * 1.7).cos(),
+                0.025 * (t * 3.1).cos() + 0.01 * (t * 5.3).sin(),
+            );
+            let roll = 0.03 * (t * 1.9).sin();
+            (t, look_at(eye, target + jitter, roll))
+        })
+        .collect()
+}
+
+/// Reads an ARKit trajectory; the phone was held upright, so each landscape sensor pose is
+/// turned by 90° about its optical axis to give an upright portrait camera.
+fn arkit_path(file: &Path, start: usize, step: usize, frames: usize) -> Result<Vec<(f64, DMat4)>> {
+    let text = std::fs::read_to_string(file).with_context(|| format!("reading trajectory {}", file.display()))?;
+    let mut poses = Vec::new();
+    for (line_no, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let v: Vec<f64> = line
+            .split_whitespace()
+            .map(|s| s.parse::<f64>())
+            .collect::<std::result::Result<_, _>>()
+            .with_context(|| format!("{}:{}: not a number", file.display(), line_no + 1))?;
+        if v.len() != 13 {
+            bail!("{}:{}: expected 13 numbers (timestamp + 3×4 pose), found {}", file.display(), line_no + 1, v.len());
+        }
+        let rows = [[v[1], v[2], v[3], v[4]], [v[5], v[6], v[7], v[8]], [v[9], v[10], v[11], v[12]], [0.0, 0.0, 0.0, 1.0]];
+        let m = crate::conventions::mat4_from_rows(&rows) * DMat4::from_rotation_z(std::f64::consts::FRAC_PI_2);
+        poses.push((v[0] * 1e-9, m));
+    }
+    let picked: Vec<(f64, DMat4)> = poses.into_iter().skip(start).step_by(step.max(1)).take(frames).collect();
+    if picked.len() < 2 {
+        bail!("trajectory {} has too few poses after frame {start}", file.display());
+    }
+    let t0 = picked[0].0;
+    Ok(picked.into_iter().map(|(t, m)| (t - t0, m)).collect())
+}
+
+fn light_at(t: f64) -> LightEstimate {
+    LightEstimate {
+        ambient_intensity: 960.0 + 50.0 * (t * 0.7).sin(),
+        ambient_color_temperature: 5400.0 + 150.0 * (t * 0.4).cos(),
+        spherical_harmonics: None,
+        primary_light: Some(DirectionalLight { direction: [0.35, -1.0, 0.25], intensity: 900.0 }),
+    }
+}
+
+/// Renders the session's frames and writes `scene.json` + `frames/*.jpg` into `dir`.
+pub fn make_scene(dir: &Path, spec: &SceneSpec) -> Result<usize> {
+    let poses = match &spec.path {
+        CameraPath::Handheld { frames } => handheld_path(*frames),
+        CameraPath::Arkit { file, start, step, frames } => arkit_path(file, *start, *step, *frames)?,
+    };
+    let frames_dir = dir.join("frames");
+    std::fs::create_dir_all(&frames_dir).with_context(|| format!("creating {}", frames_dir.display()))?;
+    let (w, h) = (spec.width, spec.height);
+    // A phone-like field of view (~63° across the long side), principal point a little off-centre.
+    let f = 0.81 * w.max(h) as f64;
+    let k = Intrinsics { fx: f, fy: f, cx: w as f64 * 0.5 + 1.7, cy: h as f64 * 0.5 - 1.3 };
+    // The floor under the middle of the path.
+    let mean_eye = poses.iter().map(|(_, m)| m.transform_point3(DVec3::ZERO)).sum::<DVec3>() / poses.len() as f64;
+    let floor_centre = DVec3::new(mean_eye.x, FLOOR_Y, mean_eye.z);
+    let floor = floor_mesh(6.0, DVec3::new(floor_centre.x, 0.0, floor_centre.z));
+    let mut renderer = Renderer::new(GpuContext::new(spec.backend)?, w, h, 4)?;
+    let handle = renderer.add_mesh(&floor);
+    let floor_pose = DMat4::from_translation(DVec3::new(0.0, FLOOR_Y, 0.0));
+    // Above the floor's far edge: a plain wall.
+    let wall: Vec<u8> = (0..w * h).flat_map(|i| {
+        let v = (i / w) as f32 / h as f32;
+        let g = (200.0 - 30.0 * v) as u8;
+        [g, g.saturating_sub(6), g.saturating_sub(16)]
+    }).collect();
+    let lighting_cfg = LightingConfig::default();
+    let mut records = Vec::new();
+    for (i, (t, pose)) in poses.iter().enumerate() {
+        let light = light_at(*t);
+        let out = renderer.render(&FrameRequest {
+            intrinsics: k,
+            world_from_camera: *pose,
+            lighting: lighting_for(&light, &lighting_cfg),
+            instances: &[DrawInstance { mesh: handle, variant: None, world_from_object: floor_pose, id: 1 }],
+        })?;
+        let mut rgb = vec![0u8; (w * h * 3) as usize];
+        composite_over(&out.color, &wall, &mut rgb);
+        let name = format!("frames/{i:06}.jpg");
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 90)
+            .encode(&rgb, w, h, image::ExtendedColorType::Rgb8)
+            .context("encoding a scene frame")?;
+        crate::output::write_atomic(&dir.join(&name), &jpeg)?;
+        records.push(FrameRecord {
+            image: name,
+            timestamp: *t,
+            intrinsics: k.to_matrix(),
+            world_from_camera: mat4_to_rows(pose),
+            light: Some(light),
+        });
+    }
+    // ARKit reports a polygon that grows as the floor is seen; here a fixed irregular 12-gon.
+    let boundary: Vec<[f64; 2]> = (0..12)
+        .map(|j| {
+            let a = j as f64 / 12.0 * std::f64::consts::TAU;
+            let r = 1.7 + 0.25 * hash(j, 1, 9);
+            [r * a.cos(), r * a.sin()]
+        })
+        .collect();
+    let plane = PlaneRecord {
+        id: "floor".into(),
+        alignment: Alignment::Horizontal,
+        world_from_plane: mat4_to_rows(&DMat4::from_translation(floor_centre)),
+        center: [0.0; 3],
+        extent: [3.9, 3.9],
+        boundary,
+    };
+    let source = match &spec.path {
+        CameraPath::Handheld { .. } => "procedural: floor and camera path made by `arsynth make-assets`".to_string(),
+        CameraPath::Arkit { file, .. } => format!(
+            "frames rendered by arsynth along the ARKit trajectory {} (MIT, © 2019 Pyojin Kim, github.com/PyojinKim/ARKit-Data-Logger)",
+            file.display()
+        ),
+    };
+    let scene = SceneFile { format: SCENE_FORMAT.into(), name: spec.name.clone(), source, frames: records, planes: vec![plane] };
+    let json = serde_json::to_vec_pretty(&scene)?;
+    crate::output::write_atomic(&dir.join(SCENE_FILE), &json)?;
+    Ok(poses.len())
+}

@@ -1,0 +1,137 @@
+//! Colour: sRGB transfer functions, premultiplied compositing over a frame, colour temperature.
+
+use glam::DVec3;
+use std::sync::OnceLock;
+
+pub fn srgb_to_linear(v: u8) -> f32 {
+    lut_to_linear()[v as usize]
+}
+
+fn srgb_decode(c: f32) -> f32 {
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+fn srgb_encode(l: f32) -> f32 {
+    if l <= 0.003_130_8 {
+        l * 12.92
+    } else {
+        1.055 * l.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+pub fn linear_to_srgb(l: f32) -> u8 {
+    (srgb_encode(l.clamp(0.0, 1.0)) * 255.0 + 0.5) as u8
+}
+
+fn lut_to_linear() -> &'static [f32; 256] {
+    static LUT: OnceLock<[f32; 256]> = OnceLock::new();
+    LUT.get_or_init(|| std::array::from_fn(|i| srgb_decode(i as f32 / 255.0)))
+}
+
+const ENCODE_STEPS: usize = 4096;
+
+fn lut_to_srgb() -> &'static [u8; ENCODE_STEPS + 1] {
+    static LUT: OnceLock<[u8; ENCODE_STEPS + 1]> = OnceLock::new();
+    LUT.get_or_init(|| {
+        std::array::from_fn(|i| {
+            // Index by sqrt(linear) so that dark values keep their precision.
+            let s = i as f32 / ENCODE_STEPS as f32;
+            linear_to_srgb(s * s)
+        })
+    })
+}
+
+fn encode_fast(l: f32) -> u8 {
+    let s = l.clamp(0.0, 1.0).sqrt();
+    lut_to_srgb()[(s * ENCODE_STEPS as f32 + 0.5) as usize]
+}
+
+/// Composites premultiplied, sRGB-encoded RGBA over an RGB8 frame, in linear light.
+/// Pixels with zero coverage keep the frame's bytes exactly.
+pub fn composite_over(premultiplied_rgba: &[u8], background_rgb: &[u8], out_rgb: &mut [u8]) {
+    let to_lin = lut_to_linear();
+    for ((src, bg), dst) in premultiplied_rgba.chunks_exact(4).zip(background_rgb.chunks_exact(3)).zip(out_rgb.chunks_exact_mut(3)) {
+        match src[3] {
+            0 => dst.copy_from_slice(bg),
+            255 => dst.copy_from_slice(&src[..3]),
+            a => {
+                let keep = 1.0 - a as f32 / 255.0;
+                for c in 0..3 {
+                    dst[c] = encode_fast(to_lin[src[c] as usize] + keep * to_lin[bg[c] as usize]);
+                }
+            }
+        }
+    }
+}
+
+/// Linear-sRGB colour of a black body at `kelvin`, normalised so that 6500 K is (1, 1, 1).
+/// Planckian locus chromaticity by Kim et al.'s cubic fits (1667–25000 K).
+pub fn kelvin_to_linear_rgb(kelvin: f64) -> DVec3 {
+    let raw = |k: f64| {
+        let (x, y) = planckian_xy(k.clamp(1667.0, 25000.0));
+        let xyz = DVec3::new(x / y, 1.0, (1.0 - x - y) / y);
+        // XYZ → linear sRGB (D65).
+        DVec3::new(
+            3.2404542 * xyz.x - 1.5371385 * xyz.y - 0.4985314 * xyz.z,
+            -0.9692660 * xyz.x + 1.8760108 * xyz.y + 0.0415560 * xyz.z,
+            0.0556434 * xyz.x - 0.2040259 * xyz.y + 1.0572252 * xyz.z,
+        )
+        .max(DVec3::ZERO)
+    };
+    let c = raw(kelvin) / raw(6500.0);
+    c / c.max_element().max(1e-9)
+}
+
+fn planckian_xy(t: f64) -> (f64, f64) {
+    let x = if t <= 4000.0 {
+        -0.2661239e9 / t.powi(3) - 0.2343589e6 / t.powi(2) + 0.8776956e3 / t + 0.179910
+    } else {
+        -3.0258469e9 / t.powi(3) + 2.1070379e6 / t.powi(2) + 0.2226347e3 / t + 0.240390
+    };
+    let y = if t <= 2222.0 {
+        -1.1063814 * x.powi(3) - 1.34811020 * x.powi(2) + 2.18555832 * x - 0.20219683
+    } else if t <= 4000.0 {
+        -0.9549476 * x.powi(3) - 1.37418593 * x.powi(2) + 2.09137015 * x - 0.16748867
+    } else {
+        3.0817580 * x.powi(3) - 5.87338670 * x.powi(2) + 3.75112997 * x - 0.37001483
+    };
+    (x, y)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn srgb_round_trip_is_exact() {
+        for v in 0..=255u8 {
+            assert_eq!(linear_to_srgb(srgb_to_linear(v)), v);
+            assert_eq!(encode_fast(srgb_to_linear(v)), v, "fast encode of {v}");
+        }
+    }
+
+    #[test]
+    fn composite_keeps_background_where_uncovered() {
+        let src = [0, 0, 0, 0, 200, 10, 10, 255, 100, 0, 0, 128];
+        let bg = [1, 2, 3, 4, 5, 6, 250, 250, 250];
+        let mut out = [0u8; 9];
+        composite_over(&src, &bg, &mut out);
+        assert_eq!(&out[0..3], &[1, 2, 3]);
+        assert_eq!(&out[3..6], &[200, 10, 10]);
+        assert!(out[6] > 200 && out[7] < 250 && out[7] > 150);
+    }
+
+    #[test]
+    fn color_temperature_is_neutral_at_6500_and_warm_below() {
+        let n = kelvin_to_linear_rgb(6500.0);
+        assert!((n - DVec3::ONE).abs().max_element() < 1e-9);
+        let warm = kelvin_to_linear_rgb(2700.0);
+        assert!(warm.x > warm.y && warm.y > warm.z);
+        let cold = kelvin_to_linear_rgb(10000.0);
+        assert!(cold.z > cold.x);
+    }
+}

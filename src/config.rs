@@ -1,0 +1,298 @@
+//! The generation config (TOML). Every field has a default, so an empty file (or none)
+//! runs the bundled procedural scene and shoe. README.md documents each field.
+
+use crate::assets::MeshOverrides;
+use crate::render::BackendChoice;
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Master seed of every random choice.
+    pub seed: u64,
+    /// Dataset folder.
+    pub out: PathBuf,
+    /// Encoder threads; 0 = all cores. Outputs do not depend on it.
+    pub threads: usize,
+    pub scenes: Vec<SceneEntry>,
+    pub meshes: Vec<MeshEntry>,
+    pub sequences: SequenceConfig,
+    pub placement: PlacementConfig,
+    pub lighting: LightingConfig,
+    pub render: RenderConfig,
+    pub output: OutputConfig,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneEntry {
+    /// Folder holding scene.json.
+    pub path: PathBuf,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshEntry {
+    /// .gltf, .glb or .obj file.
+    pub path: PathBuf,
+    /// Relative frequency among the meshes.
+    #[serde(default = "one")]
+    pub weight: f64,
+    /// Canonical-frame settings (up, front, length_m, scale, category) that win over a sidecar.
+    #[serde(flatten)]
+    pub overrides: MeshOverrides,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SequenceConfig {
+    /// Sequences generated from each scene (each with its own object placement).
+    pub per_scene: usize,
+    /// Frames per sequence; 0 = every (strided) frame of the scene.
+    pub frames: usize,
+    /// Take every `stride`-th frame of the scene.
+    pub stride: usize,
+    /// Objects per sequence, inclusive range.
+    pub objects: [usize; 2],
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SizeSource {
+    /// Metric size as the mesh (after its canonical scale) says.
+    Mesh,
+    /// Length drawn per instance from the category prior (shoes 0.22–0.32 m).
+    Prior,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlacementConfig {
+    /// Each object must be in view (box centre inside the image) in at least this share of its sequence's frames.
+    pub min_visible_fraction: f64,
+    /// Gap kept between object footprints and to the plane's boundary, metres.
+    pub margin_m: f64,
+    /// Tries per object before giving up on it.
+    pub max_attempts: usize,
+    pub size: SizeSource,
+    /// Placement targets are cast through this central share of the image.
+    pub target_region: f64,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LightingConfig {
+    /// World direction of the directional light when a frame's estimate has no primary light.
+    pub default_direction: [f64; 3],
+    /// Ambient radiance at a neutral estimate (1000 lm, 6500 K).
+    pub ambient: f64,
+    /// Directional irradiance at a neutral estimate.
+    pub directional: f64,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RenderConfig {
+    /// Colour samples per pixel (1 or 4); labels are always one sample at the pixel centre.
+    pub msaa: u32,
+    pub backend: BackendChoice,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RgbFormat {
+    Jpeg,
+    Png,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ExrCompression {
+    None,
+    Rle,
+    Zip,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OutputConfig {
+    pub rgb_format: RgbFormat,
+    pub jpeg_quality: u8,
+    pub exr_compression: ExrCompression,
+    /// Frames rendered but not yet written, at most (bounds memory).
+    pub max_in_flight: usize,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            seed: 0,
+            out: PathBuf::from("out"),
+            threads: 0,
+            scenes: vec![SceneEntry { path: PathBuf::from("scenes/procedural-floor") }],
+            meshes: vec![MeshEntry {
+                path: PathBuf::from("meshes/procedural-shoe/shoe.obj"),
+                weight: 1.0,
+                overrides: MeshOverrides::default(),
+            }],
+            sequences: SequenceConfig::default(),
+            placement: PlacementConfig::default(),
+            lighting: LightingConfig::default(),
+            render: RenderConfig::default(),
+            output: OutputConfig::default(),
+        }
+    }
+}
+
+impl Default for SequenceConfig {
+    fn default() -> Self {
+        SequenceConfig { per_scene: 2, frames: 24, stride: 1, objects: [1, 3] }
+    }
+}
+
+impl Default for PlacementConfig {
+    fn default() -> Self {
+        PlacementConfig { min_visible_fraction: 0.6, margin_m: 0.01, max_attempts: 300, size: SizeSource::Mesh, target_region: 0.6 }
+    }
+}
+
+impl Default for LightingConfig {
+    fn default() -> Self {
+        LightingConfig { default_direction: [0.35, -1.0, 0.25], ambient: 0.45, directional: 2.6 }
+    }
+}
+
+impl Default for RenderConfig {
+    fn default() -> Self {
+        RenderConfig { msaa: 4, backend: BackendChoice::Auto }
+    }
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        OutputConfig { rgb_format: RgbFormat::Jpeg, jpeg_quality: 92, exr_compression: ExrCompression::Rle, max_in_flight: 8 }
+    }
+}
+
+impl Config {
+    /// Reads a config; relative paths in it are taken from the config file's folder.
+    pub fn load(path: &Path) -> Result<Config> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading config {}", path.display()))?;
+        let mut config: Config = toml::from_str(&text).with_context(|| format!("parsing config {}", path.display()))?;
+        let base = path.parent().unwrap_or(Path::new(""));
+        let fix = |p: &mut PathBuf| {
+            if p.is_relative() {
+                *p = base.join(&*p);
+            }
+        };
+        for s in &mut config.scenes {
+            fix(&mut s.path);
+        }
+        for m in &mut config.meshes {
+            fix(&mut m.path);
+        }
+        fix(&mut config.out);
+        config.validate().with_context(|| format!("invalid config {}", path.display()))?;
+        Ok(config)
+    }
+
+    /// The bundled defaults, with paths found from the current folder or the source tree.
+    pub fn bundled() -> Config {
+        let mut c = Config::default();
+        for s in &mut c.scenes {
+            s.path = locate_bundled(&s.path);
+        }
+        for m in &mut c.meshes {
+            m.path = locate_bundled(&m.path);
+        }
+        c
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if self.scenes.is_empty() {
+            bail!("no scenes: add at least one [[scenes]] entry");
+        }
+        if self.meshes.is_empty() {
+            bail!("no meshes: add at least one [[meshes]] entry");
+        }
+        for m in &self.meshes {
+            if !(m.weight.is_finite() && m.weight > 0.0) {
+                bail!("mesh {}: weight {} must be positive", m.path.display(), m.weight);
+            }
+        }
+        let [lo, hi] = self.sequences.objects;
+        if lo == 0 || lo > hi || hi > crate::render::MAX_INSTANCES {
+            bail!("sequences.objects = [{lo}, {hi}] must satisfy 1 ≤ min ≤ max ≤ {}", crate::render::MAX_INSTANCES);
+        }
+        if self.sequences.per_scene == 0 || self.sequences.stride == 0 {
+            bail!("sequences.per_scene and sequences.stride must be at least 1");
+        }
+        let p = &self.placement;
+        if !(0.0..=1.0).contains(&p.min_visible_fraction) || !(p.target_region > 0.0 && p.target_region <= 1.0) {
+            bail!("placement.min_visible_fraction and placement.target_region must lie in [0, 1]");
+        }
+        if !(p.margin_m.is_finite() && p.margin_m >= 0.0) || p.max_attempts == 0 {
+            bail!("placement.margin_m must be ≥ 0 and placement.max_attempts ≥ 1");
+        }
+        if !matches!(self.render.msaa, 1 | 4) {
+            bail!("render.msaa must be 1 or 4, got {}", self.render.msaa);
+        }
+        if !(1..=100).contains(&self.output.jpeg_quality) {
+            bail!("output.jpeg_quality must be 1–100, got {}", self.output.jpeg_quality);
+        }
+        if self.output.max_in_flight == 0 {
+            bail!("output.max_in_flight must be at least 1");
+        }
+        let d = glam::DVec3::from_array(self.lighting.default_direction);
+        if !d.is_finite() || d.length() < 1e-9 {
+            bail!("lighting.default_direction must be a finite non-zero vector");
+        }
+        Ok(())
+    }
+}
+
+/// Bundled assets live beside Cargo.toml; a user may run the binary from elsewhere.
+fn locate_bundled(rel: &Path) -> PathBuf {
+    if rel.exists() {
+        return rel.to_path_buf();
+    }
+    let in_tree = Path::new(env!("CARGO_MANIFEST_DIR")).join(rel);
+    if in_tree.exists() {
+        in_tree
+    } else {
+        rel.to_path_buf()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_config_is_all_defaults() {
+        let c: Config = toml::from_str("").unwrap();
+        assert_eq!(c.seed, 0);
+        assert_eq!(c.sequences.objects, [1, 3]);
+        c.validate().unwrap();
+    }
+
+    #[test]
+    fn mesh_overrides_parse_inline() {
+        let c: Config = toml::from_str("[[meshes]]\npath = \"a.obj\"\nup = \"+z\"\nlength_m = 0.28\n").unwrap();
+        assert_eq!(c.meshes[0].overrides.up, Some(crate::assets::Axis::PosZ));
+        assert_eq!(c.meshes[0].overrides.length_m, Some(0.28));
+    }
+
+    #[test]
+    fn unknown_fields_and_bad_ranges_are_errors() {
+        assert!(toml::from_str::<Config>("sed = 3").is_err());
+        let c: Config = toml::from_str("[sequences]\nobjects = [3, 1]").unwrap();
+        assert!(c.validate().unwrap_err().to_string().contains("sequences.objects"));
+    }
+}

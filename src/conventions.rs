@@ -1,0 +1,254 @@
+//! The conventions every module shares (see DESIGN.md): frames, projection, box
+//! keypoints, NOCS. This is the only place they are written down in code.
+//!
+//! - World: the AR session's frame, metres, right-handed, +y up.
+//! - Camera: x right, y up, looking along −z; a pose is `world_from_camera`.
+//! - Image: origin at the top-left corner of the top-left pixel, u right, v down,
+//!   pixel centres at (i + 0.5, j + 0.5).
+//! - Object: box centred on the origin, +y up, +z front, +x = y × z.
+
+use glam::{DMat3, DMat4, DVec2, DVec3, Mat4};
+use serde::{Deserialize, Serialize};
+
+/// Pinhole intrinsics in pixels of the image as stored.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Intrinsics {
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+}
+
+impl Intrinsics {
+    /// From a row-major 3×3 `K = [fx 0 cx; 0 fy cy; 0 0 1]`.
+    pub fn from_matrix(k: &[[f64; 3]; 3]) -> Self {
+        Self { fx: k[0][0], fy: k[1][1], cx: k[0][2], cy: k[1][2] }
+    }
+
+    pub fn to_matrix(&self) -> [[f64; 3]; 3] {
+        [[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]]
+    }
+
+    /// Projects a camera-frame point; `None` when it is not in front of the camera.
+    pub fn project(&self, p: DVec3) -> Option<DVec2> {
+        if p.z >= 0.0 {
+            return None;
+        }
+        let depth = -p.z;
+        Some(DVec2::new(self.cx + self.fx * p.x / depth, self.cy - self.fy * p.y / depth))
+    }
+
+    /// The camera-frame point at `depth` (= −Z) metres behind pixel `uv`.
+    pub fn unproject(&self, uv: DVec2, depth: f64) -> DVec3 {
+        DVec3::new((uv.x - self.cx) / self.fx * depth, -(uv.y - self.cy) / self.fy * depth, -depth)
+    }
+
+    /// The unit ray direction (camera frame) through pixel `uv`.
+    pub fn ray(&self, uv: DVec2) -> DVec3 {
+        self.unproject(uv, 1.0).normalize()
+    }
+
+    /// The intrinsics of the same camera for an image resized by `(sx, sy)`.
+    pub fn scaled(&self, sx: f64, sy: f64) -> Self {
+        Self { fx: self.fx * sx, fy: self.fy * sy, cx: self.cx * sx, cy: self.cy * sy }
+    }
+
+    pub fn is_valid(&self) -> bool {
+        [self.fx, self.fy, self.cx, self.cy].iter().all(|v| v.is_finite())
+            && self.fx > 0.0
+            && self.fy > 0.0
+    }
+
+    /// The clip-space matrix that makes the rasterizer agree with [`Intrinsics::project`]:
+    /// NDC x = 2u/W − 1, NDC y = 1 − 2v/H, depth 0 at `near` and 1 at `far` (wgpu clip space).
+    pub fn clip_from_camera(&self, width: u32, height: u32, near: f64, far: f64) -> Mat4 {
+        let (w, h) = (width as f64, height as f64);
+        let a = -far / (far - near);
+        let b = -far * near / (far - near);
+        // Columns (glam is column-major). Row i of the clip vector is row i below.
+        // clip_x = (2fx/W)·X − (2cx/W − 1)·Z ; clip_y = (2fy/H)·Y − (1 − 2cy/H)·Z
+        // clip_z = a·Z + b ; clip_w = −Z
+        let m = DMat4::from_cols_array(&[
+            2.0 * self.fx / w, 0.0, 0.0, 0.0, //
+            0.0, 2.0 * self.fy / h, 0.0, 0.0, //
+            -(2.0 * self.cx / w - 1.0), -(1.0 - 2.0 * self.cy / h), a, -1.0, //
+            0.0, 0.0, b, 0.0,
+        ]);
+        m.as_mat4()
+    }
+}
+
+/// Objectron's normalized 2D point: `(u/W, v/H, −Z)`.
+pub fn normalized_point(uv: DVec2, depth: f64, width: u32, height: u32) -> [f64; 3] {
+    [uv.x / width as f64, uv.y / height as f64, depth]
+}
+
+/// Signs of the 8 box vertices in Objectron/MediaPipe order (keypoints 1..=8).
+pub const BOX_VERTEX_SIGNS: [[f64; 3]; 8] = [
+    [-1.0, -1.0, -1.0],
+    [-1.0, -1.0, 1.0],
+    [-1.0, 1.0, -1.0],
+    [-1.0, 1.0, 1.0],
+    [1.0, -1.0, -1.0],
+    [1.0, -1.0, 1.0],
+    [1.0, 1.0, -1.0],
+    [1.0, 1.0, 1.0],
+];
+
+/// The 12 box edges as keypoint indices (1-based: 0 is the centre).
+pub const BOX_EDGES: [[usize; 2]; 12] = [
+    [1, 2], [3, 4], [5, 6], [7, 8], // along z
+    [1, 3], [2, 4], [5, 7], [6, 8], // along y
+    [1, 5], [2, 6], [3, 7], [4, 8], // along x
+];
+
+/// An oriented box: `R · diag(scale) · unit_vertex + t`, unit vertices at ±½.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OrientedBox {
+    pub rotation: DMat3,
+    pub translation: DVec3,
+    pub scale: DVec3,
+}
+
+impl OrientedBox {
+    /// The 9 keypoints: centre, then the 8 vertices in [`BOX_VERTEX_SIGNS`] order.
+    pub fn keypoints(&self) -> [DVec3; 9] {
+        let mut out = [self.translation; 9];
+        for (i, s) in BOX_VERTEX_SIGNS.iter().enumerate() {
+            let local = DVec3::new(s[0], s[1], s[2]) * 0.5 * self.scale;
+            out[i + 1] = self.rotation * local + self.translation;
+        }
+        out
+    }
+
+    /// The same box seen from another frame: `frame_from_here · box`.
+    pub fn transformed(&self, frame_from_here: &DMat4) -> Self {
+        let r = DMat3::from_mat4(*frame_from_here);
+        Self {
+            rotation: r * self.rotation,
+            translation: frame_from_here.transform_point3(self.translation),
+            scale: self.scale,
+        }
+    }
+}
+
+/// NOCS of an object-frame point for a box centred on the origin with size `scale`:
+/// `p / ‖diagonal‖ + 0.5`.
+pub fn nocs_from_object(p_obj: DVec3, scale: DVec3) -> DVec3 {
+    p_obj / scale.length() + DVec3::splat(0.5)
+}
+
+/// Inverse of [`nocs_from_object`].
+pub fn object_from_nocs(nocs: DVec3, scale: DVec3) -> DVec3 {
+    (nocs - DVec3::splat(0.5)) * scale.length()
+}
+
+/// Row-major 4×4 (as stored in JSON) to glam.
+pub fn mat4_from_rows(rows: &[[f64; 4]; 4]) -> DMat4 {
+    DMat4::from_cols_array_2d(rows).transpose()
+}
+
+pub fn mat4_to_rows(m: &DMat4) -> [[f64; 4]; 4] {
+    m.transpose().to_cols_array_2d()
+}
+
+pub fn mat3_to_rows(m: &DMat3) -> [[f64; 3]; 3] {
+    m.transpose().to_cols_array_2d()
+}
+
+pub fn mat3_from_rows(rows: &[[f64; 3]; 3]) -> DMat3 {
+    DMat3::from_cols_array_2d(rows).transpose()
+}
+
+/// True when `m` is a finite rigid transform (orthonormal rotation, last row 0 0 0 1).
+pub fn is_rigid(m: &DMat4) -> bool {
+    let a = m.to_cols_array();
+    if !a.iter().all(|v| v.is_finite()) {
+        return false;
+    }
+    let r = DMat3::from_mat4(*m);
+    let should_be_identity = r.transpose() * r;
+    let err = (should_be_identity - DMat3::IDENTITY).to_cols_array().iter().fold(0.0f64, |e, v| e.max(v.abs()));
+    let row3 = m.row(3);
+    err < 1e-3 && r.determinant() > 0.0 && (row3 - glam::DVec4::new(0.0, 0.0, 0.0, 1.0)).abs().max_element() < 1e-9
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn projection_matches_design_formula() {
+        let k = Intrinsics { fx: 500.0, fy: 480.0, cx: 320.0, cy: 240.0 };
+        let p = DVec3::new(0.1, 0.2, -2.0);
+        let uv = k.project(p).unwrap();
+        assert!((uv.x - (320.0 + 500.0 * 0.1 / 2.0)).abs() < 1e-12);
+        assert!((uv.y - (240.0 - 480.0 * 0.2 / 2.0)).abs() < 1e-12);
+        assert!(k.project(DVec3::new(0.0, 0.0, 1.0)).is_none());
+        let back = k.unproject(uv, 2.0);
+        assert!((back - p).length() < 1e-12);
+    }
+
+    #[test]
+    fn clip_matrix_agrees_with_pixel_projection() {
+        let k = Intrinsics { fx: 512.0, fy: 505.0, cx: 318.3, cy: 243.9 };
+        let (w, h) = (640u32, 480u32);
+        let m = k.clip_from_camera(w, h, 0.05, 50.0).as_dmat4();
+        for p in [DVec3::new(0.3, -0.2, -1.5), DVec3::new(-0.7, 0.4, -3.0), DVec3::new(0.0, 0.0, -0.05)] {
+            let clip = m * p.extend(1.0);
+            let ndc = clip.truncate() / clip.w;
+            let u = (ndc.x + 1.0) * 0.5 * w as f64;
+            let v = (1.0 - ndc.y) * 0.5 * h as f64;
+            let uv = k.project(p).unwrap();
+            assert!((u - uv.x).abs() < 1e-9 && (v - uv.y).abs() < 1e-9);
+            assert!(ndc.z >= -1e-12 && ndc.z <= 1.0);
+        }
+        let near = m * DVec3::new(0.0, 0.0, -0.05).extend(1.0);
+        assert!((near.z / near.w).abs() < 1e-12);
+        let far = m * DVec3::new(0.0, 0.0, -50.0).extend(1.0);
+        assert!((far.z / far.w - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn keypoint_order_is_objectron() {
+        let b = OrientedBox { rotation: DMat3::IDENTITY, translation: DVec3::ZERO, scale: DVec3::new(2.0, 4.0, 6.0) };
+        let k = b.keypoints();
+        assert_eq!(k[0], DVec3::ZERO);
+        assert_eq!(k[1], DVec3::new(-1.0, -2.0, -3.0));
+        assert_eq!(k[2], DVec3::new(-1.0, -2.0, 3.0));
+        assert_eq!(k[3], DVec3::new(-1.0, 2.0, -3.0));
+        assert_eq!(k[8], DVec3::new(1.0, 2.0, 3.0));
+        // Each edge joins vertices that differ in exactly one sign.
+        for [a, b] in BOX_EDGES {
+            let d = (k[a] - k[b]).abs();
+            assert_eq!([d.x > 0.0, d.y > 0.0, d.z > 0.0].iter().filter(|x| **x).count(), 1);
+        }
+    }
+
+    #[test]
+    fn nocs_round_trip_and_range() {
+        let s = DVec3::new(0.1, 0.12, 0.28);
+        for sx in [-0.5, 0.5] {
+            for sy in [-0.5, 0.5] {
+                for sz in [-0.5, 0.5] {
+                    let p = DVec3::new(sx, sy, sz) * s;
+                    let n = nocs_from_object(p, s);
+                    assert!(n.min_element() >= 0.0 && n.max_element() <= 1.0);
+                    assert!((object_from_nocs(n, s) - p).length() < 1e-15);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn row_major_round_trip() {
+        let m = DMat4::from_rotation_y(0.3) * DMat4::from_translation(DVec3::new(1.0, 2.0, 3.0));
+        let rows = mat4_to_rows(&m);
+        assert_eq!(rows[0][3], m.w_axis.x);
+        assert_eq!(mat4_from_rows(&rows), m);
+        assert!(is_rigid(&m));
+        let mut bad = rows;
+        bad[1][1] = f64::NAN;
+        assert!(!is_rigid(&mat4_from_rows(&bad)));
+    }
+}

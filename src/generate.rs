@@ -1,0 +1,425 @@
+//! The Synthetic-3D job: validate everything up front, plan sequences and placements,
+//! then stream frames: a decoder thread reads background frames ahead, the calling thread
+//! renders, a pool of encoder threads composites, labels, encodes and writes. At most
+//! `output.max_in_flight` rendered frames wait for their encoder, so memory stays bounded.
+
+use crate::assets::{load_mesh, MeshAsset};
+use crate::color::composite_over;
+use crate::config::Config;
+use crate::labels::{frame_labels, LabelInput};
+use crate::lighting::lighting_for;
+use crate::output::manifest::{self, Counts, Manifest, MeshInfo, PlacedInfo, SceneInfo, SequenceInfo};
+use crate::output::{self, FrameFiles};
+use crate::placement::{place, PlacedObject, PlacementRequest};
+use crate::render::{DrawInstance, FrameRequest, GpuContext, MeshHandle, RenderOutput, Renderer};
+use crate::rng;
+use crate::scene::Scene;
+use anyhow::{bail, Context, Result};
+use rand::Rng;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Everything validated and decided before the first frame renders.
+pub struct Job {
+    pub config: Config,
+    pub scenes: Vec<Scene>,
+    pub meshes: Vec<MeshAsset>,
+    pub plans: Vec<SequencePlan>,
+    pub warnings: Vec<String>,
+    pub placement_ms: f64,
+}
+
+pub struct SequencePlan {
+    pub scene: usize,
+    pub name: String,
+    pub frames: Vec<usize>,
+    pub objects: Vec<PlacedObject>,
+}
+
+/// Loads scenes and meshes (every input error surfaces here, before rendering).
+pub fn load_inputs(config: &Config) -> Result<(Vec<Scene>, Vec<MeshAsset>, Vec<String>)> {
+    config.validate()?;
+    let mut warnings = Vec::new();
+    let mut scenes = Vec::new();
+    for entry in &config.scenes {
+        let scene = Scene::load(&entry.path)?;
+        if scene.horizontal_planes().next().is_none() {
+            bail!("scene {}: no horizontal plane to place objects on", entry.path.display());
+        }
+        if scenes.iter().any(|s: &Scene| s.name == scene.name) {
+            bail!("scene {}: another scene is also named {:?}", entry.path.display(), scene.name);
+        }
+        scenes.push(scene);
+    }
+    let mut meshes: Vec<MeshAsset> = Vec::new();
+    for entry in &config.meshes {
+        let mut mesh = load_mesh(&entry.path, &entry.overrides)?;
+        // Two entries may load the same file; ids stay distinct.
+        let base = mesh.id.clone();
+        let mut n = 1;
+        while meshes.iter().any(|m| m.id == mesh.id) {
+            n += 1;
+            mesh.id = format!("{base}-{n}");
+        }
+        warnings.extend(mesh.warnings.iter().cloned());
+        meshes.push(mesh);
+    }
+    Ok((scenes, meshes, warnings))
+}
+
+/// Chooses the frames and places the objects of every sequence.
+pub fn plan(config: Config, scenes: Vec<Scene>, meshes: Vec<MeshAsset>, mut warnings: Vec<String>) -> Result<Job> {
+    let t0 = Instant::now();
+    let weights: Vec<f64> = config.meshes.iter().map(|m| m.weight).collect();
+    let mut plans = Vec::new();
+    for (si, scene) in scenes.iter().enumerate() {
+        let strided: Vec<usize> = (0..scene.frames.len()).step_by(config.sequences.stride).collect();
+        for s in 0..config.sequences.per_scene {
+            let name = format!("seq{s:03}");
+            let mut frame_rng = rng::stream(config.seed, &scene.name, s, None, "frames");
+            let n = config.sequences.frames;
+            let frames = if n == 0 || n >= strided.len() {
+                strided.clone()
+            } else {
+                let start = frame_rng.random_range(0..=strided.len() - n);
+                strided[start..start + n].to_vec()
+            };
+            let mut place_rng = rng::stream(config.seed, &scene.name, s, None, "placement");
+            let [lo, hi] = config.sequences.objects;
+            let count = place_rng.random_range(lo..=hi);
+            let request = PlacementRequest {
+                scene,
+                frames: &frames,
+                meshes: &meshes,
+                weights: &weights,
+                count,
+                config: &config.placement,
+            };
+            let objects = place(&request, &mut place_rng, &mut warnings).with_context(|| format!("placing objects for {}/{name}", scene.name))?;
+            plans.push(SequencePlan { scene: si, name, frames, objects });
+        }
+    }
+    let placement_ms = t0.elapsed().as_secs_f64() * 1e3;
+    Ok(Job { config, scenes, meshes, plans, warnings, placement_ms })
+}
+
+/// Stage timings, milliseconds summed over frames.
+#[derive(Clone, Debug, Default)]
+pub struct StageTimes {
+    pub decode: f64,
+    pub render: f64,
+    pub readback: f64,
+    pub composite_labels: f64,
+    pub encode: f64,
+    pub write: f64,
+}
+
+#[derive(Clone, Debug)]
+pub struct Summary {
+    pub frames: usize,
+    pub objects: usize,
+    pub seconds: f64,
+    pub bytes: u64,
+    pub adapter: String,
+    pub placement_ms: f64,
+    pub stages: StageTimes,
+}
+
+impl Summary {
+    pub fn fps(&self) -> f64 {
+        self.frames as f64 / self.seconds.max(1e-9)
+    }
+}
+
+struct FrameResult {
+    objects: usize,
+    composite_labels_ms: f64,
+    encode_ms: f64,
+    write_ms: f64,
+}
+
+/// A frame handed from the renderer to an encoder.
+struct RenderedFrame {
+    plan: usize,
+    index: usize,
+    scene_frame: usize,
+    dir: PathBuf,
+    background: image::RgbImage,
+    render: RenderOutput,
+}
+
+/// A renderer with the job's meshes uploaded, for frames of one size.
+pub struct PreparedRenderer {
+    pub renderer: Renderer,
+    pub handles: Vec<MeshHandle>,
+}
+
+impl PreparedRenderer {
+    pub fn new(ctx: GpuContext, meshes: &[MeshAsset], width: u32, height: u32, msaa: u32) -> Result<Self> {
+        let mut renderer = Renderer::new(ctx, width, height, msaa)?;
+        let handles = meshes.iter().map(|m| renderer.add_mesh(m)).collect();
+        Ok(PreparedRenderer { renderer, handles })
+    }
+
+    pub fn render(&mut self, job: &Job, plan: &SequencePlan, scene_frame: usize) -> Result<RenderOutput> {
+        let scene = &job.scenes[plan.scene];
+        let frame = &scene.frames[scene_frame];
+        let instances: Vec<DrawInstance> = plan
+            .objects
+            .iter()
+            .map(|o| DrawInstance {
+                mesh: self.handles[o.mesh],
+                variant: o.variant,
+                world_from_object: o.world_from_object_scaled(),
+                id: o.id,
+            })
+            .collect();
+        self.renderer.render(&FrameRequest {
+            intrinsics: frame.intrinsics,
+            world_from_camera: frame.world_from_camera,
+            lighting: lighting_for(&frame.light, &job.config.lighting),
+            instances: &instances,
+        })
+    }
+}
+
+pub fn decode_background(path: &Path, width: u32, height: u32) -> Result<image::RgbImage> {
+    let img = image::open(path).with_context(|| format!("decoding frame image {}", path.display()))?.to_rgb8();
+    if img.dimensions() != (width, height) {
+        bail!("frame image {} is {}×{}, the scene says {width}×{height}", path.display(), img.width(), img.height());
+    }
+    Ok(img)
+}
+
+/// Runs the job into `out`. `progress` shows a bar on stderr.
+pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
+    let job = Arc::new(job);
+    output::ensure_writable_dir(out)?;
+    let start = Instant::now();
+    let total: usize = job.plans.iter().map(|p| p.frames.len()).sum();
+    for plan in &job.plans {
+        let dir = out.join(&job.scenes[plan.scene].name).join(&plan.name);
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let threads = match job.config.threads {
+        0 => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        n => n,
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("arsynth-encode-{i}"))
+        .build()
+        .context("starting encoder threads")?;
+    let ctx = GpuContext::new(job.config.render.backend)?;
+    let adapter = ctx.adapter.clone();
+    let bar = if progress {
+        let bar = indicatif::ProgressBar::new(total as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} frames  {per_sec}  eta {eta}")
+                .expect("valid template"),
+        );
+        bar
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.println(format!("adapter: {} ({}, {})", adapter.name, adapter.backend, adapter.device_type));
+
+    // Background decoding runs ahead on its own thread.
+    let work: Vec<(usize, usize, usize)> = job
+        .plans
+        .iter()
+        .enumerate()
+        .flat_map(|(pi, p)| p.frames.iter().enumerate().map(move |(i, &f)| (pi, i, f)))
+        .collect();
+    let (bg_tx, bg_rx) = crossbeam_channel::bounded::<(Result<image::RgbImage>, f64)>(4);
+    let decoder = {
+        let job = Arc::clone(&job);
+        let work = work.clone();
+        std::thread::Builder::new().name("arsynth-decode".into()).spawn(move || {
+            for (pi, _, f) in work {
+                let scene = &job.scenes[job.plans[pi].scene];
+                let t = Instant::now();
+                let img = decode_background(&scene.frames[f].image, scene.width, scene.height);
+                if bg_tx.send((img, t.elapsed().as_secs_f64() * 1e3)).is_err() {
+                    return;
+                }
+            }
+        })?
+    };
+
+    let mut stages = StageTimes::default();
+    let mut objects = 0usize;
+    let mut first_error: Option<anyhow::Error> = None;
+    let (done_tx, done_rx) = crossbeam_channel::unbounded::<Result<FrameResult>>();
+    let (token_tx, token_rx) = crossbeam_channel::bounded::<()>(job.config.output.max_in_flight);
+    let mut renderers: Vec<((u32, u32), PreparedRenderer)> = Vec::new();
+    let mut ctx = Some(ctx);
+    let collect = |r: Result<FrameResult>, stages: &mut StageTimes, objects: &mut usize, first_error: &mut Option<anyhow::Error>| match r {
+        Ok(fr) => {
+            *objects += fr.objects;
+            stages.composite_labels += fr.composite_labels_ms;
+            stages.encode += fr.encode_ms;
+            stages.write += fr.write_ms;
+            bar.inc(1);
+        }
+        Err(e) => {
+            if first_error.is_none() {
+                *first_error = Some(e);
+            }
+        }
+    };
+    pool.in_place_scope(|scope| -> Result<()> {
+        for &(pi, index, scene_frame) in &work {
+            if first_error.is_some() {
+                break;
+            }
+            let plan = &job.plans[pi];
+            let scene = &job.scenes[plan.scene];
+            let (background, decode_ms) = bg_rx.recv().context("background decoder stopped")?;
+            stages.decode += decode_ms;
+            let background = background?;
+            let size = (scene.width, scene.height);
+            let slot = match renderers.iter().position(|(s, _)| *s == size) {
+                Some(i) => i,
+                None => {
+                    let c = match ctx.take() {
+                        Some(c) => c,
+                        None => GpuContext::new(job.config.render.backend)?,
+                    };
+                    renderers.push((size, PreparedRenderer::new(c, &job.meshes, size.0, size.1, job.config.render.msaa)?));
+                    renderers.len() - 1
+                }
+            };
+            let render = renderers[slot].1.render(&job, plan, scene_frame)?;
+            stages.render += render.gpu_ms;
+            stages.readback += render.readback_ms;
+            let frame = RenderedFrame {
+                plan: pi,
+                index,
+                scene_frame,
+                dir: out.join(&scene.name).join(&plan.name),
+                background,
+                render,
+            };
+            token_tx.send(()).expect("token channel open");
+            let job = Arc::clone(&job);
+            let done_tx = done_tx.clone();
+            let token_rx = token_rx.clone();
+            scope.spawn(move |_| {
+                let r = encode_and_write(&job, frame);
+                let _ = done_tx.send(r);
+                let _ = token_rx.recv();
+            });
+            while let Ok(r) = done_rx.try_recv() {
+                collect(r, &mut stages, &mut objects, &mut first_error);
+            }
+        }
+        Ok(())
+    })?;
+    drop(done_tx);
+    for r in done_rx.iter() {
+        collect(r, &mut stages, &mut objects, &mut first_error);
+    }
+    drop(bg_rx);
+    let _ = decoder.join();
+    bar.finish_and_clear();
+    if let Some(e) = first_error {
+        return Err(e.context(format!("generation into {} stopped; manifest.json was not written, so the dataset is incomplete", out.display())));
+    }
+
+    let manifest = Manifest {
+        tool: "arsynth",
+        version: env!("CARGO_PKG_VERSION"),
+        seed: job.config.seed,
+        config: job.config.clone(),
+        adapter: adapter.clone(),
+        counts: Counts {
+            sequences: job.plans.len(),
+            frames: total,
+            objects,
+            placed_objects: job.plans.iter().map(|p| p.objects.len()).sum(),
+        },
+        scenes: job.scenes.iter().map(SceneInfo::of).collect(),
+        meshes: job.meshes.iter().map(MeshInfo::of).collect(),
+        sequences: job
+            .plans
+            .iter()
+            .map(|p| SequenceInfo {
+                scene: job.scenes[p.scene].name.clone(),
+                sequence: p.name.clone(),
+                frames: p.frames.len(),
+                scene_frames: p.frames.clone(),
+                objects: p
+                    .objects
+                    .iter()
+                    .map(|o| PlacedInfo {
+                        id: o.id,
+                        mesh: job.meshes[o.mesh].id.clone(),
+                        variant: o.variant.map(|v| job.meshes[o.mesh].variants[v].clone()),
+                        world_rotation: crate::conventions::mat3_to_rows(&o.world_box.rotation),
+                        world_translation: o.world_box.translation.to_array(),
+                        scale: o.world_box.scale.to_array(),
+                    })
+                    .collect(),
+            })
+            .collect(),
+        attributions: manifest::attributions(&job.scenes, &job.meshes),
+        warnings: job.warnings.clone(),
+    };
+    let json = serde_json::to_vec_pretty(&manifest).context("serializing the manifest")?;
+    output::write_atomic(&out.join("manifest.json"), &json)?;
+    let seconds = start.elapsed().as_secs_f64();
+    Ok(Summary {
+        frames: total,
+        objects,
+        seconds,
+        bytes: output::folder_size(out),
+        adapter: format!("{} ({}, {})", adapter.name, adapter.backend, adapter.device_type),
+        placement_ms: job.placement_ms,
+        stages,
+    })
+}
+
+fn encode_and_write(job: &Job, f: RenderedFrame) -> Result<FrameResult> {
+    let plan = &job.plans[f.plan];
+    let scene = &job.scenes[plan.scene];
+    let cfg = &job.config.output;
+    let files = FrameFiles::new(f.index, cfg.rgb_format);
+    let (w, h) = (f.render.width, f.render.height);
+    let t0 = Instant::now();
+    let mut rgb = vec![0u8; (w * h * 3) as usize];
+    composite_over(&f.render.color, f.background.as_raw(), &mut rgb);
+    let labels = frame_labels(&LabelInput {
+        scene,
+        sequence: &plan.name,
+        index: f.index,
+        scene_frame: f.scene_frame,
+        image_file: files.rgb.clone(),
+        objects: &plan.objects,
+        meshes: &job.meshes,
+        ids: &f.render.ids,
+        solo_pixels: &f.render.solo_pixels,
+    });
+    let t1 = Instant::now();
+    let rgb_bytes = output::encode_rgb(&rgb, w, h, cfg)?;
+    let mask = output::encode_mask(&f.render.ids, w, h)?;
+    let nocs = output::encode_nocs(&f.render.nocs, w, h, cfg.exr_compression)?;
+    let depth = output::encode_depth(&f.render.depth, w, h, cfg.exr_compression)?;
+    let json = serde_json::to_vec_pretty(&labels).context("serializing labels")?;
+    let t2 = Instant::now();
+    output::write_atomic(&f.dir.join(&files.rgb), &rgb_bytes)?;
+    output::write_atomic(&f.dir.join(&files.mask), &mask)?;
+    output::write_atomic(&f.dir.join(&files.nocs), &nocs)?;
+    output::write_atomic(&f.dir.join(&files.depth), &depth)?;
+    // Labels last: a frame with labels has all its files.
+    output::write_atomic(&f.dir.join(&files.labels), &json)?;
+    let t3 = Instant::now();
+    let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
+    Ok(FrameResult {
+        objects: labels.objects.len(),
+        composite_labels_ms: ms(t0, t1),
+        encode_ms: ms(t1, t2),
+        write_ms: ms(t2, t3),
+    })
+}

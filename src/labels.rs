@@ -1,0 +1,224 @@
+//! Per-frame labels (the `labels.json` contract of DESIGN.md), computed from the placed
+//! boxes, the camera and the rendered id mask.
+
+use crate::assets::MeshAsset;
+use crate::conventions::{mat3_to_rows, mat4_to_rows, normalized_point, Intrinsics};
+use crate::placement::PlacedObject;
+use crate::scene::{Frame, Scene};
+use glam::{DMat3, DVec3};
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct FrameLabels {
+    pub image: ImageInfo,
+    pub frame: FrameInfo,
+    pub camera: CameraInfo,
+    pub plane: Option<PlaneInfo>,
+    pub objects: Vec<ObjectLabel>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct ImageInfo {
+    pub width: u32,
+    pub height: u32,
+    pub file: String,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct FrameInfo {
+    pub scene: String,
+    pub sequence: String,
+    pub index: usize,
+    /// Index of the frame in the source scene.
+    pub scene_frame: usize,
+    pub timestamp: f64,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct CameraInfo {
+    pub intrinsics: [[f64; 3]; 3],
+    pub world_from_camera: [[f64; 4]; 4],
+}
+
+/// The supporting plane in the camera frame, as Objectron stores it.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct PlaneInfo {
+    pub id: String,
+    pub center: [f64; 3],
+    pub normal: [f64; 3],
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct ObjectLabel {
+    pub id: u16,
+    pub category: String,
+    pub mesh: String,
+    pub variant: Option<String>,
+    /// Camera frame.
+    pub rotation: [[f64; 3]; 3],
+    pub translation: [f64; 3],
+    pub scale: [f64; 3],
+    pub world_rotation: [[f64; 3]; 3],
+    pub world_translation: [f64; 3],
+    pub keypoints_3d: Vec<[f64; 3]>,
+    pub keypoints_2d: Vec<[f64; 2]>,
+    pub keypoints_normalized: Vec<[f64; 3]>,
+    /// [u0, v0, u1, v1] in pixel edges: the mask covers pixels u0 ≤ u < u1, v0 ≤ v < v1.
+    pub bbox_mask: [f64; 4],
+    /// Bounds of the 8 projected box vertices (not clipped to the image).
+    pub bbox_projected: [f64; 4],
+    /// Visible mask pixels.
+    pub pixels: u32,
+    /// Visible pixels / pixels the object covers in the image when drawn alone.
+    pub visibility: f64,
+    /// Part of the object lies outside the image (or behind the camera).
+    pub truncated: bool,
+}
+
+/// Per-id mask statistics: pixel count and pixel bounds.
+#[derive(Clone, Copy, Debug)]
+struct MaskStats {
+    pixels: u32,
+    min: [u32; 2],
+    max: [u32; 2],
+}
+
+fn mask_stats(ids: &[u16], width: u32, max_id: usize) -> Vec<Option<MaskStats>> {
+    let mut stats: Vec<Option<MaskStats>> = vec![None; max_id + 1];
+    for (row, line) in ids.chunks_exact(width as usize).enumerate() {
+        for (col, &id) in line.iter().enumerate() {
+            if id == 0 || id as usize > max_id {
+                continue;
+            }
+            let (x, y) = (col as u32, row as u32);
+            let s = stats[id as usize].get_or_insert(MaskStats { pixels: 0, min: [x, y], max: [x, y] });
+            s.pixels += 1;
+            s.min = [s.min[0].min(x), s.min[1].min(y)];
+            s.max = [s.max[0].max(x), s.max[1].max(y)];
+        }
+    }
+    stats
+}
+
+pub struct LabelInput<'a> {
+    pub scene: &'a Scene,
+    pub sequence: &'a str,
+    pub index: usize,
+    pub scene_frame: usize,
+    pub image_file: String,
+    pub objects: &'a [PlacedObject],
+    pub meshes: &'a [MeshAsset],
+    pub ids: &'a [u16],
+    /// Pixels each object covers alone, in `objects` order.
+    pub solo_pixels: &'a [u32],
+}
+
+/// Is any mesh vertex outside the image or behind the camera?
+fn mesh_truncated(mesh: &MeshAsset, obj: &PlacedObject, frame: &Frame, width: u32, height: u32) -> bool {
+    let camera_from_object = frame.world_from_camera.inverse() * obj.world_from_object_scaled();
+    let m = camera_from_object.as_mat4();
+    let k = &frame.intrinsics;
+    mesh.positions().any(|p| {
+        let q = m.transform_point3(p).as_dvec3();
+        match k.project(q) {
+            Some(uv) => uv.x < 0.0 || uv.y < 0.0 || uv.x > width as f64 || uv.y > height as f64,
+            None => true,
+        }
+    })
+}
+
+pub fn frame_labels(input: &LabelInput) -> FrameLabels {
+    let scene = input.scene;
+    let frame = &scene.frames[input.scene_frame];
+    let k: Intrinsics = frame.intrinsics;
+    let camera_from_world = frame.world_from_camera.inverse();
+    let max_id = input.objects.iter().map(|o| o.id as usize).max().unwrap_or(0);
+    let stats = mask_stats(input.ids, scene.width, max_id);
+    let mut objects = Vec::new();
+    for (obj, &solo) in input.objects.iter().zip(input.solo_pixels) {
+        if solo == 0 {
+            continue; // entirely out of view
+        }
+        let mesh = &input.meshes[obj.mesh];
+        let cam_box = obj.world_box.transformed(&camera_from_world);
+        let kp3: Vec<DVec3> = cam_box.keypoints().to_vec();
+        // The projection formula of DESIGN.md, applied whatever the sign of Z; a vertex behind
+        // the camera makes the object truncated.
+        let kp2: Vec<[f64; 2]> =
+            kp3.iter().map(|p| [k.cx + k.fx * p.x / -p.z, k.cy - k.fy * p.y / -p.z]).collect();
+        let behind = kp3.iter().any(|p| p.z >= 0.0);
+        let (mut u0, mut v0, mut u1, mut v1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for p in &kp2[1..] {
+            u0 = u0.min(p[0]);
+            v0 = v0.min(p[1]);
+            u1 = u1.max(p[0]);
+            v1 = v1.max(p[1]);
+        }
+        let s = stats.get(obj.id as usize).copied().flatten();
+        let pixels = s.map(|s| s.pixels).unwrap_or(0);
+        let bbox_mask = s
+            .map(|s| [s.min[0] as f64, s.min[1] as f64, s.max[0] as f64 + 1.0, s.max[1] as f64 + 1.0])
+            .unwrap_or([0.0; 4]);
+        objects.push(ObjectLabel {
+            id: obj.id,
+            category: mesh.category.clone(),
+            mesh: mesh.id.clone(),
+            variant: obj.variant.map(|v| mesh.variants[v].clone()),
+            rotation: mat3_to_rows(&cam_box.rotation),
+            translation: cam_box.translation.to_array(),
+            scale: cam_box.scale.to_array(),
+            world_rotation: mat3_to_rows(&obj.world_box.rotation),
+            world_translation: obj.world_box.translation.to_array(),
+            keypoints_normalized: kp3
+                .iter()
+                .zip(&kp2)
+                .map(|(p, uv)| normalized_point(glam::DVec2::from_array(*uv), -p.z, scene.width, scene.height))
+                .collect(),
+            keypoints_3d: kp3.iter().map(|p| p.to_array()).collect(),
+            keypoints_2d: kp2,
+            bbox_mask,
+            bbox_projected: [u0, v0, u1, v1],
+            pixels,
+            visibility: (pixels as f64 / solo as f64).min(1.0),
+            truncated: behind || mesh_truncated(mesh, obj, frame, scene.width, scene.height),
+        });
+    }
+    let plane = input.objects.first().map(|o| {
+        let p = &scene.planes[o.plane];
+        let rot = DMat3::from_mat4(camera_from_world);
+        PlaneInfo {
+            id: p.id.clone(),
+            center: camera_from_world.transform_point3(p.world_point(o.plane_xz)).to_array(),
+            normal: (rot * p.normal()).to_array(),
+        }
+    });
+    FrameLabels {
+        image: ImageInfo { width: scene.width, height: scene.height, file: input.image_file.clone() },
+        frame: FrameInfo {
+            scene: scene.name.clone(),
+            sequence: input.sequence.to_string(),
+            index: input.index,
+            scene_frame: input.scene_frame,
+            timestamp: frame.timestamp,
+        },
+        camera: CameraInfo { intrinsics: k.to_matrix(), world_from_camera: mat4_to_rows(&frame.world_from_camera) },
+        plane,
+        objects,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mask_stats_bounds() {
+        let ids = [0, 1, 1, 0, 0, 2, 0, 1, 0];
+        let s = mask_stats(&ids, 3, 2);
+        let one = s[1].unwrap();
+        assert_eq!(one.pixels, 3);
+        assert_eq!((one.min, one.max), ([1, 0], [2, 2]));
+        assert_eq!(s[2].unwrap().pixels, 1);
+        assert!(s[0].is_none());
+    }
+}

@@ -1,0 +1,21 @@
+//! arsynth: synthetic training data for real-time 3D object detection and pose estimation
+//! of unseen objects (the MobilePose setting).
+//!
+//! Data flows one way: scene + assets → placement → render → labels → writers.
+//! `conventions` holds the frames, projection, box and NOCS conventions all of them share.
+
+pub mod assets;
+pub mod bench;
+pub mod bundled;
+pub mod color;
+pub mod config;
+pub mod conventions;
+pub mod generate;
+pub mod labels;
+pub mod lighting;
+pub mod output;
+pub mod placement;
+pub mod preview;
+pub mod render;
+pub mod rng;
+pub mod scene;

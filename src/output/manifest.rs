@@ -1,0 +1,125 @@
+//! `manifest.json`: what made the dataset (resolved config, seed, tool version, adapter),
+//! what it holds (counts, scenes, meshes) and whose data it derives from (attributions).
+//! It is written last: a dataset without one did not finish.
+
+use crate::assets::{CanonicalFrame, MeshAsset};
+use crate::config::Config;
+use crate::render::AdapterReport;
+use crate::scene::Scene;
+use serde::Serialize;
+
+#[derive(Serialize)]
+pub struct Manifest {
+    pub tool: &'static str,
+    pub version: &'static str,
+    pub seed: u64,
+    pub config: Config,
+    pub adapter: AdapterReport,
+    pub counts: Counts,
+    pub scenes: Vec<SceneInfo>,
+    pub meshes: Vec<MeshInfo>,
+    pub sequences: Vec<SequenceInfo>,
+    /// Licences and credits of third-party data this dataset derives from.
+    pub attributions: Vec<String>,
+    pub warnings: Vec<String>,
+}
+
+#[derive(Serialize, Default, Clone, Copy)]
+pub struct Counts {
+    pub sequences: usize,
+    pub frames: usize,
+    /// Labelled object instances over all frames.
+    pub objects: usize,
+    /// Distinct placed objects over all sequences.
+    pub placed_objects: usize,
+}
+
+#[derive(Serialize)]
+pub struct SceneInfo {
+    pub name: String,
+    pub path: String,
+    pub frames: usize,
+    pub width: u32,
+    pub height: u32,
+    pub source: String,
+}
+
+#[derive(Serialize)]
+pub struct MeshInfo {
+    pub id: String,
+    pub path: String,
+    pub category: String,
+    pub triangles: usize,
+    pub variants: Vec<String>,
+    pub box_size: [f64; 3],
+    pub canonical_frame: CanonicalFrame,
+    pub warnings: Vec<String>,
+}
+
+#[derive(Serialize)]
+pub struct SequenceInfo {
+    pub scene: String,
+    pub sequence: String,
+    pub frames: usize,
+    /// Scene frame indices used, in order.
+    pub scene_frames: Vec<usize>,
+    pub objects: Vec<PlacedInfo>,
+}
+
+#[derive(Serialize)]
+pub struct PlacedInfo {
+    pub id: u16,
+    pub mesh: String,
+    pub variant: Option<String>,
+    pub world_rotation: [[f64; 3]; 3],
+    pub world_translation: [f64; 3],
+    pub scale: [f64; 3],
+}
+
+impl SceneInfo {
+    pub fn of(scene: &Scene) -> Self {
+        SceneInfo {
+            name: scene.name.clone(),
+            path: scene.dir.display().to_string(),
+            frames: scene.frames.len(),
+            width: scene.width,
+            height: scene.height,
+            source: scene.source.clone(),
+        }
+    }
+}
+
+impl MeshInfo {
+    pub fn of(mesh: &MeshAsset) -> Self {
+        MeshInfo {
+            id: mesh.id.clone(),
+            path: mesh.path.display().to_string(),
+            category: mesh.category.clone(),
+            triangles: mesh.triangle_count(),
+            variants: mesh.variants.clone(),
+            box_size: mesh.box_size.to_array(),
+            canonical_frame: mesh.frame.clone(),
+            warnings: mesh.warnings.clone(),
+        }
+    }
+}
+
+/// Attribution lines for every third-party asset used (meshes with a SOURCE/LICENSE file,
+/// scenes that name a source).
+pub fn attributions(scenes: &[Scene], meshes: &[MeshAsset]) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for m in meshes {
+        if let Some(a) = &m.attribution {
+            let line = format!("mesh {} ({}): {}", m.id, m.path.display(), a);
+            if !out.contains(&line) {
+                out.push(line);
+            }
+        }
+    }
+    for s in scenes {
+        if !s.source.is_empty() {
+            out.push(format!("scene {}: {}", s.name, s.source));
+        }
+    }
+    out
+}

@@ -1,0 +1,241 @@
+//! Object poses for one sequence: upright on a horizontal plane (the box's bottom face, which
+//! is the mesh's lowest point, on the plane), random yaw about the plane normal, footprint
+//! inside the plane's polygon, footprints apart, and in view in enough of the frames.
+//! Objects are static in the world for the whole sequence.
+
+use crate::assets::{category_length_prior, MeshAsset};
+use crate::config::{PlacementConfig, SizeSource};
+use crate::conventions::OrientedBox;
+use crate::scene::{Plane, Scene};
+use anyhow::{bail, Result};
+use glam::{DMat3, DMat4, DVec2, DVec3};
+use rand::Rng;
+use rand_chacha::ChaCha12Rng;
+
+#[derive(Clone, Debug)]
+pub struct PlacedObject {
+    /// Mask value; stable for the whole sequence.
+    pub id: u16,
+    pub mesh: usize,
+    pub variant: Option<usize>,
+    pub plane: usize,
+    /// Uniform scale applied to the canonical mesh (1 unless sizes come from the prior).
+    pub scale: f64,
+    /// Yaw about the plane normal, radians.
+    pub yaw: f64,
+    /// Footprint centre in plane (x, z).
+    pub plane_xz: DVec2,
+    /// The object's box in the world frame (scale included).
+    pub world_box: OrientedBox,
+}
+
+impl PlacedObject {
+    /// world_from_object for rendering: the canonical mesh frame with the instance scale.
+    pub fn world_from_object_scaled(&self) -> DMat4 {
+        DMat4::from_translation(self.world_box.translation) * DMat4::from_mat3(self.world_box.rotation * self.scale)
+    }
+}
+
+/// A 2D oriented rectangle in plane coordinates.
+#[derive(Clone, Copy, Debug)]
+pub struct Footprint {
+    pub centre: DVec2,
+    /// Unit axes (object x and z in plane coordinates).
+    pub axes: [DVec2; 2],
+    pub half: DVec2,
+}
+
+impl Footprint {
+    pub fn corners(&self) -> [DVec2; 4] {
+        let (a, b) = (self.axes[0] * self.half.x, self.axes[1] * self.half.y);
+        [self.centre - a - b, self.centre + a - b, self.centre + a + b, self.centre - a + b]
+    }
+
+    /// Separating-axis test.
+    pub fn overlaps(&self, other: &Footprint) -> bool {
+        for axis in self.axes.iter().chain(other.axes.iter()) {
+            let project = |f: &Footprint| {
+                let c = f.centre.dot(*axis);
+                let r = f.half.x * f.axes[0].dot(*axis).abs() + f.half.y * f.axes[1].dot(*axis).abs();
+                (c - r, c + r)
+            };
+            let (a0, a1) = project(self);
+            let (b0, b1) = project(other);
+            if a1 < b0 || b1 < a0 {
+                return false;
+            }
+        }
+        true
+    }
+}
+
+/// In plane coordinates (x, z), yaw turns the object's +z toward +x.
+fn footprint(xz: DVec2, yaw: f64, size: DVec3, margin: f64) -> Footprint {
+    let (s, c) = yaw.sin_cos();
+    Footprint {
+        centre: xz,
+        axes: [DVec2::new(c, -s), DVec2::new(s, c)],
+        half: DVec2::new(size.x / 2.0 + margin, size.z / 2.0 + margin),
+    }
+}
+
+/// The box of an object standing on `plane` at `xz` with `yaw`.
+pub fn standing_box(plane: &Plane, xz: DVec2, yaw: f64, size: DVec3) -> OrientedBox {
+    let plane_rot = DMat3::from_mat4(plane.world_from_plane);
+    let rotation = plane_rot * DMat3::from_rotation_y(yaw);
+    let translation = plane.world_point(xz) + plane.normal() * (size.y / 2.0);
+    OrientedBox { rotation, translation, scale: size }
+}
+
+/// Share of `frames` in which the box centre projects inside the image, in front of the camera.
+pub fn visible_fraction(scene: &Scene, frames: &[usize], b: &OrientedBox) -> f64 {
+    let seen = frames
+        .iter()
+        .filter(|&&f| {
+            let frame = &scene.frames[f];
+            let p = frame.world_from_camera.inverse().transform_point3(b.translation);
+            match frame.intrinsics.project(p) {
+                Some(uv) => -p.z > 0.1 && uv.x >= 0.0 && uv.y >= 0.0 && uv.x < scene.width as f64 && uv.y < scene.height as f64,
+                None => false,
+            }
+        })
+        .count();
+    seen as f64 / frames.len().max(1) as f64
+}
+
+pub struct PlacementRequest<'a> {
+    pub scene: &'a Scene,
+    pub frames: &'a [usize],
+    pub meshes: &'a [MeshAsset],
+    pub weights: &'a [f64],
+    pub count: usize,
+    pub config: &'a PlacementConfig,
+}
+
+/// Places up to `count` objects; fewer when the plane is full (a warning says so), at least one.
+pub fn place(req: &PlacementRequest, rng: &mut ChaCha12Rng, warnings: &mut Vec<String>) -> Result<Vec<PlacedObject>> {
+    let planes: Vec<(usize, &Plane)> =
+        req.scene.planes.iter().enumerate().filter(|(_, p)| p.alignment == crate::scene::Alignment::Horizontal).collect();
+    if planes.is_empty() {
+        bail!("scene {:?} has no horizontal plane to place objects on", req.scene.name);
+    }
+    let total_weight: f64 = req.weights.iter().sum();
+    let mut placed: Vec<PlacedObject> = Vec::new();
+    let mut footprints: Vec<(usize, Footprint)> = Vec::new();
+    let (w, h) = (req.scene.width as f64, req.scene.height as f64);
+    let cfg = req.config;
+    for k in 0..req.count {
+        // Mesh by weight, variant uniformly, size from the mesh or the prior.
+        let mut pick = rng.random::<f64>() * total_weight;
+        let mut mesh = req.meshes.len() - 1;
+        for (i, wgt) in req.weights.iter().enumerate() {
+            if pick < *wgt {
+                mesh = i;
+                break;
+            }
+            pick -= wgt;
+        }
+        let asset = &req.meshes[mesh];
+        let variant = (!asset.variants.is_empty()).then(|| rng.random_range(0..asset.variants.len()));
+        let scale = match (cfg.size, category_length_prior(&asset.category)) {
+            (SizeSource::Prior, Some((lo, hi))) => rng.random_range(lo..=hi) / asset.box_size.z,
+            _ => 1.0,
+        };
+        let size = asset.box_size * scale;
+        let mut done = None;
+        for _ in 0..cfg.max_attempts {
+            // Aim: a random frame of the sequence, a random pixel of the central region.
+            let f = req.frames[rng.random_range(0..req.frames.len())];
+            let frame = &req.scene.frames[f];
+            let r = cfg.target_region;
+            let uv = DVec2::new(w * (0.5 + r * (rng.random::<f64>() - 0.5)), h * (0.5 + r * (rng.random::<f64>() - 0.5)));
+            let yaw = rng.random_range(0.0..std::f64::consts::TAU);
+            let origin = frame.world_from_camera.transform_point3(DVec3::ZERO);
+            let dir = frame.world_from_camera.transform_vector3(frame.intrinsics.ray(uv));
+            let hit = planes
+                .iter()
+                .filter_map(|(pi, p)| p.intersect_ray(origin, dir).map(|xz| (*pi, *p, xz)))
+                .min_by(|a, b| {
+                    let da = (a.1.world_point(a.2) - origin).length();
+                    let db = (b.1.world_point(b.2) - origin).length();
+                    da.total_cmp(&db)
+                });
+            let Some((pi, plane, xz)) = hit else { continue };
+            let fp = footprint(xz, yaw, size, cfg.margin_m);
+            if !fp.corners().iter().all(|c| plane.contains(*c)) {
+                continue;
+            }
+            if footprints.iter().any(|(p, other)| *p == pi && other.overlaps(&fp)) {
+                continue;
+            }
+            let world_box = standing_box(plane, xz, yaw, size);
+            // The camera must stay clear of the object in every frame.
+            let clear = req.frames.iter().all(|&fi| {
+                let eye = req.scene.frames[fi].world_from_camera.transform_point3(DVec3::ZERO);
+                (eye - world_box.translation).length() > size.length() * 0.5 + 0.15
+            });
+            if !clear || visible_fraction(req.scene, req.frames, &world_box) < cfg.min_visible_fraction {
+                continue;
+            }
+            done = Some((pi, xz, yaw, world_box, fp));
+            break;
+        }
+        match done {
+            Some((plane, plane_xz, yaw, world_box, fp)) => {
+                footprints.push((plane, fp));
+                placed.push(PlacedObject { id: (placed.len() + 1) as u16, mesh, variant, plane, scale, yaw, plane_xz, world_box });
+            }
+            None => warnings.push(format!(
+                "scene {:?}: object {} of {} could not be placed in {} attempts (plane full or out of view); the sequence has fewer objects",
+                req.scene.name,
+                k + 1,
+                req.count,
+                cfg.max_attempts
+            )),
+        }
+    }
+    if placed.is_empty() {
+        bail!(
+            "scene {:?}: no object could be placed on its planes in view of the cameras (min_visible_fraction {})",
+            req.scene.name,
+            cfg.min_visible_fraction
+        );
+    }
+    Ok(placed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn footprint_overlap() {
+        let a = footprint(DVec2::ZERO, 0.0, DVec3::new(0.1, 0.1, 0.3), 0.0);
+        let b = footprint(DVec2::new(0.12, 0.0), 0.0, DVec3::new(0.1, 0.1, 0.3), 0.0);
+        let c = footprint(DVec2::new(0.09, 0.0), 0.0, DVec3::new(0.1, 0.1, 0.3), 0.0);
+        assert!(!a.overlaps(&b));
+        assert!(a.overlaps(&c));
+        // Rotated 90°: its long side now lies along x and reaches the other.
+        let d = footprint(DVec2::new(0.2, 0.0), std::f64::consts::FRAC_PI_2, DVec3::new(0.1, 0.1, 0.3), 0.0);
+        assert!(a.overlaps(&d));
+    }
+
+    #[test]
+    fn standing_box_rests_on_plane() {
+        let plane = Plane {
+            id: "p".into(),
+            alignment: crate::scene::Alignment::Horizontal,
+            world_from_plane: DMat4::from_translation(DVec3::new(0.0, -1.2, 0.0)),
+            polygon: vec![],
+        };
+        let b = standing_box(&plane, DVec2::new(0.3, -0.4), 0.7, DVec3::new(0.1, 0.12, 0.28));
+        let lowest = b.keypoints()[1..].iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+        assert!((lowest + 1.2).abs() < 1e-12);
+        // Its up axis is the plane normal; yaw turns +z toward +x.
+        assert!((b.rotation * DVec3::Y - DVec3::Y).length() < 1e-12);
+        let front = b.rotation * DVec3::Z;
+        assert!((front - DVec3::new(0.7f64.sin(), 0.0, 0.7f64.cos())).length() < 1e-12);
+        let fp = footprint(DVec2::new(0.3, -0.4), 0.7, DVec3::new(0.1, 0.12, 0.28), 0.0);
+        assert!((fp.axes[1] - DVec2::new(front.x, front.z)).length() < 1e-12);
+    }
+}

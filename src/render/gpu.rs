@@ -1,0 +1,100 @@
+//! The wgpu device: every backend requested, Vulkan preferred, a clear error when none exists.
+
+use anyhow::{anyhow, bail, Context, Result};
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BackendChoice {
+    /// Vulkan when an adapter exists, else GL (llvmpipe through EGL), else anything.
+    #[default]
+    Auto,
+    Vulkan,
+    Gl,
+}
+
+/// What the manifest and logs say about the adapter.
+#[derive(Clone, Debug, Serialize)]
+pub struct AdapterReport {
+    pub name: String,
+    pub backend: String,
+    pub device_type: String,
+    pub driver: String,
+    pub driver_info: String,
+}
+
+pub struct GpuContext {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub adapter: AdapterReport,
+}
+
+const INSTALL_HINT: &str = "install a driver: `apt-get install mesa-vulkan-drivers` (Vulkan, lavapipe) \
+or Mesa's EGL/GL (`apt-get install libegl1 libgl1-mesa-dri`, llvmpipe)";
+
+impl GpuContext {
+    pub fn new(choice: BackendChoice) -> Result<GpuContext> {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = match choice {
+            BackendChoice::Auto => wgpu::Backends::all(),
+            BackendChoice::Vulkan => wgpu::Backends::VULKAN,
+            BackendChoice::Gl => wgpu::Backends::GL,
+        };
+        let instance = wgpu::Instance::new(desc);
+        let mut adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
+        if adapters.is_empty() {
+            bail!("no GPU adapter found for backend {choice:?}; {INSTALL_HINT}");
+        }
+        // Vulkan first, then GL; within a backend a real GPU before a software one.
+        let rank = |a: &wgpu::Adapter| {
+            let info = a.get_info();
+            let backend = match info.backend {
+                wgpu::Backend::Vulkan => 0,
+                wgpu::Backend::Gl => 1,
+                _ => 2,
+            };
+            let kind = match info.device_type {
+                wgpu::DeviceType::DiscreteGpu => 0,
+                wgpu::DeviceType::IntegratedGpu => 1,
+                wgpu::DeviceType::VirtualGpu => 2,
+                wgpu::DeviceType::Cpu => 3,
+                wgpu::DeviceType::Other => 4,
+            };
+            (backend, kind)
+        };
+        adapters.sort_by_key(rank);
+        let mut errors = Vec::new();
+        for adapter in adapters {
+            let info = adapter.get_info();
+            let downlevel = adapter.get_downlevel_capabilities();
+            if !downlevel.flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS) {
+                errors.push(format!("{} ({:?}): no compute shaders", info.name, info.backend));
+                continue;
+            }
+            let limits = adapter.limits();
+            let request = adapter.request_device(&wgpu::DeviceDescriptor {
+                label: Some("arsynth"),
+                required_features: wgpu::Features::empty(),
+                required_limits: limits,
+                experimental_features: wgpu::ExperimentalFeatures::disabled(),
+                memory_hints: wgpu::MemoryHints::Performance,
+                trace: wgpu::Trace::Off,
+            });
+            match pollster::block_on(request) {
+                Ok((device, queue)) => {
+                    let adapter = AdapterReport {
+                        name: info.name.clone(),
+                        backend: format!("{:?}", info.backend),
+                        device_type: format!("{:?}", info.device_type),
+                        driver: info.driver.clone(),
+                        driver_info: info.driver_info.clone(),
+                    };
+                    log::info!("GPU adapter: {} ({}, {}, {})", adapter.name, adapter.backend, adapter.device_type, adapter.driver_info);
+                    return Ok(GpuContext { device, queue, adapter });
+                }
+                Err(e) => errors.push(format!("{} ({:?}): {e}", info.name, info.backend)),
+            }
+        }
+        Err(anyhow!("no usable GPU adapter: {}; {INSTALL_HINT}", errors.join("; "))).context("opening the GPU device")
+    }
+}

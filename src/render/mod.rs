@@ -1,0 +1,803 @@
+//! Headless wgpu renderer. Pipelines, targets and staging buffers are built once per
+//! image size; meshes are uploaded once; each frame only writes uniforms.
+//!
+//! Per frame:
+//! 1. label pass (1 sample): instance id (R16Uint), NOCS (Rgba16Float), depth −Z (R32Float),
+//!    sampled at pixel centres, never blended;
+//! 2. colour pass (MSAA): PBR shading, resolved to premultiplied colour + coverage,
+//!    composited over the background frame on the CPU so background pixels stay exact;
+//! 3. solo passes: each object's coverage alone, counted by a compute shader
+//!    (the denominator of its visibility);
+//! 4. one copy of all targets into one staging buffer, one map.
+
+pub mod gpu;
+
+use crate::assets::{MeshAsset, Texture};
+use crate::conventions::Intrinsics;
+use anyhow::{bail, Context, Result};
+use bytemuck::{Pod, Zeroable};
+use glam::{DMat4, Mat4, Vec3, Vec4};
+pub use gpu::{AdapterReport, BackendChoice, GpuContext};
+use std::borrow::Cow;
+
+/// Most objects in one frame (layers of the solo-coverage array).
+pub const MAX_INSTANCES: usize = 32;
+const UNIFORM_STRIDE: u64 = 256;
+const NEAR: f64 = 0.02;
+const FAR: f64 = 100.0;
+
+const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R16Uint;
+const NOCS_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
+const DEPTH_OUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
+const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const ZBUFFER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+const SOLO_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Uint;
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct CameraUniform {
+    view: [[f32; 4]; 4],
+    proj: [[f32; 4]; 4],
+    light_dir: [f32; 4],
+    light_color: [f32; 4],
+    ambient: [f32; 4],
+    camera_pos: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct InstanceUniform {
+    model: [[f32; 4]; 4],
+    normal_matrix: [[f32; 4]; 4],
+    nocs: [f32; 4],
+    id: [u32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct MaterialUniform {
+    base_color: [f32; 4],
+    pbr: [f32; 4],
+}
+
+/// Lighting for one frame, already in linear RGB.
+#[derive(Clone, Copy, Debug)]
+pub struct Lighting {
+    /// World direction the directional light travels in.
+    pub direction: Vec3,
+    pub directional: Vec3,
+    pub ambient: Vec3,
+}
+
+/// One object to draw.
+#[derive(Clone, Debug)]
+pub struct DrawInstance {
+    pub mesh: MeshHandle,
+    pub variant: Option<usize>,
+    /// world_from_object, the canonical mesh frame with the instance's uniform scale.
+    pub world_from_object: DMat4,
+    /// Mask value, 1..=65535.
+    pub id: u16,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MeshHandle(usize);
+
+pub struct FrameRequest<'a> {
+    pub intrinsics: Intrinsics,
+    pub world_from_camera: DMat4,
+    pub lighting: Lighting,
+    pub instances: &'a [DrawInstance],
+}
+
+/// Everything one frame produces, row-major, top row first.
+pub struct RenderOutput {
+    pub width: u32,
+    pub height: u32,
+    /// Premultiplied linear colour, sRGB-encoded, with coverage alpha.
+    pub color: Vec<u8>,
+    pub ids: Vec<u16>,
+    /// NOCS as half floats, RGBA (A = 1 where covered).
+    pub nocs: Vec<half::f16>,
+    /// −Z in metres, 0 where nothing was rendered.
+    pub depth: Vec<f32>,
+    /// Pixels each instance covers when drawn alone (in `instances` order).
+    pub solo_pixels: Vec<u32>,
+    /// Time from the first command to the GPU being done (render stage).
+    pub gpu_ms: f64,
+    /// Time to copy the mapped targets out (readback stage).
+    pub readback_ms: f64,
+}
+
+struct GpuMaterial {
+    bind_group: wgpu::BindGroup,
+}
+
+struct GpuMesh {
+    vertex_buffer: wgpu::Buffer,
+    index_buffer: wgpu::Buffer,
+    /// (first index, index count, default material, per-variant material)
+    ranges: Vec<(u32, u32, usize, Vec<Option<usize>>)>,
+    materials: Vec<GpuMaterial>,
+    inv_diagonal: f32,
+}
+
+struct Readback {
+    buffer: wgpu::Buffer,
+    /// (offset, padded bytes per row, bytes per pixel) for colour, id, nocs, depth.
+    layout: [(u64, u32, u32); 4],
+    counts_offset: u64,
+}
+
+pub struct Renderer {
+    ctx: GpuContext,
+    width: u32,
+    height: u32,
+    msaa: u32,
+    camera_buffer: wgpu::Buffer,
+    camera_bind_group: wgpu::BindGroup,
+    instance_buffer: wgpu::Buffer,
+    instance_bind_group: wgpu::BindGroup,
+    material_layout: wgpu::BindGroupLayout,
+    sampler: wgpu::Sampler,
+    default_textures: [wgpu::TextureView; 2],
+    label_pipeline: wgpu::RenderPipeline,
+    color_pipeline: wgpu::RenderPipeline,
+    solo_pipeline: wgpu::RenderPipeline,
+    count_pipeline: wgpu::ComputePipeline,
+    count_bind_group: wgpu::BindGroup,
+    counts_buffer: wgpu::Buffer,
+    targets: Targets,
+    readback: Readback,
+    meshes: Vec<GpuMesh>,
+}
+
+struct Targets {
+    id: wgpu::Texture,
+    nocs: wgpu::Texture,
+    depth_out: wgpu::Texture,
+    label_zbuffer: wgpu::TextureView,
+    color_msaa: Option<wgpu::TextureView>,
+    color: wgpu::Texture,
+    color_zbuffer: wgpu::TextureView,
+    solo_array: wgpu::Texture,
+    solo_layers: Vec<wgpu::TextureView>,
+}
+
+fn align(n: u32, a: u32) -> u32 {
+    n.div_ceil(a) * a
+}
+
+impl Renderer {
+    /// Builds pipelines and targets for `width × height` frames with `msaa` colour samples (1 or 4).
+    pub fn new(ctx: GpuContext, width: u32, height: u32, msaa: u32) -> Result<Renderer> {
+        if width == 0 || height == 0 {
+            bail!("cannot render a {width}×{height} image");
+        }
+        if !matches!(msaa, 1 | 4) {
+            bail!("render.msaa must be 1 or 4, got {msaa}");
+        }
+        let max = ctx.device.limits().max_texture_dimension_2d;
+        if width > max || height > max {
+            bail!("{width}×{height} exceeds the adapter's texture limit {max}");
+        }
+        let device = &ctx.device;
+        let mesh_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("mesh.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(include_str!("../../shaders/mesh.wgsl"))),
+        });
+        let count_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("count.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(include_str!("../../shaders/count.wgsl"))),
+        });
+        let uniform_entry = |binding: u32, visibility: wgpu::ShaderStages, dynamic: bool| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: dynamic,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let vf = wgpu::ShaderStages::VERTEX_FRAGMENT;
+        let camera_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("camera"),
+            entries: &[uniform_entry(0, vf, false)],
+        });
+        let instance_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("instance"),
+            entries: &[uniform_entry(0, vf, true)],
+        });
+        let tex_entry = |binding: u32| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::FRAGMENT,
+            ty: wgpu::BindingType::Texture {
+                sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                view_dimension: wgpu::TextureViewDimension::D2,
+                multisampled: false,
+            },
+            count: None,
+        };
+        let material_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("material"),
+            entries: &[
+                uniform_entry(0, wgpu::ShaderStages::FRAGMENT, false),
+                tex_entry(1),
+                tex_entry(2),
+                tex_entry(3),
+                tex_entry(4),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 5,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
+        });
+        let camera_buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("camera"),
+            size: std::mem::size_of::<CameraUniform>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let instance_buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("instances"),
+            size: UNIFORM_STRIDE * MAX_INSTANCES as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let camera_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("camera"),
+            layout: &camera_layout,
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: camera_buffer.as_entire_binding() }],
+        });
+        let instance_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("instance"),
+            layout: &instance_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &instance_buffer,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(std::mem::size_of::<InstanceUniform>() as u64),
+                }),
+            }],
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("mesh"),
+            bind_group_layouts: &[Some(&camera_layout), Some(&instance_layout), Some(&material_layout)],
+            immediate_size: 0,
+        });
+        let vertex_layout = wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<crate::assets::Vertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2],
+        };
+        let primitive = wgpu::PrimitiveState { cull_mode: None, ..Default::default() };
+        let depth_state = |write: bool| wgpu::DepthStencilState {
+            format: ZBUFFER_FORMAT,
+            depth_write_enabled: Some(write),
+            depth_compare: Some(wgpu::CompareFunction::Less),
+            stencil: Default::default(),
+            bias: Default::default(),
+        };
+        let make_pipeline = |label: &str,
+                             entry: &str,
+                             targets: &[Option<wgpu::ColorTargetState>],
+                             depth: Option<wgpu::DepthStencilState>,
+                             samples: u32| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(label),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &mesh_shader,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(vertex_layout.clone())],
+                },
+                primitive,
+                depth_stencil: depth,
+                multisample: wgpu::MultisampleState { count: samples, ..Default::default() },
+                fragment: Some(wgpu::FragmentState {
+                    module: &mesh_shader,
+                    entry_point: Some(entry),
+                    compilation_options: Default::default(),
+                    targets,
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let target = |format| Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL });
+        let label_pipeline = make_pipeline(
+            "labels",
+            "fs_labels",
+            &[target(ID_FORMAT), target(NOCS_FORMAT), target(DEPTH_OUT_FORMAT)],
+            Some(depth_state(true)),
+            1,
+        );
+        let color_pipeline = make_pipeline("color", "fs_color", &[target(COLOR_FORMAT)], Some(depth_state(true)), msaa);
+        let solo_pipeline = make_pipeline("solo", "fs_solo", &[target(SOLO_FORMAT)], None, 1);
+
+        let count_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("count"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Uint,
+                        view_dimension: wgpu::TextureViewDimension::D2Array,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: false },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+            ],
+        });
+        let count_pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("count"),
+            layout: Some(&device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("count"),
+                bind_group_layouts: &[Some(&count_layout)],
+                immediate_size: 0,
+            })),
+            module: &count_shader,
+            entry_point: Some("main"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+
+        let targets = Targets::new(device, width, height, msaa);
+        let counts_buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("solo counts"),
+            size: 4 * MAX_INSTANCES as u64,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let solo_array_view = targets_solo_array_view(&targets);
+        let count_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("count"),
+            layout: &count_layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&solo_array_view) },
+                wgpu::BindGroupEntry { binding: 1, resource: counts_buffer.as_entire_binding() },
+            ],
+        });
+
+        let mut offset = 0u64;
+        let mut layout_entry = |bpp: u32| {
+            let row = align(width * bpp, wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+            let entry = (offset, row, bpp);
+            offset += row as u64 * height as u64;
+            entry
+        };
+        let rb_layout = [layout_entry(4), layout_entry(2), layout_entry(8), layout_entry(4)];
+        let counts_offset = offset;
+        let readback = Readback {
+            buffer: device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("readback"),
+                size: counts_offset + 4 * MAX_INSTANCES as u64,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }),
+            layout: rb_layout,
+            counts_offset,
+        };
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("material"),
+            address_mode_u: wgpu::AddressMode::Repeat,
+            address_mode_v: wgpu::AddressMode::Repeat,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
+            ..Default::default()
+        });
+        let white = upload_texture(&ctx, &Texture { name: "white".into(), width: 1, height: 1, rgba: vec![255; 4], srgb: false });
+        let flat_normal =
+            upload_texture(&ctx, &Texture { name: "flat normal".into(), width: 1, height: 1, rgba: vec![128, 128, 255, 255], srgb: false });
+        Ok(Renderer {
+            width,
+            height,
+            msaa,
+            camera_buffer,
+            camera_bind_group,
+            instance_buffer,
+            instance_bind_group,
+            material_layout,
+            sampler,
+            default_textures: [white, flat_normal],
+            label_pipeline,
+            color_pipeline,
+            solo_pipeline,
+            count_pipeline,
+            count_bind_group,
+            counts_buffer,
+            targets,
+            readback,
+            meshes: Vec::new(),
+            ctx,
+        })
+    }
+
+    pub fn adapter(&self) -> &AdapterReport {
+        &self.ctx.adapter
+    }
+
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// Uploads a mesh once: vertices, indices, textures (with mipmaps), material bind groups.
+    pub fn add_mesh(&mut self, mesh: &MeshAsset) -> MeshHandle {
+        let device = &self.ctx.device;
+        let mut vertices = Vec::new();
+        let mut indices: Vec<u32> = Vec::new();
+        let mut ranges = Vec::new();
+        for p in &mesh.primitives {
+            let base = vertices.len() as u32;
+            let first = indices.len() as u32;
+            vertices.extend_from_slice(&p.vertices);
+            indices.extend(p.indices.iter().map(|i| i + base));
+            ranges.push((first, p.indices.len() as u32, p.material, p.variant_materials.clone()));
+        }
+        use wgpu::util::DeviceExt;
+        let vertex_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(&mesh.id),
+            contents: bytemuck::cast_slice(&vertices),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let index_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(&mesh.id),
+            contents: bytemuck::cast_slice(&indices),
+            usage: wgpu::BufferUsages::INDEX,
+        });
+        let textures: Vec<wgpu::TextureView> = mesh.textures.iter().map(|t| upload_texture(&self.ctx, t)).collect();
+        let materials = mesh
+            .materials
+            .iter()
+            .map(|m| {
+                let params = MaterialUniform {
+                    base_color: m.base_color_factor,
+                    pbr: [m.metallic_factor, m.roughness_factor, m.normal_scale, m.occlusion_strength],
+                };
+                let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some(&m.name),
+                    contents: bytemuck::bytes_of(&params),
+                    usage: wgpu::BufferUsages::UNIFORM,
+                });
+                let white = &self.default_textures[0];
+                let pick = |t: Option<usize>, fallback: &'_ wgpu::TextureView| -> wgpu::TextureView {
+                    t.map(|i| textures[i].clone()).unwrap_or_else(|| fallback.clone())
+                };
+                let views = [
+                    pick(m.base_color_texture, white),
+                    pick(m.metallic_roughness_texture, white),
+                    pick(m.normal_texture, &self.default_textures[1]),
+                    pick(m.occlusion_texture, white),
+                ];
+                let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some(&m.name),
+                    layout: &self.material_layout,
+                    entries: &[
+                        wgpu::BindGroupEntry { binding: 0, resource: buffer.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&views[0]) },
+                        wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(&views[1]) },
+                        wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&views[2]) },
+                        wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(&views[3]) },
+                        wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::Sampler(&self.sampler) },
+                    ],
+                });
+                GpuMaterial { bind_group }
+            })
+            .collect();
+        self.meshes.push(GpuMesh {
+            vertex_buffer,
+            index_buffer,
+            ranges,
+            materials,
+            inv_diagonal: (1.0 / mesh.box_size.length()) as f32,
+        });
+        MeshHandle(self.meshes.len() - 1)
+    }
+
+    /// Renders one frame and reads every target back.
+    pub fn render(&mut self, req: &FrameRequest) -> Result<RenderOutput> {
+        let started = std::time::Instant::now();
+        let n = req.instances.len();
+        if n > MAX_INSTANCES {
+            bail!("{n} objects in one frame; at most {MAX_INSTANCES}");
+        }
+        let device = &self.ctx.device;
+        let queue = &self.ctx.queue;
+        let camera_from_world = req.world_from_camera.inverse();
+        let eye = req.world_from_camera.transform_point3(glam::DVec3::ZERO).as_vec3();
+        let cam = CameraUniform {
+            view: camera_from_world.as_mat4().to_cols_array_2d(),
+            proj: req.intrinsics.clip_from_camera(self.width, self.height, NEAR, FAR).to_cols_array_2d(),
+            light_dir: req.lighting.direction.normalize_or(Vec3::NEG_Y).extend(0.0).to_array(),
+            light_color: req.lighting.directional.extend(0.0).to_array(),
+            ambient: req.lighting.ambient.extend(0.0).to_array(),
+            camera_pos: eye.extend(1.0).to_array(),
+        };
+        queue.write_buffer(&self.camera_buffer, 0, bytemuck::bytes_of(&cam));
+        let mut instance_bytes = vec![0u8; UNIFORM_STRIDE as usize * n.max(1)];
+        for (i, inst) in req.instances.iter().enumerate() {
+            if inst.mesh.0 >= self.meshes.len() {
+                bail!("mesh handle {} was never uploaded", inst.mesh.0);
+            }
+            let model: Mat4 = inst.world_from_object.as_mat4();
+            let u = InstanceUniform {
+                model: model.to_cols_array_2d(),
+                normal_matrix: model.inverse().transpose().to_cols_array_2d(),
+                nocs: Vec4::new(self.meshes[inst.mesh.0].inv_diagonal, 0.0, 0.0, 0.0).to_array(),
+                id: [inst.id as u32, 0, 0, 0],
+            };
+            let at = i * UNIFORM_STRIDE as usize;
+            instance_bytes[at..at + std::mem::size_of::<InstanceUniform>()].copy_from_slice(bytemuck::bytes_of(&u));
+        }
+        queue.write_buffer(&self.instance_buffer, 0, &instance_bytes);
+
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
+        let t = &self.targets;
+        let views = [
+            t.id.create_view(&Default::default()),
+            t.nocs.create_view(&Default::default()),
+            t.depth_out.create_view(&Default::default()),
+        ];
+        fn clear(view: &wgpu::TextureView) -> Option<wgpu::RenderPassColorAttachment<'_>> {
+            Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
+            })
+        }
+        let zbuffer = |view| {
+            Some(wgpu::RenderPassDepthStencilAttachment {
+                view,
+                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
+                stencil_ops: None,
+            })
+        };
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("labels"),
+                color_attachments: &[clear(&views[0]), clear(&views[1]), clear(&views[2])],
+                depth_stencil_attachment: zbuffer(&t.label_zbuffer),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.label_pipeline);
+            self.draw_instances(&mut pass, req.instances, None);
+        }
+        {
+            let color_view = t.color.create_view(&Default::default());
+            let attachment = match &t.color_msaa {
+                Some(msaa) => wgpu::RenderPassColorAttachment {
+                    view: msaa,
+                    depth_slice: None,
+                    resolve_target: Some(&color_view),
+                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Discard },
+                },
+                None => clear(&color_view).unwrap(),
+            };
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("color"),
+                color_attachments: &[Some(attachment)],
+                depth_stencil_attachment: zbuffer(&t.color_zbuffer),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.color_pipeline);
+            self.draw_instances(&mut pass, req.instances, None);
+        }
+        for i in 0..n {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("solo"),
+                color_attachments: &[clear(&t.solo_layers[i])],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.solo_pipeline);
+            self.draw_instances(&mut pass, req.instances, Some(i));
+        }
+        encoder.clear_buffer(&self.counts_buffer, 0, None);
+        if n > 0 {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("count"), timestamp_writes: None });
+            pass.set_pipeline(&self.count_pipeline);
+            pass.set_bind_group(0, &self.count_bind_group, &[]);
+            pass.dispatch_workgroups(self.width.div_ceil(16), self.height.div_ceil(16), n as u32);
+        }
+        let size = wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 };
+        for (texture, (offset, row, _)) in [&t.color, &t.id, &t.nocs, &t.depth_out].into_iter().zip(self.readback.layout) {
+            encoder.copy_texture_to_buffer(
+                texture.as_image_copy(),
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &self.readback.buffer,
+                    layout: wgpu::TexelCopyBufferLayout { offset, bytes_per_row: Some(row), rows_per_image: Some(self.height) },
+                },
+                size,
+            );
+        }
+        encoder.copy_buffer_to_buffer(&self.counts_buffer, 0, &self.readback.buffer, self.readback.counts_offset, 4 * MAX_INSTANCES as u64);
+        queue.submit([encoder.finish()]);
+
+        let slice = self.readback.buffer.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        device.poll(wgpu::PollType::wait_indefinitely()).context("waiting for the GPU")?;
+        rx.recv().context("readback callback dropped")?.context("mapping the readback buffer")?;
+        let gpu_done = std::time::Instant::now();
+        let out = {
+            let data = slice.get_mapped_range().context("reading the mapped readback buffer")?;
+            let (w, h) = (self.width as usize, self.height as usize);
+            let rows = |k: usize| -> Vec<u8> {
+                let (offset, row, bpp) = self.readback.layout[k];
+                let mut out = Vec::with_capacity(w * h * bpp as usize);
+                for y in 0..h {
+                    let start = offset as usize + y * row as usize;
+                    out.extend_from_slice(&data[start..start + w * bpp as usize]);
+                }
+                out
+            };
+            let color = rows(0);
+            let ids: Vec<u16> = bytemuck::cast_slice(&rows(1)).to_vec();
+            let nocs: Vec<half::f16> = bytemuck::cast_slice::<u8, u16>(&rows(2)).iter().map(|b| half::f16::from_bits(*b)).collect();
+            let depth: Vec<f32> = bytemuck::cast_slice(&rows(3)).to_vec();
+            let c = self.readback.counts_offset as usize;
+            let solo_pixels: Vec<u32> = bytemuck::cast_slice::<u8, u32>(&data[c..c + 4 * n]).to_vec();
+            RenderOutput {
+                width: self.width,
+                height: self.height,
+                color,
+                ids,
+                nocs,
+                depth,
+                solo_pixels,
+                gpu_ms: (gpu_done - started).as_secs_f64() * 1e3,
+                readback_ms: gpu_done.elapsed().as_secs_f64() * 1e3,
+            }
+        };
+        self.readback.buffer.unmap();
+        Ok(out)
+    }
+
+    fn draw_instances(&self, pass: &mut wgpu::RenderPass, instances: &[DrawInstance], only: Option<usize>) {
+        pass.set_bind_group(0, &self.camera_bind_group, &[]);
+        for (i, inst) in instances.iter().enumerate() {
+            if only.is_some_and(|o| o != i) {
+                continue;
+            }
+            let mesh = &self.meshes[inst.mesh.0];
+            pass.set_bind_group(1, &self.instance_bind_group, &[(i as u64 * UNIFORM_STRIDE) as u32]);
+            pass.set_vertex_buffer(0, mesh.vertex_buffer.slice(..));
+            pass.set_index_buffer(mesh.index_buffer.slice(..), wgpu::IndexFormat::Uint32);
+            for (first, count, material, variants) in &mesh.ranges {
+                let m = inst.variant.and_then(|v| variants.get(v).copied().flatten()).unwrap_or(*material);
+                pass.set_bind_group(2, &mesh.materials[m].bind_group, &[]);
+                pass.draw_indexed(*first..first + count, 0, 0..1);
+            }
+        }
+    }
+
+    pub fn msaa(&self) -> u32 {
+        self.msaa
+    }
+}
+
+fn targets_solo_array_view(t: &Targets) -> wgpu::TextureView {
+    t.solo_array.create_view(&wgpu::TextureViewDescriptor {
+        dimension: Some(wgpu::TextureViewDimension::D2Array),
+        ..Default::default()
+    })
+}
+
+impl Targets {
+    fn new(device: &wgpu::Device, width: u32, height: u32, msaa: u32) -> Targets {
+        let size = wgpu::Extent3d { width, height, depth_or_array_layers: 1 };
+        let make = |label: &str, format, samples: u32, usage: wgpu::TextureUsages, layers: u32| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d { depth_or_array_layers: layers, ..size },
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let rt = wgpu::TextureUsages::RENDER_ATTACHMENT;
+        let rt_copy = rt | wgpu::TextureUsages::COPY_SRC;
+        let solo_array = make("solo", SOLO_FORMAT, 1, rt | wgpu::TextureUsages::TEXTURE_BINDING, MAX_INSTANCES as u32);
+        let solo_layers = (0..MAX_INSTANCES as u32)
+            .map(|layer| {
+                solo_array.create_view(&wgpu::TextureViewDescriptor {
+                    dimension: Some(wgpu::TextureViewDimension::D2),
+                    base_array_layer: layer,
+                    array_layer_count: Some(1),
+                    ..Default::default()
+                })
+            })
+            .collect();
+        Targets {
+            id: make("id", ID_FORMAT, 1, rt_copy, 1),
+            nocs: make("nocs", NOCS_FORMAT, 1, rt_copy, 1),
+            depth_out: make("depth", DEPTH_OUT_FORMAT, 1, rt_copy, 1),
+            label_zbuffer: make("label z", ZBUFFER_FORMAT, 1, rt, 1).create_view(&Default::default()),
+            color_msaa: (msaa > 1).then(|| make("color msaa", COLOR_FORMAT, msaa, rt, 1).create_view(&Default::default())),
+            color: make("color", COLOR_FORMAT, 1, rt_copy, 1),
+            color_zbuffer: make("color z", ZBUFFER_FORMAT, msaa, rt, 1).create_view(&Default::default()),
+            solo_layers,
+            solo_array,
+        }
+    }
+}
+
+/// Uploads a texture with a full CPU-built mip chain (2×2 box filter, in linear light for sRGB).
+fn upload_texture(ctx: &GpuContext, tex: &Texture) -> wgpu::TextureView {
+    let levels = 32 - tex.width.max(tex.height).leading_zeros();
+    let format = if tex.srgb { wgpu::TextureFormat::Rgba8UnormSrgb } else { wgpu::TextureFormat::Rgba8Unorm };
+    let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(&tex.name),
+        size: wgpu::Extent3d { width: tex.width, height: tex.height, depth_or_array_layers: 1 },
+        mip_level_count: levels,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    });
+    let mut level = (tex.width, tex.height, tex.rgba.clone());
+    for mip in 0..levels {
+        let (w, h, data) = &level;
+        ctx.queue.write_texture(
+            wgpu::TexelCopyTextureInfo { texture: &texture, mip_level: mip, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            data,
+            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * w), rows_per_image: Some(*h) },
+            wgpu::Extent3d { width: *w, height: *h, depth_or_array_layers: 1 },
+        );
+        if mip + 1 < levels {
+            level = downsample(*w, *h, data, tex.srgb);
+        }
+    }
+    texture.create_view(&Default::default())
+}
+
+fn downsample(w: u32, h: u32, data: &[u8], srgb: bool) -> (u32, u32, Vec<u8>) {
+    let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+    let mut out = vec![0u8; (nw * nh * 4) as usize];
+    let at = |x: u32, y: u32, c: usize| data[((y.min(h - 1) * w + x.min(w - 1)) * 4) as usize + c];
+    for y in 0..nh {
+        for x in 0..nw {
+            for c in 0..4 {
+                let samples = [at(2 * x, 2 * y, c), at(2 * x + 1, 2 * y, c), at(2 * x, 2 * y + 1, c), at(2 * x + 1, 2 * y + 1, c)];
+                let v = if srgb && c < 3 {
+                    let lin: f32 = samples.iter().map(|&s| crate::color::srgb_to_linear(s)).sum::<f32>() / 4.0;
+                    crate::color::linear_to_srgb(lin)
+                } else {
+                    ((samples.iter().map(|&s| s as u32).sum::<u32>() + 2) / 4) as u8
+                };
+                out[((y * nw + x) * 4) as usize + c] = v;
+            }
+        }
+    }
+    (nw, nh, out)
+}

@@ -1,0 +1,332 @@
+//! A scene is one recorded AR session: frames (image, timestamp, intrinsics, pose),
+//! detected planes and a light estimate per frame. Native format: `scenes/<name>/scene.json`
+//! (documented in README.md) with the frame images beside it.
+
+use crate::conventions::{is_rigid, mat4_from_rows, Intrinsics};
+use anyhow::{bail, Context, Result};
+use glam::{DMat4, DVec2, DVec3};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+pub const SCENE_FILE: &str = "scene.json";
+pub const SCENE_FORMAT: &str = "arsynth-scene/1";
+
+/// `scene.json` as stored.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    pub format: String,
+    pub name: String,
+    /// Free text: where the session came from, licences of its images.
+    #[serde(default)]
+    pub source: String,
+    pub frames: Vec<FrameRecord>,
+    pub planes: Vec<PlaneRecord>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrameRecord {
+    /// Path of the frame image, relative to the scene folder.
+    pub image: String,
+    /// Seconds since the session started.
+    pub timestamp: f64,
+    /// Row-major K in pixels of the stored image.
+    pub intrinsics: [[f64; 3]; 3],
+    /// Row-major 4×4 `world_from_camera` (camera looks along −z, y up).
+    pub world_from_camera: [[f64; 4]; 4],
+    #[serde(default)]
+    pub light: Option<LightEstimate>,
+}
+
+/// An AR light estimate (ARKit/ARCore), as Objectron's `ARLightEstimate` carries it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LightEstimate {
+    /// Lumens; about 1000 is neutral.
+    pub ambient_intensity: f64,
+    /// Kelvin; 6500 is neutral.
+    pub ambient_color_temperature: f64,
+    /// 9 × RGB spherical-harmonics coefficients in the world frame (carried; a later stage renders them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spherical_harmonics: Option<Vec<f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub primary_light: Option<DirectionalLight>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DirectionalLight {
+    /// World-frame direction the light travels in (from the light toward the scene).
+    pub direction: [f64; 3],
+    /// Same unit as the ambient intensity.
+    pub intensity: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Alignment {
+    Horizontal,
+    Vertical,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlaneRecord {
+    pub id: String,
+    pub alignment: Alignment,
+    /// Row-major 4×4 `world_from_plane`; the plane's local +y is its normal (ARKit anchors).
+    pub world_from_plane: [[f64; 4]; 4],
+    /// Centre of the extent rectangle in plane coordinates (x, y, z with y = 0).
+    #[serde(default)]
+    pub center: [f64; 3],
+    /// Size of the plane along its local x and z, metres.
+    pub extent: [f64; 2],
+    /// Boundary polygon in plane-local (x, z); empty means the extent rectangle.
+    #[serde(default)]
+    pub boundary: Vec<[f64; 2]>,
+}
+
+/// A validated, resolved scene.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub name: String,
+    pub dir: PathBuf,
+    pub source: String,
+    pub width: u32,
+    pub height: u32,
+    pub frames: Vec<Frame>,
+    pub planes: Vec<Plane>,
+}
+
+#[derive(Clone, Debug)]
+pub struct Frame {
+    pub image: PathBuf,
+    pub timestamp: f64,
+    pub intrinsics: Intrinsics,
+    pub world_from_camera: DMat4,
+    pub light: LightEstimate,
+}
+
+#[derive(Clone, Debug)]
+pub struct Plane {
+    pub id: String,
+    pub alignment: Alignment,
+    pub world_from_plane: DMat4,
+    /// Boundary polygon in plane-local (x, z), counter-clockwise seen from +y.
+    pub polygon: Vec<DVec2>,
+}
+
+impl Plane {
+    pub fn normal(&self) -> DVec3 {
+        self.world_from_plane.transform_vector3(DVec3::Y).normalize()
+    }
+    pub fn world_point(&self, xz: DVec2) -> DVec3 {
+        self.world_from_plane.transform_point3(DVec3::new(xz.x, 0.0, xz.y))
+    }
+    pub fn contains(&self, xz: DVec2) -> bool {
+        point_in_polygon(xz, &self.polygon)
+    }
+    /// Intersection of a world ray with the plane, as plane-local (x, z), in front of the origin.
+    pub fn intersect_ray(&self, origin: DVec3, dir: DVec3) -> Option<DVec2> {
+        let plane_from_world = self.world_from_plane.inverse();
+        let o = plane_from_world.transform_point3(origin);
+        let d = plane_from_world.transform_vector3(dir);
+        if d.y.abs() < 1e-9 {
+            return None;
+        }
+        let t = -o.y / d.y;
+        (t > 0.0).then(|| DVec2::new(o.x + t * d.x, o.z + t * d.z))
+    }
+}
+
+impl LightEstimate {
+    pub fn neutral() -> Self {
+        Self { ambient_intensity: 1000.0, ambient_color_temperature: 6500.0, spherical_harmonics: None, primary_light: None }
+    }
+}
+
+/// Even-odd point-in-polygon test.
+pub fn point_in_polygon(p: DVec2, poly: &[DVec2]) -> bool {
+    let mut inside = false;
+    let mut j = poly.len() - 1;
+    for i in 0..poly.len() {
+        let (a, b) = (poly[i], poly[j]);
+        if (a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x {
+            inside = !inside;
+        }
+        j = i;
+    }
+    inside
+}
+
+pub fn polygon_area(poly: &[DVec2]) -> f64 {
+    let mut a = 0.0;
+    for i in 0..poly.len() {
+        let (p, q) = (poly[i], poly[(i + 1) % poly.len()]);
+        a += p.x * q.y - q.x * p.y;
+    }
+    0.5 * a
+}
+
+impl Scene {
+    /// Loads `dir/scene.json` and validates everything that can be known up front:
+    /// every frame image exists and has the same non-zero size, poses are finite rigid
+    /// transforms, intrinsics are positive, planes have a non-zero extent.
+    pub fn load(dir: &Path) -> Result<Scene> {
+        let path = dir.join(SCENE_FILE);
+        let text = std::fs::read_to_string(&path).with_context(|| format!("reading scene {}", path.display()))?;
+        let file: SceneFile =
+            serde_json::from_str(&text).with_context(|| format!("parsing scene {}", path.display()))?;
+        Self::from_file(file, dir).with_context(|| format!("invalid scene {}", path.display()))
+    }
+
+    pub fn from_file(file: SceneFile, dir: &Path) -> Result<Scene> {
+        if file.format != SCENE_FORMAT {
+            bail!("format is {:?}, expected {:?}", file.format, SCENE_FORMAT);
+        }
+        if file.frames.is_empty() {
+            bail!("the scene has no frames");
+        }
+        let mut size: Option<(u32, u32, PathBuf)> = None;
+        let mut frames = Vec::with_capacity(file.frames.len());
+        for (i, f) in file.frames.iter().enumerate() {
+            let image = dir.join(&f.image);
+            let (w, h) = image::image_dimensions(&image)
+                .with_context(|| format!("frame {i}: cannot read image {}", image.display()))?;
+            if w == 0 || h == 0 {
+                bail!("frame {i}: image {} has zero size", image.display());
+            }
+            match &size {
+                None => size = Some((w, h, image.clone())),
+                Some((w0, h0, first)) if (*w0, *h0) != (w, h) => bail!(
+                    "frame {i}: image {} is {w}×{h} but {} is {w0}×{h0}; all frames of a scene share one size",
+                    image.display(),
+                    first.display()
+                ),
+                _ => {}
+            }
+            let intrinsics = Intrinsics::from_matrix(&f.intrinsics);
+            let k_ok = intrinsics.is_valid()
+                && f.intrinsics[1][0] == 0.0
+                && f.intrinsics[2] == [0.0, 0.0, 1.0];
+            if !k_ok {
+                bail!("frame {i}: intrinsics {:?} are not a finite K with fx, fy > 0", f.intrinsics);
+            }
+            let pose = mat4_from_rows(&f.world_from_camera);
+            if !is_rigid(&pose) {
+                bail!("frame {i}: world_from_camera {:?} is not a finite rigid transform (NaN, scale or shear?)", f.world_from_camera);
+            }
+            if !f.timestamp.is_finite() {
+                bail!("frame {i}: timestamp is not finite");
+            }
+            let light = f.light.clone().unwrap_or_else(LightEstimate::neutral);
+            validate_light(&light).with_context(|| format!("frame {i}: light estimate"))?;
+            frames.push(Frame { image, timestamp: f.timestamp, intrinsics, world_from_camera: pose, light });
+        }
+        let mut planes = Vec::new();
+        for (i, p) in file.planes.iter().enumerate() {
+            planes.push(resolve_plane(p).with_context(|| format!("plane {i} ({:?})", p.id))?);
+        }
+        let (width, height, _) = size.expect("at least one frame");
+        Ok(Scene { name: file.name, dir: dir.to_path_buf(), source: file.source, width, height, frames, planes })
+    }
+
+    pub fn horizontal_planes(&self) -> impl Iterator<Item = &Plane> {
+        self.planes.iter().filter(|p| p.alignment == Alignment::Horizontal)
+    }
+}
+
+fn validate_light(l: &LightEstimate) -> Result<()> {
+    if !(l.ambient_intensity.is_finite() && l.ambient_intensity >= 0.0) {
+        bail!("ambient_intensity {} must be finite and ≥ 0", l.ambient_intensity);
+    }
+    if !(l.ambient_color_temperature.is_finite() && l.ambient_color_temperature > 0.0) {
+        bail!("ambient_color_temperature {} must be finite and > 0", l.ambient_color_temperature);
+    }
+    if let Some(sh) = &l.spherical_harmonics {
+        if sh.len() != 27 || !sh.iter().all(|v| v.is_finite()) {
+            bail!("spherical_harmonics must be 27 finite numbers (9 × RGB), got {}", sh.len());
+        }
+    }
+    if let Some(d) = &l.primary_light {
+        let v = DVec3::from_array(d.direction);
+        if !v.is_finite() || v.length() < 1e-9 || !d.intensity.is_finite() {
+            bail!("primary_light direction {:?} / intensity {} must be finite and non-zero", d.direction, d.intensity);
+        }
+    }
+    Ok(())
+}
+
+fn resolve_plane(p: &PlaneRecord) -> Result<Plane> {
+    let world_from_plane = mat4_from_rows(&p.world_from_plane);
+    if !is_rigid(&world_from_plane) {
+        bail!("world_from_plane is not a finite rigid transform");
+    }
+    let [ex, ez] = p.extent;
+    if !(ex.is_finite() && ez.is_finite() && ex > 1e-6 && ez > 1e-6) {
+        bail!("extent {:?} must be two positive sizes (a plane with zero extent is degenerate)", p.extent);
+    }
+    let c = DVec2::new(p.center[0], p.center[2]);
+    let mut polygon: Vec<DVec2> = if p.boundary.is_empty() {
+        vec![
+            c + DVec2::new(-ex / 2.0, -ez / 2.0),
+            c + DVec2::new(ex / 2.0, -ez / 2.0),
+            c + DVec2::new(ex / 2.0, ez / 2.0),
+            c + DVec2::new(-ex / 2.0, ez / 2.0),
+        ]
+    } else {
+        p.boundary.iter().map(|v| DVec2::new(v[0], v[1])).collect()
+    };
+    if polygon.len() < 3 || !polygon.iter().all(|v| v.is_finite()) {
+        bail!("boundary needs at least 3 finite points");
+    }
+    let area = polygon_area(&polygon);
+    if area.abs() < 1e-6 {
+        bail!("boundary polygon has zero area");
+    }
+    if area < 0.0 {
+        polygon.reverse();
+    }
+    Ok(Plane { id: p.id.clone(), alignment: p.alignment, world_from_plane, polygon })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn polygon_tests() {
+        let sq = vec![DVec2::new(0.0, 0.0), DVec2::new(1.0, 0.0), DVec2::new(1.0, 1.0), DVec2::new(0.0, 1.0)];
+        assert!(point_in_polygon(DVec2::new(0.5, 0.5), &sq));
+        assert!(!point_in_polygon(DVec2::new(1.5, 0.5), &sq));
+        assert!((polygon_area(&sq) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn degenerate_plane_is_rejected() {
+        let rec = PlaneRecord {
+            id: "p".into(),
+            alignment: Alignment::Horizontal,
+            world_from_plane: crate::conventions::mat4_to_rows(&DMat4::IDENTITY),
+            center: [0.0; 3],
+            extent: [0.0, 1.0],
+            boundary: vec![],
+        };
+        let err = resolve_plane(&rec).unwrap_err().to_string();
+        assert!(err.contains("zero extent"), "{err}");
+    }
+
+    #[test]
+    fn ray_hits_plane() {
+        let p = Plane {
+            id: "f".into(),
+            alignment: Alignment::Horizontal,
+            world_from_plane: DMat4::IDENTITY,
+            polygon: vec![],
+        };
+        let hit = p.intersect_ray(DVec3::new(0.0, 1.0, 0.0), DVec3::new(1.0, -1.0, 0.0).normalize()).unwrap();
+        assert!((hit - DVec2::new(1.0, 0.0)).length() < 1e-12);
+        assert!(p.intersect_ray(DVec3::new(0.0, 1.0, 0.0), DVec3::Y).is_none());
+    }
+}
