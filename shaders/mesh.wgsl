@@ -68,7 +68,8 @@ fn vs_main(v: VertexIn) -> VertexOut {
 struct LabelsOut {
     @location(0) id: u32,
     @location(1) nocs: vec4<f32>,
-    @location(2) depth: f32,
+    // −Z as the bits of an f32 (R32Float is not renderable on every backend).
+    @location(2) depth: u32,
 };
 
 @fragment
@@ -76,7 +77,7 @@ fn fs_labels(in: VertexOut) -> LabelsOut {
     var out: LabelsOut;
     out.id = instance.id.x;
     out.nocs = vec4<f32>(in.nocs, 1.0);
-    out.depth = in.depth;
+    out.depth = bitcast<u32>(in.depth);
     return out;
 }
 

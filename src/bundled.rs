@@ -99,7 +99,7 @@ fn floor_mesh(half: f64, centre: DVec3) -> MeshAsset {
         id: "floor".into(),
         path: "procedural".into(),
         category: "floor".into(),
-        primitives: vec![Primitive { vertices, indices: vec![0, 2, 1, 0, 3, 2], material: 0, variant_materials: vec![] }],
+        primitives: vec![Primitive { vertices, indices: vec![0, 2, 1, 0, 3, 2], material: 0, variant_materials: vec![], double_sided: true }],
         materials: vec![material],
         textures: vec![floor_texture()],
         variants: vec![],
@@ -115,6 +115,7 @@ fn floor_mesh(half: f64, centre: DVec3) -> MeshAsset {
         },
         attribution: None,
         warnings: vec![],
+        winding: "procedural (double-sided)".into(),
     }
 }
 

@@ -7,7 +7,7 @@
 //!   pixel centres at (i + 0.5, j + 0.5).
 //! - Object: box centred on the origin, +y up, +z front, +x = y × z.
 
-use glam::{DMat3, DMat4, DVec2, DVec3, Mat4};
+use glam::{DMat3, DMat4, DVec2, DVec3};
 use serde::{Deserialize, Serialize};
 
 /// Pinhole intrinsics in pixels of the image as stored.
@@ -61,20 +61,19 @@ impl Intrinsics {
 
     /// The clip-space matrix that makes the rasterizer agree with [`Intrinsics::project`]:
     /// NDC x = 2u/W − 1, NDC y = 1 − 2v/H, depth 0 at `near` and 1 at `far` (wgpu clip space).
-    pub fn clip_from_camera(&self, width: u32, height: u32, near: f64, far: f64) -> Mat4 {
+    pub fn clip_from_camera(&self, width: u32, height: u32, near: f64, far: f64) -> DMat4 {
         let (w, h) = (width as f64, height as f64);
         let a = -far / (far - near);
         let b = -far * near / (far - near);
         // Columns (glam is column-major). Row i of the clip vector is row i below.
         // clip_x = (2fx/W)·X − (2cx/W − 1)·Z ; clip_y = (2fy/H)·Y − (1 − 2cy/H)·Z
         // clip_z = a·Z + b ; clip_w = −Z
-        let m = DMat4::from_cols_array(&[
+        DMat4::from_cols_array(&[
             2.0 * self.fx / w, 0.0, 0.0, 0.0, //
             0.0, 2.0 * self.fy / h, 0.0, 0.0, //
             -(2.0 * self.cx / w - 1.0), -(1.0 - 2.0 * self.cy / h), a, -1.0, //
             0.0, 0.0, b, 0.0,
-        ]);
-        m.as_mat4()
+        ])
     }
 }
 
@@ -193,7 +192,7 @@ mod tests {
     fn clip_matrix_agrees_with_pixel_projection() {
         let k = Intrinsics { fx: 512.0, fy: 505.0, cx: 318.3, cy: 243.9 };
         let (w, h) = (640u32, 480u32);
-        let m = k.clip_from_camera(w, h, 0.05, 50.0).as_dmat4();
+        let m = k.clip_from_camera(w, h, 0.05, 50.0);
         for p in [DVec3::new(0.3, -0.2, -1.5), DVec3::new(-0.7, 0.4, -3.0), DVec3::new(0.0, 0.0, -0.05)] {
             let clip = m * p.extend(1.0);
             let ndc = clip.truncate() / clip.w;

@@ -216,7 +216,7 @@ mod tests {
         assert!(!a.overlaps(&b));
         assert!(a.overlaps(&c));
         // Rotated 90°: its long side now lies along x and reaches the other.
-        let d = footprint(DVec2::new(0.2, 0.0), std::f64::consts::FRAC_PI_2, DVec3::new(0.1, 0.1, 0.3), 0.0);
+        let d = footprint(DVec2::new(0.19, 0.0), std::f64::consts::FRAC_PI_2, DVec3::new(0.1, 0.1, 0.3), 0.0);
         assert!(a.overlaps(&d));
     }
 

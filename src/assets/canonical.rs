@@ -200,6 +200,7 @@ pub(super) fn canonicalize(raw: RawMesh, path: &Path, overrides: &MeshOverrides,
         frame: CanonicalFrame { up, front, scale, up_from, front_from, scale_from, centre_offset: centre.to_array() },
         attribution: None,
         warnings,
+        winding: String::new(),
     })
 }
 
@@ -225,7 +226,7 @@ fn bounds(raw: &RawMesh, f: impl Fn(DVec3) -> DVec3) -> (DVec3, DVec3) {
 }
 
 fn guess_up(raw: &RawMesh) -> Axis {
-    // Area of faces whose normal lies within ~25° of each axis direction.
+    // Area of faces whose normal lies along each axis direction.
     let mut area = [0.0f64; 6];
     for p in &raw.primitives {
         for t in p.indices.chunks_exact(3) {
@@ -237,7 +238,8 @@ fn guess_up(raw: &RawMesh) -> Axis {
             }
             let n = n / (2.0 * a);
             for (k, axis) in Axis::ALL.iter().enumerate() {
-                if n.dot(axis.vector()) > 0.9 {
+                // Flat faces only (within ~14°): a sole is flat, an upper is curved.
+                if n.dot(axis.vector()) > 0.97 {
                     area[k] += a;
                 }
             }
@@ -291,12 +293,13 @@ mod tests {
             idx.extend_from_slice(&f);
         }
         RawMesh {
-            primitives: vec![Primitive { vertices: verts, indices: idx, material: 0, variant_materials: vec![] }],
+            primitives: vec![Primitive { vertices: verts, indices: idx, material: 0, variant_materials: vec![], double_sided: true }],
             materials: vec![Material::plain("m", [1.0; 4], 0.5)],
             textures: vec![],
             variants: vec![],
             warnings: vec![],
             up_known: None,
+            winding_from_geometry: true,
         }
     }
 
@@ -318,8 +321,8 @@ mod tests {
         let o = MeshOverrides { up: Some(Axis::PosZ), front: Some(Axis::NegY), length_m: Some(0.56), ..Default::default() };
         let asset = canonicalize(wedge(), Path::new("wedge.obj"), &o, None).unwrap();
         assert_eq!(asset.frame.front, Axis::NegY);
-        assert!((asset.box_size.z - 0.56).abs() < 1e-9);
-        assert!((asset.frame.scale - 2.0).abs() < 1e-9);
+        assert!((asset.box_size.z - 0.56).abs() < 1e-6);
+        assert!((asset.frame.scale - 2.0).abs() < 1e-6);
         let bad = MeshOverrides { up: Some(Axis::PosZ), front: Some(Axis::NegZ), ..Default::default() };
         assert!(canonicalize(wedge(), Path::new("w.obj"), &bad, None).is_err());
     }

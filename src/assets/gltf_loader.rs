@@ -144,6 +144,7 @@ pub(super) fn load(path: &Path) -> Result<RawMesh> {
                     indices,
                     material: prim.material().index().unwrap_or(default_material),
                     variant_materials,
+                    double_sided: prim.material().double_sided(),
                 });
             }
         }
@@ -151,7 +152,7 @@ pub(super) fn load(path: &Path) -> Result<RawMesh> {
             stack.push((child, world));
         }
     }
-    Ok(RawMesh { primitives, materials, textures, variants, warnings, up_known: Some(Axis::PosY) })
+    Ok(RawMesh { primitives, materials, textures, variants, warnings, up_known: Some(Axis::PosY), winding_from_geometry: false })
 }
 
 /// glTF URIs are percent-encoded (`My%20Texture.png`).

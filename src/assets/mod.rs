@@ -73,6 +73,9 @@ pub struct Primitive {
     pub material: usize,
     /// `variant_materials[v]` = material for variant v, where the primitive maps it.
     pub variant_materials: Vec<Option<usize>>,
+    /// Back faces must be drawn (open or inconsistently wound surface, or glTF `doubleSided`).
+    /// Otherwise triangles are counter-clockwise seen from outside and back faces are culled.
+    pub double_sided: bool,
 }
 
 /// A mesh in its canonical object frame with its tight box.
@@ -93,6 +96,8 @@ pub struct MeshAsset {
     /// Attribution text from a SOURCE.txt / LICENSE beside the mesh, if any.
     pub attribution: Option<String>,
     pub warnings: Vec<String>,
+    /// How front faces were decided (for the manifest).
+    pub winding: String,
 }
 
 impl MeshAsset {
@@ -120,6 +125,8 @@ pub(crate) struct RawMesh {
     pub warnings: Vec<String>,
     /// glTF says +y is up; OBJ says nothing.
     pub up_known: Option<Axis>,
+    /// OBJ has no double-sided flag: find the winding from the geometry.
+    pub winding_from_geometry: bool,
 }
 
 /// Loads a glTF (.gltf/.glb) or OBJ mesh and moves it into the canonical frame.
@@ -144,8 +151,29 @@ pub fn load_mesh(path: &Path, overrides: &MeshOverrides) -> Result<MeshAsset> {
             bail!("mesh {}: index {bad} is past its {} vertices", path.display(), p.vertices.len());
         }
     }
+    let mut raw = raw;
+    let winding = if raw.winding_from_geometry {
+        let w = analyze_winding(&raw.primitives);
+        for p in &mut raw.primitives {
+            p.double_sided = w == Winding::Open;
+            if w == Winding::Inward {
+                for t in p.indices.chunks_exact_mut(3) {
+                    t.swap(1, 2);
+                }
+            }
+        }
+        match w {
+            Winding::Outward => "closed, counter-clockwise outward (back faces culled)",
+            Winding::Inward => "closed, clockwise outward: flipped (back faces culled)",
+            Winding::Open => "open or inconsistent (drawn double-sided)",
+        }
+        .to_string()
+    } else {
+        "glTF doubleSided flags".to_string()
+    };
     let sidecar = Sidecar::find(path)?;
     let mut asset = canonical::canonicalize(raw, path, overrides, sidecar.as_ref())?;
+    asset.winding = winding;
     asset.attribution = read_attribution(path);
     Ok(asset)
 }
@@ -169,6 +197,63 @@ pub(crate) fn decode_texture(name: &str, bytes: &[u8], srgb: bool) -> Result<Tex
         bail!("texture {name} has zero size");
     }
     Ok(Texture { name: name.to_string(), width: rgba.width(), height: rgba.height(), rgba: rgba.into_raw(), srgb })
+}
+
+/// How a mesh's triangles are wound, found from its welded edges.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Winding {
+    /// Closed, consistent, counter-clockwise seen from outside.
+    Outward,
+    /// Closed and consistent, but clockwise seen from outside.
+    Inward,
+    /// Open or inconsistent: draw both sides.
+    Open,
+}
+
+/// Welds vertices by position and checks that every edge is shared by exactly two triangles
+/// that run it in opposite directions (a closed, consistently wound surface); the sign of
+/// the enclosed volume then says whether the winding faces out.
+pub fn analyze_winding(primitives: &[Primitive]) -> Winding {
+    use std::collections::HashMap;
+    let mut lo = Vec3::splat(f32::INFINITY);
+    let mut hi = Vec3::splat(f32::NEG_INFINITY);
+    for v in primitives.iter().flat_map(|p| &p.vertices) {
+        lo = lo.min(Vec3::from_array(v.position));
+        hi = hi.max(Vec3::from_array(v.position));
+    }
+    let cell = ((hi - lo).max_element() * 1e-6).max(f32::MIN_POSITIVE);
+    let mut ids: HashMap<[i64; 3], u32> = HashMap::new();
+    let mut key = |p: [f32; 3]| -> u32 {
+        let k = p.map(|c| ((c - 0.0) / cell).round() as i64);
+        let n = ids.len() as u32;
+        *ids.entry(k).or_insert(n)
+    };
+    let mut edges: HashMap<(u32, u32), i32> = HashMap::new();
+    let mut volume = 0.0f64;
+    for p in primitives {
+        let welded: Vec<u32> = p.vertices.iter().map(|v| key(v.position)).collect();
+        for t in p.indices.chunks_exact(3) {
+            let w = [welded[t[0] as usize], welded[t[1] as usize], welded[t[2] as usize]];
+            if w[0] == w[1] || w[1] == w[2] || w[0] == w[2] {
+                continue; // degenerate after welding
+            }
+            for (a, b) in [(w[0], w[1]), (w[1], w[2]), (w[2], w[0])] {
+                let (key, dir) = if a < b { ((a, b), 1) } else { ((b, a), -1) };
+                let e = edges.entry(key).or_insert(0);
+                // Two uses in opposite directions sum to 0; track uses in the high bits.
+                *e += dir + 1000;
+            }
+            let v = |i: u32| glam::DVec3::from_array(p.vertices[t[i as usize] as usize].position.map(f64::from));
+            volume += v(0).dot(v(1).cross(v(2))) / 6.0;
+        }
+    }
+    let closed = !edges.is_empty() && edges.values().all(|&e| e == 2000);
+    match (closed, volume > 0.0) {
+        (true, true) => Winding::Outward,
+        (true, false) => Winding::Inward,
+        _ => Winding::Open,
+    }
 }
 
 /// Smooth per-vertex normals (area weighted) for meshes that carry none.

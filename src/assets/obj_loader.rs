@@ -77,7 +77,7 @@ pub(super) fn load(path: &Path) -> Result<RawMesh> {
             compute_normals(&mut vertices, &m.indices);
         }
         let material = m.material_id.filter(|&i| i < default_material).unwrap_or(default_material);
-        primitives.push(Primitive { vertices, indices: m.indices.clone(), material, variant_materials: vec![] });
+        primitives.push(Primitive { vertices, indices: m.indices.clone(), material, variant_materials: vec![], double_sided: true });
     }
-    Ok(RawMesh { primitives, materials, textures, variants: vec![], warnings, up_known: None })
+    Ok(RawMesh { primitives, materials, textures, variants: vec![], warnings, up_known: None, winding_from_geometry: true })
 }

@@ -51,24 +51,32 @@ impl ObjBuilder {
 /// Builds the mesh; returns OBJ text (positions in the canonical frame, metres).
 pub fn build_obj(along: usize, around: usize) -> (String, usize) {
     let mut b = ObjBuilder { v: vec![], vt: vec![], faces: vec![] };
-    // Upper: a loft over the footprint, θ from the left bottom edge over the top to the right.
-    let mut grid = vec![vec![0usize; around + 1]; along + 1];
+    // Upper: a closed loft over the footprint. θ runs from the left bottom edge over the
+    // top to the right (`around` steps), then back under a flat floor hidden in the sole.
+    // The loft's ends shrink to a point, so the surface is closed (back faces can be culled).
+    let ring_len = around + around / 4;
+    let mut grid = vec![vec![0usize; ring_len + 1]; along + 1];
     for (i, row) in grid.iter_mut().enumerate() {
         let t = i as f64 / along as f64;
         let hw = footprint_half_width(t) * 0.96;
         let h = upper_height(t);
         for (j, slot) in row.iter_mut().enumerate() {
-            let theta = PI * j as f64 / around as f64;
-            let s = theta.sin();
-            let x = -theta.cos() * hw * (1.0 - 0.28 * s.powi(2));
-            let y = SOLE_TOP - 0.002 + s.powf(0.55) * h;
+            let (x, y, v) = if j <= around {
+                let theta = PI * j as f64 / around as f64;
+                let s = theta.sin();
+                (-theta.cos() * hw * (1.0 - 0.28 * s.powi(2)), SOLE_TOP - 0.002 + s.powf(0.55) * h, 0.75 * (j as f64 / around as f64))
+            } else {
+                // The floor, from the right edge back to the left one.
+                let f = (j - around) as f64 / (ring_len - around) as f64;
+                (hw * (1.0 - 2.0 * f), SOLE_TOP - 0.002, 0.75)
+            };
             // Upper uses the top 3/4 of the texture: u along the shoe, v around it.
-            *slot = b.vertex([x, y, z_of(t)], [t, 0.75 * (j as f64 / around as f64)]);
+            *slot = b.vertex([x, y, z_of(t)], [t, v]);
         }
     }
     for i in 0..along {
-        for j in 0..around {
-            b.quad(grid[i][j], grid[i][j + 1], grid[i + 1][j + 1], grid[i + 1][j]);
+        for j in 0..ring_len {
+            b.quad(grid[i][j], grid[i + 1][j], grid[i + 1][j + 1], grid[i][j + 1]);
         }
     }
     // Sole: an extruded footprint slab, caps fanned from the middle line.
@@ -95,10 +103,11 @@ pub fn build_obj(along: usize, around: usize) -> (String, usize) {
         let centre = b.vertex([0.0, y, 0.0], sole_uv([0.0, 0.0], top));
         for k in 0..2 * n {
             let k1 = (k + 1) % (2 * n);
+            // Counter-clockwise seen from outside: up for the top cap, down for the bottom one.
             if top {
-                b.faces.push([centre, cap[k1], cap[k]]);
-            } else {
                 b.faces.push([centre, cap[k], cap[k1]]);
+            } else {
+                b.faces.push([centre, cap[k1], cap[k]]);
             }
         }
     }
@@ -160,7 +169,7 @@ pub fn build_texture() -> image::RgbImage {
 /// Writes `shoe.obj`, `shoe.mtl`, `texture.png` and the sidecar into `dir`.
 pub fn write(dir: &Path) -> Result<usize> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let (obj, triangles) = build_obj(160, 72);
+    let (obj, triangles) = build_obj(140, 64);
     let write = |name: &str, data: &[u8]| {
         let p = dir.join(name);
         std::fs::write(&p, data).with_context(|| format!("writing {}", p.display()))
@@ -182,7 +191,7 @@ mod tests {
 
     #[test]
     fn shoe_has_expected_size_and_triangles() {
-        let (obj, tris) = build_obj(160, 72);
+        let (obj, tris) = build_obj(140, 64);
         assert!((22_000..25_000).contains(&tris), "{tris}");
         let mut lo = [f64::MAX; 3];
         let mut hi = [f64::MIN; 3];
@@ -197,5 +206,15 @@ mod tests {
         assert!(lo[1].abs() < 1e-9, "the sole rests on y = 0");
         assert!(hi[1] > 0.08 && hi[1] < 0.13, "height {}", hi[1]);
         assert!(hi[0] - lo[0] > 0.08 && hi[0] - lo[0] < 0.11);
+    }
+
+    #[test]
+    fn shoe_is_closed_and_wound_outward() {
+        let dir = tempfile::tempdir().unwrap();
+        write(dir.path()).unwrap();
+        let mesh = crate::assets::load_mesh(&dir.path().join("shoe.obj"), &Default::default()).unwrap();
+        assert!(mesh.winding.starts_with("closed, counter-clockwise outward"), "{}", mesh.winding);
+        assert!(mesh.primitives.iter().all(|p| !p.double_sided));
+        assert!(mesh.warnings.is_empty(), "{:?}", mesh.warnings);
     }
 }

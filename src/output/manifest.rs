@@ -53,6 +53,7 @@ pub struct MeshInfo {
     pub variants: Vec<String>,
     pub box_size: [f64; 3],
     pub canonical_frame: CanonicalFrame,
+    pub winding: String,
     pub warnings: Vec<String>,
 }
 
@@ -99,6 +100,7 @@ impl MeshInfo {
             variants: mesh.variants.clone(),
             box_size: mesh.box_size.to_array(),
             canonical_frame: mesh.frame.clone(),
+            winding: mesh.winding.clone(),
             warnings: mesh.warnings.clone(),
         }
     }

@@ -84,14 +84,14 @@ pub fn encode_rgb(rgb: &[u8], width: u32, height: u32, cfg: &OutputConfig) -> Re
 /// 16-bit greyscale PNG: 0 = background, k = object k.
 pub fn encode_mask(ids: &[u16], width: u32, height: u32) -> Result<Vec<u8>> {
     let mut out = Vec::new();
-    // PNG stores 16-bit samples big-endian.
-    let bytes: Vec<u8> = ids.iter().flat_map(|v| v.to_be_bytes()).collect();
+    // The encoder takes native-endian samples and writes PNG's big-endian itself.
+    let bytes: &[u8] = bytemuck::cast_slice(ids);
     let enc = image::codecs::png::PngEncoder::new_with_quality(
         &mut out,
         image::codecs::png::CompressionType::Fast,
         image::codecs::png::FilterType::Sub,
     );
-    image::ImageEncoder::write_image(enc, &bytes, width, height, image::ExtendedColorType::L16)?;
+    image::ImageEncoder::write_image(enc, bytes, width, height, image::ExtendedColorType::L16)?;
     Ok(out)
 }
 

@@ -28,7 +28,7 @@ const FAR: f64 = 100.0;
 
 const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R16Uint;
 const NOCS_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
-const DEPTH_OUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
+const DEPTH_OUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const ZBUFFER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const SOLO_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Uint;
@@ -109,6 +109,14 @@ pub struct RenderOutput {
     pub readback_ms: f64,
 }
 
+struct DrawRange {
+    first: u32,
+    count: u32,
+    material: usize,
+    variant_materials: Vec<Option<usize>>,
+    double_sided: bool,
+}
+
 struct GpuMaterial {
     bind_group: wgpu::BindGroup,
 }
@@ -116,10 +124,10 @@ struct GpuMaterial {
 struct GpuMesh {
     vertex_buffer: wgpu::Buffer,
     index_buffer: wgpu::Buffer,
-    /// (first index, index count, default material, per-variant material)
-    ranges: Vec<(u32, u32, usize, Vec<Option<usize>>)>,
+    ranges: Vec<DrawRange>,
     materials: Vec<GpuMaterial>,
     inv_diagonal: f32,
+    half_size: glam::DVec3,
 }
 
 struct Readback {
@@ -141,9 +149,9 @@ pub struct Renderer {
     material_layout: wgpu::BindGroupLayout,
     sampler: wgpu::Sampler,
     default_textures: [wgpu::TextureView; 2],
-    label_pipeline: wgpu::RenderPipeline,
-    color_pipeline: wgpu::RenderPipeline,
-    solo_pipeline: wgpu::RenderPipeline,
+    label_pipeline: [wgpu::RenderPipeline; 2],
+    color_pipeline: [wgpu::RenderPipeline; 2],
+    solo_pipeline: [wgpu::RenderPipeline; 2],
     count_pipeline: wgpu::ComputePipeline,
     count_bind_group: wgpu::BindGroup,
     counts_buffer: wgpu::Buffer,
@@ -274,7 +282,11 @@ impl Renderer {
             step_mode: wgpu::VertexStepMode::Vertex,
             attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2],
         };
-        let primitive = wgpu::PrimitiveState { cull_mode: None, ..Default::default() };
+        // [culled, double-sided]: closed meshes skip back faces, which halves the work.
+        let primitives = [
+            wgpu::PrimitiveState { cull_mode: Some(wgpu::Face::Back), front_face: wgpu::FrontFace::Ccw, ..Default::default() },
+            wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+        ];
         let depth_state = |write: bool| wgpu::DepthStencilState {
             format: ZBUFFER_FORMAT,
             depth_write_enabled: Some(write),
@@ -282,11 +294,12 @@ impl Renderer {
             stencil: Default::default(),
             bias: Default::default(),
         };
-        let make_pipeline = |label: &str,
-                             entry: &str,
-                             targets: &[Option<wgpu::ColorTargetState>],
-                             depth: Option<wgpu::DepthStencilState>,
-                             samples: u32| {
+        let make_one = |label: &str,
+                        entry: &str,
+                        targets: &[Option<wgpu::ColorTargetState>],
+                        depth: Option<wgpu::DepthStencilState>,
+                        samples: u32,
+                        primitive: wgpu::PrimitiveState| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
                 layout: Some(&layout),
@@ -308,6 +321,13 @@ impl Renderer {
                 multiview_mask: None,
                 cache: None,
             })
+        };
+        let make_pipeline = |label: &str,
+                             entry: &str,
+                             targets: &[Option<wgpu::ColorTargetState>],
+                             depth: Option<wgpu::DepthStencilState>,
+                             samples: u32| {
+            primitives.map(|p| make_one(label, entry, targets, depth.clone(), samples, p))
         };
         let target = |format| Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL });
         let label_pipeline = make_pipeline(
@@ -449,7 +469,13 @@ impl Renderer {
             let first = indices.len() as u32;
             vertices.extend_from_slice(&p.vertices);
             indices.extend(p.indices.iter().map(|i| i + base));
-            ranges.push((first, p.indices.len() as u32, p.material, p.variant_materials.clone()));
+            ranges.push(DrawRange {
+                first,
+                count: p.indices.len() as u32,
+                material: p.material,
+                variant_materials: p.variant_materials.clone(),
+                double_sided: p.double_sided,
+            });
         }
         use wgpu::util::DeviceExt;
         let vertex_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -507,6 +533,7 @@ impl Renderer {
             ranges,
             materials,
             inv_diagonal: (1.0 / mesh.box_size.length()) as f32,
+            half_size: mesh.box_size * 0.5,
         });
         MeshHandle(self.meshes.len() - 1)
     }
@@ -524,7 +551,7 @@ impl Renderer {
         let eye = req.world_from_camera.transform_point3(glam::DVec3::ZERO).as_vec3();
         let cam = CameraUniform {
             view: camera_from_world.as_mat4().to_cols_array_2d(),
-            proj: req.intrinsics.clip_from_camera(self.width, self.height, NEAR, FAR).to_cols_array_2d(),
+            proj: req.intrinsics.clip_from_camera(self.width, self.height, NEAR, FAR).as_mat4().to_cols_array_2d(),
             light_dir: req.lighting.direction.normalize_or(Vec3::NEG_Y).extend(0.0).to_array(),
             light_color: req.lighting.directional.extend(0.0).to_array(),
             ambient: req.lighting.ambient.extend(0.0).to_array(),
@@ -579,8 +606,7 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_pipeline(&self.label_pipeline);
-            self.draw_instances(&mut pass, req.instances, None);
+            self.draw_instances(&mut pass, &self.label_pipeline, req.instances, None);
         }
         {
             let color_view = t.color.create_view(&Default::default());
@@ -601,10 +627,21 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_pipeline(&self.color_pipeline);
-            self.draw_instances(&mut pass, req.instances, None);
+            self.draw_instances(&mut pass, &self.color_pipeline, req.instances, None);
         }
-        for i in 0..n {
+        // An object no other object's screen rectangle reaches cannot be occluded: its
+        // solo coverage is its visible coverage, counted from the id mask. Only the others
+        // get a solo pass (scissored to their rectangle).
+        let screen_rects: Vec<[u32; 4]> = req
+            .instances
+            .iter()
+            .map(|inst| self.screen_rect(inst, &camera_from_world, &req.intrinsics))
+            .collect();
+        let overlaps = |a: [u32; 4], b: [u32; 4]| a[0] < b[0] + b[2] && b[0] < a[0] + a[2] && a[1] < b[1] + b[3] && b[1] < a[1] + a[3];
+        let needs_solo: Vec<bool> = (0..n)
+            .map(|i| screen_rects[i][2] > 0 && screen_rects[i][3] > 0 && (0..n).any(|j| j != i && overlaps(screen_rects[i], screen_rects[j])))
+            .collect();
+        for i in (0..n).filter(|&i| needs_solo[i]) {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("solo"),
                 color_attachments: &[clear(&t.solo_layers[i])],
@@ -613,11 +650,12 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_pipeline(&self.solo_pipeline);
-            self.draw_instances(&mut pass, req.instances, Some(i));
+            let [x, y, w, h] = screen_rects[i];
+            pass.set_scissor_rect(x, y, w, h);
+            self.draw_instances(&mut pass, &self.solo_pipeline, req.instances, Some(i));
         }
         encoder.clear_buffer(&self.counts_buffer, 0, None);
-        if n > 0 {
+        if needs_solo.iter().any(|b| *b) {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("count"), timestamp_writes: None });
             pass.set_pipeline(&self.count_pipeline);
             pass.set_bind_group(0, &self.count_bind_group, &[]);
@@ -660,9 +698,16 @@ impl Renderer {
             let color = rows(0);
             let ids: Vec<u16> = bytemuck::cast_slice(&rows(1)).to_vec();
             let nocs: Vec<half::f16> = bytemuck::cast_slice::<u8, u16>(&rows(2)).iter().map(|b| half::f16::from_bits(*b)).collect();
-            let depth: Vec<f32> = bytemuck::cast_slice(&rows(3)).to_vec();
+            let depth: Vec<f32> = bytemuck::cast_slice::<u8, u32>(&rows(3)).iter().map(|b| f32::from_bits(*b)).collect();
             let c = self.readback.counts_offset as usize;
-            let solo_pixels: Vec<u32> = bytemuck::cast_slice::<u8, u32>(&data[c..c + 4 * n]).to_vec();
+            let counted: &[u32] = bytemuck::cast_slice::<u8, u32>(&data[c..c + 4 * n]);
+            let mut visible = vec![0u32; 1 << 16];
+            for &id in &ids {
+                visible[id as usize] += 1;
+            }
+            let solo_pixels: Vec<u32> = (0..n)
+                .map(|i| if needs_solo[i] { counted[i] } else { visible[req.instances[i].id as usize] })
+                .collect();
             RenderOutput {
                 width: self.width,
                 height: self.height,
@@ -679,7 +724,7 @@ impl Renderer {
         Ok(out)
     }
 
-    fn draw_instances(&self, pass: &mut wgpu::RenderPass, instances: &[DrawInstance], only: Option<usize>) {
+    fn draw_instances(&self, pass: &mut wgpu::RenderPass, pipelines: &[wgpu::RenderPipeline; 2], instances: &[DrawInstance], only: Option<usize>) {
         pass.set_bind_group(0, &self.camera_bind_group, &[]);
         for (i, inst) in instances.iter().enumerate() {
             if only.is_some_and(|o| o != i) {
@@ -689,12 +734,37 @@ impl Renderer {
             pass.set_bind_group(1, &self.instance_bind_group, &[(i as u64 * UNIFORM_STRIDE) as u32]);
             pass.set_vertex_buffer(0, mesh.vertex_buffer.slice(..));
             pass.set_index_buffer(mesh.index_buffer.slice(..), wgpu::IndexFormat::Uint32);
-            for (first, count, material, variants) in &mesh.ranges {
-                let m = inst.variant.and_then(|v| variants.get(v).copied().flatten()).unwrap_or(*material);
+            for r in &mesh.ranges {
+                let m = inst.variant.and_then(|v| r.variant_materials.get(v).copied().flatten()).unwrap_or(r.material);
+                pass.set_pipeline(&pipelines[r.double_sided as usize]);
                 pass.set_bind_group(2, &mesh.materials[m].bind_group, &[]);
-                pass.draw_indexed(*first..first + count, 0, 0..1);
+                pass.draw_indexed(r.first..r.first + r.count, 0, 0..1);
             }
         }
+    }
+
+    /// The pixel rectangle [x, y, w, h] that bounds an instance's projected box, clipped to
+    /// the image; the whole image when the box reaches behind the camera.
+    fn screen_rect(&self, inst: &DrawInstance, camera_from_world: &DMat4, k: &Intrinsics) -> [u32; 4] {
+        let half = self.meshes[inst.mesh.0].half_size;
+        let m = *camera_from_world * inst.world_from_object;
+        let (mut u0, mut v0, mut u1, mut v1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for s in crate::conventions::BOX_VERTEX_SIGNS {
+            let p = m.transform_point3(glam::DVec3::from_array(s) * half);
+            if -p.z < NEAR {
+                return [0, 0, self.width, self.height];
+            }
+            let uv = k.project(p).expect("in front");
+            u0 = u0.min(uv.x);
+            v0 = v0.min(uv.y);
+            u1 = u1.max(uv.x);
+            v1 = v1.max(uv.y);
+        }
+        let x0 = u0.floor().clamp(0.0, self.width as f64) as u32;
+        let y0 = v0.floor().clamp(0.0, self.height as f64) as u32;
+        let x1 = (u1.ceil() + 1.0).clamp(0.0, self.width as f64) as u32;
+        let y1 = (v1.ceil() + 1.0).clamp(0.0, self.height as f64) as u32;
+        [x0, y0, x1.saturating_sub(x0), y1.saturating_sub(y0)]
     }
 
     pub fn msaa(&self) -> u32 {

@@ -1,0 +1,136 @@
+//! Helpers shared by the end-to-end tests: run the CLI as a user would, read what it wrote.
+#![allow(dead_code)]
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// `../shared` beside the project, if present. In CI (CI=true) its absence is a failure.
+pub fn shared() -> Option<PathBuf> {
+    let p = root().join("../shared");
+    if p.join("assets").exists() {
+        Some(p)
+    } else {
+        if std::env::var("CI").map(|v| v == "true" || v == "1").unwrap_or(false) {
+            panic!("../shared is missing in CI: tests that need the real assets cannot be skipped there");
+        }
+        eprintln!("SKIPPED: ../shared is not beside the project; the test that needs its real assets did not run");
+        None
+    }
+}
+
+pub fn arsynth(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_arsynth")).args(args).output().expect("running arsynth")
+}
+
+pub fn assert_ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "arsynth failed\nstdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+pub fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// A config over the bundled scene and shoe, `extra` TOML first (top-level keys, tables).
+pub fn config_text(extra: &str) -> String {
+    let r = root();
+    let mut text = format!("{extra}\n\n[[scenes]]\npath = \"{}\"\n", r.join("scenes/procedural-floor").display());
+    if !extra.contains("[[meshes]]") {
+        text += &format!("\n[[meshes]]\npath = \"{}\"\n", r.join("meshes/procedural-shoe/shoe.obj").display());
+    }
+    text
+}
+
+pub fn write(path: &Path, text: &str) {
+    if let Some(d) = path.parent() {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    std::fs::write(path, text).unwrap();
+}
+
+/// Runs `generate` with `config` into `out`, panicking with the CLI's output on failure.
+pub fn generate(dir: &Path, config: &str, out: &Path, extra_args: &[&str]) {
+    let cfg = dir.join("config.toml");
+    write(&cfg, config);
+    let mut args = vec!["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    args.extend_from_slice(extra_args);
+    assert_ok(&arsynth(&args));
+}
+
+pub struct FrameData {
+    pub dir: PathBuf,
+    pub labels: Value,
+    pub width: usize,
+    pub height: usize,
+    pub mask: Vec<u16>,
+    pub nocs: Vec<[f32; 3]>,
+    pub depth: Vec<f32>,
+}
+
+/// Every frame of a dataset, in path order.
+pub fn frames(out: &Path) -> Vec<FrameData> {
+    let mut label_files = Vec::new();
+    let mut stack = vec![out.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.to_string_lossy().ends_with(".labels.json") {
+                label_files.push(p);
+            }
+        }
+    }
+    label_files.sort();
+    label_files
+        .into_iter()
+        .map(|lp| {
+            let labels: Value = serde_json::from_str(&std::fs::read_to_string(&lp).unwrap()).unwrap();
+            let stem = lp.to_string_lossy().trim_end_matches(".labels.json").to_string();
+            let (w, h, mask) = arsynth::output::read_mask(Path::new(&format!("{stem}.mask.png"))).unwrap();
+            let (nw, nh, nocs) = arsynth::output::read_nocs(Path::new(&format!("{stem}.nocs.exr"))).unwrap();
+            let (dw, dh, depth) = arsynth::output::read_depth(Path::new(&format!("{stem}.depth.exr"))).unwrap();
+            assert_eq!((w as usize, h as usize), (nw, nh));
+            assert_eq!((nw, nh), (dw, dh));
+            assert_eq!(labels["image"]["width"].as_u64().unwrap() as usize, nw);
+            FrameData { dir: lp.parent().unwrap().to_path_buf(), labels, width: nw, height: nh, mask, nocs, depth }
+        })
+        .collect()
+}
+
+pub fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+pub fn vec3(v: &Value) -> [f64; 3] {
+    [f(&v[0]), f(&v[1]), f(&v[2])]
+}
+
+pub fn mat3(v: &Value) -> [[f64; 3]; 3] {
+    [vec3(&v[0]), vec3(&v[1]), vec3(&v[2])]
+}
+
+/// Row-major R · x.
+pub fn mul(r: &[[f64; 3]; 3], x: [f64; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|i| r[i][0] * x[0] + r[i][1] * x[1] + r[i][2] * x[2])
+}
+
+/// Camera intrinsics (fx, fy, cx, cy) from the labels.
+pub fn intrinsics(labels: &Value) -> [f64; 4] {
+    let k = &labels["camera"]["intrinsics"];
+    [f(&k[0][0]), f(&k[1][1]), f(&k[0][2]), f(&k[1][2])]
+}
+
+/// DESIGN.md's projection, written out here independently of the crate.
+pub fn project(k: [f64; 4], p: [f64; 3]) -> [f64; 2] {
+    [k[2] + k[0] * p[0] / -p[2], k[3] - k[1] * p[1] / -p[2]]
+}

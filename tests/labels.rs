@@ -1,0 +1,267 @@
+//! Labels checked against independent computations on a dataset made by the CLI:
+//! box re-projection, mask inside the projected hull, NOCS re-projection, depth vs NOCS,
+//! mask statistics, id stability, visibility of isolated objects.
+
+mod common;
+use common::*;
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+/// One dataset shared by the tests of this file (generated once).
+fn dataset() -> &'static (tempfile::TempDir, PathBuf) {
+    static DATA: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    DATA.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("out");
+        let cfg = config_text("seed = 7\n[sequences]\nper_scene = 2\nframes = 6\nobjects = [2, 4]\n");
+        generate(dir.path(), &cfg, &out, &[]);
+        (dir, out)
+    })
+}
+
+/// The 8 box vertices from R, t, scale exactly as DESIGN.md defines them.
+fn box_keypoints(obj: &serde_json::Value) -> Vec<[f64; 3]> {
+    let r = mat3(&obj["rotation"]);
+    let t = vec3(&obj["translation"]);
+    let s = vec3(&obj["scale"]);
+    let mut out = vec![t];
+    for sx in [-1.0, 1.0] {
+        for sy in [-1.0, 1.0] {
+            for sz in [-1.0, 1.0] {
+                let local = [sx * 0.5 * s[0], sy * 0.5 * s[1], sz * 0.5 * s[2]];
+                let p = mul(&r, local);
+                out.push([p[0] + t[0], p[1] + t[1], p[2] + t[2]]);
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn dataset_has_frames_objects_and_manifest() {
+    let (_, out) = dataset();
+    let frames = frames(out);
+    assert_eq!(frames.len(), 12);
+    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["counts"]["frames"], 12);
+    assert!(manifest["adapter"]["name"].as_str().unwrap().len() > 2);
+    assert_eq!(manifest["seed"], 7);
+    let labelled: usize = frames.iter().map(|fr| fr.labels["objects"].as_array().unwrap().len()).sum();
+    assert_eq!(manifest["counts"]["objects"].as_u64().unwrap() as usize, labelled);
+    assert!(labelled >= 12, "expected objects in most frames, got {labelled}");
+}
+
+#[test]
+fn keypoints_match_reprojection_of_the_labelled_box() {
+    let (_, out) = dataset();
+    let mut checked = 0;
+    for fr in frames(out) {
+        let k = intrinsics(&fr.labels);
+        let (w, h) = (fr.width as f64, fr.height as f64);
+        for obj in fr.labels["objects"].as_array().unwrap() {
+            let kp3 = box_keypoints(obj);
+            for (i, p) in kp3.iter().enumerate() {
+                let uv = project(k, *p);
+                let l2 = &obj["keypoints_2d"][i];
+                assert!((uv[0] - f(&l2[0])).abs() < 1e-4 && (uv[1] - f(&l2[1])).abs() < 1e-4, "keypoint {i}: {uv:?} vs {l2}");
+                let l3 = vec3(&obj["keypoints_3d"][i]);
+                assert!((0..3).all(|c| (l3[c] - p[c]).abs() < 1e-9));
+                let n = &obj["keypoints_normalized"][i];
+                assert!((f(&n[0]) - uv[0] / w).abs() < 1e-9 && (f(&n[1]) - uv[1] / h).abs() < 1e-9);
+                assert!((f(&n[2]) + p[2]).abs() < 1e-9, "normalized depth is −Z");
+                checked += 1;
+            }
+            // The world box seen through world_from_camera is the camera box.
+            let m = &fr.labels["camera"]["world_from_camera"];
+            let rw = mat3(&obj["world_rotation"]);
+            let tw = vec3(&obj["world_translation"]);
+            let rc = mat3(&obj["rotation"]);
+            let tc = vec3(&obj["translation"]);
+            let wfc = [[f(&m[0][0]), f(&m[0][1]), f(&m[0][2])], [f(&m[1][0]), f(&m[1][1]), f(&m[1][2])], [f(&m[2][0]), f(&m[2][1]), f(&m[2][2])]];
+            let t = [f(&m[0][3]), f(&m[1][3]), f(&m[2][3])];
+            let tw2 = mul(&wfc, tc);
+            assert!((0..3).all(|c| (tw2[c] + t[c] - tw[c]).abs() < 1e-9));
+            for c in 0..3 {
+                let col = mul(&wfc, [rc[0][c], rc[1][c], rc[2][c]]);
+                assert!((0..3).all(|r| (col[r] - rw[r][c]).abs() < 1e-9));
+            }
+            // Upright: the box's up axis is the world's up.
+            assert!((rw[1][1] - 1.0).abs() < 1e-9, "box y axis must be world +y: {rw:?}");
+        }
+    }
+    assert!(checked > 0);
+}
+
+fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+}
+
+/// Andrew's monotone chain, counter-clockwise.
+fn hull(mut pts: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
+    pts.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let mut lower: Vec<[f64; 2]> = Vec::new();
+    for p in &pts {
+        while lower.len() >= 2 && cross(lower[lower.len() - 2], lower[lower.len() - 1], *p) <= 0.0 {
+            lower.pop();
+        }
+        lower.push(*p);
+    }
+    let mut upper: Vec<[f64; 2]> = Vec::new();
+    for p in pts.iter().rev() {
+        while upper.len() >= 2 && cross(upper[upper.len() - 2], upper[upper.len() - 1], *p) <= 0.0 {
+            upper.pop();
+        }
+        upper.push(*p);
+    }
+    lower.pop();
+    upper.pop();
+    lower.extend(upper);
+    lower
+}
+
+#[test]
+fn every_mask_pixel_lies_inside_its_projected_box_hull() {
+    let (_, out) = dataset();
+    let mut pixels = 0;
+    for fr in frames(out) {
+        let k = intrinsics(&fr.labels);
+        for obj in fr.labels["objects"].as_array().unwrap() {
+            let id = obj["id"].as_u64().unwrap() as u16;
+            let kp = box_keypoints(obj);
+            if kp.iter().any(|p| p[2] >= 0.0) {
+                continue; // a vertex behind the camera has no finite projection
+            }
+            let h = hull(kp[1..].iter().map(|p| project(k, *p)).collect());
+            for (i, &m) in fr.mask.iter().enumerate() {
+                if m != id {
+                    continue;
+                }
+                let c = [(i % fr.width) as f64 + 0.5, (i / fr.width) as f64 + 0.5];
+                let inside = (0..h.len()).all(|j| cross(h[j], h[(j + 1) % h.len()], c) >= -1e-9);
+                assert!(inside, "object {id}: mask pixel centre {c:?} outside its projected box in {}", fr.dir.display());
+                pixels += 1;
+            }
+        }
+    }
+    assert!(pixels > 1000);
+}
+
+/// NOCS → object → camera through the labelled pose, and its projection and depth.
+fn nocs_point(obj: &serde_json::Value, nocs: [f32; 3]) -> [f64; 3] {
+    let r = mat3(&obj["rotation"]);
+    let t = vec3(&obj["translation"]);
+    let s = vec3(&obj["scale"]);
+    let diag = (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
+    let p_obj = nocs.map(|v| (v as f64 - 0.5) * diag);
+    let p = mul(&r, p_obj);
+    [p[0] + t[0], p[1] + t[1], p[2] + t[2]]
+}
+
+#[test]
+fn nocs_reprojects_onto_its_own_pixel_and_matches_depth() {
+    let (_, out) = dataset();
+    let (mut total, mut within, mut depth_ok) = (0usize, 0usize, 0usize);
+    for fr in frames(out) {
+        let k = intrinsics(&fr.labels);
+        for obj in fr.labels["objects"].as_array().unwrap() {
+            let id = obj["id"].as_u64().unwrap() as u16;
+            for (i, &m) in fr.mask.iter().enumerate() {
+                if m != id {
+                    continue;
+                }
+                let n = fr.nocs[i];
+                assert!(n.iter().all(|v| (0.0..=1.0).contains(v)), "NOCS {n:?} outside [0, 1]");
+                let p = nocs_point(obj, n);
+                let uv = project(k, p);
+                let c = [(i % fr.width) as f64 + 0.5, (i / fr.width) as f64 + 0.5];
+                total += 1;
+                if ((uv[0] - c[0]).powi(2) + (uv[1] - c[1]).powi(2)).sqrt() <= 1.0 {
+                    within += 1;
+                }
+                if (fr.depth[i] as f64 - -p[2]).abs() <= 1e-3 {
+                    depth_ok += 1;
+                }
+            }
+        }
+        // Background: no depth, no NOCS.
+        for (i, &m) in fr.mask.iter().enumerate() {
+            if m == 0 {
+                assert_eq!(fr.depth[i], 0.0);
+                assert_eq!(fr.nocs[i], [0.0; 3]);
+            }
+        }
+    }
+    assert!(total > 1000);
+    let share = within as f64 / total as f64;
+    assert!(share >= 0.99, "only {:.4} of {total} NOCS pixels re-project within 1 px", share);
+    assert_eq!(depth_ok, total, "depth differs from the NOCS point's depth by more than 1 mm");
+}
+
+#[test]
+fn mask_statistics_match_the_labels() {
+    let (_, out) = dataset();
+    for fr in frames(out) {
+        let objects = fr.labels["objects"].as_array().unwrap();
+        let ids: Vec<u64> = objects.iter().map(|o| o["id"].as_u64().unwrap()).collect();
+        for &m in &fr.mask {
+            assert!(m == 0 || ids.contains(&(m as u64)), "mask value {m} has no label");
+        }
+        for obj in objects {
+            let id = obj["id"].as_u64().unwrap() as u16;
+            let mut n = 0u64;
+            let (mut u0, mut v0, mut u1, mut v1) = (usize::MAX, usize::MAX, 0, 0);
+            for (i, &m) in fr.mask.iter().enumerate() {
+                if m == id {
+                    n += 1;
+                    let (x, y) = (i % fr.width, i / fr.width);
+                    u0 = u0.min(x);
+                    v0 = v0.min(y);
+                    u1 = u1.max(x + 1);
+                    v1 = v1.max(y + 1);
+                }
+            }
+            assert_eq!(obj["pixels"].as_u64().unwrap(), n);
+            if n > 0 {
+                let b = &obj["bbox_mask"];
+                assert_eq!([f(&b[0]), f(&b[1]), f(&b[2]), f(&b[3])], [u0 as f64, v0 as f64, u1 as f64, v1 as f64]);
+            }
+            let vis = f(&obj["visibility"]);
+            assert!((0.0..=1.0).contains(&vis));
+            let bp = &obj["bbox_projected"];
+            let kp: Vec<[f64; 2]> = (1..9).map(|i| [f(&obj["keypoints_2d"][i][0]), f(&obj["keypoints_2d"][i][1])]).collect();
+            assert!((f(&bp[0]) - kp.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min)).abs() < 1e-9);
+            assert!((f(&bp[3]) - kp.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max)).abs() < 1e-9);
+            assert!(obj["mesh"].as_str().unwrap() == "shoe" && obj["category"] == "shoe");
+        }
+    }
+}
+
+#[test]
+fn objects_keep_their_id_and_world_pose_through_a_sequence() {
+    let (_, out) = dataset();
+    let mut poses: std::collections::HashMap<(PathBuf, u64), (serde_json::Value, serde_json::Value)> = Default::default();
+    for fr in frames(out) {
+        for obj in fr.labels["objects"].as_array().unwrap() {
+            let key = (fr.dir.clone(), obj["id"].as_u64().unwrap());
+            let pose = (obj["world_rotation"].clone(), obj["world_translation"].clone());
+            let prev = poses.entry(key).or_insert_with(|| pose.clone());
+            assert_eq!(*prev, pose, "object moved within its sequence");
+        }
+    }
+}
+
+#[test]
+fn an_isolated_object_is_fully_visible() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let cfg = config_text("seed = 3\n[sequences]\nper_scene = 3\nframes = 3\nobjects = [1, 1]\n");
+    generate(dir.path(), &cfg, &out, &[]);
+    let mut n = 0;
+    for fr in frames(&out) {
+        for obj in fr.labels["objects"].as_array().unwrap() {
+            assert_eq!(f(&obj["visibility"]), 1.0, "a lone object cannot be occluded");
+            n += 1;
+        }
+    }
+    assert!(n >= 6);
+}

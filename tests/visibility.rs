@@ -1,0 +1,70 @@
+//! Visibility with a planted occlusion: one shoe placed right in front of another along the
+//! camera's view must leave the far one partly hidden (visibility < 1) and the near one whole.
+
+use arsynth::config::Config;
+use arsynth::generate::{self, Job, PreparedRenderer, SequencePlan};
+use arsynth::labels::{frame_labels, LabelInput};
+use arsynth::placement::{standing_box, PlacedObject};
+use arsynth::render::GpuContext;
+use glam::{DVec2, DVec3};
+
+#[test]
+fn an_occluded_object_has_visibility_below_one() {
+    let config = Config::bundled();
+    let (scenes, meshes, _) = generate::load_inputs(&config).unwrap();
+    let scene = &scenes[0];
+    let plane = &scene.planes[0];
+    let frame = &scene.frames[0];
+    let eye = frame.world_from_camera.transform_point3(DVec3::ZERO);
+    let centre_ray = frame.world_from_camera.transform_vector3(frame.intrinsics.ray(DVec2::new(
+        scene.width as f64 / 2.0,
+        scene.height as f64 / 2.0,
+    )));
+    let far_xz = plane.intersect_ray(eye, centre_ray).expect("the camera sees the floor");
+    let plane_from_world = plane.world_from_plane.inverse();
+    let eye_xz = plane_from_world.transform_point3(eye);
+    let away = (far_xz - DVec2::new(eye_xz.x, eye_xz.z)).normalize();
+    let near_xz = far_xz - away * 0.12;
+    // The near shoe stands on a raised stand (a copy of the floor 6 cm up), so that it hides
+    // the lower part of the far one whatever the camera's elevation.
+    let mut stand = plane.clone();
+    stand.world_from_plane = glam::DMat4::from_translation(DVec3::new(0.0, 0.06, 0.0)) * plane.world_from_plane;
+    // Broadside to the camera: the shoe's +z across the view direction.
+    let yaw = (-away.y).atan2(away.x);
+    let size = meshes[0].box_size;
+    let object = |id: u16, xz: DVec2, on: &arsynth::scene::Plane| PlacedObject {
+        id,
+        mesh: 0,
+        variant: None,
+        plane: 0,
+        scale: 1.0,
+        yaw,
+        plane_xz: xz,
+        world_box: standing_box(on, xz, yaw, size),
+    };
+    let objects = vec![object(1, near_xz, &stand), object(2, far_xz, plane)];
+    let plan = SequencePlan { scene: 0, name: "occlusion".into(), frames: vec![0], objects };
+    let job = Job { config: config.clone(), scenes: scenes.clone(), meshes: meshes.clone(), plans: vec![plan], warnings: vec![], placement_ms: 0.0 };
+    let ctx = GpuContext::new(config.render.backend).unwrap();
+    let mut renderer = PreparedRenderer::new(ctx, &job.meshes, scene.width, scene.height, 4).unwrap();
+    let out = renderer.render(&job, &job.plans[0], 0).unwrap();
+    let labels = frame_labels(&LabelInput {
+        scene: &job.scenes[0],
+        sequence: "occlusion",
+        index: 0,
+        scene_frame: 0,
+        image_file: String::new(),
+        objects: &job.plans[0].objects,
+        meshes: &job.meshes,
+        ids: &out.ids,
+        solo_pixels: &out.solo_pixels,
+    });
+    assert_eq!(labels.objects.len(), 2);
+    let near = &labels.objects[0];
+    let far = &labels.objects[1];
+    assert_eq!(near.visibility, 1.0, "nothing stands in front of the near shoe");
+    assert!(far.visibility < 0.95 && far.visibility > 0.05, "far shoe visibility {}", far.visibility);
+    // The denominator is the far shoe's own unoccluded coverage: more than what is visible.
+    assert!(out.solo_pixels[1] > far.pixels);
+    assert_eq!(out.solo_pixels[0], near.pixels);
+}
