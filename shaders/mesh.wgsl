@@ -24,6 +24,9 @@ struct MaterialParams {
     base_color: vec4<f32>,
     // metallic, roughness, normal scale, occlusion strength
     pbr: vec4<f32>,
+    // has metallic-roughness, normal, occlusion texture: untextured slots are not sampled
+    // (texture sampling dominates shading cost on software rasterizers).
+    has: vec4<u32>,
 };
 
 @group(0) @binding(0) var<uniform> camera: Camera;
@@ -124,9 +127,14 @@ fn perturb_normal(n: vec3<f32>, p: vec3<f32>, uv: vec2<f32>, sampled: vec3<f32>)
 @fragment
 fn fs_color(in: VertexOut) -> @location(0) vec4<f32> {
     let base_tex = textureSample(base_color_tex, tex_sampler, in.uv);
-    let mr = textureSample(metallic_roughness_tex, tex_sampler, in.uv);
-    let nmap = textureSample(normal_tex, tex_sampler, in.uv).xyz * 2.0 - vec3<f32>(1.0);
-    let occ = textureSample(occlusion_tex, tex_sampler, in.uv).r;
+    var mr = vec4<f32>(1.0);
+    if (material.has.x != 0u) {
+        mr = textureSample(metallic_roughness_tex, tex_sampler, in.uv);
+    }
+    var occ = 1.0;
+    if (material.has.z != 0u) {
+        occ = textureSample(occlusion_tex, tex_sampler, in.uv).r;
+    }
 
     let albedo = (material.base_color * base_tex).rgb;
     let metallic = clamp(material.pbr.x * mr.b, 0.0, 1.0);
@@ -139,7 +147,10 @@ fn fs_color(in: VertexOut) -> @location(0) vec4<f32> {
     if (dot(n, v) < 0.0) {
         n = -n;
     }
-    n = perturb_normal(n, in.world_pos, in.uv, nmap);
+    if (material.has.y != 0u) {
+        let nmap = textureSample(normal_tex, tex_sampler, in.uv).xyz * 2.0 - vec3<f32>(1.0);
+        n = perturb_normal(n, in.world_pos, in.uv, nmap);
+    }
     let l = normalize(-camera.light_dir.xyz);
     let h = normalize(l + v);
     let n_dot_l = max(dot(n, l), 0.0);

@@ -14,7 +14,8 @@ pub struct Config {
     pub seed: u64,
     /// Dataset folder.
     pub out: PathBuf,
-    /// Encoder threads; 0 = all cores. Outputs do not depend on it.
+    /// Encoder threads; 0 = all cores. Outputs do not depend on it, so the manifest leaves it out.
+    #[serde(skip_serializing)]
     pub threads: usize,
     pub scenes: Vec<SceneEntry>,
     pub meshes: Vec<MeshEntry>,

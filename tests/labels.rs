@@ -19,24 +19,6 @@ fn dataset() -> &'static (tempfile::TempDir, PathBuf) {
     })
 }
 
-/// The 8 box vertices from R, t, scale exactly as DESIGN.md defines them.
-fn box_keypoints(obj: &serde_json::Value) -> Vec<[f64; 3]> {
-    let r = mat3(&obj["rotation"]);
-    let t = vec3(&obj["translation"]);
-    let s = vec3(&obj["scale"]);
-    let mut out = vec![t];
-    for sx in [-1.0, 1.0] {
-        for sy in [-1.0, 1.0] {
-            for sz in [-1.0, 1.0] {
-                let local = [sx * 0.5 * s[0], sy * 0.5 * s[1], sz * 0.5 * s[2]];
-                let p = mul(&r, local);
-                out.push([p[0] + t[0], p[1] + t[1], p[2] + t[2]]);
-            }
-        }
-    }
-    out
-}
-
 #[test]
 fn dataset_has_frames_objects_and_manifest() {
     let (_, out) = dataset();
@@ -146,55 +128,10 @@ fn every_mask_pixel_lies_inside_its_projected_box_hull() {
     assert!(pixels > 1000);
 }
 
-/// NOCS → object → camera through the labelled pose, and its projection and depth.
-fn nocs_point(obj: &serde_json::Value, nocs: [f32; 3]) -> [f64; 3] {
-    let r = mat3(&obj["rotation"]);
-    let t = vec3(&obj["translation"]);
-    let s = vec3(&obj["scale"]);
-    let diag = (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
-    let p_obj = nocs.map(|v| (v as f64 - 0.5) * diag);
-    let p = mul(&r, p_obj);
-    [p[0] + t[0], p[1] + t[1], p[2] + t[2]]
-}
-
 #[test]
 fn nocs_reprojects_onto_its_own_pixel_and_matches_depth() {
     let (_, out) = dataset();
-    let (mut total, mut within, mut depth_ok) = (0usize, 0usize, 0usize);
-    for fr in frames(out) {
-        let k = intrinsics(&fr.labels);
-        for obj in fr.labels["objects"].as_array().unwrap() {
-            let id = obj["id"].as_u64().unwrap() as u16;
-            for (i, &m) in fr.mask.iter().enumerate() {
-                if m != id {
-                    continue;
-                }
-                let n = fr.nocs[i];
-                assert!(n.iter().all(|v| (0.0..=1.0).contains(v)), "NOCS {n:?} outside [0, 1]");
-                let p = nocs_point(obj, n);
-                let uv = project(k, p);
-                let c = [(i % fr.width) as f64 + 0.5, (i / fr.width) as f64 + 0.5];
-                total += 1;
-                if ((uv[0] - c[0]).powi(2) + (uv[1] - c[1]).powi(2)).sqrt() <= 1.0 {
-                    within += 1;
-                }
-                if (fr.depth[i] as f64 - -p[2]).abs() <= 1e-3 {
-                    depth_ok += 1;
-                }
-            }
-        }
-        // Background: no depth, no NOCS.
-        for (i, &m) in fr.mask.iter().enumerate() {
-            if m == 0 {
-                assert_eq!(fr.depth[i], 0.0);
-                assert_eq!(fr.nocs[i], [0.0; 3]);
-            }
-        }
-    }
-    assert!(total > 1000);
-    let share = within as f64 / total as f64;
-    assert!(share >= 0.99, "only {:.4} of {total} NOCS pixels re-project within 1 px", share);
-    assert_eq!(depth_ok, total, "depth differs from the NOCS point's depth by more than 1 mm");
+    check_nocs_and_depth(out);
 }
 
 #[test]

@@ -58,6 +58,7 @@ struct InstanceUniform {
 struct MaterialUniform {
     base_color: [f32; 4],
     pbr: [f32; 4],
+    has: [u32; 4],
 }
 
 /// Lighting for one frame, already in linear RGB.
@@ -496,6 +497,13 @@ impl Renderer {
                 let params = MaterialUniform {
                     base_color: m.base_color_factor,
                     pbr: [m.metallic_factor, m.roughness_factor, m.normal_scale, m.occlusion_strength],
+                    has: [m.metallic_roughness_texture, m.normal_texture, m.occlusion_texture]
+                        .map(|t| u32::from(t.is_some()))
+                        .into_iter()
+                        .chain([0])
+                        .collect::<Vec<_>>()
+                        .try_into()
+                        .unwrap(),
                 };
                 let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                     label: Some(&m.name),

@@ -1,0 +1,44 @@
+//! The same config and seed give byte-identical datasets with 1 thread and with all threads.
+
+mod common;
+use common::*;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.insert(p.strip_prefix(dir).unwrap().display().to_string(), std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn one_thread_and_all_threads_write_identical_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_text("seed = 11\n[sequences]\nper_scene = 2\nframes = 5\nobjects = [2, 3]\n");
+    let out = dir.path().join("out");
+    let a = dir.path().join("a");
+    generate(&dir.path().join("cfg"), &cfg, &out, &["--threads", "1"]);
+    std::fs::rename(&out, &a).unwrap();
+    generate(&dir.path().join("cfg"), &cfg, &out, &["--threads", "0"]);
+    let (ta, tb) = (tree(&a), tree(&out));
+    assert_eq!(ta.keys().collect::<Vec<_>>(), tb.keys().collect::<Vec<_>>());
+    assert!(ta.len() > 40, "{} files", ta.len());
+    for (name, bytes) in &ta {
+        assert!(bytes == &tb[name], "{name} differs between 1 thread and all threads");
+    }
+    // A different seed gives a different dataset.
+    let c = dir.path().join("c");
+    generate(&dir.path().join("other"), &cfg, &c, &["--seed", "12"]);
+    let tc = tree(&c);
+    assert!(ta.iter().any(|(k, v)| tc.get(k) != Some(v)));
+}

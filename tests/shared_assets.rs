@@ -1,0 +1,60 @@
+//! The real assets in ../shared: the glTF shoe with material variants and the two GSO OBJs
+//! (z-up, metric, texture missing). Skipped loudly without ../shared; never skipped in CI.
+
+mod common;
+use common::*;
+use std::collections::HashSet;
+
+#[test]
+fn gltf_variants_shoe_gets_different_variants_and_exact_labels() {
+    let Some(shared) = shared() else { return };
+    let mesh = shared.join("assets/meshes/materials-variants-shoe/MaterialsVariantsShoe.gltf");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let cfg = config_text(&format!(
+        "seed = 2\n[sequences]\nper_scene = 2\nframes = 3\nobjects = [3, 3]\n\n[[meshes]]\npath = \"{}\"\n",
+        mesh.display()
+    ));
+    generate(dir.path(), &cfg, &out, &[]);
+    let mut variants = HashSet::new();
+    for fr in frames(&out) {
+        for obj in fr.labels["objects"].as_array().unwrap() {
+            assert_eq!(obj["mesh"], "MaterialsVariantsShoe");
+            variants.insert(obj["variant"].as_str().unwrap().to_string());
+        }
+    }
+    assert!(variants.len() >= 2, "instances should differ in material variant: {variants:?}");
+    check_nocs_and_depth(&out);
+    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let attributions = manifest["attributions"].to_string();
+    assert!(attributions.contains("CC BY 4.0") && attributions.contains("Shopify"), "{attributions}");
+}
+
+#[test]
+fn gso_objs_warn_about_their_missing_texture_and_stand_upright() {
+    let Some(shared) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let mut meshes = String::new();
+    for m in ["gso-asics-gel1140v", "gso-tieks-ballet-flats"] {
+        meshes += &format!("[[meshes]]\npath = \"{}\"\n", shared.join("assets/meshes").join(m).join("model.obj").display());
+    }
+    let cfg = config_text(&format!("seed = 4\n[sequences]\nper_scene = 2\nframes = 3\nobjects = [2, 3]\n\n{meshes}"));
+    let cfg_path = dir.path().join("config.toml");
+    write(&cfg_path, &cfg);
+    let r = arsynth(&["generate", "--quiet", "--config", cfg_path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_ok(&r);
+    let err = stderr(&r);
+    for m in ["gso-asics-gel1140v", "gso-tieks-ballet-flats"] {
+        assert!(err.contains(&format!("{m}/texture.png")), "no warning for {m}'s missing texture:\n{err}");
+    }
+    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    for mesh in manifest["meshes"].as_array().unwrap() {
+        // GSO scans are z-up: the source +z must become the object's up.
+        assert_eq!(mesh["canonical_frame"]["up"], "+z", "{mesh}");
+        let b = vec3(&mesh["box_size"]);
+        assert!(b[2] > b[0] && b[2] > b[1], "a shoe is longest front to back: {b:?}");
+        assert!((0.2..0.33).contains(&b[2]), "metric length {}", b[2]);
+    }
+    check_nocs_and_depth(&out);
+}
