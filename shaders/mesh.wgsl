@@ -1,8 +1,10 @@
 // arsynth mesh shaders. One vertex stage, three fragment stages:
-//  - fs_labels: instance id, NOCS and depth (−Z, metres) at pixel centres, never blended;
-//  - fs_color:  PBR metallic-roughness with an ambient term and one directional light,
-//               linear premultiplied colour + coverage alpha (composited over the frame on the CPU);
-//  - fs_solo:   coverage of one object alone (for visibility).
+//  - fs_main:     one sample at the pixel centre: instance id, NOCS, depth (−Z, metres), never
+//                 blended, and the shaded colour (PBR metallic-roughness, an ambient term and one
+//                 directional light), all of the same surface point;
+//  - fs_coverage: multisampled silhouette coverage, the anti-aliasing weight of the colour
+//                 (shading runs once per pixel, not once per sample);
+//  - fs_solo:     coverage of one object alone (for visibility).
 
 struct Camera {
     view: mat4x4<f32>,        // camera_from_world
@@ -68,20 +70,27 @@ fn vs_main(v: VertexIn) -> VertexOut {
     return out;
 }
 
-struct LabelsOut {
+struct MainOut {
     @location(0) id: u32,
     @location(1) nocs: vec4<f32>,
     // −Z as the bits of an f32 (R32Float is not renderable on every backend).
     @location(2) depth: u32,
+    @location(3) color: vec4<f32>,
 };
 
 @fragment
-fn fs_labels(in: VertexOut) -> LabelsOut {
-    var out: LabelsOut;
+fn fs_main(in: VertexOut) -> MainOut {
+    var out: MainOut;
     out.id = instance.id.x;
     out.nocs = vec4<f32>(in.nocs, 1.0);
     out.depth = bitcast<u32>(in.depth);
+    out.color = vec4<f32>(shade(in), 1.0);
     return out;
+}
+
+@fragment
+fn fs_coverage(in: VertexOut) -> @location(0) vec4<f32> {
+    return vec4<f32>(1.0);
 }
 
 @fragment
@@ -124,8 +133,7 @@ fn perturb_normal(n: vec3<f32>, p: vec3<f32>, uv: vec2<f32>, sampled: vec3<f32>)
     return normalize(tbn * m);
 }
 
-@fragment
-fn fs_color(in: VertexOut) -> @location(0) vec4<f32> {
+fn shade(in: VertexOut) -> vec3<f32> {
     let base_tex = textureSample(base_color_tex, tex_sampler, in.uv);
     var mr = vec4<f32>(1.0);
     if (material.has.x != 0u) {
@@ -164,6 +172,5 @@ fn fs_color(in: VertexOut) -> @location(0) vec4<f32> {
     let direct = (diffuse + specular) * camera.light_color.rgb * n_dot_l;
     // Ambient: Lambertian irradiance from a uniform environment plus a rough specular share.
     let ambient = camera.ambient.rgb * ao * ((1.0 - metallic) * albedo + f0 * (1.0 - roughness * 0.7) * 0.5);
-    let color = min(direct + ambient, vec3<f32>(1.0));
-    return vec4<f32>(color, 1.0);
+    return min(direct + ambient, vec3<f32>(1.0));
 }

@@ -3,7 +3,7 @@
 //! along a handheld-like camera path, or along a real ARKit trajectory when one is given.
 
 use crate::assets::{procedural_shoe, CanonicalFrame, Axis, Material, MeshAsset, Primitive, Texture, Vertex};
-use crate::color::composite_over;
+use crate::color::composite_covered;
 use crate::config::LightingConfig;
 use crate::conventions::{mat4_to_rows, Intrinsics};
 use crate::lighting::lighting_for;
@@ -225,7 +225,7 @@ pub fn make_scene(dir: &Path, spec: &SceneSpec) -> Result<usize> {
             instances: &[DrawInstance { mesh: handle, variant: None, world_from_object: floor_pose, id: 1 }],
         })?;
         let mut rgb = vec![0u8; (w * h * 3) as usize];
-        composite_over(&out.color, &wall, &mut rgb);
+        composite_covered(&out.color, &out.coverage, w as usize, &wall, &mut rgb);
         let name = format!("frames/{i:06}.jpg");
         let mut jpeg = Vec::new();
         image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 90)

@@ -1,4 +1,4 @@
-//! Colour: sRGB transfer functions, premultiplied compositing over a frame, colour temperature.
+//! Colour: sRGB transfer functions, coverage-weighted compositing over a frame, colour temperature.
 
 use glam::DVec3;
 use std::sync::OnceLock;
@@ -50,19 +50,43 @@ fn encode_fast(l: f32) -> u8 {
     lut_to_srgb()[(s * ENCODE_STEPS as f32 + 0.5) as usize]
 }
 
-/// Composites premultiplied, sRGB-encoded RGBA over an RGB8 frame, in linear light.
-/// Pixels with zero coverage keep the frame's bytes exactly.
-pub fn composite_over(premultiplied_rgba: &[u8], background_rgb: &[u8], out_rgb: &mut [u8]) {
+/// Composites rendered objects over an RGB8 frame, in linear light. `color` holds the shaded
+/// colour (sRGB RGBA) where a pixel centre is covered (alpha 255); `coverage` is the share of
+/// each pixel the objects cover (MSAA samples). An edge pixel whose centre is not covered takes
+/// its colour from a covered neighbour. Pixels with zero coverage keep the frame's bytes exactly.
+pub fn composite_covered(color: &[u8], coverage: &[u8], width: usize, background_rgb: &[u8], out_rgb: &mut [u8]) {
     let to_lin = lut_to_linear();
-    for ((src, bg), dst) in premultiplied_rgba.chunks_exact(4).zip(background_rgb.chunks_exact(3)).zip(out_rgb.chunks_exact_mut(3)) {
-        match src[3] {
-            0 => dst.copy_from_slice(bg),
-            255 => dst.copy_from_slice(&src[..3]),
-            a => {
-                let keep = 1.0 - a as f32 / 255.0;
-                for c in 0..3 {
-                    dst[c] = encode_fast(to_lin[src[c] as usize] + keep * to_lin[bg[c] as usize]);
-                }
+    let height = coverage.len() / width.max(1);
+    const NEIGHBOURS: [(isize, isize); 8] = [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)];
+    for (i, &a) in coverage.iter().enumerate() {
+        let bg = &background_rgb[i * 3..i * 3 + 3];
+        let dst = &mut out_rgb[i * 3..i * 3 + 3];
+        if a == 0 {
+            dst.copy_from_slice(bg);
+            continue;
+        }
+        let source = if color[i * 4 + 3] == 255 {
+            Some(i)
+        } else {
+            let (x, y) = ((i % width) as isize, (i / width) as isize);
+            NEIGHBOURS.iter().find_map(|(dx, dy)| {
+                let (nx, ny) = (x + dx, y + dy);
+                let inside = nx >= 0 && ny >= 0 && (nx as usize) < width && (ny as usize) < height;
+                let j = ny as usize * width + nx as usize;
+                (inside && color[j * 4 + 3] == 255).then_some(j)
+            })
+        };
+        let Some(j) = source else {
+            dst.copy_from_slice(bg);
+            continue;
+        };
+        let src = &color[j * 4..j * 4 + 3];
+        if a == 255 {
+            dst.copy_from_slice(src);
+        } else {
+            let alpha = a as f32 / 255.0;
+            for c in 0..3 {
+                dst[c] = encode_fast(alpha * to_lin[src[c] as usize] + (1.0 - alpha) * to_lin[bg[c] as usize]);
             }
         }
     }
@@ -116,13 +140,16 @@ mod tests {
 
     #[test]
     fn composite_keeps_background_where_uncovered() {
-        let src = [0, 0, 0, 0, 200, 10, 10, 255, 100, 0, 0, 128];
+        // Three pixels in a row: uncovered, covered, half-covered edge without a centre hit.
+        let color = [0, 0, 0, 0, 200, 10, 10, 255, 0, 0, 0, 0];
+        let coverage = [0, 255, 128];
         let bg = [1, 2, 3, 4, 5, 6, 250, 250, 250];
         let mut out = [0u8; 9];
-        composite_over(&src, &bg, &mut out);
+        composite_covered(&color, &coverage, 3, &bg, &mut out);
         assert_eq!(&out[0..3], &[1, 2, 3]);
         assert_eq!(&out[3..6], &[200, 10, 10]);
-        assert!(out[6] > 200 && out[7] < 250 && out[7] > 150);
+        // The edge pixel blends its neighbour's colour with the frame.
+        assert!(out[6] > 200 && out[6] < 250 && out[7] < 200 && out[7] > 100, "{:?}", &out[6..9]);
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! `output.max_in_flight` rendered frames wait for their encoder, so memory stays bounded.
 
 use crate::assets::{load_mesh, MeshAsset};
-use crate::color::composite_over;
+use crate::color::composite_covered;
 use crate::config::Config;
 use crate::labels::{frame_labels, LabelInput};
 use crate::lighting::lighting_for;
@@ -389,7 +389,7 @@ fn encode_and_write(job: &Job, f: RenderedFrame) -> Result<FrameResult> {
     let (w, h) = (f.render.width, f.render.height);
     let t0 = Instant::now();
     let mut rgb = vec![0u8; (w * h * 3) as usize];
-    composite_over(&f.render.color, f.background.as_raw(), &mut rgb);
+    composite_covered(&f.render.color, &f.render.coverage, w as usize, f.background.as_raw(), &mut rgb);
     let labels = frame_labels(&LabelInput {
         scene,
         sequence: &plan.name,

@@ -2,7 +2,7 @@
 //! lays them out as a contact sheet: RGB with projected box wireframes and keypoint numbers,
 //! mask overlay with mask boxes, NOCS, depth. One PNG per scene; no dataset is written.
 
-use crate::color::composite_over;
+use crate::color::composite_covered;
 use crate::conventions::BOX_EDGES;
 use crate::generate::{decode_background, Job, PreparedRenderer};
 use crate::labels::{frame_labels, FrameLabels, LabelInput};
@@ -133,7 +133,7 @@ pub fn preview(job: &Job, scene_index: usize, count: usize, out_dir: &Path) -> R
         let background = decode_background(&scene.frames[scene_frame].image, w, h)?;
         let out = renderer.render(job, plan, scene_frame)?;
         let mut rgb = vec![0u8; (w * h * 3) as usize];
-        composite_over(&out.color, background.as_raw(), &mut rgb);
+        composite_covered(&out.color, &out.coverage, w as usize, background.as_raw(), &mut rgb);
         let labels = frame_labels(&LabelInput {
             scene,
             sequence: &plan.name,

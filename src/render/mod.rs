@@ -2,12 +2,13 @@
 //! image size; meshes are uploaded once; each frame only writes uniforms.
 //!
 //! Per frame:
-//! 1. label pass (1 sample): instance id (R16Uint), NOCS (Rgba16Float), depth −Z (R32Float),
-//!    sampled at pixel centres, never blended;
-//! 2. colour pass (MSAA): PBR shading, resolved to premultiplied colour + coverage,
-//!    composited over the background frame on the CPU so background pixels stay exact;
-//! 3. solo passes: each object's coverage alone, counted by a compute shader
-//!    (the denominator of its visibility);
+//! 1. main pass (1 sample, at pixel centres): instance id (R16Uint), NOCS (Rgba16Float),
+//!    depth −Z (f32 bits in R32Uint) and shaded colour, never blended;
+//! 2. coverage pass (MSAA): the objects' silhouette coverage, resolved to the anti-aliasing
+//!    weight of the colour (software rasterizers shade every MSAA sample, so shading stays
+//!    in the one-sample pass); the CPU composites colour × coverage over the frame;
+//! 3. solo passes: the coverage of objects that others may occlude, counted by a compute
+//!    shader (the denominator of visibility);
 //! 4. one copy of all targets into one staging buffer, one map.
 
 pub mod gpu;
@@ -30,6 +31,7 @@ const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R16Uint;
 const NOCS_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
 const DEPTH_OUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const COVERAGE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
 const ZBUFFER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const SOLO_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Uint;
 
@@ -95,8 +97,10 @@ pub struct FrameRequest<'a> {
 pub struct RenderOutput {
     pub width: u32,
     pub height: u32,
-    /// Premultiplied linear colour, sRGB-encoded, with coverage alpha.
+    /// Shaded colour at each pixel centre an object covers (sRGB RGBA, alpha 255 there, 0 elsewhere).
     pub color: Vec<u8>,
+    /// Share of the pixel the objects cover (MSAA samples), 0–255.
+    pub coverage: Vec<u8>,
     pub ids: Vec<u16>,
     /// NOCS as half floats, RGBA (A = 1 where covered).
     pub nocs: Vec<half::f16>,
@@ -133,8 +137,8 @@ struct GpuMesh {
 
 struct Readback {
     buffer: wgpu::Buffer,
-    /// (offset, padded bytes per row, bytes per pixel) for colour, id, nocs, depth.
-    layout: [(u64, u32, u32); 4],
+    /// (offset, padded bytes per row, bytes per pixel) for colour, id, nocs, depth, coverage.
+    layout: [(u64, u32, u32); 5],
     counts_offset: u64,
 }
 
@@ -150,8 +154,8 @@ pub struct Renderer {
     material_layout: wgpu::BindGroupLayout,
     sampler: wgpu::Sampler,
     default_textures: [wgpu::TextureView; 2],
-    label_pipeline: [wgpu::RenderPipeline; 2],
-    color_pipeline: [wgpu::RenderPipeline; 2],
+    main_pipeline: [wgpu::RenderPipeline; 2],
+    coverage_pipeline: [wgpu::RenderPipeline; 2],
     solo_pipeline: [wgpu::RenderPipeline; 2],
     count_pipeline: wgpu::ComputePipeline,
     count_bind_group: wgpu::BindGroup,
@@ -165,10 +169,10 @@ struct Targets {
     id: wgpu::Texture,
     nocs: wgpu::Texture,
     depth_out: wgpu::Texture,
-    label_zbuffer: wgpu::TextureView,
-    color_msaa: Option<wgpu::TextureView>,
+    main_zbuffer: wgpu::TextureView,
     color: wgpu::Texture,
-    color_zbuffer: wgpu::TextureView,
+    coverage_msaa: Option<wgpu::TextureView>,
+    coverage: wgpu::Texture,
     solo_array: wgpu::Texture,
     solo_layers: Vec<wgpu::TextureView>,
 }
@@ -331,14 +335,15 @@ impl Renderer {
             primitives.map(|p| make_one(label, entry, targets, depth.clone(), samples, p))
         };
         let target = |format| Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL });
-        let label_pipeline = make_pipeline(
-            "labels",
-            "fs_labels",
-            &[target(ID_FORMAT), target(NOCS_FORMAT), target(DEPTH_OUT_FORMAT)],
+        let main_pipeline = make_pipeline(
+            "main",
+            "fs_main",
+            &[target(ID_FORMAT), target(NOCS_FORMAT), target(DEPTH_OUT_FORMAT), target(COLOR_FORMAT)],
             Some(depth_state(true)),
             1,
         );
-        let color_pipeline = make_pipeline("color", "fs_color", &[target(COLOR_FORMAT)], Some(depth_state(true)), msaa);
+        // Coverage of the union of all objects: no depth test needed.
+        let coverage_pipeline = make_pipeline("coverage", "fs_coverage", &[target(COVERAGE_FORMAT)], None, msaa);
         let solo_pipeline = make_pipeline("solo", "fs_solo", &[target(SOLO_FORMAT)], None, 1);
 
         let count_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -403,7 +408,7 @@ impl Renderer {
             offset += row as u64 * height as u64;
             entry
         };
-        let rb_layout = [layout_entry(4), layout_entry(2), layout_entry(8), layout_entry(4)];
+        let rb_layout = [layout_entry(4), layout_entry(2), layout_entry(8), layout_entry(4), layout_entry(1)];
         let counts_offset = offset;
         let readback = Readback {
             buffer: device.create_buffer(&wgpu::BufferDescriptor {
@@ -438,8 +443,8 @@ impl Renderer {
             material_layout,
             sampler,
             default_textures: [white, flat_normal],
-            label_pipeline,
-            color_pipeline,
+            main_pipeline,
+            coverage_pipeline,
             solo_pipeline,
             count_pipeline,
             count_bind_group,
@@ -589,6 +594,7 @@ impl Renderer {
             t.id.create_view(&Default::default()),
             t.nocs.create_view(&Default::default()),
             t.depth_out.create_view(&Default::default()),
+            t.color.create_view(&Default::default()),
         ];
         fn clear(view: &wgpu::TextureView) -> Option<wgpu::RenderPassColorAttachment<'_>> {
             Some(wgpu::RenderPassColorAttachment {
@@ -607,35 +613,35 @@ impl Renderer {
         };
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("labels"),
-                color_attachments: &[clear(&views[0]), clear(&views[1]), clear(&views[2])],
-                depth_stencil_attachment: zbuffer(&t.label_zbuffer),
+                label: Some("main"),
+                color_attachments: &[clear(&views[0]), clear(&views[1]), clear(&views[2]), clear(&views[3])],
+                depth_stencil_attachment: zbuffer(&t.main_zbuffer),
                 timestamp_writes: None,
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            self.draw_instances(&mut pass, &self.label_pipeline, req.instances, None);
+            self.draw_instances(&mut pass, &self.main_pipeline, req.instances, None);
         }
         {
-            let color_view = t.color.create_view(&Default::default());
-            let attachment = match &t.color_msaa {
+            let coverage_view = t.coverage.create_view(&Default::default());
+            let attachment = match &t.coverage_msaa {
                 Some(msaa) => wgpu::RenderPassColorAttachment {
                     view: msaa,
                     depth_slice: None,
-                    resolve_target: Some(&color_view),
+                    resolve_target: Some(&coverage_view),
                     ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Discard },
                 },
-                None => clear(&color_view).unwrap(),
+                None => clear(&coverage_view).unwrap(),
             };
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("color"),
+                label: Some("coverage"),
                 color_attachments: &[Some(attachment)],
-                depth_stencil_attachment: zbuffer(&t.color_zbuffer),
+                depth_stencil_attachment: None,
                 timestamp_writes: None,
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            self.draw_instances(&mut pass, &self.color_pipeline, req.instances, None);
+            self.draw_instances(&mut pass, &self.coverage_pipeline, req.instances, None);
         }
         // An object no other object's screen rectangle reaches cannot be occluded: its
         // solo coverage is its visible coverage, counted from the id mask. Only the others
@@ -670,7 +676,7 @@ impl Renderer {
             pass.dispatch_workgroups(self.width.div_ceil(16), self.height.div_ceil(16), n as u32);
         }
         let size = wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 };
-        for (texture, (offset, row, _)) in [&t.color, &t.id, &t.nocs, &t.depth_out].into_iter().zip(self.readback.layout) {
+        for (texture, (offset, row, _)) in [&t.color, &t.id, &t.nocs, &t.depth_out, &t.coverage].into_iter().zip(self.readback.layout) {
             encoder.copy_texture_to_buffer(
                 texture.as_image_copy(),
                 wgpu::TexelCopyBufferInfo {
@@ -704,6 +710,7 @@ impl Renderer {
                 out
             };
             let color = rows(0);
+            let coverage = rows(4);
             let ids: Vec<u16> = bytemuck::cast_slice(&rows(1)).to_vec();
             let nocs: Vec<half::f16> = bytemuck::cast_slice::<u8, u16>(&rows(2)).iter().map(|b| half::f16::from_bits(*b)).collect();
             let depth: Vec<f32> = bytemuck::cast_slice::<u8, u32>(&rows(3)).iter().map(|b| f32::from_bits(*b)).collect();
@@ -720,6 +727,7 @@ impl Renderer {
                 width: self.width,
                 height: self.height,
                 color,
+                coverage,
                 ids,
                 nocs,
                 depth,
@@ -819,10 +827,10 @@ impl Targets {
             id: make("id", ID_FORMAT, 1, rt_copy, 1),
             nocs: make("nocs", NOCS_FORMAT, 1, rt_copy, 1),
             depth_out: make("depth", DEPTH_OUT_FORMAT, 1, rt_copy, 1),
-            label_zbuffer: make("label z", ZBUFFER_FORMAT, 1, rt, 1).create_view(&Default::default()),
-            color_msaa: (msaa > 1).then(|| make("color msaa", COLOR_FORMAT, msaa, rt, 1).create_view(&Default::default())),
+            main_zbuffer: make("main z", ZBUFFER_FORMAT, 1, rt, 1).create_view(&Default::default()),
             color: make("color", COLOR_FORMAT, 1, rt_copy, 1),
-            color_zbuffer: make("color z", ZBUFFER_FORMAT, msaa, rt, 1).create_view(&Default::default()),
+            coverage_msaa: (msaa > 1).then(|| make("coverage msaa", COVERAGE_FORMAT, msaa, rt, 1).create_view(&Default::default())),
+            coverage: make("coverage", COVERAGE_FORMAT, 1, rt_copy, 1),
             solo_layers,
             solo_array,
         }
