@@ -14,16 +14,20 @@ pub struct BenchOptions {
 }
 
 pub fn run(opts: BenchOptions) -> Result<(Summary, Config)> {
-    let mut config = opts.config.unwrap_or_else(Config::bundled);
+    let mut config: Config = opts.config.unwrap_or_else(Config::bundled);
     if let Some(mesh) = opts.mesh {
         config.meshes = vec![MeshEntry { path: mesh, weight: 1.0, overrides: Default::default() }];
     }
-    config.sequences.per_scene = 1;
-    config.sequences.frames = opts.frames;
     config.sequences.objects = [3, 3];
     config.threads = opts.threads;
     let out = tempfile::Builder::new().prefix("arsynth-bench").tempdir()?;
     let (scenes, meshes, warnings) = generate::load_inputs(&config)?;
+    // As many sequences of the first scene as the frame count needs.
+    let scene_frames = scenes[0].frames.len().max(1);
+    config.scenes.truncate(1);
+    let scenes = scenes.into_iter().take(1).collect();
+    config.sequences.frames = opts.frames.min(scene_frames);
+    config.sequences.per_scene = opts.frames.div_ceil(scene_frames).max(1);
     let job = generate::plan(config.clone(), scenes, meshes, warnings)?;
     let summary = generate::run(job, out.path(), true)?;
     Ok((summary, config))

@@ -11,12 +11,12 @@ use crate::lighting::lighting_for;
 use crate::output::manifest::{self, Counts, Manifest, MeshInfo, PlacedInfo, SceneInfo, SequenceInfo};
 use crate::output::{self, FrameFiles};
 use crate::placement::{place, PlacedObject, PlacementRequest};
-use crate::render::{DrawInstance, FrameRequest, GpuContext, MeshHandle, RenderOutput, Renderer};
+use crate::render::{DrawInstance, FrameRequest, GpuContext, MeshHandle, RenderOutput, Renderer, Ticket};
 use crate::rng;
 use crate::scene::Scene;
 use anyhow::{bail, Context, Result};
 use rand::Rng;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -144,7 +144,6 @@ struct RenderedFrame {
     plan: usize,
     index: usize,
     scene_frame: usize,
-    dir: PathBuf,
     background: image::RgbImage,
     render: RenderOutput,
 }
@@ -163,6 +162,11 @@ impl PreparedRenderer {
     }
 
     pub fn render(&mut self, job: &Job, plan: &SequencePlan, scene_frame: usize) -> Result<RenderOutput> {
+        let ticket = self.submit(job, plan, scene_frame)?;
+        self.renderer.collect(ticket)
+    }
+
+    pub fn submit(&mut self, job: &Job, plan: &SequencePlan, scene_frame: usize) -> Result<Ticket> {
         let scene = &job.scenes[plan.scene];
         let frame = &scene.frames[scene_frame];
         let instances: Vec<DrawInstance> = plan
@@ -175,7 +179,7 @@ impl PreparedRenderer {
                 id: o.id,
             })
             .collect();
-        self.renderer.render(&FrameRequest {
+        self.renderer.submit(&FrameRequest {
             intrinsics: frame.intrinsics,
             world_from_camera: frame.world_from_camera,
             lighting: lighting_for(&frame.light, &job.config.lighting),
@@ -269,6 +273,22 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
             }
         }
     };
+    let mut pending = None;
+    // Hands a rendered frame to an encoder thread, waiting while max_in_flight are queued.
+    let dispatch = |scope: &rayon::Scope<'_>, frame: RenderedFrame, stages: &mut StageTimes| {
+        stages.render += frame.render.gpu_ms;
+        stages.readback += frame.render.readback_ms;
+        token_tx.send(()).expect("token channel open");
+        let job = Arc::clone(&job);
+        let done_tx = done_tx.clone();
+        let token_rx = token_rx.clone();
+        let dir = out.join(&job.scenes[job.plans[frame.plan].scene].name).join(&job.plans[frame.plan].name);
+        scope.spawn(move |_| {
+            let r = encode_and_write(&job, &dir, frame);
+            let _ = done_tx.send(r);
+            let _ = token_rx.recv();
+        });
+    };
     pool.in_place_scope(|scope| -> Result<()> {
         for &(pi, index, scene_frame) in &work {
             if first_error.is_some() {
@@ -291,29 +311,20 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
                     renderers.len() - 1
                 }
             };
-            let render = renderers[slot].1.render(&job, plan, scene_frame)?;
-            stages.render += render.gpu_ms;
-            stages.readback += render.readback_ms;
-            let frame = RenderedFrame {
-                plan: pi,
-                index,
-                scene_frame,
-                dir: out.join(&scene.name).join(&plan.name),
-                background,
-                render,
-            };
-            token_tx.send(()).expect("token channel open");
-            let job = Arc::clone(&job);
-            let done_tx = done_tx.clone();
-            let token_rx = token_rx.clone();
-            scope.spawn(move |_| {
-                let r = encode_and_write(&job, frame);
-                let _ = done_tx.send(r);
-                let _ = token_rx.recv();
-            });
+            // Submit this frame, then read back the previous one while the GPU works.
+            let ticket = renderers[slot].1.submit(&job, plan, scene_frame)?;
+            let previous = pending.replace((slot, ticket, pi, index, scene_frame, background));
+            if let Some((rslot, ticket, pi, index, scene_frame, background)) = previous {
+                let render = renderers[rslot].1.renderer.collect(ticket)?;
+                dispatch(scope, RenderedFrame { plan: pi, index, scene_frame, background, render }, &mut stages);
+            }
             while let Ok(r) = done_rx.try_recv() {
                 collect(r, &mut stages, &mut objects, &mut first_error);
             }
+        }
+        if let Some((rslot, ticket, pi, index, scene_frame, background)) = pending.take() {
+            let render = renderers[rslot].1.renderer.collect(ticket)?;
+            dispatch(scope, RenderedFrame { plan: pi, index, scene_frame, background, render }, &mut stages);
         }
         Ok(())
     })?;
@@ -381,7 +392,7 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
     })
 }
 
-fn encode_and_write(job: &Job, f: RenderedFrame) -> Result<FrameResult> {
+fn encode_and_write(job: &Job, dir: &Path, f: RenderedFrame) -> Result<FrameResult> {
     let plan = &job.plans[f.plan];
     let scene = &job.scenes[plan.scene];
     let cfg = &job.config.output;
@@ -408,12 +419,12 @@ fn encode_and_write(job: &Job, f: RenderedFrame) -> Result<FrameResult> {
     let depth = output::encode_depth(&f.render.depth, w, h, cfg.exr_compression)?;
     let json = serde_json::to_vec_pretty(&labels).context("serializing labels")?;
     let t2 = Instant::now();
-    output::write_atomic(&f.dir.join(&files.rgb), &rgb_bytes)?;
-    output::write_atomic(&f.dir.join(&files.mask), &mask)?;
-    output::write_atomic(&f.dir.join(&files.nocs), &nocs)?;
-    output::write_atomic(&f.dir.join(&files.depth), &depth)?;
+    output::write_atomic(&dir.join(&files.rgb), &rgb_bytes)?;
+    output::write_atomic(&dir.join(&files.mask), &mask)?;
+    output::write_atomic(&dir.join(&files.nocs), &nocs)?;
+    output::write_atomic(&dir.join(&files.depth), &depth)?;
     // Labels last: a frame with labels has all its files.
-    output::write_atomic(&f.dir.join(&files.labels), &json)?;
+    output::write_atomic(&dir.join(&files.labels), &json)?;
     let t3 = Instant::now();
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
     Ok(FrameResult {

@@ -66,8 +66,11 @@ pub fn encode_rgb(rgb: &[u8], width: u32, height: u32, cfg: &OutputConfig) -> Re
     let mut out = Vec::with_capacity(rgb.len() / 4);
     match cfg.rgb_format {
         RgbFormat::Jpeg => {
-            let enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, cfg.jpeg_quality);
-            image::ImageEncoder::write_image(enc, rgb, width, height, image::ExtendedColorType::Rgb8)?;
+            // jpeg-encoder (SIMD) is several times faster than image's own encoder.
+            let (w, h) = (u16::try_from(width)?, u16::try_from(height)?);
+            jpeg_encoder::Encoder::new(&mut out, cfg.jpeg_quality)
+                .encode(rgb, w, h, jpeg_encoder::ColorType::Rgb)
+                .context("encoding JPEG")?;
         }
         RgbFormat::Png => {
             let enc = image::codecs::png::PngEncoder::new_with_quality(

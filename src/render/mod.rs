@@ -86,6 +86,16 @@ pub struct DrawInstance {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct MeshHandle(usize);
 
+/// A submitted frame, to hand to [`Renderer::collect`].
+pub struct Ticket {
+    slot: usize,
+    submission: wgpu::SubmissionIndex,
+    mapped: std::sync::mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>,
+    needs_solo: Vec<bool>,
+    ids: Vec<u16>,
+    started: std::time::Instant,
+}
+
 pub struct FrameRequest<'a> {
     pub intrinsics: Intrinsics,
     pub world_from_camera: DMat4,
@@ -135,8 +145,11 @@ struct GpuMesh {
     half_size: glam::DVec3,
 }
 
+/// Two staging buffers, so one frame can render while the previous one is read back.
 struct Readback {
-    buffer: wgpu::Buffer,
+    buffers: [wgpu::Buffer; 2],
+    next: usize,
+    outstanding: [bool; 2],
     /// (offset, padded bytes per row, bytes per pixel) for colour, id, nocs, depth, coverage.
     layout: [(u64, u32, u32); 5],
     counts_offset: u64,
@@ -410,13 +423,18 @@ impl Renderer {
         };
         let rb_layout = [layout_entry(4), layout_entry(2), layout_entry(8), layout_entry(4), layout_entry(1)];
         let counts_offset = offset;
-        let readback = Readback {
-            buffer: device.create_buffer(&wgpu::BufferDescriptor {
+        let staging = || {
+            device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("readback"),
                 size: counts_offset + 4 * MAX_INSTANCES as u64,
                 usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
-            }),
+            })
+        };
+        let readback = Readback {
+            buffers: [staging(), staging()],
+            next: 0,
+            outstanding: [false; 2],
             layout: rb_layout,
             counts_offset,
         };
@@ -553,6 +571,13 @@ impl Renderer {
 
     /// Renders one frame and reads every target back.
     pub fn render(&mut self, req: &FrameRequest) -> Result<RenderOutput> {
+        let ticket = self.submit(req)?;
+        self.collect(ticket)
+    }
+
+    /// Encodes and submits one frame; its targets are copied to a staging buffer that
+    /// [`Renderer::collect`] reads. At most two frames may be outstanding, collected in order.
+    pub fn submit(&mut self, req: &FrameRequest) -> Result<Ticket> {
         let started = std::time::Instant::now();
         let n = req.instances.len();
         if n > MAX_INSTANCES {
@@ -676,27 +701,44 @@ impl Renderer {
             pass.dispatch_workgroups(self.width.div_ceil(16), self.height.div_ceil(16), n as u32);
         }
         let size = wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 };
+        let slot = self.readback.next;
+        if self.readback.outstanding[slot] {
+            bail!("two frames are already waiting to be collected");
+        }
+        self.readback.outstanding[slot] = true;
+        self.readback.next = 1 - slot;
+        let staging = &self.readback.buffers[slot];
         for (texture, (offset, row, _)) in [&t.color, &t.id, &t.nocs, &t.depth_out, &t.coverage].into_iter().zip(self.readback.layout) {
             encoder.copy_texture_to_buffer(
                 texture.as_image_copy(),
                 wgpu::TexelCopyBufferInfo {
-                    buffer: &self.readback.buffer,
+                    buffer: staging,
                     layout: wgpu::TexelCopyBufferLayout { offset, bytes_per_row: Some(row), rows_per_image: Some(self.height) },
                 },
                 size,
             );
         }
-        encoder.copy_buffer_to_buffer(&self.counts_buffer, 0, &self.readback.buffer, self.readback.counts_offset, 4 * MAX_INSTANCES as u64);
-        queue.submit([encoder.finish()]);
-
-        let slice = self.readback.buffer.slice(..);
+        encoder.copy_buffer_to_buffer(&self.counts_buffer, 0, staging, self.readback.counts_offset, 4 * MAX_INSTANCES as u64);
+        let submission = queue.submit([encoder.finish()]);
         let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
+        staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        device.poll(wgpu::PollType::wait_indefinitely()).context("waiting for the GPU")?;
-        rx.recv().context("readback callback dropped")?.context("mapping the readback buffer")?;
+        Ok(Ticket { slot, submission, mapped: rx, needs_solo, ids: req.instances.iter().map(|i| i.id).collect(), started })
+    }
+
+    /// Waits for a submitted frame and copies its targets out.
+    pub fn collect(&mut self, ticket: Ticket) -> Result<RenderOutput> {
+        let Ticket { slot, submission, mapped, needs_solo, ids: instance_ids, started } = ticket;
+        let n = instance_ids.len();
+        let device = &self.ctx.device;
+        // Wait for this frame only: a later one may still be rendering.
+        device
+            .poll(wgpu::PollType::Wait { submission_index: Some(submission), timeout: None })
+            .context("waiting for the GPU")?;
+        mapped.recv().context("readback callback dropped")?.context("mapping the readback buffer")?;
         let gpu_done = std::time::Instant::now();
+        let slice = self.readback.buffers[slot].slice(..);
         let out = {
             let data = slice.get_mapped_range().context("reading the mapped readback buffer")?;
             let (w, h) = (self.width as usize, self.height as usize);
@@ -721,7 +763,7 @@ impl Renderer {
                 visible[id as usize] += 1;
             }
             let solo_pixels: Vec<u32> = (0..n)
-                .map(|i| if needs_solo[i] { counted[i] } else { visible[req.instances[i].id as usize] })
+                .map(|i| if needs_solo[i] { counted[i] } else { visible[instance_ids[i] as usize] })
                 .collect();
             RenderOutput {
                 width: self.width,
@@ -736,7 +778,8 @@ impl Renderer {
                 readback_ms: gpu_done.elapsed().as_secs_f64() * 1e3,
             }
         };
-        self.readback.buffer.unmap();
+        self.readback.buffers[slot].unmap();
+        self.readback.outstanding[slot] = false;
         Ok(out)
     }
 
