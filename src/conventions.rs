@@ -48,11 +48,6 @@ impl Intrinsics {
         self.unproject(uv, 1.0).normalize()
     }
 
-    /// The intrinsics of the same camera for an image resized by `(sx, sy)`.
-    pub fn scaled(&self, sx: f64, sy: f64) -> Self {
-        Self { fx: self.fx * sx, fy: self.fy * sy, cx: self.cx * sx, cy: self.cy * sy }
-    }
-
     pub fn is_valid(&self) -> bool {
         [self.fx, self.fy, self.cx, self.cy].iter().all(|v| v.is_finite())
             && self.fx > 0.0

@@ -58,3 +58,29 @@ fn gso_objs_warn_about_their_missing_texture_and_stand_upright() {
     }
     check_nocs_and_depth(&out);
 }
+
+#[test]
+fn a_scene_rendered_along_the_real_arkit_trajectory_generates_exact_labels() {
+    let Some(shared) = shared() else { return };
+    let trajectory = shared.join("assets/trajectories/arkit-pyojinkim/ARKit_camera_pose.txt");
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("arkit-floor");
+    let r = arsynth(&[
+        "make-assets", "--scene-only", "--trajectory", trajectory.to_str().unwrap(),
+        "--frames", "12", "--scene-dir", scene.to_str().unwrap(),
+    ]);
+    assert_ok(&r);
+    let out = dir.path().join("out");
+    let cfg = format!(
+        "seed = 9\n[sequences]\nper_scene = 1\nframes = 6\nobjects = [2, 2]\n\n[[scenes]]\npath = \"{}\"\n\n[[meshes]]\npath = \"{}\"\n",
+        scene.display(),
+        root().join("meshes/procedural-shoe/shoe.obj").display()
+    );
+    generate(dir.path(), &cfg, &out, &[]);
+    let frames = frames(&out);
+    assert_eq!(frames.len(), 6);
+    assert_eq!((frames[0].width, frames[0].height), (480, 640), "the ARKit session is rendered upright (portrait)");
+    check_nocs_and_depth(&out);
+    let manifest = std::fs::read_to_string(out.join("manifest.json")).unwrap();
+    assert!(manifest.contains("Pyojin Kim") && manifest.contains("MIT"), "the trajectory's licence reaches the manifest");
+}

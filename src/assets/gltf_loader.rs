@@ -1,7 +1,7 @@
 //! glTF 2.0 (.gltf, .glb): node transforms, metallic-roughness materials with base colour,
 //! normal, metallic-roughness and occlusion textures, KHR_materials_variants.
 
-use super::{canonical::Axis, compute_normals, decode_texture, Material, Primitive, RawMesh, Texture, Vertex};
+use super::{canonical::Axis, compute_normals, decode_texture, keep_texture, Material, Primitive, RawMesh, Texture, Vertex};
 use anyhow::{Context, Result};
 use glam::{Mat3, Mat4, Vec3};
 use std::collections::HashMap;
@@ -44,16 +44,7 @@ pub(super) fn load(path: &Path) -> Result<RawMesh> {
                     (format!("{} (embedded image {})", path.display(), image.index()), bytes)
                 }
             };
-            match decode_texture(&name, &bytes, srgb) {
-                Ok(t) => {
-                    textures.push(t);
-                    Some(textures.len() - 1)
-                }
-                Err(e) => {
-                    warnings.push(format!("mesh {}: {e:#}; rendering with the base colour", path.display()));
-                    None
-                }
-            }
+            keep_texture(decode_texture(&name, &bytes, srgb), &mut textures, warnings, path)
         })
     };
 

@@ -105,11 +105,6 @@ impl MeshAsset {
         self.primitives.iter().map(|p| p.indices.len() / 3).sum()
     }
 
-    /// The material a primitive uses for `variant` (falls back to its default).
-    pub fn material_for(&self, primitive: &Primitive, variant: Option<usize>) -> usize {
-        variant.and_then(|v| primitive.variant_materials.get(v).copied().flatten()).unwrap_or(primitive.material)
-    }
-
     /// All vertex positions (canonical frame), for projection-based bounds.
     pub fn positions(&self) -> impl Iterator<Item = Vec3> + '_ {
         self.primitives.iter().flat_map(|p| p.vertices.iter().map(|v| Vec3::from_array(v.position)))
@@ -253,6 +248,21 @@ pub fn analyze_winding(primitives: &[Primitive]) -> Winding {
         (true, true) => Winding::Outward,
         (true, false) => Winding::Inward,
         _ => Winding::Open,
+    }
+}
+
+/// Keeps a decoded texture (its index) or turns the failure into the mesh's warning:
+/// a mesh with a broken texture still renders, with its base colour.
+pub(crate) fn keep_texture(loaded: Result<Texture>, textures: &mut Vec<Texture>, warnings: &mut Vec<String>, mesh: &Path) -> Option<usize> {
+    match loaded {
+        Ok(t) => {
+            textures.push(t);
+            Some(textures.len() - 1)
+        }
+        Err(e) => {
+            warnings.push(format!("mesh {}: {e:#}; rendering with the base colour", mesh.display()));
+            None
+        }
     }
 }
 

@@ -1,7 +1,7 @@
 //! Wavefront OBJ + MTL through tobj. MTL diffuse maps a base colour (sRGB) texture,
 //! `norm`/`map_Bump` a normal map; shininess becomes roughness.
 
-use super::{compute_normals, decode_texture, Material, Primitive, RawMesh, Texture, Vertex};
+use super::{compute_normals, decode_texture, keep_texture, Material, Primitive, RawMesh, Texture, Vertex};
 use anyhow::{Context, Result};
 use std::collections::HashMap;
 use std::path::Path;
@@ -28,16 +28,7 @@ pub(super) fn load(path: &Path) -> Result<RawMesh> {
             let loaded = std::fs::read(&file)
                 .with_context(|| format!("texture {} cannot be read", file.display()))
                 .and_then(|bytes| decode_texture(&file.display().to_string(), &bytes, srgb));
-            match loaded {
-                Ok(t) => {
-                    textures.push(t);
-                    Some(textures.len() - 1)
-                }
-                Err(e) => {
-                    warnings.push(format!("mesh {}: {e:#}; rendering with the base colour", path.display()));
-                    None
-                }
-            }
+            keep_texture(loaded, &mut textures, warnings, path)
         })
     };
     let mut materials: Vec<Material> = mtl_materials
