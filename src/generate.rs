@@ -200,6 +200,12 @@ pub fn decode_background(path: &Path, width: u32, height: u32) -> Result<image::
 pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
     let job = Arc::new(job);
     output::ensure_writable_dir(out)?;
+    // A dataset already here is incomplete from now until this run writes its manifest.
+    let old_manifest = out.join("manifest.json");
+    if old_manifest.exists() {
+        std::fs::remove_file(&old_manifest).with_context(|| format!("removing the old {}", old_manifest.display()))?;
+        log::warn!("{} held a dataset; its files are overwritten where they coincide", out.display());
+    }
     let start = Instant::now();
     let total: usize = job.plans.iter().map(|p| p.frames.len()).sum();
     for plan in &job.plans {
