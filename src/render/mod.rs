@@ -742,20 +742,25 @@ impl Renderer {
         let out = {
             let data = slice.get_mapped_range().context("reading the mapped readback buffer")?;
             let (w, h) = (self.width as usize, self.height as usize);
-            let rows = |k: usize| -> Vec<u8> {
-                let (offset, row, bpp) = self.readback.layout[k];
-                let mut out = Vec::with_capacity(w * h * bpp as usize);
+            // Straight from the mapped rows into typed buffers: one copy per target.
+            fn rows<T: bytemuck::Pod + bytemuck::Zeroable>(data: &[u8], (offset, row, bpp): (u64, u32, u32), w: usize, h: usize) -> Vec<T> {
+                let per_pixel = bpp as usize / std::mem::size_of::<T>();
+                let mut out: Vec<T> = vec![T::zeroed(); w * h * per_pixel];
+                let dst: &mut [u8] = bytemuck::cast_slice_mut(&mut out);
+                let line = w * bpp as usize;
                 for y in 0..h {
                     let start = offset as usize + y * row as usize;
-                    out.extend_from_slice(&data[start..start + w * bpp as usize]);
+                    dst[y * line..(y + 1) * line].copy_from_slice(&data[start..start + line]);
                 }
                 out
-            };
-            let color = rows(0);
-            let coverage = rows(4);
-            let ids: Vec<u16> = bytemuck::cast_slice(&rows(1)).to_vec();
-            let nocs: Vec<half::f16> = bytemuck::cast_slice::<u8, u16>(&rows(2)).iter().map(|b| half::f16::from_bits(*b)).collect();
-            let depth: Vec<f32> = bytemuck::cast_slice::<u8, u32>(&rows(3)).iter().map(|b| f32::from_bits(*b)).collect();
+            }
+            let layout = self.readback.layout;
+            let color: Vec<u8> = rows(&data, layout[0], w, h);
+            let ids: Vec<u16> = rows(&data, layout[1], w, h);
+            let nocs: Vec<half::f16> = rows(&data, layout[2], w, h);
+            // f32 bits from the R32Uint target: the same bytes.
+            let depth: Vec<f32> = rows(&data, layout[3], w, h);
+            let coverage: Vec<u8> = rows(&data, layout[4], w, h);
             let c = self.readback.counts_offset as usize;
             let counted: &[u32] = bytemuck::cast_slice::<u8, u32>(&data[c..c + 4 * n]);
             let mut visible = vec![0u32; 1 << 16];
