@@ -295,7 +295,7 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
             let _ = token_rx.recv();
         });
     };
-    pool.in_place_scope(|scope| -> Result<()> {
+    let rendered = pool.in_place_scope(|scope| -> Result<()> {
         for &(pi, index, scene_frame) in &work {
             if first_error.is_some() {
                 break;
@@ -333,7 +333,7 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
             dispatch(scope, RenderedFrame { plan: pi, index, scene_frame, background, render }, &mut stages);
         }
         Ok(())
-    })?;
+    });
     drop(done_tx);
     for r in done_rx.iter() {
         collect(r, &mut stages, &mut objects, &mut first_error);
@@ -341,6 +341,9 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
     drop(bg_rx);
     let _ = decoder.join();
     bar.finish_and_clear();
+    if let Err(e) = rendered {
+        first_error.get_or_insert(e);
+    }
     if let Some(e) = first_error {
         return Err(e.context(format!("generation into {} stopped; manifest.json was not written, so the dataset is incomplete", out.display())));
     }

@@ -146,3 +146,30 @@ fn output_folder_that_cannot_be_written_is_an_error_up_front() {
     let err = stderr(&r);
     assert!(err.contains("output folder") && err.contains("a-file"), "{err}");
 }
+
+#[test]
+fn a_run_that_fails_midway_leaves_no_complete_looking_dataset() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scene_copy(dir.path(), |_| {});
+    // A write that fails midway (as on a full disk): frame 2's labels path is a folder.
+    let out = dir.path().join("out");
+    std::fs::create_dir_all(out.join("procedural-floor/seq000/000002.labels.json")).unwrap();
+    let cfg = dir.path().join("config.toml");
+    write(&cfg, &config_for(&scene, &bundled_mesh()).replace("frames = 2", "frames = 0"));
+    let r = arsynth(&["generate", "--quiet", "--threads", "1", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(!r.status.success());
+    let err = stderr(&r);
+    assert!(err.contains("000002.labels.json") && err.contains("incomplete"), "{err}");
+    assert!(!out.join("manifest.json").exists());
+    // Whatever was written is whole: no partial files, and a frame with labels has all its files.
+    let seq = out.join("procedural-floor/seq000");
+    for e in std::fs::read_dir(&seq).unwrap() {
+        let name = e.unwrap().file_name().to_string_lossy().into_owned();
+        assert!(!name.ends_with(".partial"), "{name}");
+        if let Some(stem) = name.strip_suffix(".labels.json").filter(|_| !seq.join(&name).is_dir()) {
+            for ext in ["rgb.jpg", "mask.png", "nocs.exr", "depth.exr"] {
+                assert!(seq.join(format!("{stem}.{ext}")).exists(), "{stem}.{ext} missing beside its labels");
+            }
+        }
+    }
+}

@@ -93,7 +93,7 @@ pub struct Ticket {
     mapped: std::sync::mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>,
     needs_solo: Vec<bool>,
     ids: Vec<u16>,
-    started: std::time::Instant,
+    submit_ms: f64,
 }
 
 pub struct FrameRequest<'a> {
@@ -118,7 +118,8 @@ pub struct RenderOutput {
     pub depth: Vec<f32>,
     /// Pixels each instance covers when drawn alone (in `instances` order).
     pub solo_pixels: Vec<u32>,
-    /// Time from the first command to the GPU being done (render stage).
+    /// Time the caller spent on this frame's GPU work: recording and submitting it, then
+    /// waiting for it (the render stage; the GPU may work on it while the caller does other things).
     pub gpu_ms: f64,
     /// Time to copy the mapped targets out (readback stage).
     pub readback_ms: f64,
@@ -724,12 +725,14 @@ impl Renderer {
         staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        Ok(Ticket { slot, submission, mapped: rx, needs_solo, ids: req.instances.iter().map(|i| i.id).collect(), started })
+        let submit_ms = started.elapsed().as_secs_f64() * 1e3;
+        Ok(Ticket { slot, submission, mapped: rx, needs_solo, ids: req.instances.iter().map(|i| i.id).collect(), submit_ms })
     }
 
     /// Waits for a submitted frame and copies its targets out.
     pub fn collect(&mut self, ticket: Ticket) -> Result<RenderOutput> {
-        let Ticket { slot, submission, mapped, needs_solo, ids: instance_ids, started } = ticket;
+        let Ticket { slot, submission, mapped, needs_solo, ids: instance_ids, submit_ms } = ticket;
+        let started = std::time::Instant::now();
         let n = instance_ids.len();
         let device = &self.ctx.device;
         // Wait for this frame only: a later one may still be rendering.
@@ -779,7 +782,7 @@ impl Renderer {
                 nocs,
                 depth,
                 solo_pixels,
-                gpu_ms: (gpu_done - started).as_secs_f64() * 1e3,
+                gpu_ms: submit_ms + (gpu_done - started).as_secs_f64() * 1e3,
                 readback_ms: gpu_done.elapsed().as_secs_f64() * 1e3,
             }
         };
