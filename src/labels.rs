@@ -180,7 +180,10 @@ pub fn frame_labels(input: &LabelInput) -> FrameLabels {
             bbox_projected: [u0, v0, u1, v1],
             pixels,
             visibility: (pixels as f64 / solo as f64).min(1.0),
-            truncated: behind || mesh_truncated(mesh, obj, frame, scene.width, scene.height),
+            // The box bounds the mesh: a box wholly inside the image needs no per-vertex check.
+            truncated: behind
+                || ((u0 < 0.0 || v0 < 0.0 || u1 > scene.width as f64 || v1 > scene.height as f64)
+                    && mesh_truncated(mesh, obj, frame, scene.width, scene.height)),
         });
     }
     let plane = input.objects.first().map(|o| {

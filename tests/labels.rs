@@ -169,6 +169,16 @@ fn mask_statistics_match_the_labels() {
             assert!((f(&bp[0]) - kp.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min)).abs() < 1e-9);
             assert!((f(&bp[3]) - kp.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max)).abs() < 1e-9);
             assert!(obj["mesh"].as_str().unwrap() == "shoe" && obj["category"] == "shoe");
+            // Truncation: a mask touching the border means truncated; a projected box wholly
+            // inside the image means not.
+            let (w, h) = (fr.width as f64, fr.height as f64);
+            let truncated = obj["truncated"].as_bool().unwrap();
+            if n > 0 && (u0 == 0 || v0 == 0 || u1 == fr.width || v1 == fr.height) {
+                assert!(truncated, "object {id} touches the border but is not marked truncated");
+            }
+            if f(&bp[0]) >= 0.0 && f(&bp[1]) >= 0.0 && f(&bp[2]) <= w && f(&bp[3]) <= h {
+                assert!(!truncated, "object {id} lies inside the image but is marked truncated");
+            }
         }
     }
 }
