@@ -159,7 +159,7 @@ impl Default for SequenceConfig {
 
 impl Default for PlacementConfig {
     fn default() -> Self {
-        PlacementConfig { min_visible_fraction: 0.6, margin_m: 0.01, max_attempts: 300, size: SizeSource::Mesh, target_region: 0.6 }
+        PlacementConfig { min_visible_fraction: 0.5, margin_m: 0.01, max_attempts: 300, size: SizeSource::Mesh, target_region: 0.9 }
     }
 }
 

@@ -13,7 +13,7 @@ fn dataset() -> &'static (tempfile::TempDir, PathBuf) {
     DATA.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("out");
-        let cfg = config_text("seed = 7\n[sequences]\nper_scene = 2\nframes = 6\nobjects = [2, 4]\n");
+        let cfg = config_text("seed = 7\n[sequences]\nper_scene = 2\nframes = 6\nobjects = [2, 4]\n[placement]\ntarget_region = 1.0\nmin_visible_fraction = 0.3\n");
         generate(dir.path(), &cfg, &out, &[]);
         (dir, out)
     })
@@ -137,6 +137,7 @@ fn nocs_reprojects_onto_its_own_pixel_and_matches_depth() {
 #[test]
 fn mask_statistics_match_the_labels() {
     let (_, out) = dataset();
+    let (mut truncated_seen, mut whole_seen) = (0, 0);
     for fr in frames(out) {
         let objects = fr.labels["objects"].as_array().unwrap();
         let ids: Vec<u64> = objects.iter().map(|o| o["id"].as_u64().unwrap()).collect();
@@ -173,6 +174,11 @@ fn mask_statistics_match_the_labels() {
             // inside the image means not.
             let (w, h) = (fr.width as f64, fr.height as f64);
             let truncated = obj["truncated"].as_bool().unwrap();
+            if truncated {
+                truncated_seen += 1;
+            } else {
+                whole_seen += 1;
+            }
             if n > 0 && (u0 == 0 || v0 == 0 || u1 == fr.width || v1 == fr.height) {
                 assert!(truncated, "object {id} touches the border but is not marked truncated");
             }
@@ -181,6 +187,7 @@ fn mask_statistics_match_the_labels() {
             }
         }
     }
+    assert!(truncated_seen > 0 && whole_seen > 0, "the dataset should hold truncated ({truncated_seen}) and whole ({whole_seen}) objects");
 }
 
 #[test]
