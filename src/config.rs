@@ -182,23 +182,29 @@ impl Default for OutputConfig {
 }
 
 impl Config {
-    /// Reads a config; relative paths in it are taken from the config file's folder.
+    /// Reads a config; relative paths written in it are taken from the config file's folder,
+    /// the defaults of fields it leaves out are the bundled ones.
     pub fn load(path: &Path) -> Result<Config> {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading config {}", path.display()))?;
         let mut config: Config = toml::from_str(&text).with_context(|| format!("parsing config {}", path.display()))?;
+        let written: toml::Table = toml::from_str(&text).with_context(|| format!("parsing config {}", path.display()))?;
         let base = path.parent().unwrap_or(Path::new(""));
-        let fix = |p: &mut PathBuf| {
-            if p.is_relative() {
+        let fix = |p: &mut PathBuf, in_file: bool| {
+            if !in_file {
+                *p = locate_bundled(p);
+            } else if p.is_relative() {
                 *p = base.join(&*p);
             }
         };
         for s in &mut config.scenes {
-            fix(&mut s.path);
+            fix(&mut s.path, written.contains_key("scenes"));
         }
         for m in &mut config.meshes {
-            fix(&mut m.path);
+            fix(&mut m.path, written.contains_key("meshes"));
         }
-        fix(&mut config.out);
+        if written.contains_key("out") {
+            fix(&mut config.out, true);
+        }
         config.validate().with_context(|| format!("invalid config {}", path.display()))?;
         Ok(config)
     }
@@ -288,6 +294,19 @@ mod tests {
         let c: Config = toml::from_str("[[meshes]]\npath = \"a.obj\"\nup = \"+z\"\nlength_m = 0.28\n").unwrap();
         assert_eq!(c.meshes[0].overrides.up, Some(crate::assets::Axis::PosZ));
         assert_eq!(c.meshes[0].overrides.length_m, Some(0.28));
+    }
+
+    #[test]
+    fn paths_in_a_config_are_relative_to_it_and_left_out_ones_are_bundled() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.toml");
+        std::fs::write(&path, "out = \"data\"\n[[meshes]]\npath = \"m/shoe.obj\"\n").unwrap();
+        let c = Config::load(&path).unwrap();
+        assert_eq!(c.out, dir.path().join("data"));
+        assert_eq!(c.meshes[0].path, dir.path().join("m/shoe.obj"));
+        assert!(c.scenes[0].path.join("scene.json").exists(), "bundled scene found: {}", c.scenes[0].path.display());
+        std::fs::write(&path, "seed = 1\n").unwrap();
+        assert_eq!(Config::load(&path).unwrap().out, PathBuf::from("out"));
     }
 
     #[test]

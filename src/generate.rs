@@ -200,6 +200,8 @@ pub fn decode_background(path: &Path, width: u32, height: u32) -> Result<image::
 pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
     let job = Arc::new(job);
     output::ensure_writable_dir(out)?;
+    let ctx = GpuContext::new(job.config.render.backend)?;
+    let adapter = ctx.adapter.clone();
     // A dataset already here is incomplete from now until this run writes its manifest.
     let old_manifest = out.join("manifest.json");
     if old_manifest.exists() {
@@ -221,8 +223,6 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
         .thread_name(|i| format!("arsynth-encode-{i}"))
         .build()
         .context("starting encoder threads")?;
-    let ctx = GpuContext::new(job.config.render.backend)?;
-    let adapter = ctx.adapter.clone();
     let bar = if progress {
         let bar = indicatif::ProgressBar::new(total as u64);
         bar.set_style(

@@ -173,3 +173,22 @@ fn a_run_that_fails_midway_leaves_no_complete_looking_dataset() {
         }
     }
 }
+
+#[test]
+fn no_gpu_adapter_is_a_clear_error_with_the_install_hint() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("config.toml");
+    write(&cfg, &config_text("[render]\nbackend = \"vulkan\"\n"));
+    let out = dir.path().join("out");
+    // A Vulkan loader that finds no driver.
+    let r = std::process::Command::new(env!("CARGO_BIN_EXE_arsynth"))
+        .args(["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .env("VK_ICD_FILENAMES", "/nonexistent/icd.json")
+        .env("VK_DRIVER_FILES", "/nonexistent/icd.json")
+        .output()
+        .unwrap();
+    assert!(!r.status.success());
+    let err = stderr(&r);
+    assert!(err.contains("no GPU adapter") && err.contains("mesa-vulkan-drivers"), "{err}");
+    assert!(!out.join("manifest.json").exists());
+}
