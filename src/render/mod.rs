@@ -209,6 +209,9 @@ impl Renderer {
             bail!("{width}×{height} exceeds the adapter's texture limit {max}");
         }
         let device = &ctx.device;
+        // An adapter that lacks a format or feature the pipelines need fails here, with its name,
+        // rather than panicking later.
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let mesh_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("mesh.wgsl"),
             source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(include_str!("../../shaders/mesh.wgsl"))),
@@ -451,6 +454,9 @@ impl Renderer {
         let white = upload_texture(&ctx, &Texture { name: "white".into(), width: 1, height: 1, rgba: vec![255; 4], srgb: false });
         let flat_normal =
             upload_texture(&ctx, &Texture { name: "flat normal".into(), width: 1, height: 1, rgba: vec![128, 128, 255, 255], srgb: false });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            bail!("GPU adapter {} ({}) cannot build arsynth's pipelines: {e}", ctx.adapter.name, ctx.adapter.backend);
+        }
         Ok(Renderer {
             width,
             height,
