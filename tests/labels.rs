@@ -219,3 +219,22 @@ fn an_isolated_object_is_fully_visible() {
     }
     assert!(n >= 6);
 }
+
+#[test]
+fn without_msaa_labels_are_the_same_and_colour_is_unblended() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let cfg = "seed = 5\n[sequences]\nper_scene = 1\nframes = 3\nobjects = [2, 2]\n";
+    generate(&dir.path().join("4"), &config_text(cfg), &a, &[]);
+    generate(&dir.path().join("1"), &config_text(&format!("{cfg}[render]\nmsaa = 1\n")), &b, &[]);
+    let (fa, fb) = (frames(&a), frames(&b));
+    assert_eq!(fa.len(), fb.len());
+    for (x, y) in fa.iter().zip(&fb) {
+        // Labels never depend on the colour's anti-aliasing.
+        assert_eq!(x.labels, y.labels);
+        assert_eq!(x.mask, y.mask);
+        assert_eq!(x.nocs, y.nocs);
+        assert_eq!(x.depth, y.depth);
+    }
+    check_nocs_and_depth(&b);
+}

@@ -654,16 +654,14 @@ impl Renderer {
             });
             self.draw_instances(&mut pass, &self.main_pipeline, req.instances, None);
         }
-        {
+        // Without MSAA the coverage is the main pass's own (the colour's alpha): no second pass.
+        if let Some(msaa) = &t.coverage_msaa {
             let coverage_view = t.coverage.create_view(&Default::default());
-            let attachment = match &t.coverage_msaa {
-                Some(msaa) => wgpu::RenderPassColorAttachment {
-                    view: msaa,
-                    depth_slice: None,
-                    resolve_target: Some(&coverage_view),
-                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Discard },
-                },
-                None => clear(&coverage_view).unwrap(),
+            let attachment = wgpu::RenderPassColorAttachment {
+                view: msaa,
+                depth_slice: None,
+                resolve_target: Some(&coverage_view),
+                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Discard },
             };
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("coverage"),
@@ -715,7 +713,9 @@ impl Renderer {
         self.readback.outstanding[slot] = true;
         self.readback.next = 1 - slot;
         let staging = &self.readback.buffers[slot];
-        for (texture, (offset, row, _)) in [&t.color, &t.id, &t.nocs, &t.depth_out, &t.coverage].into_iter().zip(self.readback.layout) {
+        let targets = [&t.color, &t.id, &t.nocs, &t.depth_out, &t.coverage];
+        let copied = if t.coverage_msaa.is_some() { 5 } else { 4 };
+        for (texture, (offset, row, _)) in targets.into_iter().zip(self.readback.layout).take(copied) {
             encoder.copy_texture_to_buffer(
                 texture.as_image_copy(),
                 wgpu::TexelCopyBufferInfo {
@@ -769,7 +769,11 @@ impl Renderer {
             let nocs: Vec<half::f16> = rows(&data, layout[2], w, h);
             // f32 bits from the R32Uint target: the same bytes.
             let depth: Vec<f32> = rows(&data, layout[3], w, h);
-            let coverage: Vec<u8> = rows(&data, layout[4], w, h);
+            let coverage: Vec<u8> = if self.msaa > 1 {
+                rows(&data, layout[4], w, h)
+            } else {
+                color.chunks_exact(4).map(|c| c[3]).collect()
+            };
             let c = self.readback.counts_offset as usize;
             let counted: &[u32] = bytemuck::cast_slice::<u8, u32>(&data[c..c + 4 * n]);
             let mut visible = vec![0u32; 1 << 16];
