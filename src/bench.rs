@@ -13,7 +13,8 @@ pub struct BenchOptions {
     pub config: Option<Config>,
 }
 
-pub fn run(opts: BenchOptions) -> Result<(Summary, Config)> {
+/// Runs the workload; returns the summary and the triangle count of the first mesh.
+pub fn run(opts: BenchOptions) -> Result<(Summary, usize)> {
     let mut config: Config = opts.config.unwrap_or_else(Config::bundled);
     if let Some(mesh) = opts.mesh {
         config.meshes = vec![MeshEntry { path: mesh, weight: 1.0, overrides: Default::default() }];
@@ -28,9 +29,10 @@ pub fn run(opts: BenchOptions) -> Result<(Summary, Config)> {
     let scenes = scenes.into_iter().take(1).collect();
     config.sequences.frames = opts.frames.min(scene_frames);
     config.sequences.per_scene = opts.frames.div_ceil(scene_frames).max(1);
-    let job = generate::plan(config.clone(), scenes, meshes, warnings)?;
+    let triangles = meshes[0].triangle_count();
+    let job = generate::plan(config, scenes, meshes, warnings)?;
     let summary = generate::run(job, out.path(), true)?;
-    Ok((summary, config))
+    Ok((summary, triangles))
 }
 
 pub fn report(s: &Summary, triangles: usize) -> String {

@@ -168,9 +168,8 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Bench { frames, mesh, threads, config } => {
             let config = config.map(|p| Config::load(&p)).transpose()?;
-            let (summary, config) = bench::run(bench::BenchOptions { frames, mesh, threads, config })?;
-            let (_, meshes, _) = generate::load_inputs(&config)?;
-            println!("{}", bench::report(&summary, meshes[0].triangle_count()));
+            let (summary, triangles) = bench::run(bench::BenchOptions { frames, mesh, threads, config })?;
+            println!("{}", bench::report(&summary, triangles));
         }
         Command::MakeAssets { trajectory, start, step, frames, scene_dir, name, mesh_dir, scene_only } => {
             if !scene_only {
