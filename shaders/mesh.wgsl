@@ -47,7 +47,8 @@ struct VertexIn {
 };
 
 struct VertexOut {
-    @builtin(position) clip: vec4<f32>,
+    // Invariant: every pass must rasterize exactly the same pixels (mask, solo coverage, MSAA coverage).
+    @builtin(position) @invariant clip: vec4<f32>,
     @location(0) world_pos: vec3<f32>,
     @location(1) normal: vec3<f32>,
     @location(2) uv: vec2<f32>,
@@ -70,6 +71,12 @@ fn vs_main(v: VertexIn) -> VertexOut {
     return out;
 }
 
+// Position only, for the passes that need coverage and nothing else.
+@vertex
+fn vs_position(v: VertexIn) -> @builtin(position) @invariant vec4<f32> {
+    return camera.proj * (camera.view * (instance.model * vec4<f32>(v.position, 1.0)));
+}
+
 struct MainOut {
     @location(0) id: u32,
     @location(1) nocs: vec4<f32>,
@@ -89,12 +96,12 @@ fn fs_main(in: VertexOut) -> MainOut {
 }
 
 @fragment
-fn fs_coverage(in: VertexOut) -> @location(0) vec4<f32> {
+fn fs_coverage() -> @location(0) vec4<f32> {
     return vec4<f32>(1.0);
 }
 
 @fragment
-fn fs_solo(in: VertexOut) -> @location(0) u32 {
+fn fs_solo() -> @location(0) u32 {
     return 1u;
 }
 

@@ -317,6 +317,7 @@ impl Renderer {
             bias: Default::default(),
         };
         let make_one = |label: &str,
+                        vertex_entry: &str,
                         entry: &str,
                         targets: &[Option<wgpu::ColorTargetState>],
                         depth: Option<wgpu::DepthStencilState>,
@@ -327,7 +328,7 @@ impl Renderer {
                 layout: Some(&layout),
                 vertex: wgpu::VertexState {
                     module: &mesh_shader,
-                    entry_point: Some("vs_main"),
+                    entry_point: Some(vertex_entry),
                     compilation_options: Default::default(),
                     buffers: &[Some(vertex_layout.clone())],
                 },
@@ -349,7 +350,9 @@ impl Renderer {
                              targets: &[Option<wgpu::ColorTargetState>],
                              depth: Option<wgpu::DepthStencilState>,
                              samples: u32| {
-            primitives.map(|p| make_one(label, entry, targets, depth.clone(), samples, p))
+            // Coverage-only passes run a position-only vertex stage.
+            let vertex_entry = if entry == "fs_main" { "vs_main" } else { "vs_position" };
+            primitives.map(|p| make_one(label, vertex_entry, entry, targets, depth.clone(), samples, p))
         };
         let target = |format| Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL });
         let main_pipeline = make_pipeline(
