@@ -143,7 +143,8 @@ struct GpuMesh {
     ranges: Vec<DrawRange>,
     materials: Vec<GpuMaterial>,
     inv_diagonal: f32,
-    half_size: glam::DVec3,
+    /// Vertex positions (canonical frame), for tight screen rectangles.
+    positions: Vec<Vec3>,
 }
 
 /// Two staging buffers, so one frame can render while the previous one is read back.
@@ -574,7 +575,7 @@ impl Renderer {
             ranges,
             materials,
             inv_diagonal: (1.0 / mesh.box_size.length()) as f32,
-            half_size: mesh.box_size * 0.5,
+            positions: mesh.positions().collect(),
         });
         MeshHandle(self.meshes.len() - 1)
     }
@@ -823,14 +824,13 @@ impl Renderer {
         }
     }
 
-    /// The pixel rectangle [x, y, w, h] that bounds an instance's projected box, clipped to
-    /// the image; the whole image when the box reaches behind the camera.
+    /// The pixel rectangle [x, y, w, h] that bounds an instance's projected mesh (with a pixel
+    /// of margin), clipped to the image; the whole image when the mesh reaches behind the camera.
     fn screen_rect(&self, inst: &DrawInstance, camera_from_world: &DMat4, k: &Intrinsics) -> [u32; 4] {
-        let half = self.meshes[inst.mesh.0].half_size;
-        let m = *camera_from_world * inst.world_from_object;
+        let m = (*camera_from_world * inst.world_from_object).as_mat4();
         let (mut u0, mut v0, mut u1, mut v1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
-        for s in crate::conventions::BOX_VERTEX_SIGNS {
-            let p = m.transform_point3(glam::DVec3::from_array(s) * half);
+        for &v in &self.meshes[inst.mesh.0].positions {
+            let p = m.transform_point3(v).as_dvec3();
             if -p.z < NEAR {
                 return [0, 0, self.width, self.height];
             }
@@ -840,6 +840,7 @@ impl Renderer {
             u1 = u1.max(uv.x);
             v1 = v1.max(uv.y);
         }
+        let (u0, v0) = (u0 - 1.0, v0 - 1.0);
         let x0 = u0.floor().clamp(0.0, self.width as f64) as u32;
         let y0 = v0.floor().clamp(0.0, self.height as f64) as u32;
         let x1 = (u1.ceil() + 1.0).clamp(0.0, self.width as f64) as u32;
