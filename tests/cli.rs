@@ -19,15 +19,8 @@ fn generate_on_bundled_defaults_writes_a_complete_dataset() {
         assert!(out.join(format!("procedural-floor/seq001/000023.{ext}")).exists(), "{ext}");
     }
     // No temporary file is left behind.
-    let mut stack = vec![out.clone()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            assert!(!p.to_string_lossy().ends_with(".partial"), "{}", p.display());
-            if p.is_dir() {
-                stack.push(p);
-            }
-        }
+    for p in files_under(&out) {
+        assert!(!p.to_string_lossy().ends_with(".partial"), "{}", p.display());
     }
 }
 

@@ -76,21 +76,28 @@ pub struct FrameData {
     pub depth: Vec<f32>,
 }
 
-/// Every frame of a dataset, in path order.
-pub fn frames(out: &Path) -> Vec<FrameData> {
-    let mut label_files = Vec::new();
-    let mut stack = vec![out.to_path_buf()];
+/// Every file below `dir` (not folders), in path order.
+pub fn files_under(dir: &Path) -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
     while let Some(d) = stack.pop() {
         for e in std::fs::read_dir(&d).unwrap() {
             let p = e.unwrap().path();
             if p.is_dir() {
                 stack.push(p);
-            } else if p.to_string_lossy().ends_with(".labels.json") {
-                label_files.push(p);
+            } else {
+                files.push(p);
             }
         }
     }
-    label_files.sort();
+    files.sort();
+    files
+}
+
+/// Every frame of a dataset, in path order.
+pub fn frames(out: &Path) -> Vec<FrameData> {
+    let label_files: Vec<PathBuf> =
+        files_under(out).into_iter().filter(|p| p.to_string_lossy().ends_with(".labels.json")).collect();
     label_files
         .into_iter()
         .map(|lp| {
