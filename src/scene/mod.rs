@@ -207,11 +207,12 @@ impl Scene {
                 _ => {}
             }
             let intrinsics = Intrinsics::from_matrix(&f.intrinsics);
-            let k_ok = intrinsics.is_valid()
-                && f.intrinsics[1][0] == 0.0
-                && f.intrinsics[2] == [0.0, 0.0, 1.0];
+            let k_ok = intrinsics.is_valid() && f.intrinsics[1][0] == 0.0 && f.intrinsics[2] == [0.0, 0.0, 1.0];
             if !k_ok {
-                bail!("frame {i}: intrinsics {:?} are not a finite K with fx, fy > 0", f.intrinsics);
+                bail!("frame {i}: intrinsics {:?} are not a finite K = [fx 0 cx; 0 fy cy; 0 0 1] with fx, fy > 0", f.intrinsics);
+            }
+            if f.intrinsics[0][1] != 0.0 {
+                bail!("frame {i}: intrinsics have skew {}; arsynth's pinhole model has none", f.intrinsics[0][1]);
             }
             let pose = mat4_from_rows(&f.world_from_camera);
             if !is_rigid(&pose) {
