@@ -140,6 +140,23 @@ struct FrameResult {
 }
 
 /// A frame handed from the renderer to an encoder.
+/// A frame submitted to renderer `renderer`, not yet read back.
+struct SubmittedFrame {
+    renderer: usize,
+    ticket: Ticket,
+    plan: usize,
+    index: usize,
+    scene_frame: usize,
+    background: image::RgbImage,
+}
+
+impl SubmittedFrame {
+    fn collect(self, renderers: &mut [((u32, u32), PreparedRenderer)]) -> Result<RenderedFrame> {
+        let render = renderers[self.renderer].1.renderer.collect(self.ticket)?;
+        Ok(RenderedFrame { plan: self.plan, index: self.index, scene_frame: self.scene_frame, background: self.background, render })
+    }
+}
+
 struct RenderedFrame {
     plan: usize,
     index: usize,
@@ -279,7 +296,7 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
             }
         }
     };
-    let mut pending = None;
+    let mut pending: Option<SubmittedFrame> = None;
     // Hands a rendered frame to an encoder thread, waiting while max_in_flight are queued.
     let dispatch = |scope: &rayon::Scope<'_>, frame: RenderedFrame, stages: &mut StageTimes| {
         stages.render += frame.render.gpu_ms;
@@ -319,18 +336,16 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
             };
             // Submit this frame, then read back the previous one while the GPU works.
             let ticket = renderers[slot].1.submit(&job, plan, scene_frame)?;
-            let previous = pending.replace((slot, ticket, pi, index, scene_frame, background));
-            if let Some((rslot, ticket, pi, index, scene_frame, background)) = previous {
-                let render = renderers[rslot].1.renderer.collect(ticket)?;
-                dispatch(scope, RenderedFrame { plan: pi, index, scene_frame, background, render }, &mut stages);
+            let submitted = SubmittedFrame { renderer: slot, ticket, plan: pi, index, scene_frame, background };
+            if let Some(previous) = pending.replace(submitted) {
+                dispatch(scope, previous.collect(&mut renderers)?, &mut stages);
             }
             while let Ok(r) = done_rx.try_recv() {
                 collect(r, &mut stages, &mut objects, &mut first_error);
             }
         }
-        if let Some((rslot, ticket, pi, index, scene_frame, background)) = pending.take() {
-            let render = renderers[rslot].1.renderer.collect(ticket)?;
-            dispatch(scope, RenderedFrame { plan: pi, index, scene_frame, background, render }, &mut stages);
+        if let Some(last) = pending.take() {
+            dispatch(scope, last.collect(&mut renderers)?, &mut stages);
         }
         Ok(())
     });
@@ -420,6 +435,7 @@ fn encode_and_write(job: &Job, dir: &Path, f: RenderedFrame) -> Result<FrameResu
         meshes: &job.meshes,
         ids: &f.render.ids,
         solo_pixels: &f.render.solo_pixels,
+        mesh_bounds: &f.render.mesh_bounds,
     });
     let t1 = Instant::now();
     let rgb_bytes = output::encode_rgb(&rgb, w, h, cfg)?;

@@ -4,7 +4,7 @@
 use crate::assets::MeshAsset;
 use crate::conventions::{mat3_to_rows, mat4_to_rows, normalized_point, Intrinsics};
 use crate::placement::PlacedObject;
-use crate::scene::{Frame, Scene};
+use crate::scene::Scene;
 use glam::{DMat3, DVec3};
 use serde::{Deserialize, Serialize};
 
@@ -109,22 +109,10 @@ pub struct LabelInput<'a> {
     pub objects: &'a [PlacedObject],
     pub meshes: &'a [MeshAsset],
     pub ids: &'a [u16],
-    /// Pixels each object covers alone, in `objects` order.
-    pub solo_pixels: &'a [u32],
-}
-
-/// Is any mesh vertex outside the image or behind the camera?
-fn mesh_truncated(mesh: &MeshAsset, obj: &PlacedObject, frame: &Frame, width: u32, height: u32) -> bool {
-    let camera_from_object = frame.world_from_camera.inverse() * obj.world_from_object_scaled();
-    let m = camera_from_object.as_mat4();
-    let k = &frame.intrinsics;
-    mesh.positions().any(|p| {
-        let q = m.transform_point3(p).as_dvec3();
-        match k.project(q) {
-            Some(uv) => uv.x < 0.0 || uv.y < 0.0 || uv.x > width as f64 || uv.y > height as f64,
-            None => true,
-        }
-    })
+    /// Pixels each object covers alone, in `objects` order; `None`: it cannot be hidden.
+    pub solo_pixels: &'a [Option<u32>],
+    /// Projected mesh bounds per object (`None`: partly behind the camera).
+    pub mesh_bounds: &'a [Option<[f64; 4]>],
 }
 
 pub fn frame_labels(input: &LabelInput) -> FrameLabels {
@@ -135,7 +123,9 @@ pub fn frame_labels(input: &LabelInput) -> FrameLabels {
     let max_id = input.objects.iter().map(|o| o.id as usize).max().unwrap_or(0);
     let stats = mask_stats(input.ids, scene.width, max_id);
     let mut objects = Vec::new();
-    for (obj, &solo) in input.objects.iter().zip(input.solo_pixels) {
+    for ((obj, &solo), &bounds) in input.objects.iter().zip(input.solo_pixels).zip(input.mesh_bounds) {
+        let pixels = stats.get(obj.id as usize).copied().flatten().map(|s| s.pixels).unwrap_or(0);
+        let solo = solo.unwrap_or(pixels);
         if solo == 0 {
             continue; // entirely out of view
         }
@@ -155,7 +145,6 @@ pub fn frame_labels(input: &LabelInput) -> FrameLabels {
             v1 = v1.max(p[1]);
         }
         let s = stats.get(obj.id as usize).copied().flatten();
-        let pixels = s.map(|s| s.pixels).unwrap_or(0);
         let bbox_mask = s
             .map(|s| [s.min[0] as f64, s.min[1] as f64, s.max[0] as f64 + 1.0, s.max[1] as f64 + 1.0])
             .unwrap_or([0.0; 4]);
@@ -180,10 +169,8 @@ pub fn frame_labels(input: &LabelInput) -> FrameLabels {
             bbox_projected: [u0, v0, u1, v1],
             pixels,
             visibility: (pixels as f64 / solo as f64).min(1.0),
-            // The box bounds the mesh: a box wholly inside the image needs no per-vertex check.
             truncated: behind
-                || ((u0 < 0.0 || v0 < 0.0 || u1 > scene.width as f64 || v1 > scene.height as f64)
-                    && mesh_truncated(mesh, obj, frame, scene.width, scene.height)),
+                || bounds.is_none_or(|[a, b, c, d]| a < 0.0 || b < 0.0 || c > scene.width as f64 || d > scene.height as f64),
         });
     }
     let plane = input.objects.first().map(|o| {

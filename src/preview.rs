@@ -144,6 +144,7 @@ pub fn preview(job: &Job, scene_index: usize, count: usize, out_dir: &Path) -> R
             meshes: &job.meshes,
             ids: &out.ids,
             solo_pixels: &out.solo_pixels,
+        mesh_bounds: &out.mesh_bounds,
         });
         let mut rgb_tile = RgbImage::from_raw(w, h, rgb.clone()).expect("size");
         draw_labels(&mut rgb_tile, &labels);

@@ -58,6 +58,7 @@ fn an_occluded_object_has_visibility_below_one() {
         meshes: &job.meshes,
         ids: &out.ids,
         solo_pixels: &out.solo_pixels,
+        mesh_bounds: &out.mesh_bounds,
     });
     assert_eq!(labels.objects.len(), 2);
     let near = &labels.objects[0];
@@ -65,6 +66,6 @@ fn an_occluded_object_has_visibility_below_one() {
     assert_eq!(near.visibility, 1.0, "nothing stands in front of the near shoe");
     assert!(far.visibility < 0.95 && far.visibility > 0.05, "far shoe visibility {}", far.visibility);
     // The denominator is the far shoe's own unoccluded coverage: more than what is visible.
-    assert!(out.solo_pixels[1] > far.pixels);
-    assert_eq!(out.solo_pixels[0], near.pixels);
+    assert!(out.solo_pixels[1].unwrap() > far.pixels);
+    assert_eq!(out.solo_pixels[0], Some(near.pixels));
 }

@@ -220,7 +220,7 @@ pub fn analyze_winding(primitives: &[Primitive]) -> Winding {
     let cell = ((hi - lo).max_element() * 1e-6).max(f32::MIN_POSITIVE);
     let mut ids: HashMap<[i64; 3], u32> = HashMap::new();
     let mut key = |p: [f32; 3]| -> u32 {
-        let k = p.map(|c| ((c - 0.0) / cell).round() as i64);
+        let k = p.map(|c| (c / cell).round() as i64);
         let n = ids.len() as u32;
         *ids.entry(k).or_insert(n)
     };

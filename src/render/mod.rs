@@ -92,7 +92,7 @@ pub struct Ticket {
     submission: wgpu::SubmissionIndex,
     mapped: std::sync::mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>,
     needs_solo: Vec<bool>,
-    ids: Vec<u16>,
+    mesh_bounds: Vec<Option<[f64; 4]>>,
     submit_ms: f64,
 }
 
@@ -116,8 +116,12 @@ pub struct RenderOutput {
     pub nocs: Vec<half::f16>,
     /// −Z in metres, 0 where nothing was rendered.
     pub depth: Vec<f32>,
-    /// Pixels each instance covers when drawn alone (in `instances` order).
-    pub solo_pixels: Vec<u32>,
+    /// Pixels each instance covers in the image when drawn alone (in `instances` order);
+    /// `None` where no other object can hide it, so that it equals its visible mask pixels.
+    pub solo_pixels: Vec<Option<u32>>,
+    /// Bounds [u0, v0, u1, v1] of each instance's projected mesh, not clipped to the image;
+    /// `None` where some of the mesh lies behind the near plane.
+    pub mesh_bounds: Vec<Option<[f64; 4]>>,
     /// Time the caller spent on this frame's GPU work: recording and submitting it, then
     /// waiting for it (the render stage; the GPU may work on it while the caller does other things).
     pub gpu_ms: f64,
@@ -485,14 +489,6 @@ impl Renderer {
         })
     }
 
-    pub fn adapter(&self) -> &AdapterReport {
-        &self.ctx.adapter
-    }
-
-    pub fn size(&self) -> (u32, u32) {
-        (self.width, self.height)
-    }
-
     /// Uploads a mesh once: vertices, indices, textures (with mipmaps), material bind groups.
     pub fn add_mesh(&mut self, mesh: &MeshAsset) -> MeshHandle {
         let device = &self.ctx.device;
@@ -531,13 +527,12 @@ impl Renderer {
                 let params = MaterialUniform {
                     base_color: m.base_color_factor,
                     pbr: [m.metallic_factor, m.roughness_factor, m.normal_scale, m.occlusion_strength],
-                    has: [m.metallic_roughness_texture, m.normal_texture, m.occlusion_texture]
-                        .map(|t| u32::from(t.is_some()))
-                        .into_iter()
-                        .chain([0])
-                        .collect::<Vec<_>>()
-                        .try_into()
-                        .unwrap(),
+                    has: [
+                        u32::from(m.metallic_roughness_texture.is_some()),
+                        u32::from(m.normal_texture.is_some()),
+                        u32::from(m.occlusion_texture.is_some()),
+                        0,
+                    ],
                 };
                 let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                     label: Some(&m.name),
@@ -680,11 +675,9 @@ impl Renderer {
         // An object no other object's screen rectangle reaches cannot be occluded: its
         // solo coverage is its visible coverage, counted from the id mask. Only the others
         // get a solo pass (scissored to their rectangle).
-        let screen_rects: Vec<[u32; 4]> = req
-            .instances
-            .iter()
-            .map(|inst| self.screen_rect(inst, &camera_from_world, &req.intrinsics))
-            .collect();
+        let mesh_bounds: Vec<Option<[f64; 4]>> =
+            req.instances.iter().map(|inst| self.mesh_bounds(inst, &camera_from_world, &req.intrinsics)).collect();
+        let screen_rects: Vec<[u32; 4]> = mesh_bounds.iter().map(|b| self.screen_rect(*b)).collect();
         let overlaps = |a: [u32; 4], b: [u32; 4]| a[0] < b[0] + b[2] && b[0] < a[0] + a[2] && a[1] < b[1] + b[3] && b[1] < a[1] + a[3];
         let needs_solo: Vec<bool> = (0..n)
             .map(|i| screen_rects[i][2] > 0 && screen_rects[i][3] > 0 && (0..n).any(|j| j != i && overlaps(screen_rects[i], screen_rects[j])))
@@ -736,14 +729,14 @@ impl Renderer {
             let _ = tx.send(r);
         });
         let submit_ms = started.elapsed().as_secs_f64() * 1e3;
-        Ok(Ticket { slot, submission, mapped: rx, needs_solo, ids: req.instances.iter().map(|i| i.id).collect(), submit_ms })
+        Ok(Ticket { slot, submission, mapped: rx, needs_solo, mesh_bounds, submit_ms })
     }
 
     /// Waits for a submitted frame and copies its targets out.
     pub fn collect(&mut self, ticket: Ticket) -> Result<RenderOutput> {
-        let Ticket { slot, submission, mapped, needs_solo, ids: instance_ids, submit_ms } = ticket;
+        let Ticket { slot, submission, mapped, needs_solo, mesh_bounds, submit_ms } = ticket;
         let started = std::time::Instant::now();
-        let n = instance_ids.len();
+        let n = needs_solo.len();
         let device = &self.ctx.device;
         // Wait for this frame only: a later one may still be rendering.
         device
@@ -780,13 +773,7 @@ impl Renderer {
             };
             let c = self.readback.counts_offset as usize;
             let counted: &[u32] = bytemuck::cast_slice::<u8, u32>(&data[c..c + 4 * n]);
-            let mut visible = vec![0u32; 1 << 16];
-            for &id in &ids {
-                visible[id as usize] += 1;
-            }
-            let solo_pixels: Vec<u32> = (0..n)
-                .map(|i| if needs_solo[i] { counted[i] } else { visible[instance_ids[i] as usize] })
-                .collect();
+            let solo_pixels: Vec<Option<u32>> = needs_solo.iter().zip(counted).map(|(&solo, &count)| solo.then_some(count)).collect();
             RenderOutput {
                 width: self.width,
                 height: self.height,
@@ -796,6 +783,7 @@ impl Renderer {
                 nocs,
                 depth,
                 solo_pixels,
+                mesh_bounds,
                 gpu_ms: submit_ms + (gpu_done - started).as_secs_f64() * 1e3,
                 readback_ms: gpu_done.elapsed().as_secs_f64() * 1e3,
             }
@@ -824,32 +812,34 @@ impl Renderer {
         }
     }
 
-    /// The pixel rectangle [x, y, w, h] that bounds an instance's projected mesh (with a pixel
-    /// of margin), clipped to the image; the whole image when the mesh reaches behind the camera.
-    fn screen_rect(&self, inst: &DrawInstance, camera_from_world: &DMat4, k: &Intrinsics) -> [u32; 4] {
+    /// Bounds [u0, v0, u1, v1] of an instance's projected mesh; `None` when part of it lies
+    /// behind the near plane (it is clipped there, so it is truncated).
+    fn mesh_bounds(&self, inst: &DrawInstance, camera_from_world: &DMat4, k: &Intrinsics) -> Option<[f64; 4]> {
         let m = (*camera_from_world * inst.world_from_object).as_mat4();
-        let (mut u0, mut v0, mut u1, mut v1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
         for &v in &self.meshes[inst.mesh.0].positions {
             let p = m.transform_point3(v).as_dvec3();
             if -p.z < NEAR {
-                return [0, 0, self.width, self.height];
+                return None;
             }
             let uv = k.project(p).expect("in front");
-            u0 = u0.min(uv.x);
-            v0 = v0.min(uv.y);
-            u1 = u1.max(uv.x);
-            v1 = v1.max(uv.y);
+            b = [b[0].min(uv.x), b[1].min(uv.y), b[2].max(uv.x), b[3].max(uv.y)];
         }
+        Some(b)
+    }
+
+    /// The pixel rectangle [x, y, w, h] around mesh bounds (a pixel of margin), clipped to the
+    /// image; the whole image when the mesh reaches behind the camera.
+    fn screen_rect(&self, bounds: Option<[f64; 4]>) -> [u32; 4] {
+        let Some([u0, v0, u1, v1]) = bounds else {
+            return [0, 0, self.width, self.height];
+        };
         let (u0, v0) = (u0 - 1.0, v0 - 1.0);
         let x0 = u0.floor().clamp(0.0, self.width as f64) as u32;
         let y0 = v0.floor().clamp(0.0, self.height as f64) as u32;
         let x1 = (u1.ceil() + 1.0).clamp(0.0, self.width as f64) as u32;
         let y1 = (v1.ceil() + 1.0).clamp(0.0, self.height as f64) as u32;
         [x0, y0, x1.saturating_sub(x0), y1.saturating_sub(y0)]
-    }
-
-    pub fn msaa(&self) -> u32 {
-        self.msaa
     }
 }
 
