@@ -128,6 +128,18 @@ pub struct OutputConfig {
     pub exr_compression: ExrCompression,
     /// Frames rendered but not yet written, at most (bounds memory).
     pub max_in_flight: usize,
+    /// Training targets written beside each frame: "none" or "mobilepose".
+    pub targets: TargetsKind,
+    /// Heatmap σ settings of the MobilePose targets.
+    pub mobilepose: crate::mobilepose::TargetConfig,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum TargetsKind {
+    None,
+    /// `<frame>.heatmap.npy`, `<frame>.offsets.npy`, `<frame>.shape.npy` (see README).
+    Mobilepose,
 }
 
 impl Default for Config {
@@ -177,7 +189,14 @@ impl Default for RenderConfig {
 
 impl Default for OutputConfig {
     fn default() -> Self {
-        OutputConfig { rgb_format: RgbFormat::Jpeg, jpeg_quality: 92, exr_compression: ExrCompression::Rle, max_in_flight: 8 }
+        OutputConfig {
+            rgb_format: RgbFormat::Jpeg,
+            jpeg_quality: 92,
+            exr_compression: ExrCompression::Rle,
+            max_in_flight: 8,
+            targets: TargetsKind::None,
+            mobilepose: crate::mobilepose::TargetConfig::default(),
+        }
     }
 }
 

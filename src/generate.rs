@@ -6,7 +6,9 @@
 use crate::assets::{load_mesh, MeshAsset};
 use crate::color::composite_covered;
 use crate::config::Config;
+use crate::config::TargetsKind;
 use crate::labels::{frame_labels, LabelInput};
+use crate::mobilepose;
 use crate::lighting::lighting_for;
 use crate::output::manifest::{self, Counts, Manifest, MeshInfo, PlacedInfo, SceneInfo, SequenceInfo};
 use crate::output::{self, FrameFiles};
@@ -443,11 +445,28 @@ fn encode_and_write(job: &Job, dir: &Path, f: RenderedFrame) -> Result<FrameResu
     let nocs = output::encode_nocs(&f.render.nocs, w, h, cfg.exr_compression)?;
     let depth = output::encode_depth(&f.render.depth, w, h, cfg.exr_compression)?;
     let json = serde_json::to_vec_pretty(&labels).context("serializing labels")?;
+    let targets = match cfg.targets {
+        TargetsKind::None => None,
+        TargetsKind::Mobilepose => {
+            let nocs: Vec<[f32; 3]> = f.render.nocs.chunks_exact(4).map(|c| [c[0].to_f32(), c[1].to_f32(), c[2].to_f32()]).collect();
+            let t = mobilepose::targets(&labels.objects, w, h, &f.render.ids, &nocs, &cfg.mobilepose)?;
+            Some([
+                output::encode_npy(&t.heatmap, &[t.rows as u64, t.cols as u64])?,
+                output::encode_npy(&t.offsets, &[t.rows as u64, t.cols as u64, mobilepose::NUM_OFFSETS as u64])?,
+                output::encode_npy(&t.shape, &[t.shape_rows as u64, t.shape_cols as u64, 4])?,
+            ])
+        }
+    };
     let t2 = Instant::now();
     output::write_atomic(&dir.join(&files.rgb), &rgb_bytes)?;
     output::write_atomic(&dir.join(&files.mask), &mask)?;
     output::write_atomic(&dir.join(&files.nocs), &nocs)?;
     output::write_atomic(&dir.join(&files.depth), &depth)?;
+    if let Some([heatmap, offsets, shape]) = targets {
+        output::write_atomic(&dir.join(&files.heatmap), &heatmap)?;
+        output::write_atomic(&dir.join(&files.offsets), &offsets)?;
+        output::write_atomic(&dir.join(&files.shape), &shape)?;
+    }
     // Labels last: a frame with labels has all its files.
     output::write_atomic(&dir.join(&files.labels), &json)?;
     let t3 = Instant::now();

@@ -1,8 +1,8 @@
 //! The arsynth command line: parse, call the library, print.
 
 use anyhow::{bail, Context, Result};
-use arsynth::config::{Config, SceneEntry};
-use arsynth::{bench, bundled, generate, preview};
+use arsynth::config::{Config, SceneEntry, TargetsKind};
+use arsynth::{bench, bundled, check, generate, mobilepose, preview};
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
@@ -30,6 +30,35 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
         /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+        /// Also write training targets (overrides the config's `output.targets`).
+        #[arg(long, value_enum)]
+        targets: Option<TargetsKind>,
+    },
+    /// Check a dataset's labels: self-consistency, EPnP round trip, and agreement with a
+    /// reference model. Exits non-zero when a self-consistency check fails.
+    Check {
+        /// Dataset folder written by `generate`.
+        dataset: PathBuf,
+        /// Reference model: MediaPipe's two-stage .tflite, or a one-stage MobilePose .onnx.
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Report folder (report.json, report.html, thumbs/); default DATASET/check.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// Objects with fewer visible pixels are not given to the model.
+        #[arg(long, default_value_t = 100)]
+        min_pixels: u32,
+        /// One-stage decoder: heatmap peak threshold.
+        #[arg(long, default_value_t = 0.6)]
+        heatmap_threshold: f32,
+        /// One-stage decoder: a peak is the maximum within this many cells.
+        #[arg(long, default_value_t = 2)]
+        local_max_distance: usize,
+        /// Worker threads, 0 = all cores (results do not depend on it).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
         #[arg(long)]
         quiet: bool,
     },
@@ -112,8 +141,11 @@ fn main() {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Generate { config, out, seed, threads, quiet } => {
+        Command::Generate { config, out, seed, threads, quiet, targets } => {
             let mut config = load_config(&config)?;
+            if let Some(t) = targets {
+                config.output.targets = t;
+            }
             if let Some(s) = seed {
                 config.seed = s;
             }
@@ -139,6 +171,38 @@ fn run(cli: Cli) -> Result<()> {
                 human_bytes(summary.bytes),
                 summary.adapter
             );
+        }
+        Command::Check { dataset, model, report, min_pixels, heatmap_threshold, local_max_distance, threads, quiet } => {
+            if threads > 0 {
+                rayon::ThreadPoolBuilder::new().num_threads(threads).build_global().context("starting the thread pool")?;
+            }
+            let report_dir = report.unwrap_or_else(|| dataset.join("check"));
+            let opts = check::CheckOptions {
+                model,
+                report_dir: report_dir.clone(),
+                reference: check::reference::Options {
+                    min_pixels,
+                    decoder: mobilepose::DecoderConfig { local_max_distance, heatmap_threshold },
+                },
+            };
+            let r = check::run(&dataset, &opts, !quiet)?;
+            let s = &r.summary;
+            println!("checked {} frames, {} objects in {:.1} s ({:.0} frames/s)", s.frames, s.objects, s.seconds, s.frames_per_second);
+            if let (Some(min), Some(mean)) = (s.epnp_round_trip_min_iou, s.epnp_round_trip_mean_iou) {
+                println!("EPnP round trip from labelled keypoints: 3D IoU min {min:.6}, mean {mean:.6}");
+            }
+            if let Some(m) = &s.model {
+                println!(
+                    "reference model: {} of {} objects predicted; AP@0.5 3D IoU {:.3} (oracle scale), {:.3} (plane scale); mean 2D error {:.4} ({:.4} modulo symmetry); mean score {:.3}",
+                    m.detected, m.evaluated, m.ap_oracle_scale.ap_at_50, m.ap_plane_scale.ap_at_50, m.mean_error_2d, m.mean_error_2d_symmetric, m.mean_score
+                );
+            }
+            println!("report: {}", report_dir.join("report.html").display());
+            if s.violations > 0 {
+                let reasons: Vec<String> = s.violations_by_reason.iter().map(|(k, v)| format!("{k} ×{v}")).collect();
+                bail!("{} self-consistency violations: {} (details in {})", s.violations, reasons.join(", "), report_dir.join("report.json").display());
+            }
+            println!("no self-consistency violations");
         }
         Command::Preview { scene, config, out, frames, seed } => {
             let mut config = load_config(&config)?;

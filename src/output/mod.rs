@@ -6,6 +6,7 @@ pub mod manifest;
 
 use crate::config::{ExrCompression, OutputConfig, RgbFormat};
 use anyhow::{Context, Result};
+use npyz::WriterBuilder;
 use exr::prelude::*;
 use std::io::{Cursor, Write};
 use std::path::{Path, PathBuf};
@@ -17,6 +18,9 @@ pub struct FrameFiles {
     pub nocs: String,
     pub depth: String,
     pub labels: String,
+    pub heatmap: String,
+    pub offsets: String,
+    pub shape: String,
 }
 
 impl FrameFiles {
@@ -31,6 +35,9 @@ impl FrameFiles {
             nocs: format!("{index:06}.nocs.exr"),
             depth: format!("{index:06}.depth.exr"),
             labels: format!("{index:06}.labels.json"),
+            heatmap: format!("{index:06}.heatmap.npy"),
+            offsets: format!("{index:06}.offsets.npy"),
+            shape: format!("{index:06}.shape.npy"),
         }
     }
 }
@@ -128,6 +135,16 @@ pub fn encode_depth(depth: &[f32], width: u32, height: u32, c: ExrCompression) -
     let mut cursor = Cursor::new(Vec::new());
     image.write().non_parallel().to_buffered(&mut cursor).context("encoding depth EXR")?;
     Ok(cursor.into_inner())
+}
+
+/// A float32 array as NumPy's `.npy` (C order), for training targets.
+pub fn encode_npy(data: &[f32], shape: &[u64]) -> Result<Vec<u8>> {
+    anyhow::ensure!(shape.iter().product::<u64>() == data.len() as u64, "npy shape {shape:?} does not hold {} values", data.len());
+    let mut out = Vec::with_capacity(data.len() * 4 + 128);
+    let mut writer = npyz::WriteOptions::<f32>::new().default_dtype().shape(shape).writer(&mut out).begin_nd().context("writing npy header")?;
+    writer.extend(data.iter().copied()).context("writing npy data")?;
+    writer.finish().context("finishing npy")?;
+    Ok(out)
 }
 
 /// Reads a NOCS EXR back (for tests, checks and previews): RGB per pixel.

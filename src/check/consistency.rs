@@ -1,0 +1,375 @@
+//! Self-consistency of one frame's files and labels, each check recomputed from the
+//! other files (never from the labels alone), and the EPnP round trip.
+
+use super::{Flag, Reason};
+use crate::conventions::{mat3_from_rows, mat4_from_rows, object_from_nocs, Intrinsics, OrientedBox};
+use crate::geometry::{epnp, iou};
+use crate::labels::{FrameLabels, ObjectLabel};
+use crate::output;
+use glam::{DVec2, DVec3};
+use serde::Serialize;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+/// Tolerances. Labels are f64 JSON, so pose arithmetic agrees to far below these; NOCS is
+/// stored as half floats (about 0.1 mm on a shoe) and rasterized at pixel centres.
+pub const KEYPOINT_3D_TOL: f64 = 1e-6;
+pub const KEYPOINT_2D_TOL: f64 = 1e-3;
+pub const HULL_TOL_PX: f64 = 0.01;
+pub const NOCS_REPROJECTION_PX: f64 = 1.0;
+pub const DEPTH_TOL_M: f64 = 1e-3;
+/// Fraction of an object's mask pixels that must pass the NOCS and depth checks.
+pub const NOCS_PASS_FRACTION: f64 = 0.99;
+pub const EPNP_MIN_IOU: f64 = 0.99;
+
+/// The files of one frame, named by the `<frame>.labels.json` they belong to.
+#[derive(Clone, Debug)]
+pub struct FrameFiles {
+    pub labels: PathBuf,
+    pub dir: PathBuf,
+    pub stem: String,
+}
+
+impl FrameFiles {
+    pub fn from_labels(labels: PathBuf) -> Option<Self> {
+        let name = labels.file_name()?.to_str()?;
+        let stem = name.strip_suffix(".labels.json")?.to_string();
+        Some(Self { dir: labels.parent()?.to_path_buf(), labels, stem })
+    }
+    pub fn file(&self, kind: &str) -> PathBuf {
+        self.dir.join(format!("{}.{kind}", self.stem))
+    }
+}
+
+/// Per-object results of the geometric checks.
+#[derive(Clone, Debug, Serialize)]
+pub struct ObjectCheck {
+    pub id: u16,
+    pub pixels: u32,
+    pub visibility: f64,
+    pub truncated: bool,
+    /// Fraction of mask pixels whose NOCS re-projects within 1 px.
+    pub nocs_pass: f64,
+    /// Fraction of mask pixels whose depth matches the NOCS point within 1 mm.
+    pub depth_pass: f64,
+    /// Mask pixels outside the projected box hull.
+    pub outside_hull: u32,
+    /// 3D IoU of the EPnP box from the labelled 2D keypoints (oracle scale) with the label.
+    pub epnp_iou: Option<f64>,
+}
+
+pub struct FrameCheck {
+    pub labels: Option<FrameLabels>,
+    pub objects: Vec<ObjectCheck>,
+    pub flags: Vec<Flag>,
+}
+
+pub fn camera_box(o: &ObjectLabel) -> OrientedBox {
+    OrientedBox {
+        rotation: mat3_from_rows(&o.rotation),
+        translation: DVec3::from_array(o.translation),
+        scale: DVec3::from_array(o.scale),
+    }
+}
+
+fn max_diff<const N: usize>(a: &[[f64; N]], b: &[[f64; N]]) -> f64 {
+    a.iter().zip(b).flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).abs())).fold(0.0, |m, d| if d.is_nan() { f64::INFINITY } else { m.max(d) })
+}
+
+/// Convex hull (counter-clockwise in image coordinates seen with v down, monotone chain).
+fn convex_hull(mut pts: Vec<DVec2>) -> Vec<DVec2> {
+    pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    let cross = |o: DVec2, a: DVec2, b: DVec2| (a - o).perp_dot(b - o);
+    let mut hull: Vec<DVec2> = Vec::with_capacity(2 * pts.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &DVec2>> = if pass == 0 { Box::new(pts.iter()) } else { Box::new(pts.iter().rev()) };
+        for &p in iter {
+            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// Signed distance of `p` inside the convex polygon `hull` (positive inside).
+fn inside_distance(hull: &[DVec2], p: DVec2) -> f64 {
+    let mut d = f64::INFINITY;
+    for i in 0..hull.len() {
+        let (a, b) = (hull[i], hull[(i + 1) % hull.len()]);
+        let e = b - a;
+        let len = e.length();
+        if len > 0.0 {
+            d = d.min(e.perp_dot(p - a) / len);
+        }
+    }
+    d
+}
+
+/// Reads and checks one frame.
+pub fn check_frame(files: &FrameFiles) -> FrameCheck {
+    let mut flags = Vec::new();
+    let frame = files.labels.display().to_string();
+    let flag = |flags: &mut Vec<Flag>, object: Option<u16>, reason: Reason, detail: String| {
+        flags.push(Flag { frame: frame.clone(), object, reason, detail });
+    };
+    let labels: FrameLabels = match std::fs::read(&files.labels)
+        .map_err(anyhow::Error::from)
+        .and_then(|b| serde_json::from_slice(&b).map_err(anyhow::Error::from))
+    {
+        Ok(l) => l,
+        Err(e) => {
+            flag(&mut flags, None, Reason::BadFile, format!("{}: {e:#}", files.labels.display()));
+            return FrameCheck { labels: None, objects: vec![], flags };
+        }
+    };
+    let (w, h) = (labels.image.width, labels.image.height);
+
+    // Files present, decodable, of the labelled size.
+    let rgb = files.dir.join(&labels.image.file);
+    match image::image_dimensions(&rgb) {
+        Ok(dim) if dim == (w, h) => {}
+        Ok(dim) => flag(&mut flags, None, Reason::SizeMismatch, format!("{} is {}×{}, labels say {w}×{h}", rgb.display(), dim.0, dim.1)),
+        Err(e) => flag(&mut flags, None, if rgb.exists() { Reason::BadFile } else { Reason::MissingFile }, format!("{}: {e}", rgb.display())),
+    }
+    let mut read = |kind: &str| -> Option<PathBuf> {
+        let p = files.file(kind);
+        if p.exists() {
+            Some(p)
+        } else {
+            flag(&mut flags, None, Reason::MissingFile, format!("{} is missing", p.display()));
+            None
+        }
+    };
+    let (mask_path, nocs_path, depth_path) = (read("mask.png"), read("nocs.exr"), read("depth.exr"));
+    let ids = mask_path.and_then(|p| match output::read_mask(&p) {
+        Ok((mw, mh, ids)) if (mw, mh) == (w, h) => Some(ids),
+        Ok((mw, mh, _)) => {
+            flag(&mut flags, None, Reason::SizeMismatch, format!("{} is {mw}×{mh}, labels say {w}×{h}", p.display()));
+            None
+        }
+        Err(e) => {
+            flag(&mut flags, None, Reason::BadFile, format!("{e:#}"));
+            None
+        }
+    });
+    let nocs = nocs_path.and_then(|p| match output::read_nocs(&p) {
+        Ok((nw, nh, n)) if (nw as u32, nh as u32) == (w, h) => Some(n),
+        Ok((nw, nh, _)) => {
+            flag(&mut flags, None, Reason::SizeMismatch, format!("{} is {nw}×{nh}, labels say {w}×{h}", p.display()));
+            None
+        }
+        Err(e) => {
+            flag(&mut flags, None, Reason::BadFile, format!("{e:#}"));
+            None
+        }
+    });
+    let depth = depth_path.and_then(|p| match output::read_depth(&p) {
+        Ok((dw, dh, d)) if (dw as u32, dh as u32) == (w, h) => Some(d),
+        Ok((dw, dh, _)) => {
+            flag(&mut flags, None, Reason::SizeMismatch, format!("{} is {dw}×{dh}, labels say {w}×{h}", p.display()));
+            None
+        }
+        Err(e) => {
+            flag(&mut flags, None, Reason::BadFile, format!("{e:#}"));
+            None
+        }
+    });
+
+    let k = Intrinsics::from_matrix(&labels.camera.intrinsics);
+    let world_from_camera = mat4_from_rows(&labels.camera.world_from_camera);
+    if !k.is_valid() || !crate::conventions::is_rigid(&world_from_camera) {
+        flag(&mut flags, None, Reason::NonFinite, "intrinsics or world_from_camera invalid (non-finite, skewed or not rigid)".into());
+    }
+
+    // Ids unique and non-zero.
+    let mut seen: HashMap<u16, usize> = HashMap::new();
+    for o in &labels.objects {
+        *seen.entry(o.id).or_default() += 1;
+    }
+    for (id, n) in &seen {
+        if *id == 0 || *n > 1 {
+            flag(&mut flags, Some(*id), Reason::DuplicateId, format!("id {id} appears {n} times (ids must be unique and non-zero)"));
+        }
+    }
+
+    // Mask statistics per id, computed here from the mask.
+    struct Stats {
+        pixels: u32,
+        bounds: [u32; 4],
+        members: Vec<u32>,
+    }
+    let mut stats: HashMap<u16, Stats> = HashMap::new();
+    if let Some(ids) = &ids {
+        for (i, &id) in ids.iter().enumerate() {
+            if id == 0 {
+                continue;
+            }
+            let (x, y) = ((i as u32) % w, (i as u32) / w);
+            let s = stats.entry(id).or_insert(Stats { pixels: 0, bounds: [x, y, x, y], members: vec![] });
+            s.pixels += 1;
+            s.bounds = [s.bounds[0].min(x), s.bounds[1].min(y), s.bounds[2].max(x), s.bounds[3].max(y)];
+            s.members.push(i as u32);
+        }
+        for id in stats.keys() {
+            if !seen.contains_key(id) {
+                flag(&mut flags, Some(*id), Reason::UnknownMaskId, format!("the mask has {} pixels of id {id}, which no label names", stats[id].pixels));
+            }
+        }
+        if let Some(depth) = &depth {
+            let stray = ids.iter().zip(depth).filter(|(id, d)| (**id == 0) != (**d == 0.0)).count();
+            if stray > 0 {
+                flag(&mut flags, None, Reason::DepthVsMask, format!("{stray} pixels have depth without mask or mask without depth"));
+            }
+        }
+    }
+
+    let mut objects = Vec::with_capacity(labels.objects.len());
+    for o in &labels.objects {
+        let mut oflag = |reason: Reason, detail: String| flag(&mut flags, Some(o.id), reason, detail);
+        let b = camera_box(o);
+        let finite = o.rotation.iter().flatten().chain(&o.translation).chain(&o.scale).all(|v| v.is_finite())
+            && o.keypoints_3d.iter().flatten().chain(o.keypoints_2d.iter().flatten()).all(|v| v.is_finite());
+        if !finite || o.keypoints_3d.len() != 9 || o.keypoints_2d.len() != 9 || o.keypoints_normalized.len() != 9 {
+            oflag(Reason::NonFinite, "pose or keypoints non-finite, or not 9 keypoints".into());
+            continue;
+        }
+        let rot_err = (b.rotation.transpose() * b.rotation - glam::DMat3::IDENTITY).to_cols_array().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if rot_err > 1e-6 || b.rotation.determinant() < 0.0 || b.scale.min_element() <= 0.0 {
+            oflag(Reason::KeypointsVsPose, format!("rotation not a rotation (‖RᵀR − I‖ = {rot_err:.2e}) or scale not positive"));
+        }
+
+        // Keypoints recomputed from the pose, then projected with K.
+        let kp3 = b.keypoints().map(|p| p.to_array());
+        let d3 = max_diff(&kp3, &o.keypoints_3d);
+        let kp2: Vec<[f64; 2]> = kp3.iter().map(|p| [k.cx + k.fx * p[0] / -p[2], k.cy - k.fy * p[1] / -p[2]]).collect();
+        let d2 = max_diff(&kp2, &o.keypoints_2d);
+        let kpn: Vec<[f64; 3]> = kp2.iter().zip(&kp3).map(|(uv, p)| [uv[0] / w as f64, uv[1] / h as f64, -p[2]]).collect();
+        let dn = max_diff(&kpn, &o.keypoints_normalized);
+        if d3 > KEYPOINT_3D_TOL || d2 > KEYPOINT_2D_TOL || dn > KEYPOINT_3D_TOL {
+            oflag(Reason::KeypointsVsPose, format!("keypoints disagree with rotation/translation/scale and K: 3D by {d3:.3e} m, 2D by {d2:.3e} px, normalized by {dn:.3e}"));
+        }
+        let world = b.transformed(&world_from_camera);
+        let dw = max_diff(&[world.translation.to_array()], &[o.world_translation])
+            .max(max_diff(&crate::conventions::mat3_to_rows(&world.rotation), &o.world_rotation));
+        if dw > KEYPOINT_3D_TOL {
+            oflag(Reason::WorldVsCamera, format!("world pose ≠ world_from_camera · camera pose (by {dw:.3e})"));
+        }
+        let (mut u0, mut v0, mut u1, mut v1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for p in &kp2[1..] {
+            (u0, v0, u1, v1) = (u0.min(p[0]), v0.min(p[1]), u1.max(p[0]), v1.max(p[1]));
+        }
+        let dp = max_diff(&[[u0, v0, u1, v1]], &[o.bbox_projected]);
+        if dp > KEYPOINT_2D_TOL {
+            oflag(Reason::KeypointsVsPose, format!("bbox_projected is off the projected vertices by {dp:.3e} px"));
+        }
+        if !(0.0..=1.0).contains(&o.visibility) || (o.pixels == 0) != (o.visibility == 0.0) {
+            oflag(Reason::Visibility, format!("visibility {} with {} pixels", o.visibility, o.pixels));
+        }
+
+        let mut check = ObjectCheck {
+            id: o.id,
+            pixels: o.pixels,
+            visibility: o.visibility,
+            truncated: o.truncated,
+            nocs_pass: 1.0,
+            depth_pass: 1.0,
+            outside_hull: 0,
+            epnp_iou: None,
+        };
+
+        // Mask vs labels.
+        if ids.is_some() {
+            let s = stats.get(&o.id);
+            let pixels = s.map(|s| s.pixels).unwrap_or(0);
+            let bbox = s.map(|s| [s.bounds[0] as f64, s.bounds[1] as f64, s.bounds[2] as f64 + 1.0, s.bounds[3] as f64 + 1.0]).unwrap_or([0.0; 4]);
+            if pixels != o.pixels || (pixels > 0 && bbox != o.bbox_mask) {
+                oflag(Reason::MaskVsLabels, format!("mask has {pixels} pixels in {bbox:?}, labels say {} in {:?}", o.pixels, o.bbox_mask));
+            }
+            let in_front = kp3[1..].iter().all(|p| p[2] < 0.0);
+            if let (Some(s), true) = (s, in_front) {
+                let hull = convex_hull(kp2[1..].iter().map(|p| DVec2::from_array(*p)).collect());
+                let outside = s
+                    .members
+                    .iter()
+                    .filter(|&&i| inside_distance(&hull, DVec2::new((i % w) as f64 + 0.5, (i / w) as f64 + 0.5)) < -HULL_TOL_PX)
+                    .count() as u32;
+                check.outside_hull = outside;
+                if outside > 0 {
+                    oflag(Reason::MaskOutsideBox, format!("{outside} of {} mask pixels lie outside the projected box", s.pixels));
+                }
+            }
+            // NOCS back through the labelled pose onto the pixel, and against the depth.
+            if let (Some(s), Some(nocs), Some(depth)) = (s, &nocs, &depth) {
+                let (mut reproj_ok, mut depth_ok) = (0u32, 0u32);
+                for &i in &s.members {
+                    let n = nocs[i as usize];
+                    let p_obj = object_from_nocs(DVec3::new(n[0] as f64, n[1] as f64, n[2] as f64), b.scale);
+                    let p = b.rotation * p_obj + b.translation;
+                    let centre = DVec2::new((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+                    if k.project(p).is_some_and(|uv| (uv - centre).length() <= NOCS_REPROJECTION_PX) {
+                        reproj_ok += 1;
+                    }
+                    if ((-p.z) - depth[i as usize] as f64).abs() <= DEPTH_TOL_M {
+                        depth_ok += 1;
+                    }
+                }
+                check.nocs_pass = reproj_ok as f64 / s.pixels as f64;
+                check.depth_pass = depth_ok as f64 / s.pixels as f64;
+                if check.nocs_pass < NOCS_PASS_FRACTION {
+                    oflag(Reason::NocsReprojection, format!("only {:.1} % of mask pixels re-project from NOCS through the pose within {NOCS_REPROJECTION_PX} px", 100.0 * check.nocs_pass));
+                }
+                if check.depth_pass < NOCS_PASS_FRACTION {
+                    oflag(Reason::DepthVsNocs, format!("only {:.1} % of mask pixels have depth within {} mm of their NOCS point", 100.0 * check.depth_pass, DEPTH_TOL_M * 1e3));
+                }
+            }
+        }
+
+        // EPnP round trip from the labelled 2D keypoints.
+        let kp: [DVec2; 9] = std::array::from_fn(|i| DVec2::from_array(o.keypoints_2d[i]));
+        let round_trip = epnp::solve_box(&kp, &k)
+            .and_then(|est| epnp::scale_from_oracle(&est, b.translation).map(|s| epnp::scaled(&est, s)))
+            .map(|est| iou::iou(&est, &b));
+        check.epnp_iou = round_trip;
+        if !o.truncated && round_trip.is_none_or(|v| v < EPNP_MIN_IOU) {
+            oflag(Reason::EpnpRoundTrip, format!("EPnP from the labelled keypoints gives 3D IoU {} with the labelled box", round_trip.map_or("none (unsolvable)".into(), |v| format!("{v:.4}"))));
+        }
+        objects.push(check);
+    }
+    FrameCheck { labels: Some(labels), objects, flags }
+}
+
+/// Every labels file under `root`, sorted.
+pub fn find_frames(root: &Path) -> std::io::Result<Vec<FrameFiles>> {
+    let mut out = vec![];
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir)? {
+            let p = entry?.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if let Some(f) = FrameFiles::from_labels(p) {
+                out.push(f);
+            }
+        }
+    }
+    out.sort_by(|a, b| a.labels.cmp(&b.labels));
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hull_and_inside_distance() {
+        let pts = vec![DVec2::new(0.0, 0.0), DVec2::new(2.0, 0.0), DVec2::new(2.0, 2.0), DVec2::new(0.0, 2.0), DVec2::new(1.0, 1.0)];
+        let hull = convex_hull(pts);
+        assert_eq!(hull.len(), 4);
+        assert!((inside_distance(&hull, DVec2::new(1.0, 1.0)) - 1.0).abs() < 1e-12);
+        assert!((inside_distance(&hull, DVec2::new(3.0, 1.0)) + 1.0).abs() < 1e-12);
+    }
+}

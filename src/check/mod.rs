@@ -1,0 +1,255 @@
+//! `arsynth check DATASET`: label sanity by geometry (self-consistency and the EPnP round
+//! trip) and, with `--model`, agreement with a reference model. Writes `report.json`
+//! and `report.html`; any self-consistency violation makes the run fail.
+
+pub mod consistency;
+pub mod reference;
+mod report;
+
+use crate::geometry::metrics::{self, ApSummary, ScoredMatch};
+use crate::labels::FrameLabels;
+use crate::model::ReferenceModel;
+use anyhow::{bail, Context, Result};
+use consistency::{FrameFiles, ObjectCheck};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use reference::Prediction;
+use serde::Serialize;
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+/// Why an item was flagged. The codes are stable: scripts may match on them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Reason {
+    MissingFile,
+    BadFile,
+    SizeMismatch,
+    NonFinite,
+    DuplicateId,
+    UnknownMaskId,
+    KeypointsVsPose,
+    WorldVsCamera,
+    MaskVsLabels,
+    MaskOutsideBox,
+    NocsReprojection,
+    DepthVsNocs,
+    DepthVsMask,
+    Visibility,
+    IdUnstable,
+    EpnpRoundTrip,
+}
+
+impl Reason {
+    pub fn code(self) -> String {
+        serde_json::to_value(self).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default()
+    }
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Flag {
+    pub frame: String,
+    pub object: Option<u16>,
+    pub reason: Reason,
+    pub detail: String,
+}
+
+pub struct CheckOptions {
+    pub model: Option<PathBuf>,
+    pub report_dir: PathBuf,
+    pub reference: reference::Options,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct ObjectReport {
+    pub frame: String,
+    pub id: u16,
+    pub mesh: String,
+    pub consistency: ObjectCheck,
+    pub prediction: Option<Prediction>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct ModelSummary {
+    pub model: String,
+    pub kind: String,
+    pub evaluated: usize,
+    pub detected: usize,
+    pub false_positives: usize,
+    pub ap_oracle_scale: ApSummary,
+    pub ap_plane_scale: ApSummary,
+    pub mean_error_2d: f64,
+    pub mean_error_2d_symmetric: f64,
+    pub median_azimuth_error_deg: Option<f64>,
+    pub median_elevation_error_deg: Option<f64>,
+    pub mean_score: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    pub dataset: String,
+    pub frames: usize,
+    pub objects: usize,
+    pub violations: usize,
+    pub violations_by_reason: BTreeMap<String, usize>,
+    pub epnp_round_trip_min_iou: Option<f64>,
+    pub epnp_round_trip_mean_iou: Option<f64>,
+    pub model: Option<ModelSummary>,
+    pub seconds: f64,
+    pub frames_per_second: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Report {
+    pub summary: Summary,
+    pub flags: Vec<Flag>,
+    pub objects: Vec<ObjectReport>,
+}
+
+/// Frames checked at once: bounds memory (decoded masks, NOCS, depth) on long datasets.
+const CHUNK: usize = 64;
+
+pub fn run(dataset: &Path, opts: &CheckOptions, progress: bool) -> Result<Report> {
+    if !dataset.is_dir() {
+        bail!("dataset {} is not a directory", dataset.display());
+    }
+    let frames = consistency::find_frames(dataset).with_context(|| format!("listing {}", dataset.display()))?;
+    if frames.is_empty() {
+        bail!("no <frame>.labels.json under {}: is this a dataset written by `arsynth generate`?", dataset.display());
+    }
+    let model = match &opts.model {
+        Some(p) => Some(ReferenceModel::load(p)?),
+        None => None,
+    };
+    crate::output::ensure_writable_dir(&opts.report_dir)?;
+
+    let start = std::time::Instant::now();
+    let bar = if progress { ProgressBar::new(frames.len() as u64) } else { ProgressBar::hidden() };
+    bar.set_style(ProgressStyle::with_template("{spinner} checking [{bar:40}] {pos}/{len} frames ({per_sec}, eta {eta})").unwrap().progress_chars("=> "));
+
+    let mut flags: Vec<Flag> = Vec::new();
+    let mut objects: Vec<ObjectReport> = Vec::new();
+    let mut unmatched_scores: Vec<f64> = Vec::new();
+    let mut sequences: HashMap<(String, String), HashMap<u16, (String, [f64; 3], [[f64; 3]; 3])>> = HashMap::new();
+    let relative = |p: &Path| p.strip_prefix(dataset).unwrap_or(p).display().to_string();
+
+    for chunk in frames.chunks(CHUNK) {
+        let results: Vec<Result<FrameResult>> = chunk.par_iter().map(|f| check_one(f, model.as_ref(), &opts.reference)).collect();
+        for (files, r) in chunk.iter().zip(results) {
+            let r = r?;
+            bar.inc(1);
+            flags.extend(r.flags);
+            let Some(labels) = r.labels else { continue };
+            // Ids stable within a sequence: the same mesh and world pose in every frame.
+            let seq = sequences.entry((labels.frame.scene.clone(), labels.frame.sequence.clone())).or_default();
+            for o in &labels.objects {
+                let entry = seq.entry(o.id).or_insert((o.mesh.clone(), o.world_translation, o.world_rotation));
+                let moved = entry.1.iter().zip(&o.world_translation).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                let turned = entry.2.iter().flatten().zip(o.world_rotation.iter().flatten()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                if entry.0 != o.mesh || moved > 1e-6 || turned > 1e-6 {
+                    flags.push(Flag {
+                        frame: files.labels.display().to_string(),
+                        object: Some(o.id),
+                        reason: Reason::IdUnstable,
+                        detail: format!("id {} was {} earlier in the sequence; now {} (moved {moved:.2e} m, turned {turned:.2e})", o.id, entry.0, o.mesh),
+                    });
+                }
+            }
+            unmatched_scores.extend(r.unmatched_scores);
+            for ((o, c), p) in labels.objects.iter().zip(r.objects).zip(r.predictions) {
+                objects.push(ObjectReport { frame: relative(&files.labels), id: o.id, mesh: o.mesh.clone(), consistency: c, prediction: p });
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let seconds = start.elapsed().as_secs_f64();
+
+    let mut by_reason: BTreeMap<String, usize> = BTreeMap::new();
+    for f in &flags {
+        *by_reason.entry(f.reason.code()).or_default() += 1;
+    }
+    let epnp: Vec<f64> = objects.iter().filter_map(|o| o.consistency.epnp_iou).collect();
+    let model_summary = model.as_ref().map(|m| model_summary(m, opts.model.as_deref().unwrap(), &objects, &unmatched_scores, opts.reference.min_pixels));
+    let report = Report {
+        summary: Summary {
+            dataset: dataset.display().to_string(),
+            frames: frames.len(),
+            objects: objects.len(),
+            violations: flags.len(),
+            violations_by_reason: by_reason,
+            epnp_round_trip_min_iou: epnp.iter().copied().reduce(f64::min),
+            epnp_round_trip_mean_iou: (!epnp.is_empty()).then(|| epnp.iter().sum::<f64>() / epnp.len() as f64),
+            model: model_summary,
+            seconds,
+            frames_per_second: frames.len() as f64 / seconds.max(1e-9),
+        },
+        flags,
+        objects,
+    };
+    report::write(&report, dataset, &opts.report_dir)?;
+    Ok(report)
+}
+
+struct FrameResult {
+    labels: Option<FrameLabels>,
+    objects: Vec<ObjectCheck>,
+    flags: Vec<Flag>,
+    predictions: Vec<Option<Prediction>>,
+    unmatched_scores: Vec<f64>,
+}
+
+fn check_one(files: &FrameFiles, model: Option<&ReferenceModel>, opts: &reference::Options) -> Result<FrameResult> {
+    let check = consistency::check_frame(files);
+    let mut predictions = vec![None; check.objects.len()];
+    let mut unmatched_scores = vec![];
+    if let (Some(model), Some(labels)) = (model, &check.labels) {
+        let rgb_path = files.dir.join(&labels.image.file);
+        // A missing or broken RGB is already flagged by the consistency check.
+        if let Ok(img) = image::open(&rgb_path) {
+            // Objects skipped by the consistency check (non-finite) have no entry.
+            let evaluated: Vec<_> = labels.objects.iter().filter(|o| check.objects.iter().any(|c| c.id == o.id)).cloned().collect();
+            let subset = FrameLabels { objects: evaluated, ..labels.clone() };
+            let (p, u) = reference::predict_frame(model, &subset, &img.to_rgb8(), opts)
+                .with_context(|| format!("running the model on {}", rgb_path.display()))?;
+            predictions = p;
+            unmatched_scores = u;
+        }
+    }
+    let labels = check.labels.map(|mut l| {
+        l.objects.retain(|o| check.objects.iter().any(|c| c.id == o.id));
+        l
+    });
+    Ok(FrameResult { labels, objects: check.objects, flags: check.flags, predictions, unmatched_scores })
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    Some(v[v.len() / 2])
+}
+
+fn model_summary(model: &ReferenceModel, path: &Path, objects: &[ObjectReport], unmatched: &[f64], min_pixels: u32) -> ModelSummary {
+    // Every object big enough to evaluate is a ground truth; a one-stage model may miss it.
+    let eligible: Vec<&ObjectReport> = objects.iter().filter(|o| o.consistency.pixels >= min_pixels).collect();
+    let preds: Vec<&Prediction> = objects.iter().filter_map(|o| o.prediction.as_ref()).collect();
+    let fps = unmatched.iter().map(|&score| ScoredMatch { score, iou: 0.0 });
+    let oracle: Vec<ScoredMatch> = preds.iter().map(|p| ScoredMatch { score: p.score, iou: p.iou_oracle }).chain(fps.clone()).collect();
+    let plane: Vec<ScoredMatch> = preds.iter().map(|p| ScoredMatch { score: p.score, iou: p.iou_plane.unwrap_or(0.0) }).chain(fps).collect();
+    let n = preds.len().max(1) as f64;
+    ModelSummary {
+        model: path.display().to_string(),
+        kind: model.kind().to_string(),
+        evaluated: eligible.len(),
+        detected: preds.len(),
+        false_positives: unmatched.len(),
+        ap_oracle_scale: metrics::ap_summary(&oracle, eligible.len()),
+        ap_plane_scale: metrics::ap_summary(&plane, eligible.len()),
+        mean_error_2d: preds.iter().map(|p| p.error_2d).sum::<f64>() / n,
+        mean_error_2d_symmetric: preds.iter().map(|p| p.error_2d_symmetric).sum::<f64>() / n,
+        median_azimuth_error_deg: median(preds.iter().filter_map(|p| p.azimuth_error).collect()),
+        median_elevation_error_deg: median(preds.iter().filter_map(|p| p.elevation_error).collect()),
+        mean_score: preds.iter().map(|p| p.score).sum::<f64>() / n,
+    }
+}
