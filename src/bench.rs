@@ -3,7 +3,12 @@
 
 use crate::config::{Config, MeshEntry};
 use crate::generate::{self, Summary};
+use crate::check::{self, reference, CheckOptions};
+use crate::mobilepose::DecoderConfig;
+use crate::model::{ReferenceModel, CROP_SIZE};
 use anyhow::Result;
+use std::path::Path;
+use std::time::Instant;
 use std::path::PathBuf;
 
 pub struct BenchOptions {
@@ -13,8 +18,9 @@ pub struct BenchOptions {
     pub config: Option<Config>,
 }
 
-/// Runs the workload; returns the summary and the triangle count of the first mesh.
-pub fn run(opts: BenchOptions) -> Result<(Summary, usize)> {
+/// Runs the workload; returns the summary, the triangle count of the first mesh and the
+/// (temporary) dataset it wrote.
+pub fn run(opts: BenchOptions) -> Result<(Summary, usize, tempfile::TempDir)> {
     let mut config: Config = opts.config.unwrap_or_else(Config::bundled);
     if let Some(mesh) = opts.mesh {
         config.meshes = vec![MeshEntry { path: mesh, weight: 1.0, overrides: Default::default() }];
@@ -32,7 +38,7 @@ pub fn run(opts: BenchOptions) -> Result<(Summary, usize)> {
     let triangles = meshes[0].triangle_count();
     let job = generate::plan(config, scenes, meshes, warnings)?;
     let summary = generate::run(job, out.path(), true)?;
-    Ok((summary, triangles))
+    Ok((summary, triangles, out))
 }
 
 pub fn report(s: &Summary, triangles: usize) -> String {
@@ -57,4 +63,45 @@ pub fn report(s: &Summary, triangles: usize) -> String {
         per(st.encode),
         per(st.write),
     )
+}
+
+/// Times `check` on a dataset: self-consistency alone (frames/s), then with a reference
+/// model (objects/s end to end, and single-thread inference ms per crop).
+pub fn check(dataset: &Path, model: Option<&Path>) -> Result<String> {
+    let report_dir = tempfile::Builder::new().prefix("arsynth-bench-check").tempdir()?;
+    let opts = |model: Option<&Path>| CheckOptions {
+        model: model.map(Path::to_path_buf),
+        report_dir: report_dir.path().to_path_buf(),
+        reference: reference::Options { min_pixels: 100, decoder: DecoderConfig::default() },
+    };
+    let plain = check::run(dataset, &opts(None), false)?;
+    let s = &plain.summary;
+    let mut text = format!(
+        "check, self-consistency + EPnP round trip: {} frames, {} objects in {:.2} s: {:.0} frames/s ({} violations)",
+        s.frames, s.objects, s.seconds, s.frames_per_second, s.violations
+    );
+    if let Some(model) = model {
+        let with = check::run(dataset, &opts(Some(model)), false)?;
+        let m = with.summary.model.as_ref().expect("a model summary");
+        text += &format!(
+            "\ncheck with {}: {} crops in {:.2} s: {:.1} crops/s end to end (crop, inference, EPnP, all checks; {} threads)",
+            model.display(),
+            m.detected,
+            with.summary.seconds,
+            m.detected as f64 / with.summary.seconds,
+            rayon::current_num_threads()
+        );
+        if let ReferenceModel::TwoStage(two) = ReferenceModel::load(model)? {
+            let crop = vec![0.5f32; CROP_SIZE * CROP_SIZE * 3];
+            two.infer(&crop)?;
+            let n = 30;
+            let t = Instant::now();
+            for _ in 0..n {
+                two.infer(&crop)?;
+            }
+            let ms = t.elapsed().as_secs_f64() * 1e3 / n as f64;
+            text += &format!("\ninference alone, one thread: {ms:.1} ms per crop ({:.1} crops/s)", 1e3 / ms);
+        }
+    }
+    Ok(text)
 }

@@ -154,6 +154,24 @@ pub fn mat3_from_rows(rows: &[[f64; 3]; 3]) -> DMat3 {
     DMat3::from_cols_array_2d(rows).transpose()
 }
 
+/// The nearest exactly rigid transform to an almost rigid `m` (rotation part replaced by
+/// its nearest rotation, via SVD). AR logs store poses to a few decimals, so their
+/// rotations are orthonormal only to ~1e-6; labels derived from them must be exact.
+pub fn orthonormalized(m: &DMat4) -> DMat4 {
+    let r = DMat3::from_mat4(*m);
+    let a = nalgebra::Matrix3::from_fn(|i, j| r.col(j)[i]);
+    let svd = a.svd(true, true);
+    let (Some(u), Some(vt)) = (svd.u, svd.v_t) else { return *m };
+    let mut nearest = u * vt;
+    if nearest.determinant() < 0.0 {
+        let mut d = nalgebra::Matrix3::identity();
+        d[(2, 2)] = -1.0;
+        nearest = u * d * vt;
+    }
+    let rot = DMat3::from_cols_array(&std::array::from_fn(|k| nearest[(k % 3, k / 3)]));
+    DMat4::from_cols(rot.x_axis.extend(0.0), rot.y_axis.extend(0.0), rot.z_axis.extend(0.0), m.w_axis)
+}
+
 /// True when `m` is a finite rigid transform (orthonormal rotation, last row 0 0 0 1).
 pub fn is_rigid(m: &DMat4) -> bool {
     let a = m.to_cols_array();
@@ -170,6 +188,19 @@ pub fn is_rigid(m: &DMat4) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn orthonormalized_is_exactly_rigid_and_close() {
+        let mut m = DMat4::from_rotation_translation(glam::DQuat::from_euler(glam::EulerRot::YXZ, 0.3, -0.2, 0.1), DVec3::new(1.0, 2.0, 3.0));
+        m.x_axis.x += 2e-6; // as a pose log rounded to 6 decimals would be
+        m.y_axis.z -= 1e-6;
+        let o = orthonormalized(&m);
+        let r = DMat3::from_mat4(o);
+        let err = (r.transpose() * r - DMat3::IDENTITY).to_cols_array().iter().fold(0.0f64, |e, v| e.max(v.abs()));
+        assert!(err < 1e-14 && (r.determinant() - 1.0).abs() < 1e-14);
+        assert!((o.to_cols_array().iter().zip(m.to_cols_array()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)) < 1e-5);
+        assert_eq!(o.w_axis, m.w_axis);
+    }
 
     #[test]
     fn projection_matches_design_formula() {

@@ -88,6 +88,12 @@ enum Command {
         threads: usize,
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Then time `check` on the frames written (self-consistency frames/s).
+        #[arg(long)]
+        check: bool,
+        /// With --check: also time the reference model (crops/s).
+        #[arg(long, requires = "check")]
+        model: Option<PathBuf>,
     },
     /// Regenerate the bundled procedural shoe and AR scene.
     MakeAssets {
@@ -230,10 +236,13 @@ fn run(cli: Cli) -> Result<()> {
             let objects: usize = result.labels.iter().map(|l| l.objects.len()).sum();
             println!("wrote {} ({} frames, {} labelled objects)", result.path.display(), result.frames, objects);
         }
-        Command::Bench { frames, mesh, threads, config } => {
+        Command::Bench { frames, mesh, threads, config, check, model } => {
             let config = config.map(|p| Config::load(&p)).transpose()?;
-            let (summary, triangles) = bench::run(bench::BenchOptions { frames, mesh, threads, config })?;
+            let (summary, triangles, dataset) = bench::run(bench::BenchOptions { frames, mesh, threads, config })?;
             println!("{}", bench::report(&summary, triangles));
+            if check {
+                println!("{}", bench::check(dataset.path(), model.as_deref())?);
+            }
         }
         Command::MakeAssets { trajectory, start, step, frames, scene_dir, name, mesh_dir, scene_only } => {
             if !scene_only {

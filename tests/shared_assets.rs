@@ -81,6 +81,10 @@ fn a_scene_rendered_along_the_real_arkit_trajectory_generates_exact_labels() {
     assert_eq!(frames.len(), 6);
     assert_eq!((frames[0].width, frames[0].height), (480, 640), "the ARKit session is rendered upright (portrait)");
     check_nocs_and_depth(&out);
+    // The log's rotations are orthonormal only to ~1e-6; labels must still be exact
+    // rotations, which `check` verifies (with everything else).
+    let check = arsynth(&["check", out.to_str().unwrap(), "--quiet"]);
+    assert_ok(&check);
     let manifest = std::fs::read_to_string(out.join("manifest.json")).unwrap();
     assert!(manifest.contains("Pyojin Kim") && manifest.contains("MIT"), "the trajectory's licence reaches the manifest");
 }

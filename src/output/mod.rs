@@ -161,6 +161,8 @@ pub fn read_nocs(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>)> {
         )
         .first_valid_layer()
         .all_attributes()
+        // Callers read many files in parallel: one thread per file avoids contention.
+        .non_parallel()
         .from_file(path)
         .with_context(|| format!("reading NOCS {}", path.display()))?;
     Ok(image.layer_data.channel_data.pixels)
@@ -182,6 +184,8 @@ pub fn read_depth(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
         )
         .first_valid_layer()
         .all_attributes()
+        // Callers read many files in parallel: one thread per file avoids contention.
+        .non_parallel()
         .from_file(path)
         .with_context(|| format!("reading depth {}", path.display()))?;
     Ok(image.layer_data.channel_data.pixels)

@@ -2,7 +2,7 @@
 //! detected planes and a light estimate per frame. Native format: `scenes/<name>/scene.json`
 //! (documented in README.md) with the frame images beside it.
 
-use crate::conventions::{is_rigid, mat4_from_rows, Intrinsics};
+use crate::conventions::{is_rigid, mat4_from_rows, orthonormalized, Intrinsics};
 use anyhow::{bail, Context, Result};
 use glam::{DMat4, DVec2, DVec3};
 use serde::{Deserialize, Serialize};
@@ -223,6 +223,8 @@ impl Scene {
             }
             let light = f.light.clone().unwrap_or_else(LightEstimate::neutral);
             validate_light(&light).with_context(|| format!("frame {i}: light estimate"))?;
+            // Rigid to 1e-3 as checked; exactly rigid from here on.
+            let pose = orthonormalized(&pose);
             frames.push(Frame { image, timestamp: f.timestamp, intrinsics, world_from_camera: pose, light });
         }
         let mut planes = Vec::new();
@@ -264,6 +266,7 @@ fn resolve_plane(p: &PlaneRecord) -> Result<Plane> {
     if !is_rigid(&world_from_plane) {
         bail!("world_from_plane is not a finite rigid transform");
     }
+    let world_from_plane = orthonormalized(&world_from_plane);
     let [ex, ez] = p.extent;
     if !(ex.is_finite() && ez.is_finite() && ex > 1e-6 && ez > 1e-6) {
         bail!("extent {:?} must be two positive sizes (a plane with zero extent is degenerate)", p.extent);
