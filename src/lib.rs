@@ -11,6 +11,7 @@ pub mod bench;
 pub mod bundled;
 pub mod check;
 pub mod color;
+pub mod composite;
 pub mod config;
 pub mod conventions;
 pub mod generate;

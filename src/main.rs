@@ -62,6 +62,36 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Synthetic-2D: paste alpha-cut photos onto backgrounds; COCO instances with RLE masks.
+    Composite {
+        /// Folder of cut-outs (PNG/WebP with alpha), searched recursively; a cut-out's folder is its category.
+        #[arg(long)]
+        cutouts: PathBuf,
+        /// Folder of background photos (JPEG/PNG/WebP), searched recursively.
+        #[arg(long)]
+        backgrounds: PathBuf,
+        /// Cut-outs of other categories pasted as unlabelled distractors.
+        #[arg(long)]
+        distractors: Option<PathBuf>,
+        /// Composites (layouts) to make (overrides the config's `count`).
+        #[arg(long)]
+        count: Option<usize>,
+        #[arg(long, default_value = "composites")]
+        out: PathBuf,
+        /// TOML config; every field has a default (see README).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Blending mode (overrides the config's `blend`); `all` renders each layout once per mode.
+        #[arg(long, value_enum)]
+        blend: Option<arsynth::composite::config::Blend>,
+        /// Worker threads, 0 = all cores (outputs do not depend on it).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Render a few frames of one scene into a contact sheet (no dataset written).
     Preview {
         /// A scene name from the config, or a scene folder.
@@ -209,6 +239,42 @@ fn run(cli: Cli) -> Result<()> {
                 bail!("{} self-consistency violations: {} (details in {})", s.violations, reasons.join(", "), report_dir.join("report.json").display());
             }
             println!("no self-consistency violations");
+        }
+        Command::Composite { cutouts, backgrounds, distractors, count, out, config, seed, blend, threads, quiet } => {
+            use arsynth::composite::{self, config::CompositeConfig};
+            if threads > 0 {
+                rayon::ThreadPoolBuilder::new().num_threads(threads).build_global().context("starting the thread pool")?;
+            }
+            let mut cfg = match &config {
+                Some(p) => CompositeConfig::load(p)?,
+                None => CompositeConfig::default(),
+            };
+            if let Some(n) = count {
+                cfg.count = n;
+            }
+            if let Some(s) = seed {
+                cfg.seed = s;
+            }
+            if let Some(b) = blend {
+                cfg.blend = b;
+            }
+            let job = composite::prepare(cfg, &cutouts, &backgrounds, distractors.as_deref())?;
+            for r in &job.rejected {
+                eprintln!("rejected cut-out {}: {:?}, {}", r.file, r.reason, r.detail);
+            }
+            let s = composite::run(&job, &out, !quiet)?;
+            println!(
+                "wrote {} composites ({} images, {} objects, {} dropped as covered) to {} in {:.1} s ({:.1} images/s); {} of {} cut-outs rejected (see rejected.json)",
+                s.composites,
+                s.images,
+                s.objects,
+                s.dropped,
+                out.display(),
+                s.seconds,
+                s.images_per_second(),
+                s.rejected,
+                s.rejected + job.cutouts.len() + job.distractors.len()
+            );
         }
         Command::Preview { scene, config, out, frames, seed } => {
             let mut config = load_config(&config)?;

@@ -137,6 +137,14 @@ pub fn encode_depth(depth: &[f32], width: u32, height: u32, c: ExrCompression) -
     Ok(cursor.into_inner())
 }
 
+/// 8-bit greyscale PNG (semantic masks: 0 = background, k = category k).
+pub fn encode_grey8(values: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
+    let mut out = Vec::new();
+    let enc = image::codecs::png::PngEncoder::new_with_quality(&mut out, image::codecs::png::CompressionType::Fast, image::codecs::png::FilterType::Adaptive);
+    image::ImageEncoder::write_image(enc, values, width, height, image::ExtendedColorType::L8).context("encoding PNG")?;
+    Ok(out)
+}
+
 /// A float32 array as NumPy's `.npy` (C order), for training targets.
 pub fn encode_npy(data: &[f32], shape: &[u64]) -> Result<Vec<u8>> {
     anyhow::ensure!(shape.iter().product::<u64>() == data.len() as u64, "npy shape {shape:?} does not hold {} values", data.len());

@@ -1,0 +1,338 @@
+//! Rendering a layout's pastes onto its background with one blending mode. Labels never
+//! depend on the mode: they come from the binary coverage (alpha ≥ 0.5).
+//!
+//! Gaussian and box modes blur the premultiplied layer (colour × binary mask, mask) for
+//! the alpha and the colour of the soft halo, while the object's own pixels keep their
+//! sharp colour (as Cut-Paste-Learn blurs the mask, not the object); motion blur smears
+//! the whole layer; Poisson solves ∆f = ∆g over the mask with
+//! the background as boundary (Pérez et al. 2003), by SOR sweeps.
+
+use super::config::{Blend, CompositeConfig};
+use super::layout::{Coverage, Paste};
+use glam::DVec2;
+use image::RgbaImage;
+
+/// An 8-bit RGB image (sRGB-encoded, as the photos are); blending math is float.
+pub struct Canvas {
+    pub width: usize,
+    pub height: usize,
+    pub rgb: Vec<[u8; 3]>,
+}
+
+impl Canvas {
+    pub fn as_bytes(&self) -> &[u8] {
+        bytemuck::cast_slice(&self.rgb)
+    }
+    fn mean_std(&self) -> ([f32; 3], [f32; 3]) {
+        mean_std(self.rgb.iter().map(|p| p.map(|v| v as f32)))
+    }
+    fn get(&self, i: usize) -> [f32; 3] {
+        self.rgb[i].map(|v| v as f32)
+    }
+}
+
+fn to_u8(v: f32) -> u8 {
+    (v.clamp(0.0, 255.0) + 0.5) as u8
+}
+
+fn mean_std(values: impl Iterator<Item = [f32; 3]> + Clone) -> ([f32; 3], [f32; 3]) {
+    let (mut sum, mut sq, mut n) = ([0f64; 3], [0f64; 3], 0f64);
+    for v in values {
+        for c in 0..3 {
+            sum[c] += v[c] as f64;
+            sq[c] += (v[c] as f64).powi(2);
+        }
+        n += 1.0;
+    }
+    let n = n.max(1.0);
+    let mean = sum.map(|s| s / n);
+    let std: [f64; 3] = std::array::from_fn(|c| (sq[c] / n - mean[c] * mean[c]).max(0.0).sqrt());
+    (mean.map(|v| v as f32), std.map(|v| v as f32))
+}
+
+/// Bilinear RGBA (premultiplied, 0–255 colour, alpha 0–1); transparent outside.
+fn sample(img: &RgbaImage, p: DVec2) -> ([f32; 3], f32) {
+    let (w, h) = (img.width() as i64, img.height() as i64);
+    let (fx, fy) = (p.x - 0.5, p.y - 0.5);
+    let (x0, y0) = (fx.floor(), fy.floor());
+    let (ax, ay) = ((fx - x0) as f32, (fy - y0) as f32);
+    let (x0, y0) = (x0 as i64, y0 as i64);
+    let mut c = [0f32; 3];
+    let mut a = 0f32;
+    for (dx, dy, wgt) in [(0, 0, (1.0 - ax) * (1.0 - ay)), (1, 0, ax * (1.0 - ay)), (0, 1, (1.0 - ax) * ay), (1, 1, ax * ay)] {
+        let (x, y) = (x0 + dx, y0 + dy);
+        if x < 0 || y < 0 || x >= w || y >= h || wgt == 0.0 {
+            continue;
+        }
+        let i = ((y * w + x) * 4) as usize;
+        let px = &img.as_raw()[i..i + 4];
+        let pa = px[3] as f32 / 255.0 * wgt;
+        for k in 0..3 {
+            c[k] += px[k] as f32 * pa;
+        }
+        a += pa;
+    }
+    (c, a)
+}
+
+/// A paste's layer over a rectangle: the object's sharp colour where the coverage is,
+/// and the premultiplied layer (colour · alpha, alpha) that blurs are applied to.
+struct Layer {
+    x0: i64,
+    y0: i64,
+    w: usize,
+    h: usize,
+    inside: Vec<bool>,
+    sharp: Vec<[f32; 3]>,
+    premult: Vec<[f32; 4]>,
+}
+
+type Transfer = (([f32; 3], [f32; 3]), ([f32; 3], [f32; 3]), f32);
+
+/// The layer over the coverage rectangle grown by `pad`; colours unpremultiplied and
+/// optionally moved toward the background's statistics.
+fn layer(cutout: &RgbaImage, paste: &Paste, cov: &Coverage, pad: usize, transfer: Option<Transfer>) -> Layer {
+    let (x0, y0) = (cov.rect[0] as i64 - pad as i64, cov.rect[1] as i64 - pad as i64);
+    let (cw, ch) = (cov.rect[2] - cov.rect[0], cov.rect[3] - cov.rect[1]);
+    let (w, h) = (cw + 2 * pad, ch + 2 * pad);
+    let mut inside = vec![false; w * h];
+    let mut sharp = vec![[0f32; 3]; w * h];
+    let mut premult = vec![[0f32; 4]; w * h];
+    let t = &paste.image_from_cutout;
+    let step = t.invert(DVec2::new(1.0, 0.0)) - t.invert(DVec2::ZERO);
+    for y in 0..ch {
+        let row_start = t.invert(DVec2::new(cov.rect[0] as f64 + 0.5, (cov.rect[1] + y) as f64 + 0.5));
+        for x in 0..cw {
+            if !cov.inside[y * cw + x] {
+                continue;
+            }
+            let (c, a) = sample(cutout, row_start + step * x as f64);
+            let mut c = c.map(|v| v / a.max(1e-6));
+            if let Some(((om, os), (bm, bs), t)) = transfer {
+                for k in 0..3 {
+                    let gain = 1.0 + t * (bs[k] / os[k].max(1.0) - 1.0);
+                    c[k] = (c[k] - om[k]) * gain + om[k] + t * (bm[k] - om[k]);
+                }
+            }
+            let i = (y + pad) * w + x + pad;
+            inside[i] = true;
+            sharp[i] = c;
+            premult[i] = [c[0], c[1], c[2], 1.0];
+        }
+    }
+    Layer { x0, y0, w, h, inside, sharp, premult }
+}
+
+/// Separable convolution of the premultiplied layer with a symmetric 1D kernel.
+fn convolve_separable(l: &mut Layer, kernel: &[f32]) {
+    let r = kernel.len() / 2;
+    let mut tmp = vec![[0f32; 4]; l.premult.len()];
+    for pass in 0..2 {
+        let (src, dst) = if pass == 0 { (&l.premult, &mut tmp) } else { (&tmp, &mut l.premult) };
+        let (lines, len, line_stride, px_stride) = if pass == 0 { (l.h, l.w, l.w, 1) } else { (l.w, l.h, 1, l.w) };
+        for line in 0..lines {
+            let base = line * line_stride;
+            for i in 0..len {
+                let (lo, hi) = (i.saturating_sub(r), (i + r + 1).min(len));
+                let mut acc = [0f32; 4];
+                for j in lo..hi {
+                    let wk = kernel[j + r - i];
+                    let s = src[base + j * px_stride];
+                    for c in 0..4 {
+                        acc[c] += wk * s[c];
+                    }
+                }
+                dst[base + i * px_stride] = acc;
+            }
+        }
+    }
+}
+
+/// Smears the premultiplied layer along `angle` over `length` pixels (a line kernel).
+fn motion_blur(l: &mut Layer, angle: f64, length: f64) {
+    let steps = length.round().max(1.0) as i64;
+    let dir = DVec2::new(angle.cos(), angle.sin());
+    let offsets: Vec<(i64, i64)> = (0..steps)
+        .map(|s| {
+            let d = dir * (s as f64 - (steps - 1) as f64 / 2.0);
+            (d.x.round() as i64, d.y.round() as i64)
+        })
+        .collect();
+    let wk = 1.0 / steps as f32;
+    let mut out = vec![[0f32; 4]; l.premult.len()];
+    for y in 0..l.h as i64 {
+        for x in 0..l.w as i64 {
+            let mut acc = [0f32; 4];
+            for &(dx, dy) in &offsets {
+                let (sx, sy) = (x + dx, y + dy);
+                if sx < 0 || sy < 0 || sx >= l.w as i64 || sy >= l.h as i64 {
+                    continue;
+                }
+                let s = l.premult[sy as usize * l.w + sx as usize];
+                for c in 0..4 {
+                    acc[c] += wk * s[c];
+                }
+            }
+            out[y as usize * l.w + x as usize] = acc;
+        }
+    }
+    l.premult = out;
+    // The whole object moved: nothing stays sharp.
+    l.inside.iter_mut().for_each(|v| *v = false);
+}
+
+/// Composites the layer: alpha from the (blurred) premultiplied layer; colour sharp
+/// where the object is, the blurred layer's own colour in the soft halo around it.
+fn over(canvas: &mut Canvas, l: &Layer) {
+    for y in 0..l.h {
+        let cy = l.y0 + y as i64;
+        if cy < 0 || cy >= canvas.height as i64 {
+            continue;
+        }
+        for x in 0..l.w {
+            let cx = l.x0 + x as i64;
+            if cx < 0 || cx >= canvas.width as i64 {
+                continue;
+            }
+            let i = y * l.w + x;
+            let p = l.premult[i];
+            let a = p[3].min(1.0);
+            if a <= 1e-6 {
+                continue;
+            }
+            let colour = if l.inside[i] { l.sharp[i] } else { [p[0] / p[3], p[1] / p[3], p[2] / p[3]] };
+            let dst = &mut canvas.rgb[cy as usize * canvas.width + cx as usize];
+            for ch in 0..3 {
+                dst[ch] = to_u8(colour[ch] * a + dst[ch] as f32 * (1.0 - a));
+            }
+        }
+    }
+}
+
+/// Seamless cloning of the layer's masked pixels into the canvas.
+fn poisson(canvas: &mut Canvas, l: &Layer, iterations: usize) {
+    let (w, h) = (l.w, l.h);
+    let at = |x: usize, y: usize| (l.x0 + x as i64, l.y0 + y as i64);
+    let inside = |x: usize, y: usize| l.inside[y * w + x];
+    // Unknowns start at the object's colour; the guidance field is its Laplacian.
+    let mut f: Vec<[f32; 3]> = l.sharp.clone();
+    let omega = 1.8f32;
+    for _ in 0..iterations {
+        for y in 0..h {
+            for x in 0..w {
+                if !inside(x, y) {
+                    continue;
+                }
+                let (mut sum, mut n) = ([0f32; 3], 0f32);
+                for (dx, dy) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
+                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                    let g = l.sharp[y * w + x];
+                    let (value, gq) = if nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h && inside(nx as usize, ny as usize) {
+                        (f[ny as usize * w + nx as usize], l.sharp[ny as usize * w + nx as usize])
+                    } else {
+                        // Outside the mask: the boundary value is the background; the guidance uses
+                        // the object's own colour continued (zero gradient across the edge).
+                        let cx = (l.x0 + nx).clamp(0, canvas.width as i64 - 1) as usize;
+                        let cy = (l.y0 + ny).clamp(0, canvas.height as i64 - 1) as usize;
+                        (canvas.get(cy * canvas.width + cx), g)
+                    };
+                    for ch in 0..3 {
+                        sum[ch] += value[ch] + (g[ch] - gq[ch]);
+                    }
+                    n += 1.0;
+                }
+                let cur = &mut f[y * w + x];
+                for ch in 0..3 {
+                    cur[ch] += omega * (sum[ch] / n - cur[ch]);
+                }
+            }
+        }
+    }
+    for y in 0..h {
+        for x in 0..w {
+            if !inside(x, y) {
+                continue;
+            }
+            let (cx, cy) = at(x, y);
+            if cx >= 0 && cy >= 0 && (cx as usize) < canvas.width && (cy as usize) < canvas.height {
+                canvas.rgb[cy as usize * canvas.width + cx as usize] = f[y * w + x].map(to_u8);
+            }
+        }
+    }
+}
+
+fn gaussian_kernel(sigma: f64) -> Vec<f32> {
+    let r = (3.0 * sigma).ceil() as i64;
+    let k: Vec<f32> = (-r..=r).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp() as f32).collect();
+    let s: f32 = k.iter().sum();
+    k.into_iter().map(|v| v / s).collect()
+}
+
+/// Draws every paste, in order, onto the background with `mode`.
+pub fn render(background: &Canvas, pastes: &[(&Paste, &RgbaImage, &Coverage)], mode: Blend, cfg: &CompositeConfig) -> Canvas {
+    let mut canvas = Canvas { width: background.width, height: background.height, rgb: background.rgb.clone() };
+    let stats = (cfg.color_transfer > 0.0).then(|| background.mean_std());
+    for (paste, cutout, cov) in pastes {
+        let pad = match mode {
+            Blend::Gaussian => (3.0 * cfg.gaussian_sigma).ceil() as usize,
+            Blend::Box => cfg.box_radius,
+            Blend::Motion => (paste.motion.1 / 2.0).ceil() as usize + 1,
+            _ => 0,
+        };
+        let transfer = stats.map(|bg| {
+            let plain = layer(cutout, paste, cov, 0, None);
+            let object = mean_std(plain.sharp.iter().zip(&plain.inside).filter(|(_, i)| **i).map(|(c, _)| *c));
+            (object, bg, cfg.color_transfer as f32)
+        });
+        let mut l = layer(cutout, paste, cov, pad, transfer);
+        match mode {
+            Blend::None | Blend::All => over(&mut canvas, &l),
+            Blend::Gaussian => {
+                convolve_separable(&mut l, &gaussian_kernel(cfg.gaussian_sigma));
+                over(&mut canvas, &l);
+            }
+            Blend::Box => {
+                let n = 2 * cfg.box_radius + 1;
+                convolve_separable(&mut l, &vec![1.0 / n as f32; n]);
+                over(&mut canvas, &l);
+            }
+            Blend::Motion => {
+                motion_blur(&mut l, paste.motion.0, paste.motion.1);
+                over(&mut canvas, &l);
+            }
+            Blend::Poisson => poisson(&mut canvas, &l, cfg.poisson_iterations),
+        }
+    }
+    canvas
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gaussian_kernel_is_normalized_and_symmetric() {
+        let k = gaussian_kernel(1.5);
+        assert!((k.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+        assert_eq!(k.len(), 11);
+        assert!((k[0] - k[10]).abs() < 1e-9);
+    }
+
+    #[test]
+    fn poisson_of_a_flat_object_takes_the_background() {
+        // A constant-colour object has zero gradient: the seamless clone is the boundary value.
+        let mut canvas = Canvas { width: 12, height: 12, rgb: vec![[100, 50, 25]; 144] };
+        let mut alpha = vec![0.0; 36];
+        for y in 1..5 {
+            for x in 1..5 {
+                alpha[y * 6 + x] = 1.0;
+            }
+        }
+        let inside: Vec<bool> = alpha.iter().map(|a| *a > 0.5).collect();
+        let l = Layer { x0: 3, y0: 3, w: 6, h: 6, inside, sharp: vec![[255.0, 255.0, 255.0]; 36], premult: vec![[0.0; 4]; 36] };
+        poisson(&mut canvas, &l, 200);
+        for p in &canvas.rgb {
+            assert!(p[0].abs_diff(100) <= 1 && p[1].abs_diff(50) <= 1, "{p:?}");
+        }
+    }
+}

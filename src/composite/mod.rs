@@ -1,0 +1,485 @@
+//! Synthetic-2D (`arsynth composite`): alpha-cut photos pasted onto background photos,
+//! as the paper's second synthetic set. Cut-outs are filtered for trivial errors first;
+//! each composite's layout (background crop, pastes, occlusion) is drawn once and rendered
+//! with one or every blending mode; labels come from the layout, never from the blending.
+//!
+//! Per composite: `<index>.<blend>.rgb.jpg` per mode, `<index>.mask.png` (16-bit
+//! instances), `<index>.semantic.png` (8-bit category index), `<index>.labels.json`; then
+//! `coco.json`, `rejected.json` and `manifest.json` (written last).
+
+pub mod blend;
+pub mod coco;
+pub mod config;
+pub mod inputs;
+pub mod layout;
+
+use crate::config::OutputConfig;
+use crate::output::{self, write_atomic};
+use anyhow::{bail, Context, Result};
+use blend::Canvas;
+use config::CompositeConfig;
+use image::{RgbImage, RgbaImage};
+use indicatif::{ProgressBar, ProgressStyle};
+use inputs::{Cutout, Rejected};
+use layout::{BackgroundCrop, Coverage, Paste};
+use rand::seq::SliceRandom;
+use rand::Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+/// Everything validated before the first composite is made.
+pub struct CompositeJob {
+    pub config: CompositeConfig,
+    pub cutouts_root: PathBuf,
+    pub backgrounds_root: PathBuf,
+    pub cutouts: Vec<Cutout>,
+    pub distractors: Vec<Cutout>,
+    pub backgrounds: Vec<PathBuf>,
+    pub rejected: Vec<Rejected>,
+    /// Sorted; a category's COCO id and semantic value is its index + 1.
+    pub categories: Vec<String>,
+    pub attributions: Vec<String>,
+}
+
+/// `SOURCE.txt` / `LICENSE*` texts found in the input roots (licences must reach users).
+fn attributions(roots: &[&Path]) -> Vec<String> {
+    let mut out = vec![];
+    for root in roots {
+        for name in ["SOURCE.txt", "LICENSE", "LICENSE.txt", "NOTICE"] {
+            if let Ok(text) = std::fs::read_to_string(root.join(name)) {
+                out.push(format!("{}: {}", root.join(name).display(), text.trim()));
+            }
+        }
+    }
+    out
+}
+
+pub fn prepare(config: CompositeConfig, cutouts_root: &Path, backgrounds_root: &Path, distractors_root: Option<&Path>) -> Result<CompositeJob> {
+    config.validate()?;
+    let (cutouts, mut rejected) = inputs::load_cutouts(cutouts_root, &config.filter, &config.categories, &config.default_category)
+        .with_context(|| format!("cut-outs {}", cutouts_root.display()))?;
+    if cutouts.is_empty() {
+        bail!("every cut-out under {} was rejected ({} files; reasons in the error list above)", cutouts_root.display(), rejected.len());
+    }
+    let distractors = match distractors_root {
+        Some(d) => {
+            let (ok, rej) = inputs::load_cutouts(d, &config.filter, &config.categories, &config.default_category).with_context(|| format!("distractors {}", d.display()))?;
+            rejected.extend(rej);
+            ok
+        }
+        None => vec![],
+    };
+    let backgrounds = inputs::find_backgrounds(backgrounds_root)?;
+    let mut categories: Vec<String> = cutouts.iter().map(|c| c.category.clone()).collect();
+    categories.sort();
+    categories.dedup();
+    if categories.len() > 255 {
+        bail!("{} categories; the semantic mask holds at most 255", categories.len());
+    }
+    let mut roots = vec![cutouts_root, backgrounds_root];
+    roots.extend(distractors_root);
+    Ok(CompositeJob {
+        attributions: attributions(&roots),
+        config,
+        cutouts_root: cutouts_root.to_path_buf(),
+        backgrounds_root: backgrounds_root.to_path_buf(),
+        cutouts,
+        distractors,
+        backgrounds,
+        rejected,
+        categories,
+    })
+}
+
+/// Decoded images shared by the workers; bounded, so memory stays flat on big inputs.
+struct Cache<T> {
+    map: Mutex<HashMap<PathBuf, Arc<T>>>,
+    capacity: usize,
+}
+
+impl<T> Cache<T> {
+    fn new(capacity: usize) -> Self {
+        Self { map: Mutex::new(HashMap::new()), capacity }
+    }
+    fn get(&self, path: &Path, load: impl FnOnce(&Path) -> Result<T>) -> Result<Arc<T>> {
+        if let Some(v) = self.map.lock().unwrap().get(path) {
+            return Ok(v.clone());
+        }
+        let v = Arc::new(load(path)?);
+        let mut map = self.map.lock().unwrap();
+        if map.len() >= self.capacity {
+            map.clear();
+        }
+        map.insert(path.to_path_buf(), v.clone());
+        Ok(v)
+    }
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct ObjectRecord {
+    pub id: u16,
+    pub category: String,
+    pub cutout: String,
+    /// [u0, v0, u1, v1] pixel edges of the visible mask.
+    pub bbox_mask: [f64; 4],
+    pub pixels: u32,
+    /// Pixels it covers when drawn alone.
+    pub full_pixels: u32,
+    pub visibility: f64,
+    pub truncated: bool,
+    pub paste: Paste,
+}
+
+/// An unlabelled distractor: it covers objects but is background in the masks.
+#[derive(Clone, Debug, Serialize)]
+pub struct DistractorRecord {
+    pub cutout: String,
+    pub paste: Paste,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct CompositeLabels {
+    pub image: output_labels::ImageRef,
+    /// Every rendering of this layout, one per blending mode.
+    pub images: Vec<output_labels::BlendImage>,
+    pub frame: output_labels::FrameRef,
+    pub objects: Vec<ObjectRecord>,
+    pub distractors: Vec<DistractorRecord>,
+    /// Objects drawn but dropped for being covered beyond `min_visibility`.
+    pub dropped: usize,
+}
+
+/// The parts of the Synthetic-3D label layout that apply here.
+pub mod output_labels {
+    use serde::Serialize;
+    #[derive(Clone, Debug, Serialize)]
+    pub struct ImageRef {
+        pub width: u32,
+        pub height: u32,
+        pub file: String,
+    }
+    #[derive(Clone, Debug, Serialize)]
+    pub struct BlendImage {
+        pub blend: String,
+        pub file: String,
+    }
+    #[derive(Clone, Debug, Serialize)]
+    pub struct FrameRef {
+        pub index: usize,
+        pub background: String,
+        pub background_crop: super::BackgroundCrop,
+        pub mask: String,
+        pub semantic: String,
+    }
+}
+
+struct Made {
+    images: Vec<String>,
+    objects: Vec<(u16, u32)>,
+    mask: Vec<u16>,
+    dropped: usize,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    pub composites: usize,
+    pub images: usize,
+    pub objects: usize,
+    pub dropped: usize,
+    pub rejected: usize,
+    pub seconds: f64,
+}
+
+impl Summary {
+    pub fn images_per_second(&self) -> f64 {
+        self.images as f64 / self.seconds.max(1e-9)
+    }
+}
+
+fn sample_background(img: &RgbImage, crop: &BackgroundCrop, w: u32, h: u32) -> Canvas {
+    let (bw, bh) = (img.width() as i64, img.height() as i64);
+    let raw = img.as_raw();
+    // Bilinear taps per column and per row, computed once; weights in 1/256 (fixed point).
+    let taps = |n: u32, origin: f64, max: i64, stride: usize| -> Vec<(usize, usize, u32)> {
+        (0..n)
+            .map(|i| {
+                let f = origin + (i as f64 + 0.5) * crop.step - 0.5;
+                let f0 = f.floor();
+                let i0 = (f0 as i64).clamp(0, max - 1) as usize;
+                let i1 = (f0 as i64 + 1).clamp(0, max - 1) as usize;
+                (i0 * stride, i1 * stride, ((f - f0) * 256.0).round().min(256.0) as u32)
+            })
+            .collect()
+    };
+    let (cols, rows) = (taps(w, crop.origin[0], bw, 3), taps(h, crop.origin[1], bh, bw as usize * 3));
+    let mut rgb = Vec::with_capacity((w * h) as usize);
+    for &(r0, r1, ay) in &rows {
+        for &(x0, x1, ax) in &cols {
+            let mut p = [0u8; 3];
+            for k in 0..3 {
+                let (a, b) = (raw[r0 + x0 + k] as u32, raw[r0 + x1 + k] as u32);
+                let (c, d) = (raw[r1 + x0 + k] as u32, raw[r1 + x1 + k] as u32);
+                let top = a * (256 - ax) + b * ax;
+                let bottom = c * (256 - ax) + d * ax;
+                p[k] = ((top * (256 - ay) + bottom * ay + 32768) >> 16) as u8;
+            }
+            rgb.push(p);
+        }
+    }
+    Canvas { width: w as usize, height: h as usize, rgb }
+}
+
+/// The file stem of composite `index`.
+pub fn stem(index: usize) -> String {
+    format!("{index:06}")
+}
+
+fn make_one(job: &CompositeJob, index: usize, out: &Path, cutouts: &Cache<RgbaImage>, backgrounds: &Cache<RgbImage>) -> Result<Made> {
+    let cfg = &job.config;
+    let mut rng = crate::rng::stream(cfg.seed, "composite", 0, Some(index), "layout");
+    let (w, h) = (cfg.width, cfg.height);
+
+    let bg_index = rng.random_range(0..job.backgrounds.len());
+    let bg_path = &job.backgrounds[bg_index];
+    let bg = backgrounds.get(bg_path, inputs::decode_background)?;
+    // Cover the output with a random crop at up to 1.25× zoom.
+    let cover = (bg.width() as f64 / w as f64).min(bg.height() as f64 / h as f64);
+    let step = cover / rng.random_range(1.0..1.25);
+    let origin = [rng.random_range(0.0..=(bg.width() as f64 - w as f64 * step).max(0.0)), rng.random_range(0.0..=(bg.height() as f64 - h as f64 * step).max(0.0))];
+    let crop = BackgroundCrop { source: bg_index, origin, step };
+
+    let n_objects = rng.random_range(cfg.objects[0]..=cfg.objects[1]);
+    let n_distractors = if job.distractors.is_empty() { 0 } else { rng.random_range(cfg.distractors[0]..=cfg.distractors[1]) };
+    let mut kinds: Vec<bool> = std::iter::repeat_n(false, n_objects).chain(std::iter::repeat_n(true, n_distractors)).collect();
+    kinds.shuffle(&mut rng);
+    let mut pastes: Vec<(Paste, Arc<RgbaImage>)> = Vec::with_capacity(kinds.len());
+    for distractor in kinds {
+        let pool = if distractor { &job.distractors } else { &job.cutouts };
+        let source = rng.random_range(0..pool.len());
+        let img = cutouts.get(&pool[source].file, |p| Ok(inputs::decode(p)?.to_rgba8()))?;
+        let mut paste = layout::sample_paste(&mut rng, cfg, source, distractor, img.width(), img.height());
+        paste.order = pastes.len();
+        pastes.push((paste, img));
+    }
+    let coverages: Vec<Coverage> = pastes.iter().map(|(p, img)| layout::coverage(img, &p.image_from_cutout, w, h)).collect();
+
+    // Occlusion: drop labelled pastes left below min_visibility, until none is.
+    let mut keep: Vec<bool> = vec![true; pastes.len()];
+    let (mask, ids) = loop {
+        let mut ids: Vec<Option<u16>> = vec![None; pastes.len()];
+        let mut next = 1u16;
+        for (i, (p, _)) in pastes.iter().enumerate() {
+            if keep[i] && !p.distractor {
+                ids[i] = Some(next);
+                next += 1;
+            }
+        }
+        let kept: Vec<usize> = (0..pastes.len()).filter(|&i| keep[i]).collect();
+        let covs: Vec<&Coverage> = kept.iter().map(|&i| &coverages[i]).collect();
+        let kept_ids: Vec<Option<u16>> = kept.iter().map(|&i| ids[i]).collect();
+        let mask = layout::instance_mask(&covs, &kept_ids, w, h);
+        // Visible pixels per id, counted within each paste's own rectangle.
+        let mut visible = vec![0u32; next as usize];
+        for (i, id) in ids.iter().enumerate() {
+            let (Some(id), true) = (id, keep[i]) else { continue };
+            let r = coverages[i].rect;
+            for y in r[1]..r[3] {
+                visible[*id as usize] += mask[y * w as usize + r[0]..y * w as usize + r[2]].iter().filter(|&&v| v == *id).count() as u32;
+            }
+        }
+        let mut changed = false;
+        for i in 0..pastes.len() {
+            if let Some(id) = ids[i] {
+                let full = coverages[i].pixels as f64;
+                if full == 0.0 || (visible[id as usize] as f64) < cfg.min_visibility * full {
+                    keep[i] = false;
+                    changed = true;
+                }
+            }
+        }
+        if !changed {
+            break (mask, ids);
+        }
+    };
+    let dropped = pastes.iter().zip(&keep).filter(|((p, _), k)| !p.distractor && !**k).count();
+
+    let stem = stem(index);
+    let mut objects = vec![];
+    let mut semantic = vec![0u8; mask.len()];
+    let mut id_category = vec![0u8; 256];
+    for (i, (p, _)) in pastes.iter().enumerate() {
+        let Some(id) = ids[i].filter(|_| keep[i]) else { continue };
+        let c = &job.cutouts[p.source];
+        let cat_index = job.categories.binary_search(&c.category).expect("category listed") as u8 + 1;
+        id_category[id as usize] = cat_index;
+        let (mut x0, mut y0, mut x1, mut y1, mut n) = (u32::MAX, u32::MAX, 0, 0, 0u32);
+        // Its visible pixels lie within its own coverage rectangle.
+        let r = coverages[i].rect;
+        for y in r[1]..r[3] {
+            for x in r[0]..r[2] {
+                if mask[y * w as usize + x] == id {
+                    let (x, y) = (x as u32, y as u32);
+                    (x0, y0, x1, y1, n) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y), n + 1);
+                }
+            }
+        }
+        objects.push(ObjectRecord {
+            id,
+            category: c.category.clone(),
+            cutout: c.file.display().to_string(),
+            bbox_mask: [x0 as f64, y0 as f64, x1 as f64 + 1.0, y1 as f64 + 1.0],
+            pixels: n,
+            full_pixels: coverages[i].pixels as u32,
+            visibility: n as f64 / coverages[i].pixels as f64,
+            truncated: coverages[i].truncated,
+            paste: p.clone(),
+        });
+    }
+    for (s, &m) in semantic.iter_mut().zip(&mask) {
+        *s = id_category[m as usize];
+    }
+
+    let background = sample_background(&bg, &crop, w, h);
+    let drawn: Vec<(&Paste, &RgbaImage, &Coverage)> =
+        pastes.iter().zip(&coverages).zip(&keep).filter(|(_, k)| **k).map(|(((p, img), c), _)| (p, img.as_ref(), c)).collect();
+    let out_cfg = OutputConfig { rgb_format: cfg.rgb_format, jpeg_quality: cfg.jpeg_quality, ..OutputConfig::default() };
+    let ext = match cfg.rgb_format {
+        crate::config::RgbFormat::Jpeg => "jpg",
+        crate::config::RgbFormat::Png => "png",
+    };
+    let mut images = vec![];
+    for mode in cfg.blend.modes() {
+        let canvas = blend::render(&background, &drawn, mode, cfg);
+        let file = format!("{stem}.{}.rgb.{ext}", mode.name());
+        write_atomic(&out.join(&file), &output::encode_rgb(canvas.as_bytes(), w, h, &out_cfg)?)?;
+        images.push(file);
+    }
+    let mask_file = format!("{stem}.mask.png");
+    let semantic_file = format!("{stem}.semantic.png");
+    write_atomic(&out.join(&mask_file), &output::encode_mask(&mask, w, h)?)?;
+    write_atomic(&out.join(&semantic_file), &output::encode_grey8(&semantic, w, h)?)?;
+    let distractors: Vec<DistractorRecord> = pastes
+        .iter()
+        .filter(|(p, _)| p.distractor)
+        .map(|(p, _)| DistractorRecord { cutout: job.distractors[p.source].file.display().to_string(), paste: p.clone() })
+        .collect();
+    let labels = CompositeLabels {
+        image: output_labels::ImageRef { width: w, height: h, file: images[0].clone() },
+        images: cfg.blend.modes().iter().zip(&images).map(|(m, f)| output_labels::BlendImage { blend: m.name().into(), file: f.clone() }).collect(),
+        frame: output_labels::FrameRef { index, background: bg_path.display().to_string(), background_crop: crop, mask: mask_file, semantic: semantic_file },
+        objects: objects.clone(),
+        distractors,
+        dropped,
+    };
+    // Labels last: a composite with labels has all its files.
+    write_atomic(&out.join(format!("{stem}.labels.json")), &serde_json::to_vec_pretty(&labels)?)?;
+    let categories = objects.iter().map(|o| (o.id, job.categories.binary_search(&o.category).unwrap() as u32 + 1)).collect();
+    Ok(Made { images, objects: categories, mask, dropped })
+}
+
+#[derive(Serialize)]
+struct Manifest<'a> {
+    tool: String,
+    config: &'a CompositeConfig,
+    cutouts: String,
+    backgrounds: String,
+    counts: ManifestCounts,
+    rejected_by_reason: BTreeMap<String, usize>,
+    categories: &'a [String],
+    attributions: &'a [String],
+}
+
+#[derive(Serialize)]
+struct ManifestCounts {
+    composites: usize,
+    images: usize,
+    objects: usize,
+    dropped_objects: usize,
+    cutouts_accepted: usize,
+    cutouts_rejected: usize,
+    distractors: usize,
+    backgrounds: usize,
+}
+
+/// Makes every composite; writes `coco.json`, `rejected.json` and `manifest.json` at the end.
+pub fn run(job: &CompositeJob, out: &Path, progress: bool) -> Result<Summary> {
+    output::ensure_writable_dir(out)?;
+    for stale in ["manifest.json", "coco.json"] {
+        let p = out.join(stale);
+        if p.exists() {
+            std::fs::remove_file(&p).with_context(|| format!("removing the old {}", p.display()))?;
+        }
+    }
+    let cfg = &job.config;
+    write_atomic(&out.join("rejected.json"), &serde_json::to_vec_pretty(&job.rejected)?)?;
+    let start = std::time::Instant::now();
+    let bar = if progress { ProgressBar::new(cfg.count as u64) } else { ProgressBar::hidden() };
+    bar.set_style(ProgressStyle::with_template("{spinner} compositing [{bar:40}] {pos}/{len} ({per_sec}, eta {eta})").unwrap().progress_chars("=> "));
+    let cutout_cache = Cache::new(512);
+    let background_cache = Cache::new(16);
+    let (w, h) = (cfg.width as usize, cfg.height as usize);
+    let mut coco = coco::Dataset {
+        info: serde_json::json!({"description": "arsynth composite (Synthetic-2D)", "version": env!("CARGO_PKG_VERSION")}),
+        images: vec![],
+        annotations: vec![],
+        categories: job.categories.iter().enumerate().map(|(i, c)| coco::Category { id: i as u32 + 1, name: c.clone(), supercategory: c.clone() }).collect(),
+    };
+    let (mut objects, mut dropped) = (0, 0);
+    const CHUNK: usize = 64;
+    for chunk_start in (0..cfg.count).step_by(CHUNK) {
+        let indices: Vec<usize> = (chunk_start..(chunk_start + CHUNK).min(cfg.count)).collect();
+        let made: Vec<Result<(Made, Vec<(u16, coco::Rle, u64, [f64; 4])>)>> = indices
+            .par_iter()
+            .map(|&i| {
+                let m = make_one(job, i, out, &cutout_cache, &background_cache)?;
+                let anns = m.objects.iter().filter_map(|&(id, _)| coco::annotation(&m.mask, w, h, id).map(|(rle, area, bbox)| (id, rle, area, bbox))).collect();
+                bar.inc(1);
+                Ok((m, anns))
+            })
+            .collect();
+        for (i, r) in indices.iter().zip(made) {
+            let (m, anns) = r.with_context(|| format!("composite {i} failed; manifest.json and coco.json were not written, so the dataset is incomplete"))?;
+            objects += m.objects.len();
+            dropped += m.dropped;
+            for file in &m.images {
+                let image_id = coco.images.len() as u64 + 1;
+                coco.images.push(coco::Image { id: image_id, file_name: file.clone(), width: cfg.width, height: cfg.height });
+                for (id, rle, area, bbox) in &anns {
+                    let category_id = m.objects.iter().find(|o| o.0 == *id).unwrap().1;
+                    coco.annotations.push(coco::Annotation { id: coco.annotations.len() as u64 + 1, image_id, category_id, segmentation: rle.clone(), area: *area, bbox: *bbox, iscrowd: 0 });
+                }
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let seconds = start.elapsed().as_secs_f64();
+    write_atomic(&out.join("coco.json"), &serde_json::to_vec(&coco)?)?;
+    let mut by_reason = BTreeMap::new();
+    for r in &job.rejected {
+        *by_reason.entry(serde_json::to_value(r.reason)?.as_str().unwrap_or("").to_string()).or_default() += 1;
+    }
+    let manifest = Manifest {
+        tool: format!("arsynth {}", env!("CARGO_PKG_VERSION")),
+        config: cfg,
+        cutouts: job.cutouts_root.display().to_string(),
+        backgrounds: job.backgrounds_root.display().to_string(),
+        counts: ManifestCounts {
+            composites: cfg.count,
+            images: coco.images.len(),
+            objects,
+            dropped_objects: dropped,
+            cutouts_accepted: job.cutouts.len(),
+            cutouts_rejected: job.rejected.len(),
+            distractors: job.distractors.len(),
+            backgrounds: job.backgrounds.len(),
+        },
+        rejected_by_reason: by_reason,
+        categories: &job.categories,
+        attributions: &job.attributions,
+    };
+    write_atomic(&out.join("manifest.json"), &serde_json::to_vec_pretty(&manifest)?)?;
+    Ok(Summary { composites: cfg.count, images: coco.images.len(), objects, dropped, rejected: job.rejected.len(), seconds })
+}

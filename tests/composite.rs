@@ -1,0 +1,311 @@
+//! `arsynth composite` run as a user would: masks recomputed here from each cut-out's alpha
+//! and the recorded transform, occlusion bookkeeping, COCO read back by pycocotools, bad
+//! cut-outs rejected with their reasons, determinism, clear errors.
+
+mod common;
+use common::*;
+use image::{Rgba, RgbaImage};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// A soft-edged elliptical "shoe" cut-out with some texture.
+fn write_cutout(path: &Path, w: u32, h: u32, tint: [u8; 3]) {
+    let img = RgbaImage::from_fn(w, h, |x, y| {
+        let (dx, dy) = ((x as f64 + 0.5) / w as f64 - 0.5, (y as f64 + 0.5) / h as f64 - 0.5);
+        let r = (dx * dx / 0.16 + dy * dy / 0.12).sqrt();
+        let a = ((1.0 - r) * 12.0).clamp(0.0, 1.0);
+        let stripe = if (x / 6 + y / 9) % 2 == 0 { 40 } else { 0 };
+        Rgba([tint[0].saturating_add(stripe), tint[1], tint[2].saturating_sub(stripe), (a * 255.0).round() as u8])
+    });
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    img.save(path).unwrap();
+}
+
+fn write_background(path: &Path, w: u32, h: u32) {
+    let img = image::RgbImage::from_fn(w, h, |x, y| image::Rgb([(x % 256) as u8, (y % 256) as u8, ((x + y) % 200) as u8]));
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    img.save(path).unwrap();
+}
+
+/// Inputs the project makes itself: two categories of cut-outs, distractors, backgrounds.
+fn inputs(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    let cut = dir.join("cutouts");
+    write_cutout(&cut.join("sneakers/a.png"), 160, 90, [30, 60, 200]);
+    write_cutout(&cut.join("sneakers/b.png"), 120, 110, [200, 60, 30]);
+    write_cutout(&cut.join("boots/c.png"), 90, 140, [90, 160, 40]);
+    let dis = dir.join("distractors");
+    write_cutout(&dis.join("mug.png"), 80, 80, [230, 230, 230]);
+    let bg = dir.join("backgrounds");
+    write_background(&bg.join("one.png"), 800, 600);
+    write_background(&bg.join("nested/two.png"), 500, 700);
+    (cut, dis, bg)
+}
+
+fn composite(dir: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    let (cut, dis, bg) = inputs(dir);
+    let cfg = dir.join("composite.toml");
+    write(&cfg, "objects = [2, 4]\ndistractors = [1, 1]\nmin_visibility = 0.3\n[categories]\nsneakers = \"shoe\"\n");
+    let mut args = vec![
+        "composite", "--quiet", "--cutouts", cut.to_str().unwrap(), "--backgrounds", bg.to_str().unwrap(),
+        "--distractors", dis.to_str().unwrap(), "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    arsynth(&args)
+}
+
+fn json(path: &Path) -> Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))).unwrap()
+}
+
+/// Bilinear alpha at cut-out point (x, y), pixel centres at i + 0.5, transparent outside.
+fn alpha(img: &RgbaImage, x: f64, y: f64) -> f64 {
+    let (fx, fy) = (x - 0.5, y - 0.5);
+    let (x0, y0) = (fx.floor(), fy.floor());
+    let (ax, ay) = (fx - x0, fy - y0);
+    let get = |x: f64, y: f64| {
+        if x < 0.0 || y < 0.0 || x >= img.width() as f64 || y >= img.height() as f64 { 0.0 } else { img.get_pixel(x as u32, y as u32).0[3] as f64 / 255.0 }
+    };
+    (get(x0, y0) * (1.0 - ax) + get(x0 + 1.0, y0) * ax) * (1.0 - ay) + (get(x0, y0 + 1.0) * (1.0 - ax) + get(x0 + 1.0, y0 + 1.0) * ax) * ay
+}
+
+/// The alpha every pixel centre gets from a paste, by inverting its recorded affine.
+fn paste_alpha(paste: &Value, cutout: &RgbaImage, w: usize, h: usize) -> Vec<f64> {
+    let t = &paste["image_from_cutout"];
+    let (a, b, c, d) = (f(&t["linear"][0][0]), f(&t["linear"][0][1]), f(&t["linear"][1][0]), f(&t["linear"][1][1]));
+    let (ox, oy) = (f(&t["offset"][0]), f(&t["offset"][1]));
+    let det = a * d - b * c;
+    let mut out = vec![0.0; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let (qx, qy) = (x as f64 + 0.5 - ox, y as f64 + 0.5 - oy);
+            let (px, py) = ((d * qx - b * qy) / det, (-c * qx + a * qy) / det);
+            out[y * w + x] = alpha(cutout, px, py);
+        }
+    }
+    out
+}
+
+#[test]
+fn masks_and_occlusion_match_an_independent_recomputation() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    assert_ok(&composite(dir.path(), &out, &["--count", "12", "--blend", "all"]));
+    let mut checked_objects = 0;
+    let mut occluded = 0;
+    for i in 0..12 {
+        let labels = json(&out.join(format!("{i:06}.labels.json")));
+        let (w, h) = (f(&labels["image"]["width"]) as usize, f(&labels["image"]["height"]) as usize);
+        assert_eq!((w, h), (640, 480));
+        let (mw, mh, mask) = arsynth::output::read_mask(&out.join(format!("{i:06}.mask.png"))).unwrap();
+        assert_eq!((mw as usize, mh as usize), (w, h));
+        // Every paste in its recorded order; later ones cover earlier ones, distractors are 0.
+        let mut layers: Vec<(u64, Option<u64>, Value, String)> = vec![];
+        for o in labels["objects"].as_array().unwrap() {
+            layers.push((o["paste"]["order"].as_u64().unwrap(), Some(o["id"].as_u64().unwrap()), o["paste"].clone(), o["cutout"].as_str().unwrap().into()));
+        }
+        for d in labels["distractors"].as_array().unwrap() {
+            layers.push((d["paste"]["order"].as_u64().unwrap(), None, d["paste"].clone(), d["cutout"].as_str().unwrap().into()));
+        }
+        layers.sort_by_key(|l| l.0);
+        let mut expected = vec![0u16; w * h];
+        let mut ambiguous = vec![false; w * h];
+        let mut full: Vec<(u64, usize)> = vec![];
+        for (_, id, paste, file) in &layers {
+            let cut = image::open(file).unwrap().to_rgba8();
+            let a = paste_alpha(paste, &cut, w, h);
+            let mut n = 0;
+            for p in 0..w * h {
+                if (a[p] - 0.5).abs() < 1e-4 {
+                    ambiguous[p] = true;
+                }
+                if a[p] >= 0.5 {
+                    expected[p] = id.map_or(0, |v| v as u16);
+                    n += 1;
+                }
+            }
+            if let Some(id) = id {
+                full.push((*id, n));
+            }
+        }
+        let wrong = (0..w * h).filter(|&p| mask[p] != expected[p] && !ambiguous[p]).count();
+        assert_eq!(wrong, 0, "composite {i}: {wrong} mask pixels differ from the recomputation");
+        for o in labels["objects"].as_array().unwrap() {
+            let id = o["id"].as_u64().unwrap();
+            let visible = mask.iter().filter(|&&v| v as u64 == id).count();
+            let alone = full.iter().find(|f| f.0 == id).unwrap().1;
+            assert_eq!(o["pixels"].as_u64().unwrap() as usize, visible);
+            assert!((o["full_pixels"].as_u64().unwrap() as i64 - alone as i64).abs() <= 2, "{o}");
+            let vis = f(&o["visibility"]);
+            assert!((vis - visible as f64 / alone as f64).abs() < 0.01);
+            assert!(vis >= 0.3 - 1e-9, "objects covered beyond min_visibility are dropped: {vis}");
+            if vis < 1.0 {
+                occluded += 1;
+            }
+            checked_objects += 1;
+        }
+        // Ids are 1..n in paste order; the semantic mask maps them to categories.
+        let ids: Vec<u64> = labels["objects"].as_array().unwrap().iter().map(|o| o["id"].as_u64().unwrap()).collect();
+        assert_eq!(ids, (1..=ids.len() as u64).collect::<Vec<_>>());
+        let sem = image::open(out.join(format!("{i:06}.semantic.png"))).unwrap().to_luma8();
+        let cats = ["boots", "shoe"];
+        for o in labels["objects"].as_array().unwrap() {
+            let want = cats.iter().position(|c| *c == o["category"].as_str().unwrap()).unwrap() as u8 + 1;
+            let id = o["id"].as_u64().unwrap() as u16;
+            assert!(mask.iter().zip(sem.as_raw()).filter(|(m, _)| **m == id).all(|(_, s)| *s == want));
+        }
+        assert_eq!(labels["images"].as_array().unwrap().len(), 5, "blend = all renders each mode");
+    }
+    assert!(checked_objects >= 24);
+    assert!(occluded > 0, "the test should exercise occlusion");
+    let manifest = json(&out.join("manifest.json"));
+    assert_eq!(manifest["counts"]["images"], 60);
+}
+
+/// pycocotools reads coco.json and each RLE decodes to exactly the written mask.
+#[test]
+fn coco_json_loads_with_pycocotools_and_decodes_to_the_masks() {
+    let python = Command::new("python3").args(["-c", "import pycocotools.coco, numpy"]).output();
+    if !python.map(|o| o.status.success()).unwrap_or(false) {
+        if std::env::var("CI").map(|v| v == "true" || v == "1").unwrap_or(false) {
+            panic!("python3 with pycocotools is required in CI (.ci/run installs it)");
+        }
+        eprintln!("SKIPPED: python3 with pycocotools is not installed (pip install pycocotools)");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    assert_ok(&composite(dir.path(), &out, &["--count", "6", "--blend", "gaussian"]));
+    let decoded = dir.path().join("decoded");
+    std::fs::create_dir_all(&decoded).unwrap();
+    let script = r#"
+import sys, json, numpy as np
+from pycocotools.coco import COCO
+from pycocotools import mask as M
+coco = COCO(sys.argv[1])
+assert len(coco.getImgIds()) > 0 and len(coco.getCatIds()) == 2
+for ann in coco.loadAnns(coco.getAnnIds()):
+    m = coco.annToMask(ann)
+    img = coco.loadImgs(ann["image_id"])[0]
+    assert m.shape == (img["height"], img["width"])
+    assert int(m.sum()) == ann["area"], (m.sum(), ann["area"])
+    assert [float(v) for v in M.toBbox(ann["segmentation"])] == ann["bbox"], (M.toBbox(ann["segmentation"]), ann["bbox"])
+    assert ann["iscrowd"] == 0
+    np.save(f"{sys.argv[2]}/{ann['id']}.npy", np.ascontiguousarray(m))
+print("ok", len(coco.getAnnIds()))
+"#;
+    let o = Command::new("python3").args(["-c", script, out.join("coco.json").to_str().unwrap(), decoded.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success(), "pycocotools: {}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let coco = json(&out.join("coco.json"));
+    let images: std::collections::HashMap<u64, String> = coco["images"].as_array().unwrap().iter().map(|i| (i["id"].as_u64().unwrap(), i["file_name"].as_str().unwrap().to_string())).collect();
+    let mut n = 0;
+    for ann in coco["annotations"].as_array().unwrap() {
+        let file = &images[&ann["image_id"].as_u64().unwrap()];
+        let stem = &file[..6];
+        let (_, _, mask) = arsynth::output::read_mask(&out.join(format!("{stem}.mask.png"))).unwrap();
+        let labels = json(&out.join(format!("{stem}.labels.json")));
+        // Annotations of an image are its objects in id order.
+        let ids: Vec<u64> = labels["objects"].as_array().unwrap().iter().map(|o| o["id"].as_u64().unwrap()).collect();
+        let first = coco["annotations"].as_array().unwrap().iter().position(|a| a["image_id"] == ann["image_id"]).unwrap();
+        let k = coco["annotations"].as_array().unwrap().iter().position(|a| a["id"] == ann["id"]).unwrap() - first;
+        let id = ids[k] as u16;
+        let f = npyz::NpyFile::new(std::fs::File::open(decoded.join(format!("{}.npy", ann["id"]))).unwrap()).unwrap();
+        let m: Vec<u8> = f.into_vec().unwrap();
+        assert!(m.iter().zip(&mask).all(|(a, b)| (*a == 1) == (*b == id)), "annotation {} does not decode to mask id {id}", ann["id"]);
+        n += 1;
+    }
+    assert!(n >= 6);
+}
+
+#[test]
+fn bad_cutouts_are_rejected_with_their_reasons() {
+    let dir = tempfile::tempdir().unwrap();
+    let (cut, _, bg) = inputs(dir.path());
+    // An opaque JPEG renamed .png, a 3×3 image, a fully transparent image, an unreadable file.
+    let jpg = image::RgbImage::from_pixel(64, 64, image::Rgb([120, 30, 30]));
+    jpg.save_with_format(cut.join("sneakers/opaque.png"), image::ImageFormat::Jpeg).unwrap();
+    RgbaImage::from_pixel(3, 3, Rgba([1, 2, 3, 255])).save(cut.join("sneakers/tiny.png")).unwrap();
+    RgbaImage::new(64, 64).save(cut.join("sneakers/empty.png")).unwrap();
+    std::fs::write(cut.join("sneakers/broken.png"), b"\x89PNG garbage").unwrap();
+    let out = dir.path().join("out");
+    let o = arsynth(&["composite", "--quiet", "--cutouts", cut.to_str().unwrap(), "--backgrounds", bg.to_str().unwrap(), "--count", "3", "--out", out.to_str().unwrap()]);
+    assert_ok(&o);
+    let rejected = json(&out.join("rejected.json"));
+    let reason = |name: &str| rejected.as_array().unwrap().iter().find(|r| r["file"].as_str().unwrap().ends_with(name)).map(|r| r["reason"].as_str().unwrap().to_string());
+    assert_eq!(reason("opaque.png").as_deref(), Some("no_alpha"));
+    assert_eq!(reason("tiny.png").as_deref(), Some("too_small"));
+    assert_eq!(reason("empty.png").as_deref(), Some("nearly_empty"));
+    assert_eq!(reason("broken.png").as_deref(), Some("unreadable"));
+    assert_eq!(rejected.as_array().unwrap().len(), 4, "the good cut-outs pass: {rejected:#}");
+    let manifest = json(&out.join("manifest.json"));
+    assert_eq!(manifest["counts"]["cutouts_rejected"], 4);
+    assert_eq!(manifest["counts"]["cutouts_accepted"], 3);
+    assert_eq!(manifest["rejected_by_reason"]["no_alpha"], 1);
+    assert!(stderr(&o).contains("opaque.png"), "rejections are reported as they happen");
+}
+
+#[test]
+fn same_seed_same_bytes_whatever_the_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    assert_ok(&composite(dir.path(), &a, &["--count", "8", "--threads", "1", "--blend", "all"]));
+    assert_ok(&composite(dir.path(), &b, &["--count", "8", "--blend", "all"]));
+    let (fa, fb) = (files_under(&a), files_under(&b));
+    assert_eq!(fa.len(), fb.len());
+    for (x, y) in fa.iter().zip(&fb) {
+        assert_eq!(x.strip_prefix(&a).unwrap(), y.strip_prefix(&b).unwrap());
+        assert!(std::fs::read(x).unwrap() == std::fs::read(y).unwrap(), "{} differs", x.display());
+    }
+    let c = dir.path().join("c");
+    assert_ok(&composite(dir.path(), &c, &["--count", "8", "--seed", "3"]));
+    assert_ne!(std::fs::read(a.join("000000.mask.png")).unwrap(), std::fs::read(c.join("000000.mask.png")).unwrap());
+}
+
+#[test]
+fn bad_inputs_fail_clearly_and_write_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let (cut, _, bg) = inputs(dir.path());
+    let out = dir.path().join("out");
+    let run = |cut: &Path, bg: &Path, extra: &[&str]| {
+        let mut args = vec!["composite", "--quiet", "--cutouts", cut.to_str().unwrap(), "--backgrounds", bg.to_str().unwrap(), "--count", "2", "--out", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        arsynth(&args)
+    };
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = run(&empty, &bg, &[]);
+    assert!(!o.status.success() && stderr(&o).contains("no cut-outs"), "{}", stderr(&o));
+    let o = run(&cut, &empty, &[]);
+    assert!(!o.status.success() && stderr(&o).contains("no background photos"), "{}", stderr(&o));
+    let badbg = dir.path().join("badbg");
+    std::fs::create_dir_all(&badbg).unwrap();
+    std::fs::write(badbg.join("photo.jpg"), b"not a jpeg").unwrap();
+    let o = run(&cut, &badbg, &[]);
+    assert!(!o.status.success() && stderr(&o).contains("photo.jpg"), "{}", stderr(&o));
+    let cfg = dir.path().join("typo.toml");
+    write(&cfg, "objekts = [1, 2]\n");
+    let o = run(&cut, &bg, &["--config", cfg.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("typo.toml") && stderr(&o).contains("objekts"), "{}", stderr(&o));
+    write(&cfg, "scale = [2.0, 0.5]\n");
+    let o = run(&cut, &bg, &["--config", cfg.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("scale"), "{}", stderr(&o));
+    assert!(!out.join("manifest.json").exists() && !out.join("coco.json").exists());
+}
+
+#[test]
+fn runs_on_the_shared_cutouts_and_backgrounds() {
+    let Some(shared) = shared() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = arsynth(&[
+        "composite", "--quiet", "--cutouts", shared.join("assets/cutouts").to_str().unwrap(),
+        "--backgrounds", shared.join("assets/backgrounds").to_str().unwrap(), "--count", "10", "--blend", "all", "--out", out.to_str().unwrap(),
+    ]);
+    assert_ok(&o);
+    let manifest = json(&out.join("manifest.json"));
+    assert_eq!(manifest["counts"]["cutouts_rejected"], 0, "the shared cut-outs are clean");
+    assert_eq!(manifest["counts"]["images"], 50);
+    assert!(manifest["attributions"].to_string().contains("CC BY"), "the cut-outs' licence reaches the manifest");
+    let coco = json(&out.join("coco.json"));
+    assert!(coco["annotations"].as_array().unwrap().len() >= 10 * 5);
+}
