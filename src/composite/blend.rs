@@ -10,7 +10,6 @@
 use super::config::{Blend, CompositeConfig};
 use super::layout::{Coverage, Paste};
 use glam::DVec2;
-use image::RgbaImage;
 
 /// An 8-bit RGB image (sRGB-encoded, as the photos are); blending math is float.
 pub struct Canvas {
@@ -50,31 +49,6 @@ fn mean_std(values: impl Iterator<Item = [f32; 3]> + Clone) -> ([f32; 3], [f32; 
     (mean.map(|v| v as f32), std.map(|v| v as f32))
 }
 
-/// Bilinear RGBA (premultiplied, 0–255 colour, alpha 0–1); transparent outside.
-fn sample(img: &RgbaImage, p: DVec2) -> ([f32; 3], f32) {
-    let (w, h) = (img.width() as i64, img.height() as i64);
-    let (fx, fy) = (p.x - 0.5, p.y - 0.5);
-    let (x0, y0) = (fx.floor(), fy.floor());
-    let (ax, ay) = ((fx - x0) as f32, (fy - y0) as f32);
-    let (x0, y0) = (x0 as i64, y0 as i64);
-    let mut c = [0f32; 3];
-    let mut a = 0f32;
-    for (dx, dy, wgt) in [(0, 0, (1.0 - ax) * (1.0 - ay)), (1, 0, ax * (1.0 - ay)), (0, 1, (1.0 - ax) * ay), (1, 1, ax * ay)] {
-        let (x, y) = (x0 + dx, y0 + dy);
-        if x < 0 || y < 0 || x >= w || y >= h || wgt == 0.0 {
-            continue;
-        }
-        let i = ((y * w + x) * 4) as usize;
-        let px = &img.as_raw()[i..i + 4];
-        let pa = px[3] as f32 / 255.0 * wgt;
-        for k in 0..3 {
-            c[k] += px[k] as f32 * pa;
-        }
-        a += pa;
-    }
-    (c, a)
-}
-
 /// A paste's layer over a rectangle: the object's sharp colour where the coverage is,
 /// and the premultiplied layer (colour · alpha, alpha) that blurs are applied to.
 struct Layer {
@@ -91,23 +65,19 @@ type Transfer = (([f32; 3], [f32; 3]), ([f32; 3], [f32; 3]), f32);
 
 /// The layer over the coverage rectangle grown by `pad`; colours unpremultiplied and
 /// optionally moved toward the background's statistics.
-fn layer(cutout: &RgbaImage, paste: &Paste, cov: &Coverage, pad: usize, transfer: Option<Transfer>) -> Layer {
+fn layer(cov: &Coverage, pad: usize, transfer: Option<Transfer>) -> Layer {
     let (x0, y0) = (cov.rect[0] as i64 - pad as i64, cov.rect[1] as i64 - pad as i64);
     let (cw, ch) = (cov.rect[2] - cov.rect[0], cov.rect[3] - cov.rect[1]);
     let (w, h) = (cw + 2 * pad, ch + 2 * pad);
     let mut inside = vec![false; w * h];
     let mut sharp = vec![[0f32; 3]; w * h];
     let mut premult = vec![[0f32; 4]; w * h];
-    let t = &paste.image_from_cutout;
-    let step = t.invert(DVec2::new(1.0, 0.0)) - t.invert(DVec2::ZERO);
     for y in 0..ch {
-        let row_start = t.invert(DVec2::new(cov.rect[0] as f64 + 0.5, (cov.rect[1] + y) as f64 + 0.5));
         for x in 0..cw {
             if !cov.inside[y * cw + x] {
                 continue;
             }
-            let (c, a) = sample(cutout, row_start + step * x as f64);
-            let mut c = c.map(|v| v / a.max(1e-6));
+            let mut c = cov.colour[y * cw + x];
             if let Some(((om, os), (bm, bs), t)) = transfer {
                 for k in 0..3 {
                     let gain = 1.0 + t * (bs[k] / os[k].max(1.0) - 1.0);
@@ -269,10 +239,10 @@ fn gaussian_kernel(sigma: f64) -> Vec<f32> {
 }
 
 /// Draws every paste, in order, onto the background with `mode`.
-pub fn render(background: &Canvas, pastes: &[(&Paste, &RgbaImage, &Coverage)], mode: Blend, cfg: &CompositeConfig) -> Canvas {
+pub fn render(background: &Canvas, pastes: &[(&Paste, &Coverage)], mode: Blend, cfg: &CompositeConfig) -> Canvas {
     let mut canvas = Canvas { width: background.width, height: background.height, rgb: background.rgb.clone() };
     let stats = (cfg.color_transfer > 0.0).then(|| background.mean_std());
-    for (paste, cutout, cov) in pastes {
+    for (paste, cov) in pastes {
         let pad = match mode {
             Blend::Gaussian => (3.0 * cfg.gaussian_sigma).ceil() as usize,
             Blend::Box => cfg.box_radius,
@@ -280,11 +250,11 @@ pub fn render(background: &Canvas, pastes: &[(&Paste, &RgbaImage, &Coverage)], m
             _ => 0,
         };
         let transfer = stats.map(|bg| {
-            let plain = layer(cutout, paste, cov, 0, None);
+            let plain = layer(cov, 0, None);
             let object = mean_std(plain.sharp.iter().zip(&plain.inside).filter(|(_, i)| **i).map(|(c, _)| *c));
             (object, bg, cfg.color_transfer as f32)
         });
-        let mut l = layer(cutout, paste, cov, pad, transfer);
+        let mut l = layer(cov, pad, transfer);
         match mode {
             Blend::None | Blend::All => over(&mut canvas, &l),
             Blend::Gaussian => {

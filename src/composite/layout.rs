@@ -54,6 +54,8 @@ pub struct Coverage {
     pub rect: Rect,
     /// Row-major over `rect`.
     pub inside: Vec<bool>,
+    /// The cut-out's colour (unpremultiplied, 0–255) at covered pixels, 0 elsewhere.
+    pub colour: Vec<[f32; 3]>,
     pub pixels: usize,
     /// Some of the transformed cut-out rectangle lies outside the image.
     pub truncated: bool,
@@ -76,19 +78,50 @@ pub struct Layout {
 
 /// Bilinear alpha in [0, 1] at cut-out point `p`; 0 outside the cut-out.
 pub fn alpha_at(img: &RgbaImage, p: DVec2) -> f32 {
+    let Some((idx, wts)) = taps(img, p) else { return 0.0 };
+    let raw = img.as_raw();
+    (0..4).map(|k| idx[k].map_or(0.0, |i| raw[i + 3] as f32) * wts[k]).sum::<f32>() / 255.0
+}
+
+/// The four bilinear taps at cut-out point `p` (pixel centres at i + 0.5): byte offsets
+/// of the RGBA pixels (`None` outside the cut-out) and their weights.
+#[inline]
+fn taps(img: &RgbaImage, p: DVec2) -> Option<([Option<usize>; 4], [f32; 4])> {
     let (w, h) = (img.width() as i64, img.height() as i64);
     let (fx, fy) = (p.x - 0.5, p.y - 0.5);
     let (x0, y0) = (fx.floor(), fy.floor());
     let (ax, ay) = ((fx - x0) as f32, (fy - y0) as f32);
     let (x0, y0) = (x0 as i64, y0 as i64);
     if x0 < -1 || y0 < -1 || x0 >= w || y0 >= h {
-        return 0.0;
+        return None;
     }
+    let at = |x: i64, y: i64| (x >= 0 && y >= 0 && x < w && y < h).then(|| ((y * w + x) * 4) as usize);
+    Some((
+        [at(x0, y0), at(x0 + 1, y0), at(x0, y0 + 1), at(x0 + 1, y0 + 1)],
+        [(1.0 - ax) * (1.0 - ay), ax * (1.0 - ay), (1.0 - ax) * ay, ax * ay],
+    ))
+}
+
+/// Bilinear sample at cut-out point `p`: alpha in [0, 1] and, where it is at least
+/// `min_alpha`, the premultiplied colour (0–255); transparent outside the cut-out.
+pub fn sample(img: &RgbaImage, p: DVec2, min_alpha: f32) -> ([f32; 3], f32) {
+    let Some((idx, wts)) = taps(img, p) else { return ([0.0; 3], 0.0) };
     let raw = img.as_raw();
-    let a = |x: i64, y: i64| if x < 0 || y < 0 || x >= w || y >= h { 0.0 } else { raw[((y * w + x) * 4 + 3) as usize] as f32 / 255.0 };
-    let top = a(x0, y0) * (1.0 - ax) + a(x0 + 1, y0) * ax;
-    let bottom = a(x0, y0 + 1) * (1.0 - ax) + a(x0 + 1, y0 + 1) * ax;
-    top * (1.0 - ay) + bottom * ay
+    let alpha: [f32; 4] = std::array::from_fn(|k| idx[k].map_or(0.0, |i| raw[i + 3] as f32 / 255.0));
+    let a: f32 = (0..4).map(|k| alpha[k] * wts[k]).sum();
+    if a < min_alpha {
+        return ([0.0; 3], a);
+    }
+    let mut c = [0f32; 3];
+    for k in 0..4 {
+        if let Some(i) = idx[k] {
+            let wa = wts[k] * alpha[k];
+            for (ch, v) in c.iter_mut().enumerate() {
+                *v += raw[i + ch] as f32 * wa;
+            }
+        }
+    }
+    (c, a)
 }
 
 /// Image-space bounds of the transformed cut-out rectangle (unclipped).
@@ -109,6 +142,7 @@ pub fn coverage(cutout: &RgbaImage, t: &Affine, width: u32, height: u32) -> Cove
     let rect = [clip(bx0.floor(), width), clip(by0.floor(), height), clip(bx1.ceil(), width), clip(by1.ceil(), height)];
     let (rw, rh) = (rect[2] - rect[0], rect[3] - rect[1]);
     let mut inside = vec![false; rw * rh];
+    let mut colour = vec![[0f32; 3]; rw * rh];
     let mut pixels = 0;
     // The inverse map once; a row of pixel centres is a straight line in the cut-out.
     let inv = t.mat().inverse();
@@ -116,14 +150,15 @@ pub fn coverage(cutout: &RgbaImage, t: &Affine, width: u32, height: u32) -> Cove
     for y in 0..rh {
         let row_start = inv * (DVec2::new(rect[0] as f64 + 0.5, (rect[1] + y) as f64 + 0.5) - offset);
         for x in 0..rw {
-            let p = row_start + inv.x_axis * x as f64;
-            if alpha_at(cutout, p) >= 0.5 {
+            let (c, a) = sample(cutout, row_start + inv.x_axis * x as f64, 0.5);
+            if a >= 0.5 {
                 inside[y * rw + x] = true;
+                colour[y * rw + x] = c.map(|v| v / a);
                 pixels += 1;
             }
         }
     }
-    Coverage { rect, inside, pixels, truncated }
+    Coverage { rect, inside, colour, pixels, truncated }
 }
 
 /// Samples a paste of a `w`×`h` cut-out: scale jitter, rotation, flip and a position whose
@@ -195,9 +230,8 @@ mod tests {
 
     #[test]
     fn later_pastes_cover_earlier_ones() {
-        let a = Coverage { rect: [0, 0, 2, 1], inside: vec![true, true], pixels: 2, truncated: false };
-        let b = Coverage { rect: [1, 0, 3, 1], inside: vec![true, true], pixels: 2, truncated: false };
-        let d = Coverage { rect: [2, 0, 3, 1], inside: vec![true], pixels: 1, truncated: false };
+        let cov = |rect: Rect, n: usize| Coverage { rect, inside: vec![true; n], colour: vec![[0.0; 3]; n], pixels: n, truncated: false };
+        let (a, b, d) = (cov([0, 0, 2, 1], 2), cov([1, 0, 3, 1], 2), cov([2, 0, 3, 1], 1));
         let m = instance_mask(&[&a, &b, &d], &[Some(1), Some(2), None], 4, 1);
         assert_eq!(m, vec![1, 2, 0, 0]);
     }

@@ -343,8 +343,7 @@ fn make_one(job: &CompositeJob, index: usize, out: &Path, cutouts: &Cache<RgbaIm
     }
 
     let background = sample_background(&bg, &crop, w, h);
-    let drawn: Vec<(&Paste, &RgbaImage, &Coverage)> =
-        pastes.iter().zip(&coverages).zip(&keep).filter(|(_, k)| **k).map(|(((p, img), c), _)| (p, img.as_ref(), c)).collect();
+    let drawn: Vec<(&Paste, &Coverage)> = pastes.iter().zip(&coverages).zip(&keep).filter(|(_, k)| **k).map(|(((p, _), c), _)| (p, c)).collect();
     let out_cfg = OutputConfig { rgb_format: cfg.rgb_format, jpeg_quality: cfg.jpeg_quality, ..OutputConfig::default() };
     let ext = match cfg.rgb_format {
         crate::config::RgbFormat::Jpeg => "jpg",
