@@ -51,6 +51,15 @@ fn first_labels(root: &Path) -> PathBuf {
     files_under(root).into_iter().find(|p| p.to_string_lossy().ends_with("000000.labels.json")).unwrap()
 }
 
+/// A copy of the clean dataset to plant errors in, and the labels of its first frame.
+fn planted_copy() -> (tempfile::TempDir, PathBuf) {
+    let (_, clean) = dataset();
+    let dir = tempfile::tempdir().unwrap();
+    copy_tree(clean, dir.path());
+    let labels = first_labels(dir.path());
+    (dir, labels)
+}
+
 fn edit_labels(path: &Path, f: impl FnOnce(&mut Value)) {
     let mut v: Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
     f(&mut v);
@@ -82,10 +91,7 @@ fn a_generated_dataset_passes_every_check() {
 
 #[test]
 fn two_swapped_vertices_are_flagged() {
-    let (_, clean) = dataset();
-    let dir = tempfile::tempdir().unwrap();
-    copy_tree(clean, dir.path());
-    let labels = first_labels(dir.path());
+    let (dir, labels) = planted_copy();
     let mut id = 0;
     edit_labels(&labels, |v| {
         let o = &mut v["objects"][0];
@@ -105,10 +111,7 @@ fn two_swapped_vertices_are_flagged() {
 
 #[test]
 fn a_box_shifted_by_five_centimetres_is_flagged() {
-    let (_, clean) = dataset();
-    let dir = tempfile::tempdir().unwrap();
-    copy_tree(clean, dir.path());
-    let labels = first_labels(dir.path());
+    let (dir, labels) = planted_copy();
     let mut id = 0;
     // Shift the box and everything derived from it consistently: only the pixels can tell.
     edit_labels(&labels, |v| {
@@ -146,10 +149,7 @@ fn a_box_shifted_by_five_centimetres_is_flagged() {
 
 #[test]
 fn a_mask_from_another_frame_is_flagged() {
-    let (_, clean) = dataset();
-    let dir = tempfile::tempdir().unwrap();
-    copy_tree(clean, dir.path());
-    let labels = first_labels(dir.path());
+    let (dir, labels) = planted_copy();
     let seq = labels.parent().unwrap();
     std::fs::copy(seq.join("000004.mask.png"), seq.join("000000.mask.png")).unwrap();
     let (o, report) = check(dir.path(), &[]);
@@ -161,10 +161,7 @@ fn a_mask_from_another_frame_is_flagged() {
 
 #[test]
 fn missing_and_corrupt_files_are_flagged_with_their_names() {
-    let (_, clean) = dataset();
-    let dir = tempfile::tempdir().unwrap();
-    copy_tree(clean, dir.path());
-    let labels = first_labels(dir.path());
+    let (dir, labels) = planted_copy();
     let seq = labels.parent().unwrap();
     std::fs::remove_file(seq.join("000001.nocs.exr")).unwrap();
     std::fs::write(seq.join("000002.depth.exr"), b"not an exr").unwrap();

@@ -135,49 +135,28 @@ pub fn check_frame(files: &FrameFiles) -> FrameCheck {
         Ok(dim) => flag(&mut flags, None, Reason::SizeMismatch, format!("{} is {}×{}, labels say {w}×{h}", rgb.display(), dim.0, dim.1)),
         Err(e) => flag(&mut flags, None, if rgb.exists() { Reason::BadFile } else { Reason::MissingFile }, format!("{}: {e}", rgb.display())),
     }
-    let mut read = |kind: &str| -> Option<PathBuf> {
-        let p = files.file(kind);
-        if p.exists() {
-            Some(p)
-        } else {
-            flag(&mut flags, None, Reason::MissingFile, format!("{} is missing", p.display()));
-            None
+    // Each per-pixel file: present, decodable, of the labelled size; flagged otherwise.
+    fn load<T>(flags: &mut Vec<Flag>, frame: &str, path: PathBuf, size: (u32, u32), read: impl FnOnce(&Path) -> anyhow::Result<(usize, usize, Vec<T>)>) -> Option<Vec<T>> {
+        let mut flag = |reason, detail| flags.push(Flag { frame: frame.to_string(), object: None, reason, detail });
+        if !path.exists() {
+            flag(Reason::MissingFile, format!("{} is missing", path.display()));
+            return None;
         }
-    };
-    let (mask_path, nocs_path, depth_path) = (read("mask.png"), read("nocs.exr"), read("depth.exr"));
-    let ids = mask_path.and_then(|p| match output::read_mask(&p) {
-        Ok((mw, mh, ids)) if (mw, mh) == (w, h) => Some(ids),
-        Ok((mw, mh, _)) => {
-            flag(&mut flags, None, Reason::SizeMismatch, format!("{} is {mw}×{mh}, labels say {w}×{h}", p.display()));
-            None
+        match read(&path) {
+            Ok((fw, fh, data)) if (fw as u32, fh as u32) == size => Some(data),
+            Ok((fw, fh, _)) => {
+                flag(Reason::SizeMismatch, format!("{} is {fw}×{fh}, labels say {}×{}", path.display(), size.0, size.1));
+                None
+            }
+            Err(e) => {
+                flag(Reason::BadFile, format!("{e:#}"));
+                None
+            }
         }
-        Err(e) => {
-            flag(&mut flags, None, Reason::BadFile, format!("{e:#}"));
-            None
-        }
-    });
-    let nocs = nocs_path.and_then(|p| match output::read_nocs(&p) {
-        Ok((nw, nh, n)) if (nw as u32, nh as u32) == (w, h) => Some(n),
-        Ok((nw, nh, _)) => {
-            flag(&mut flags, None, Reason::SizeMismatch, format!("{} is {nw}×{nh}, labels say {w}×{h}", p.display()));
-            None
-        }
-        Err(e) => {
-            flag(&mut flags, None, Reason::BadFile, format!("{e:#}"));
-            None
-        }
-    });
-    let depth = depth_path.and_then(|p| match output::read_depth(&p) {
-        Ok((dw, dh, d)) if (dw as u32, dh as u32) == (w, h) => Some(d),
-        Ok((dw, dh, _)) => {
-            flag(&mut flags, None, Reason::SizeMismatch, format!("{} is {dw}×{dh}, labels say {w}×{h}", p.display()));
-            None
-        }
-        Err(e) => {
-            flag(&mut flags, None, Reason::BadFile, format!("{e:#}"));
-            None
-        }
-    });
+    }
+    let ids = load(&mut flags, &frame, files.file("mask.png"), (w, h), |p| output::read_mask(p).map(|(mw, mh, d)| (mw as usize, mh as usize, d)));
+    let nocs = load(&mut flags, &frame, files.file("nocs.exr"), (w, h), output::read_nocs);
+    let depth = load(&mut flags, &frame, files.file("depth.exr"), (w, h), output::read_depth);
 
     let k = Intrinsics::from_matrix(&labels.camera.intrinsics);
     let world_from_camera = mat4_from_rows(&labels.camera.world_from_camera);
