@@ -163,6 +163,10 @@ pub fn run(dataset: &Path, opts: &CheckOptions, progress: bool) -> Result<Report
     }
     bar.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();
+    // Frames named relative to the dataset, as objects are.
+    for f in &mut flags {
+        f.frame = relative(Path::new(&f.frame));
+    }
 
     let mut by_reason: BTreeMap<String, usize> = BTreeMap::new();
     for f in &flags {

@@ -26,7 +26,7 @@ fn esc(s: &str) -> String {
 /// Objects ordered worst first: by model IoU when there is a model, else by flags and
 /// EPnP round trip.
 fn worst<'a>(report: &'a Report) -> Vec<&'a ObjectReport> {
-    let flagged = |o: &ObjectReport| report.flags.iter().filter(|f| f.object == Some(o.id) && f.frame.ends_with(&o.frame)).count();
+    let flagged = |o: &ObjectReport| report.flags.iter().filter(|f| f.object == Some(o.id) && f.frame == o.frame).count();
     let mut v: Vec<&ObjectReport> = report.objects.iter().collect();
     if report.summary.model.is_some() {
         v.retain(|o| o.prediction.is_some());
@@ -144,8 +144,7 @@ td,th{{border:1px solid #ccc;padding:4px 10px;text-align:left;vertical-align:top
     } else {
         html.push_str("<table><tr><th>frame</th><th>object</th><th>reason</th><th>detail</th></tr>");
         for f in report.flags.iter().take(500) {
-            let frame = Path::new(&f.frame).strip_prefix(dataset).map(|p| p.display().to_string()).unwrap_or(f.frame.clone());
-            let _ = write!(html, "<tr><td>{}</td><td>{}</td><td><code>{}</code></td><td>{}</td></tr>", esc(&frame), f.object.map_or("—".into(), |i| i.to_string()), f.reason.code(), esc(&f.detail));
+            let _ = write!(html, "<tr><td>{}</td><td>{}</td><td><code>{}</code></td><td>{}</td></tr>", esc(&f.frame), f.object.map_or("—".into(), |i| i.to_string()), f.reason.code(), esc(&f.detail));
         }
         html.push_str("</table>");
         if report.flags.len() > 500 {

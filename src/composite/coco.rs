@@ -119,12 +119,17 @@ pub struct Dataset {
     pub categories: Vec<Category>,
 }
 
-/// The annotation of the pixels of `mask` equal to `value` (none when it has none).
-pub fn annotation(mask: &[u16], width: usize, height: usize, value: u16) -> Option<(Rle, u64, [f64; 4])> {
+/// The annotation of the pixels of `mask` equal to `value` (none when it has none); all of
+/// them lie within `within` ([u0, v0, u1, v1] pixel edges; the whole image will do).
+pub fn annotation(mask: &[u16], width: usize, height: usize, value: u16, within: [f64; 4]) -> Option<(Rle, u64, [f64; 4])> {
     let (mut x0, mut y0, mut x1, mut y1, mut area) = (usize::MAX, usize::MAX, 0, 0, 0u64);
-    for (i, _) in mask.iter().enumerate().filter(|(_, v)| **v == value) {
-        let (x, y) = (i % width, i / width);
-        (x0, y0, x1, y1, area) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y), area + 1);
+    let clip = |v: f64, max: usize| (v.max(0.0) as usize).min(max);
+    for y in clip(within[1], height)..clip(within[3], height) {
+        for x in clip(within[0], width)..clip(within[2], width) {
+            if mask[y * width + x] == value {
+                (x0, y0, x1, y1, area) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y), area + 1);
+            }
+        }
     }
     if area == 0 {
         return None;
@@ -175,11 +180,12 @@ mod tests {
         let mask: Vec<u16> = (0..w * h).map(|i| if (i % 7 == 3 || i % 7 == 4) && i / 7 > 0 { 2 } else if i == 0 { 1 } else { 0 }).collect();
         for value in [1u16, 2] {
             let binary: Vec<bool> = mask.iter().map(|&v| v == value).collect();
-            let (rle, area, _) = annotation(&mask, w, h, value).unwrap();
+            let (rle, area, _) = annotation(&mask, w, h, value, [0.0, 0.0, w as f64, h as f64]).unwrap();
+            assert_eq!(annotation(&mask, w, h, value, [0.0, 0.0, w as f64, h as f64]).unwrap().0.counts, rle.counts);
             assert_eq!(rle_from_string(&rle.counts), rle_counts(&binary, w, h));
             assert_eq!(area, binary.iter().filter(|b| **b).count() as u64);
         }
-        assert!(annotation(&mask, w, h, 3).is_none());
+        assert!(annotation(&mask, w, h, 3, [0.0, 0.0, w as f64, h as f64]).is_none());
     }
 
     #[test]

@@ -178,7 +178,8 @@ pub mod output_labels {
 
 struct Made {
     images: Vec<String>,
-    objects: Vec<(u16, u32)>,
+    /// (id, COCO category id, visible bounds).
+    objects: Vec<(u16, u32, [f64; 4])>,
     mask: Vec<u16>,
     dropped: usize,
 }
@@ -201,7 +202,7 @@ impl Summary {
 
 fn sample_background(img: &RgbImage, crop: &BackgroundCrop, w: u32, h: u32) -> Canvas {
     let (bw, bh) = (img.width() as i64, img.height() as i64);
-    let raw = img.as_raw();
+    let pixels: &[[u8; 3]] = bytemuck::cast_slice(img.as_raw());
     // Bilinear taps per column and per row, computed once; weights in 1/256 (fixed point).
     let taps = |n: u32, origin: f64, max: i64, stride: usize| -> Vec<(usize, usize, u32)> {
         (0..n)
@@ -214,20 +215,18 @@ fn sample_background(img: &RgbImage, crop: &BackgroundCrop, w: u32, h: u32) -> C
             })
             .collect()
     };
-    let (cols, rows) = (taps(w, crop.origin[0], bw, 3), taps(h, crop.origin[1], bh, bw as usize * 3));
+    let (cols, rows) = (taps(w, crop.origin[0], bw, 1), taps(h, crop.origin[1], bh, bw as usize));
     let mut rgb = Vec::with_capacity((w * h) as usize);
     for &(r0, r1, ay) in &rows {
-        for &(x0, x1, ax) in &cols {
-            let mut p = [0u8; 3];
-            for k in 0..3 {
-                let (a, b) = (raw[r0 + x0 + k] as u32, raw[r0 + x1 + k] as u32);
-                let (c, d) = (raw[r1 + x0 + k] as u32, raw[r1 + x1 + k] as u32);
-                let top = a * (256 - ax) + b * ax;
-                let bottom = c * (256 - ax) + d * ax;
-                p[k] = ((top * (256 - ay) + bottom * ay + 32768) >> 16) as u8;
-            }
-            rgb.push(p);
-        }
+        let (top, bottom) = (&pixels[r0..r0 + bw as usize], &pixels[r1..r1 + bw as usize]);
+        rgb.extend(cols.iter().map(|&(x0, x1, ax)| {
+            let (a, b, c, d) = (top[x0], top[x1], bottom[x0], bottom[x1]);
+            std::array::from_fn(|k| {
+                let t = a[k] as u32 * (256 - ax) + b[k] as u32 * ax;
+                let u = c[k] as u32 * (256 - ax) + d[k] as u32 * ax;
+                ((t * (256 - ay) + u * ay + 32768) >> 16) as u8
+            })
+        }));
     }
     Canvas { width: w as usize, height: h as usize, rgb }
 }
@@ -375,7 +374,7 @@ fn make_one(job: &CompositeJob, index: usize, out: &Path, cutouts: &Cache<RgbaIm
     };
     // Labels last: a composite with labels has all its files.
     write_atomic(&out.join(format!("{stem}.labels.json")), &serde_json::to_vec_pretty(&labels)?)?;
-    let categories = objects.iter().map(|o| (o.id, job.categories.binary_search(&o.category).unwrap() as u32 + 1)).collect();
+    let categories = objects.iter().map(|o| (o.id, job.categories.binary_search(&o.category).unwrap() as u32 + 1, o.bbox_mask)).collect();
     Ok(Made { images, objects: categories, mask, dropped })
 }
 
@@ -434,7 +433,7 @@ pub fn run(job: &CompositeJob, out: &Path, progress: bool) -> Result<Summary> {
             .par_iter()
             .map(|&i| {
                 let m = make_one(job, i, out, &cutout_cache, &background_cache)?;
-                let anns = m.objects.iter().filter_map(|&(id, _)| coco::annotation(&m.mask, w, h, id).map(|(rle, area, bbox)| (id, rle, area, bbox))).collect();
+                let anns = m.objects.iter().filter_map(|&(id, _, bbox)| coco::annotation(&m.mask, w, h, id, bbox).map(|(rle, area, bbox)| (id, rle, area, bbox))).collect();
                 bar.inc(1);
                 Ok((m, anns))
             })
