@@ -6,7 +6,8 @@
 //! decoder reads it (`keypoint = (cell + offset·offset_scale) / (cols, rows)` in
 //! normalized image units).
 //!
-//! - heatmap (rows × cols): `max_i exp(−‖p − μᵢ‖² / 2σᵢ²)`, μᵢ the projected box centre
+//! - heatmap (rows × cols): `max_i exp(−‖p − μᵢ‖² / 2σᵢ²)` over objects with visible pixels,
+//!   μᵢ the projected box centre
 //!   (fraction kept), σᵢ = `sigma_scale` × the longer side of the object's projected
 //!   box, in cells (at least `sigma_min`);
 //! - displacements (rows × cols × 16): for the object whose Gaussian is largest at p,
@@ -81,8 +82,10 @@ pub fn targets(
         sigma: f64,
         vertices: [DVec2; 8],
     }
+    // Objects hidden entirely (in view but no visible pixel) get no peak: nothing shows them.
     let peaks: Vec<Peak> = objects
         .iter()
+        .filter(|o| o.pixels > 0)
         .map(|o| {
             let kp: Vec<DVec2> = o.keypoints_2d.iter().map(|p| DVec2::from_array(*p) * to_grid).collect();
             let [u0, v0, u1, v1] = o.bbox_projected;

@@ -41,7 +41,7 @@ fn decodable(labels: &Value, window_cells: f64) -> Vec<u64> {
                 let d = &q["keypoints_2d"][0];
                 ((f(&d[0]) - u) / 16.0).abs().max(((f(&d[1]) - v) / 16.0).abs()) > window_cells + 1.0
             });
-            !o["truncated"].as_bool().unwrap() && u >= 0.0 && v >= 0.0 && u < w - 16.0 && v < h - 16.0 && apart
+            o["pixels"].as_u64().unwrap() > 0 && !o["truncated"].as_bool().unwrap() && u >= 0.0 && v >= 0.0 && u < w - 16.0 && v < h - 16.0 && apart
         })
         .map(|o| o["id"].as_u64().unwrap())
         .collect()
