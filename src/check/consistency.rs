@@ -322,21 +322,9 @@ pub fn check_frame(files: &FrameFiles) -> FrameCheck {
 }
 
 /// Every labels file under `root`, sorted.
-pub fn find_frames(root: &Path) -> std::io::Result<Vec<FrameFiles>> {
-    let mut out = vec![];
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(dir) = stack.pop() {
-        for entry in std::fs::read_dir(&dir)? {
-            let p = entry?.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if let Some(f) = FrameFiles::from_labels(p) {
-                out.push(f);
-            }
-        }
-    }
-    out.sort_by(|a, b| a.labels.cmp(&b.labels));
-    Ok(out)
+pub fn find_frames(root: &Path) -> anyhow::Result<Vec<FrameFiles>> {
+    let labels = output::files_below(root, |p| p.to_string_lossy().ends_with(".labels.json"))?;
+    Ok(labels.into_iter().filter_map(FrameFiles::from_labels).collect())
 }
 
 #[cfg(test)]

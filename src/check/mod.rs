@@ -113,7 +113,7 @@ pub fn run(dataset: &Path, opts: &CheckOptions, progress: bool) -> Result<Report
     if !dataset.is_dir() {
         bail!("dataset {} is not a directory", dataset.display());
     }
-    let frames = consistency::find_frames(dataset).with_context(|| format!("listing {}", dataset.display()))?;
+    let frames = consistency::find_frames(dataset)?;
     if frames.is_empty() {
         bail!("no <frame>.labels.json under {}: is this a dataset written by `arsynth generate`?", dataset.display());
     }

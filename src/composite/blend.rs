@@ -250,8 +250,7 @@ pub fn render(background: &Canvas, pastes: &[(&Paste, &Coverage)], mode: Blend, 
             _ => 0,
         };
         let transfer = stats.map(|bg| {
-            let plain = layer(cov, 0, None);
-            let object = mean_std(plain.sharp.iter().zip(&plain.inside).filter(|(_, i)| **i).map(|(c, _)| *c));
+            let object = mean_std(cov.colour.iter().zip(&cov.inside).filter(|(_, i)| **i).map(|(c, _)| *c));
             (object, bg, cfg.color_transfer as f32)
         });
         let mut l = layer(cov, pad, transfer);

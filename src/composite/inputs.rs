@@ -16,20 +16,7 @@ pub fn find_images(root: &Path, extensions: &[&str]) -> Result<Vec<PathBuf>> {
     if !root.is_dir() {
         bail!("{} is not a directory", root.display());
     }
-    let mut out = vec![];
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(dir) = stack.pop() {
-        for entry in std::fs::read_dir(&dir).with_context(|| format!("listing {}", dir.display()))? {
-            let p = entry?.path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if p.extension().and_then(|e| e.to_str()).is_some_and(|e| extensions.contains(&e.to_ascii_lowercase().as_str())) {
-                out.push(p);
-            }
-        }
-    }
-    out.sort();
-    Ok(out)
+    crate::output::files_below(root, |p| p.extension().and_then(|e| e.to_str()).is_some_and(|e| extensions.contains(&e.to_ascii_lowercase().as_str())))
 }
 
 /// Decodes by the file's content: a JPEG renamed `.png` is still read (and then judged).

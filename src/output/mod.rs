@@ -209,6 +209,24 @@ pub fn read_mask(path: &Path) -> Result<(u32, u32, Vec<u16>)> {
     Ok((luma.width(), luma.height(), luma.into_raw()))
 }
 
+/// Every file below `root` (recursively) that `keep` accepts, in path order.
+pub fn files_below(root: &Path, keep: impl Fn(&Path) -> bool) -> Result<Vec<PathBuf>> {
+    let mut out = vec![];
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).with_context(|| format!("listing {}", dir.display()))? {
+            let p = entry.with_context(|| format!("listing {}", dir.display()))?.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if keep(&p) {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
 /// Total size of the files under `dir`.
 pub fn folder_size(dir: &Path) -> u64 {
     let mut total = 0;
