@@ -169,7 +169,7 @@ fn arkit_path(file: &Path, start: usize, step: usize, frames: usize) -> Result<V
             bail!("{}:{}: expected 13 numbers (timestamp + 3×4 pose), found {}", file.display(), line_no + 1, v.len());
         }
         let rows = [[v[1], v[2], v[3], v[4]], [v[5], v[6], v[7], v[8]], [v[9], v[10], v[11], v[12]], [0.0, 0.0, 0.0, 1.0]];
-        let m = crate::conventions::mat4_from_rows(&rows) * DMat4::from_rotation_z(std::f64::consts::FRAC_PI_2);
+        let m = crate::conventions::mat4_from_rows(&rows) * crate::conventions::ImageRotation::Clockwise.sensor_from_stored();
         poses.push((v[0] * 1e-9, m));
     }
     let picked: Vec<(f64, DMat4)> = poses.into_iter().skip(start).step_by(step.max(1)).take(frames).collect();

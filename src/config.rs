@@ -132,6 +132,22 @@ pub struct OutputConfig {
     pub targets: TargetsKind,
     /// Heatmap σ settings of the MobilePose targets.
     pub mobilepose: crate::mobilepose::TargetConfig,
+    /// Objectron export after the last frame (annotation `Sequence`s and TFRecords).
+    pub objectron: ObjectronExportConfig,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObjectronExportConfig {
+    pub export: bool,
+    /// Frames per TFRecord shard.
+    pub shard_frames: usize,
+}
+
+impl Default for ObjectronExportConfig {
+    fn default() -> Self {
+        Self { export: false, shard_frames: 500 }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -196,6 +212,7 @@ impl Default for OutputConfig {
             max_in_flight: 8,
             targets: TargetsKind::None,
             mobilepose: crate::mobilepose::TargetConfig::default(),
+            objectron: ObjectronExportConfig::default(),
         }
     }
 }
@@ -271,6 +288,9 @@ impl Config {
         }
         if !(1..=100).contains(&self.output.jpeg_quality) {
             bail!("output.jpeg_quality must be 1–100, got {}", self.output.jpeg_quality);
+        }
+        if self.output.objectron.shard_frames == 0 {
+            bail!("output.objectron.shard_frames must be at least 1");
         }
         if self.output.max_in_flight == 0 {
             bail!("output.max_in_flight must be at least 1");

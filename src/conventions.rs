@@ -72,6 +72,65 @@ impl Intrinsics {
     }
 }
 
+/// OpenGL-style projection as ARKit reports `projection_matrix` (and Objectron stores it):
+/// the same x and y as [`Intrinsics::clip_from_camera`], NDC depth −1 at `near`, +1 at `far`.
+pub const AR_PROJECTION_NEAR: f64 = 0.001;
+pub const AR_PROJECTION_FAR: f64 = 1000.0;
+
+impl Intrinsics {
+    pub fn gl_projection(&self, width: u32, height: u32, near: f64, far: f64) -> DMat4 {
+        let mut m = self.clip_from_camera(width, height, near, far);
+        m.z_axis.z = -(far + near) / (far - near);
+        m.w_axis.z = -2.0 * far * near / (far - near);
+        m
+    }
+}
+
+/// How a stored image is turned relative to the camera sensor. AR sessions report
+/// intrinsics and poses for the sensor's landscape image; a phone held upright stores
+/// portrait video, the sensor image turned a quarter turn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum ImageRotation {
+    /// Stored as the sensor sees it.
+    None,
+    /// Stored image = sensor image turned 90° clockwise (sensor top edge becomes the right edge).
+    Clockwise,
+    /// Stored image = sensor image turned 90° counter-clockwise.
+    Counterclockwise,
+}
+
+impl ImageRotation {
+    /// `sensor_camera_from_stored_camera`: a turn about the optical axis, so that the stored
+    /// camera's x and y run along the stored image's u and −v.
+    pub fn sensor_from_stored(self) -> DMat4 {
+        match self {
+            ImageRotation::None => DMat4::IDENTITY,
+            ImageRotation::Clockwise => DMat4::from_rotation_z(std::f64::consts::FRAC_PI_2),
+            ImageRotation::Counterclockwise => DMat4::from_rotation_z(-std::f64::consts::FRAC_PI_2),
+        }
+    }
+
+    /// Size of the stored image of a `width × height` sensor image.
+    pub fn stored_size(self, width: f64, height: f64) -> (f64, f64) {
+        match self {
+            ImageRotation::None => (width, height),
+            _ => (height, width),
+        }
+    }
+
+    /// Sensor intrinsics (for a `width × height` sensor image) as intrinsics of the stored image.
+    pub fn stored_intrinsics(self, k: &Intrinsics, width: f64, height: f64) -> Intrinsics {
+        match self {
+            ImageRotation::None => *k,
+            // u' = H − v, v' = u
+            ImageRotation::Clockwise => Intrinsics { fx: k.fy, fy: k.fx, cx: height - k.cy, cy: k.cx },
+            // u' = v, v' = W − u
+            ImageRotation::Counterclockwise => Intrinsics { fx: k.fy, fy: k.fx, cx: k.cy, cy: width - k.cx },
+        }
+    }
+}
+
 /// Objectron's normalized 2D point: `(u/W, v/H, −Z)`.
 pub fn normalized_point(uv: DVec2, depth: f64, width: u32, height: u32) -> [f64; 3] {
     [uv.x / width as f64, uv.y / height as f64, depth]
@@ -232,6 +291,40 @@ mod tests {
         assert!((near.z / near.w).abs() < 1e-12);
         let far = m * DVec3::new(0.0, 0.0, -50.0).extend(1.0);
         assert!((far.z / far.w - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn gl_projection_gives_pixels_and_gl_depth() {
+        let k = Intrinsics { fx: 500.0, fy: 520.0, cx: 330.0, cy: 235.0 };
+        let m = k.gl_projection(640, 480, 0.01, 100.0);
+        for p in [DVec3::new(0.1, -0.2, -1.0), DVec3::new(-0.3, 0.1, -2.5)] {
+            let c = m * p.extend(1.0);
+            let ndc = c.truncate() / c.w;
+            let uv = k.project(p).unwrap();
+            assert!((((ndc.x + 1.0) * 0.5 * 640.0) - uv.x).abs() < 1e-9);
+            assert!((((1.0 - ndc.y) * 0.5 * 480.0) - uv.y).abs() < 1e-9);
+        }
+        let near = m * DVec3::new(0.0, 0.0, -0.01).extend(1.0);
+        let far = m * DVec3::new(0.0, 0.0, -100.0).extend(1.0);
+        assert!((near.z / near.w + 1.0).abs() < 1e-9 && (far.z / far.w - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn rotated_storage_projects_the_same_points_to_the_turned_pixels() {
+        let (w, h) = (1920.0, 1440.0);
+        let k = Intrinsics { fx: 1590.0, fy: 1588.0, cx: 955.0, cy: 718.0 };
+        let p = DVec3::new(0.12, -0.07, -0.9); // sensor camera frame
+        let uv = k.project(p).unwrap();
+        for (rot, expect) in [
+            (ImageRotation::None, uv),
+            (ImageRotation::Clockwise, DVec2::new(h - uv.y, uv.x)),
+            (ImageRotation::Counterclockwise, DVec2::new(uv.y, w - uv.x)),
+        ] {
+            let ks = rot.stored_intrinsics(&k, w, h);
+            let stored_cam = rot.sensor_from_stored().inverse().transform_point3(p);
+            let got = ks.project(stored_cam).unwrap();
+            assert!((got - expect).length() < 1e-9, "{rot:?}: {got} vs {expect}");
+        }
     }
 
     #[test]

@@ -365,7 +365,7 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
         return Err(e.context(format!("generation into {} stopped; manifest.json was not written, so the dataset is incomplete", out.display())));
     }
 
-    let manifest = Manifest {
+    let mut manifest = Manifest {
         tool: "arsynth",
         version: env!("CARGO_PKG_VERSION"),
         seed: job.config.seed,
@@ -403,7 +403,16 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
             .collect(),
         attributions: manifest::attributions(&job.scenes, &job.meshes),
         warnings: job.warnings.clone(),
+        objectron: None,
     };
+    if job.config.output.objectron.export {
+        let categories = job.meshes.iter().map(|m| (m.id.clone(), m.category.clone())).collect();
+        let t = Instant::now();
+        let s = output::objectron::export(out, &manifest.sequences, &categories, job.config.output.objectron.shard_frames)
+            .with_context(|| format!("Objectron export into {}; manifest.json was not written", out.display()))?;
+        log::info!("Objectron export: {} frames in {:.1} s", s.frames, t.elapsed().as_secs_f64());
+        manifest.objectron = Some(s);
+    }
     let json = serde_json::to_vec_pretty(&manifest).context("serializing the manifest")?;
     output::write_atomic(&out.join("manifest.json"), &json)?;
     let seconds = start.elapsed().as_secs_f64();

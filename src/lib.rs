@@ -14,6 +14,7 @@ pub mod color;
 pub mod composite;
 pub mod config;
 pub mod conventions;
+pub mod formats;
 pub mod generate;
 pub mod geometry;
 pub mod labels;

@@ -35,6 +35,40 @@ enum Command {
         /// Also write training targets (overrides the config's `output.targets`).
         #[arg(long, value_enum)]
         targets: Option<TargetsKind>,
+        /// Also export Objectron annotations and TFRecords (sets `output.objectron.export`).
+        #[arg(long)]
+        objectron: bool,
+    },
+    /// Import an Objectron AR session (geometry.pbdata + extracted video frames) as a scene.
+    ImportObjectron {
+        /// The session's `geometry.pbdata` (length-prefixed ARFrame records).
+        #[arg(long)]
+        geometry: PathBuf,
+        /// Folder of the video's frames, one image per record in name order
+        /// (`ffmpeg -i video.MOV -start_number 0 -q:v 2 DIR/%06d.jpg`).
+        #[arg(long)]
+        frames: PathBuf,
+        /// Scene folder to write (scene.json + frames/).
+        #[arg(long)]
+        out: PathBuf,
+        /// Scene name (default: the folder's name).
+        #[arg(long)]
+        name: Option<String>,
+        /// Keep every N-th record.
+        #[arg(long, default_value_t = 1)]
+        every: usize,
+        /// How the stored frames are turned from the sensor's image (default: detected).
+        #[arg(long, value_enum)]
+        rotate: Option<arsynth::conventions::ImageRotation>,
+    },
+    /// Write Objectron annotations (one Sequence per sequence) and sharded tf.Example
+    /// TFRecords for a finished dataset, into DATASET/objectron/.
+    ExportObjectron {
+        /// Dataset folder written by `generate`.
+        dataset: PathBuf,
+        /// Frames per TFRecord shard.
+        #[arg(long, default_value_t = 500)]
+        shard_frames: usize,
     },
     /// Check a dataset's labels: self-consistency, EPnP round trip, and agreement with a
     /// reference model. Exits non-zero when a self-consistency check fails.
@@ -177,10 +211,13 @@ fn main() {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Generate { config, out, seed, threads, quiet, targets } => {
+        Command::Generate { config, out, seed, threads, quiet, targets, objectron } => {
             let mut config = load_config(&config)?;
             if let Some(t) = targets {
                 config.output.targets = t;
+            }
+            if objectron {
+                config.output.objectron.export = true;
             }
             if let Some(s) = seed {
                 config.seed = s;
@@ -206,6 +243,37 @@ fn run(cli: Cli) -> Result<()> {
                 summary.fps(),
                 human_bytes(summary.bytes),
                 summary.adapter
+            );
+        }
+        Command::ImportObjectron { geometry, frames, out, name, every, rotate } => {
+            let opts = arsynth::scene::objectron::ImportOptions { geometry, frames, out: out.clone(), name, every, rotation: rotate };
+            let r = arsynth::scene::objectron::import(&opts)?;
+            for w in &r.warnings {
+                eprintln!("warning: {w}");
+            }
+            println!(
+                "imported {} of {} records as {} frames of {}×{} (turned {:?} from the sensor image, scaled ×{:.4}), {} planes ({} horizontal) into {}",
+                r.frames,
+                r.records,
+                r.frames,
+                r.width,
+                r.height,
+                r.rotation,
+                r.scale,
+                r.planes,
+                r.horizontal_planes,
+                out.display()
+            );
+        }
+        Command::ExportObjectron { dataset, shard_frames } => {
+            let s = arsynth::output::objectron::export_dataset(&dataset, shard_frames)?;
+            println!(
+                "exported {} frames of {} sequences: {} annotation files, {} TFRecord shards in {}",
+                s.frames,
+                s.sequences,
+                s.annotations.len(),
+                s.tfrecords.len(),
+                dataset.join(arsynth::output::objectron::EXPORT_DIR).display()
             );
         }
         Command::Check { dataset, model, report, min_pixels, heatmap_threshold, local_max_distance, threads, quiet } => {

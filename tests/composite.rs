@@ -165,12 +165,7 @@ fn masks_and_occlusion_match_an_independent_recomputation() {
 /// pycocotools reads coco.json and each RLE decodes to exactly the written mask.
 #[test]
 fn coco_json_loads_with_pycocotools_and_decodes_to_the_masks() {
-    let python = Command::new("python3").args(["-c", "import pycocotools.coco, numpy"]).output();
-    if !python.map(|o| o.status.success()).unwrap_or(false) {
-        if std::env::var("CI").map(|v| v == "true" || v == "1").unwrap_or(false) {
-            panic!("python3 with pycocotools is required in CI (.ci/run installs it)");
-        }
-        eprintln!("SKIPPED: python3 with pycocotools is not installed (pip install pycocotools)");
+    if !python_has("pycocotools.coco, numpy", "pip install pycocotools numpy") {
         return;
     }
     let dir = tempfile::tempdir().unwrap();

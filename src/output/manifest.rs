@@ -6,7 +6,7 @@ use crate::assets::{CanonicalFrame, MeshAsset};
 use crate::config::Config;
 use crate::render::AdapterReport;
 use crate::scene::Scene;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 #[derive(Serialize)]
 pub struct Manifest {
@@ -22,6 +22,9 @@ pub struct Manifest {
     /// Licences and credits of third-party data this dataset derives from.
     pub attributions: Vec<String>,
     pub warnings: Vec<String>,
+    /// What the Objectron export wrote (`output.objectron.export`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub objectron: Option<super::objectron::ExportSummary>,
 }
 
 #[derive(Serialize, Default, Clone, Copy)]
@@ -57,7 +60,7 @@ pub struct MeshInfo {
     pub warnings: Vec<String>,
 }
 
-#[derive(Serialize)]
+#[derive(Serialize, Deserialize)]
 pub struct SequenceInfo {
     pub scene: String,
     pub sequence: String,
@@ -67,7 +70,7 @@ pub struct SequenceInfo {
     pub objects: Vec<PlacedInfo>,
 }
 
-#[derive(Serialize)]
+#[derive(Serialize, Deserialize)]
 pub struct PlacedInfo {
     pub id: u16,
     pub mesh: String,

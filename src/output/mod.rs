@@ -3,6 +3,7 @@
 //! and renamed, so a stopped run never leaves a file that looks complete but is not.
 
 pub mod manifest;
+pub mod objectron;
 
 use crate::config::{ExrCompression, OutputConfig, RgbFormat};
 use anyhow::{Context, Result};

@@ -2,6 +2,8 @@
 //! detected planes and a light estimate per frame. Native format: `scenes/<name>/scene.json`
 //! (documented in README.md) with the frame images beside it.
 
+pub mod objectron;
+
 use crate::conventions::{is_rigid, mat4_from_rows, orthonormalized, Intrinsics};
 use anyhow::{bail, Context, Result};
 use glam::{DMat4, DVec2, DVec3};

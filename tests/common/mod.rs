@@ -209,3 +209,33 @@ pub fn check_nocs_and_depth(out: &Path) {
     assert!(share >= 0.99, "only {share:.4} of {total} NOCS pixels re-project within 1 px");
     assert_eq!(depth_ok, total, "depth differs from the NOCS point's depth by more than 1 mm");
 }
+
+/// True when `python3` can import `modules` (comma-separated). In CI (CI=true) their absence
+/// is a failure; elsewhere the test says loudly that it was skipped.
+pub fn python_has(modules: &str, install: &str) -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", &format!("import {modules}")])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !ok {
+        if std::env::var("CI").map(|v| v == "true" || v == "1").unwrap_or(false) {
+            panic!("python3 with {modules} is required in CI (.ci/run installs it: {install})");
+        }
+        eprintln!("SKIPPED: python3 with {modules} is not installed ({install})");
+    }
+    ok
+}
+
+/// Runs `python3 script args…`, panicking with its output on failure.
+pub fn python(script: &Path, args: &[&str]) -> String {
+    let o = Command::new("python3").arg(script).args(args).output().expect("running python3");
+    assert!(
+        o.status.success(),
+        "{} failed\nstdout: {}\nstderr: {}",
+        script.display(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}

@@ -1,0 +1,269 @@
+//! Objectron export of a finished dataset: per sequence an annotation `Sequence`
+//! (`objectron/annotations/<scene>/<sequence>.pbdata`) and, over all frames, sharded
+//! TFRecord files of `tf.train.Example` with Objectron's feature names
+//! (`objectron/tfrecords/records-SSSSS-of-NNNNN.tfrecord`). Everything is read back from the
+//! dataset's own files, so the export holds exactly what the labels and images hold.
+
+use super::manifest::SequenceInfo;
+use crate::conventions::{mat4_from_rows, mat4_to_rows, Intrinsics, AR_PROJECTION_FAR, AR_PROJECTION_NEAR, BOX_VERTEX_SIGNS};
+use crate::formats::objectron::{
+    AnnotatedKeyPoint, ArCamera, FrameAnnotation, KeyPoint, NormalizedPoint2D, Object, ObjectAnnotation, ObjectMethod, ObjectType,
+    Point3D, Sequence, TrackingState,
+};
+use crate::formats::tf_example::{Example, Feature};
+use crate::formats::tfrecord::TfRecordWriter;
+use crate::labels::FrameLabels;
+use anyhow::{bail, Context, Result};
+use prost::Message;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+pub const EXPORT_DIR: &str = "objectron";
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ExportSummary {
+    pub sequences: usize,
+    pub frames: usize,
+    /// Paths relative to the dataset.
+    pub annotations: Vec<String>,
+    pub tfrecords: Vec<String>,
+}
+
+/// The parts of `manifest.json` the export needs.
+#[derive(Deserialize)]
+struct ManifestView {
+    sequences: Vec<SequenceInfo>,
+    meshes: Vec<MeshCategory>,
+}
+
+#[derive(Deserialize)]
+struct MeshCategory {
+    id: String,
+    category: String,
+}
+
+/// Exports a dataset folder written by `generate` (its manifest says what it holds).
+pub fn export_dataset(dataset: &Path, shard_frames: usize) -> Result<ExportSummary> {
+    let path = dataset.join("manifest.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("reading {} (a dataset without a manifest did not finish)", path.display()))?;
+    let m: ManifestView = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let categories = m.meshes.into_iter().map(|c| (c.id, c.category)).collect();
+    export(dataset, &m.sequences, &categories, shard_frames)
+}
+
+/// `categories`: mesh id → category.
+pub fn export(dataset: &Path, sequences: &[SequenceInfo], categories: &BTreeMap<String, String>, shard_frames: usize) -> Result<ExportSummary> {
+    if shard_frames == 0 {
+        bail!("frames per TFRecord shard must be at least 1");
+    }
+    let total: usize = sequences.iter().map(|s| s.frames).sum();
+    let shards = total.div_ceil(shard_frames).max(1);
+    let records_dir = dataset.join(EXPORT_DIR).join("tfrecords");
+    std::fs::create_dir_all(&records_dir).with_context(|| format!("creating {}", records_dir.display()))?;
+    let shard_name = |s: usize| format!("{EXPORT_DIR}/tfrecords/records-{s:05}-of-{shards:05}.tfrecord");
+    let mut summary = ExportSummary { sequences: sequences.len(), frames: 0, annotations: Vec::new(), tfrecords: Vec::new() };
+    let mut writer: Option<TfRecordWriter> = None;
+    for seq in sequences {
+        let dir = dataset.join(&seq.scene).join(&seq.sequence);
+        let mut annotation = Sequence { objects: sequence_objects(seq, categories)?, frame_annotations: Vec::new() };
+        for index in 0..seq.frames {
+            // The labels and mask names do not depend on the RGB format; the image is named in the labels.
+            let names = super::FrameFiles::new(index, crate::config::RgbFormat::Jpeg);
+            let labels_path = dir.join(&names.labels);
+            let text = std::fs::read_to_string(&labels_path).with_context(|| format!("reading {}", labels_path.display()))?;
+            let labels: FrameLabels = serde_json::from_str(&text).with_context(|| format!("parsing {}", labels_path.display()))?;
+            let image_path = dir.join(&labels.image.file);
+            let image = std::fs::read(&image_path).with_context(|| format!("reading {}", image_path.display()))?;
+            let mask_path = dir.join(&names.mask);
+            let mask = std::fs::read(&mask_path).with_context(|| format!("reading {}", mask_path.display()))?;
+            annotation.frame_annotations.push(frame_annotation(&labels));
+
+            if summary.frames % shard_frames == 0 {
+                if let Some(w) = writer.take() {
+                    w.finish()?;
+                }
+                let name = shard_name(summary.frames / shard_frames);
+                writer = Some(TfRecordWriter::create(&dataset.join(&name))?);
+                summary.tfrecords.push(name);
+            }
+            let relative = format!("{}/{}/{}", seq.scene, seq.sequence, labels.image.file);
+            let example = tf_example(&labels, image, mask, &relative);
+            writer.as_mut().expect("a shard is open").write(&example.encode_to_vec())?;
+            summary.frames += 1;
+        }
+        let name = format!("{EXPORT_DIR}/annotations/{}/{}.pbdata", seq.scene, seq.sequence);
+        let path = dataset.join(&name);
+        std::fs::create_dir_all(path.parent().expect("has a parent")).with_context(|| format!("creating the folder of {}", path.display()))?;
+        super::write_atomic(&path, &annotation.encode_to_vec())?;
+        summary.annotations.push(name);
+    }
+    if let Some(w) = writer.take() {
+        w.finish()?;
+    }
+    Ok(summary)
+}
+
+fn rows3(m: &[[f64; 3]; 3]) -> Vec<f32> {
+    m.iter().flatten().map(|&v| v as f32).collect()
+}
+
+fn rows4(m: &[[f64; 4]; 4]) -> Vec<f32> {
+    m.iter().flatten().map(|&v| v as f32).collect()
+}
+
+fn f32s(v: &[f64]) -> Vec<f32> {
+    v.iter().map(|&x| x as f32).collect()
+}
+
+/// Objects in the world frame, with Objectron's 9 unit-box keypoints.
+fn sequence_objects(seq: &SequenceInfo, categories: &BTreeMap<String, String>) -> Result<Vec<Object>> {
+    let mut unit = vec![KeyPoint { x: 0.0, y: 0.0, z: 0.0, ..Default::default() }];
+    unit.extend(BOX_VERTEX_SIGNS.iter().map(|s| KeyPoint { x: 0.5 * s[0] as f32, y: 0.5 * s[1] as f32, z: 0.5 * s[2] as f32, ..Default::default() }));
+    seq.objects
+        .iter()
+        .map(|o| {
+            let category = categories.get(&o.mesh).with_context(|| format!("sequence {}: mesh {:?} is not in the manifest", seq.sequence, o.mesh))?;
+            Ok(Object {
+                id: o.id as i32,
+                category: category.clone(),
+                r#type: ObjectType::BoundingBox as i32,
+                rotation: rows3(&o.world_rotation),
+                translation: f32s(&o.world_translation),
+                scale: f32s(&o.scale),
+                keypoints: unit.clone(),
+                method: ObjectMethod::Augmentation as i32,
+            })
+        })
+        .collect()
+}
+
+/// ARKit's camera record for a labelled frame (pose and intrinsics of the stored image).
+fn camera(labels: &FrameLabels) -> ArCamera {
+    let (w, h) = (labels.image.width, labels.image.height);
+    let k = Intrinsics::from_matrix(&labels.camera.intrinsics);
+    let world_from_camera = mat4_from_rows(&labels.camera.world_from_camera);
+    ArCamera {
+        tracking_state: Some(TrackingState::Normal as i32),
+        transform: rows4(&labels.camera.world_from_camera),
+        image_resolution_width: Some(w as i32),
+        image_resolution_height: Some(h as i32),
+        intrinsics: rows3(&labels.camera.intrinsics),
+        projection_matrix: rows4(&mat4_to_rows(&k.gl_projection(w, h, AR_PROJECTION_NEAR, AR_PROJECTION_FAR))),
+        view_matrix: rows4(&mat4_to_rows(&world_from_camera.inverse())),
+    }
+}
+
+fn frame_annotation(labels: &FrameLabels) -> FrameAnnotation {
+    let annotations = labels
+        .objects
+        .iter()
+        .map(|o| ObjectAnnotation {
+            object_id: o.id as i32,
+            keypoints: o
+                .keypoints_3d
+                .iter()
+                .zip(&o.keypoints_normalized)
+                .enumerate()
+                .map(|(i, (p, n))| AnnotatedKeyPoint {
+                    id: i as i32,
+                    point_3d: Some(Point3D { x: p[0] as f32, y: p[1] as f32, z: p[2] as f32 }),
+                    point_2d: Some(NormalizedPoint2D { x: n[0] as f32, y: n[1] as f32, depth: n[2] as f32 }),
+                    hidden: false,
+                })
+                .collect(),
+            visibility: o.visibility as f32,
+            rotation: rows3(&o.rotation),
+            translation: f32s(&o.translation),
+            scale: f32s(&o.scale),
+        })
+        .collect();
+    FrameAnnotation {
+        frame_id: labels.frame.index as i32,
+        annotations,
+        camera: Some(camera(labels)),
+        timestamp: labels.frame.timestamp,
+        plane_center: labels.plane.as_ref().map(|p| f32s(&p.center)).unwrap_or_default(),
+        plane_normal: labels.plane.as_ref().map(|p| f32s(&p.normal)).unwrap_or_default(),
+    }
+}
+
+/// One frame as Objectron's training records hold it; per-instance features are
+/// concatenated in label order. `image/alpha` is the frame's 16-bit instance mask PNG
+/// (values are `object/id`).
+fn tf_example(labels: &FrameLabels, image: Vec<u8>, mask: Vec<u8>, filename: &str) -> Example {
+    let objects = &labels.objects;
+    let cam = camera(labels);
+    let format = if labels.image.file.ends_with(".png") { "png" } else { "jpeg" };
+    let mut f = BTreeMap::new();
+    let mut put = |k: &str, v: Feature| {
+        f.insert(k.to_string(), v);
+    };
+    put("image/encoded", Feature::bytes(vec![image]));
+    put("image/format", Feature::bytes(vec![format.as_bytes().to_vec()]));
+    put("image/filename", Feature::bytes(vec![filename.as_bytes().to_vec()]));
+    put("image/width", Feature::ints(vec![labels.image.width as i64]));
+    put("image/height", Feature::ints(vec![labels.image.height as i64]));
+    put("image/channels", Feature::ints(vec![3]));
+    put("image/alpha", Feature::bytes(vec![mask]));
+    put("timestamp_mcsec", Feature::ints(vec![(labels.frame.timestamp * 1e6).round() as i64]));
+    put("instance_num", Feature::ints(vec![objects.len() as i64]));
+    put("point_num", Feature::ints(objects.iter().map(|o| o.keypoints_3d.len() as i64).collect()));
+    put("point_2d", Feature::floats(objects.iter().flat_map(|o| o.keypoints_normalized.iter().flatten().map(|&v| v as f32)).collect()));
+    put("point_3d", Feature::floats(objects.iter().flat_map(|o| o.keypoints_3d.iter().flatten().map(|&v| v as f32)).collect()));
+    put("object/id", Feature::ints(objects.iter().map(|o| o.id as i64).collect()));
+    put("object/name", Feature::bytes(objects.iter().map(|o| o.category.as_bytes().to_vec()).collect()));
+    put("object/translation", Feature::floats(objects.iter().flat_map(|o| f32s(&o.translation)).collect()));
+    put("object/orientation", Feature::floats(objects.iter().flat_map(|o| rows3(&o.rotation)).collect()));
+    put("object/scale", Feature::floats(objects.iter().flat_map(|o| f32s(&o.scale)).collect()));
+    put("object/visibility", Feature::floats(objects.iter().map(|o| o.visibility as f32).collect()));
+    put("camera/intrinsics", Feature::floats(cam.intrinsics));
+    put("camera/extrinsics", Feature::floats(cam.transform));
+    put("camera/projection", Feature::floats(cam.projection_matrix));
+    put("camera/view", Feature::floats(cam.view_matrix));
+    let plane = labels.plane.as_ref();
+    put("plane/center", Feature::floats(plane.map(|p| f32s(&p.center)).unwrap_or_default()));
+    put("plane/normal", Feature::floats(plane.map(|p| f32s(&p.normal)).unwrap_or_default()));
+    Example::from_features(f)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::conventions::mat3_from_rows;
+
+    #[test]
+    fn unit_keypoints_scaled_and_posed_give_the_world_box() {
+        // Objectron: world box = rotation · scale · keypoint + translation.
+        let seq = SequenceInfo {
+            scene: "s".into(),
+            sequence: "q".into(),
+            frames: 0,
+            scene_frames: vec![],
+            objects: vec![super::super::manifest::PlacedInfo {
+                id: 3,
+                mesh: "m".into(),
+                variant: None,
+                world_rotation: [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]],
+                world_translation: [1.0, -1.3, 0.5],
+                scale: [0.1, 0.08, 0.28],
+            }],
+        };
+        let cats = BTreeMap::from([("m".to_string(), "shoe".to_string())]);
+        let objs = sequence_objects(&seq, &cats).unwrap();
+        let o = &objs[0];
+        let b = crate::conventions::OrientedBox {
+            rotation: mat3_from_rows(&seq.objects[0].world_rotation),
+            translation: glam::DVec3::from_array(seq.objects[0].world_translation),
+            scale: glam::DVec3::from_array(seq.objects[0].scale),
+        };
+        let r = mat3_from_rows(&std::array::from_fn(|i| std::array::from_fn(|j| o.rotation[i * 3 + j] as f64)));
+        for (kp, expect) in o.keypoints.iter().zip(b.keypoints()) {
+            let local = glam::DVec3::new(kp.x as f64, kp.y as f64, kp.z as f64) * b.scale;
+            let world = r * local + glam::DVec3::new(o.translation[0] as f64, o.translation[1] as f64, o.translation[2] as f64);
+            assert!((world - expect).length() < 1e-6);
+        }
+        assert!(sequence_objects(&seq, &BTreeMap::new()).is_err());
+    }
+}

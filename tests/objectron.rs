@@ -1,0 +1,362 @@
+//! Objectron interop end to end: export read back by Python's protobuf runtime and the
+//! `tfrecord` package, a Python-written geometry.pbdata imported and generated from, and
+//! malformed session files.
+
+mod common;
+use arsynth::formats::objectron::{ArCamera, ArFrame, ArPlaneAnchor, PlaneAlignment, Vec3f};
+use arsynth::formats::pbdata::encode_pbdata;
+use common::*;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+
+const PIP: &str = "pip install protobuf grpcio-tools tfrecord numpy";
+
+fn tool(name: &str) -> PathBuf {
+    root().join("tools/objectron").join(name)
+}
+
+fn proto_dir() -> Option<PathBuf> {
+    shared().map(|s| s.join("formats/objectron"))
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array().unwrap().iter().map(f).collect()
+}
+
+fn rows(v: &Value) -> Vec<f64> {
+    v.as_array().unwrap().iter().flat_map(floats).collect()
+}
+
+/// Float32 storage: equal to 1e-6, relative for values beyond 1.
+fn assert_close(what: &str, got: &[f64], want: &[f64]) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    for (i, (g, w)) in got.iter().zip(want).enumerate() {
+        assert!((g - w).abs() <= 1e-6 * w.abs().max(1.0), "{what}[{i}]: {g} vs {w}");
+    }
+}
+
+fn labels_in(out: &Path) -> Vec<(PathBuf, Value)> {
+    let mut v: Vec<PathBuf> = files_under(out).into_iter().filter(|p| p.to_string_lossy().ends_with(".labels.json")).collect();
+    v.sort();
+    v.into_iter().map(|p| { let j = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap(); (p, j) }).collect()
+}
+
+#[test]
+fn export_round_trips_through_python_protobuf_and_tfrecord() {
+    let Some(protos) = proto_dir() else { return };
+    if !python_has("google.protobuf, grpc_tools, tfrecord, numpy", PIP) {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let cfg = config_text("seed = 5\n[sequences]\nper_scene = 2\nframes = 7\nobjects = [2, 3]\n[output.objectron]\nshard_frames = 5");
+    generate(dir.path(), &cfg, &out, &["--objectron"]);
+    let parsed_dir = dir.path().join("parsed");
+    python(&tool("read_export.py"), &[out.to_str().unwrap(), parsed_dir.to_str().unwrap(), "--proto-dir", protos.to_str().unwrap()]);
+    let parsed: Value = serde_json::from_str(&std::fs::read_to_string(parsed_dir.join("parsed.json")).unwrap()).unwrap();
+
+    let labels = labels_in(&out);
+    assert_eq!(labels.len(), 14);
+    assert_eq!(parsed["records_crc_checked"], 14, "every record's framing and CRCs verified in Python");
+    let shards: std::collections::BTreeSet<&str> = parsed["examples"].as_array().unwrap().iter().map(|e| e["shard"].as_str().unwrap()).collect();
+    assert_eq!(shards.into_iter().collect::<Vec<_>>(), ["records-00000-of-00003.tfrecord", "records-00001-of-00003.tfrecord", "records-00002-of-00003.tfrecord"]);
+    let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["objectron"]["frames"], 14);
+
+    for (i, (path, l)) in labels.iter().enumerate() {
+        let frame_dir = path.parent().unwrap();
+        let seq_key = format!("{}/{}", l["frame"]["scene"].as_str().unwrap(), l["frame"]["sequence"].as_str().unwrap());
+        let seq = &parsed["sequences"][&seq_key];
+        let index = l["frame"]["index"].as_u64().unwrap() as usize;
+        let fa = &seq["frames"][index];
+        let what = format!("{seq_key} frame {index}");
+        assert_eq!(fa["frame_id"].as_u64().unwrap() as usize, index);
+        assert!((f(&fa["timestamp"]) - f(&l["frame"]["timestamp"])).abs() < 1e-12);
+        let cam = &fa["camera"];
+        assert_close(&format!("{what} transform"), &floats(&cam["transform"]), &rows(&l["camera"]["world_from_camera"]));
+        assert_close(&format!("{what} intrinsics"), &floats(&cam["intrinsics"]), &rows(&l["camera"]["intrinsics"]));
+        let (w, h) = (l["image"]["width"].as_u64().unwrap(), l["image"]["height"].as_u64().unwrap());
+        assert_eq!((cam["width"].as_u64().unwrap(), cam["height"].as_u64().unwrap()), (w, h));
+        assert_close(&format!("{what} plane centre"), &floats(&fa["plane_center"]), &floats(&l["plane"]["center"]));
+        assert_close(&format!("{what} plane normal"), &floats(&fa["plane_normal"]), &floats(&l["plane"]["normal"]));
+        let view = floats(&cam["view_matrix"]);
+        let proj = floats(&cam["projection_matrix"]);
+        let objects = l["objects"].as_array().unwrap();
+        let anns = fa["annotations"].as_array().unwrap();
+        assert_eq!(anns.len(), objects.len(), "{what}: one annotation per labelled object");
+        for (o, a) in objects.iter().zip(anns) {
+            assert_eq!(a["object_id"], o["id"]);
+            assert_close(&format!("{what} rotation"), &floats(&a["rotation"]), &rows(&o["rotation"]));
+            assert_close(&format!("{what} translation"), &floats(&a["translation"]), &floats(&o["translation"]));
+            assert_close(&format!("{what} scale"), &floats(&a["scale"]), &floats(&o["scale"]));
+            assert!((f(&a["visibility"]) - f(&o["visibility"])).abs() < 1e-6);
+            for (k, kp) in a["keypoints"].as_array().unwrap().iter().enumerate() {
+                assert_eq!(kp["id"].as_u64().unwrap() as usize, k);
+                assert_close(&format!("{what} point_3d {k}"), &floats(&kp["point_3d"]), &floats(&o["keypoints_3d"][k]));
+                assert_close(&format!("{what} point_2d {k}"), &floats(&kp["point_2d"]), &floats(&o["keypoints_normalized"][k]));
+                // Independently: the world keypoint through the exported view and GL projection
+                // matrices lands on the normalized point.
+                let world = {
+                    let wfc = rows(&l["camera"]["world_from_camera"]);
+                    let p = floats(&o["keypoints_3d"][k]);
+                    [0, 1, 2].map(|r| wfc[r * 4] * p[0] + wfc[r * 4 + 1] * p[1] + wfc[r * 4 + 2] * p[2] + wfc[r * 4 + 3])
+                };
+                let cam_p: Vec<f64> = (0..4).map(|r| view[r * 4] * world[0] + view[r * 4 + 1] * world[1] + view[r * 4 + 2] * world[2] + view[r * 4 + 3]).collect();
+                let clip: Vec<f64> = (0..4).map(|r| (0..4).map(|c| proj[r * 4 + c] * cam_p[c]).sum()).collect();
+                let (u, v) = ((clip[0] / clip[3] + 1.0) / 2.0, (1.0 - clip[1] / clip[3]) / 2.0);
+                let n = floats(&o["keypoints_normalized"][k]);
+                assert!((u - n[0]).abs() < 1e-5 && (v - n[1]).abs() < 1e-5 && (-cam_p[2] - n[2]).abs() < 1e-5, "{what} kp {k}: ({u}, {v}) vs {n:?}");
+            }
+            // The sequence's world box: rotation · scale · keypoint + translation.
+            let obj = seq["objects"].as_array().unwrap().iter().find(|s| s["id"] == o["id"]).expect("object in the sequence");
+            assert_eq!(obj["category"], o["category"]);
+            assert_eq!((obj["type"].as_i64(), obj["method"].as_i64()), (Some(1), Some(2)), "BOUNDING_BOX, AUGMENTATION");
+            let (r, t, s) = (floats(&obj["rotation"]), floats(&obj["translation"]), floats(&obj["scale"]));
+            let world_labels = box_keypoints(&serde_json::json!({
+                "rotation": o["world_rotation"], "translation": o["world_translation"], "scale": o["scale"]
+            }));
+            for (k, kp) in obj["keypoints"].as_array().unwrap().iter().enumerate() {
+                let u = floats(kp);
+                let local = [u[0] * s[0], u[1] * s[1], u[2] * s[2]];
+                let world: Vec<f64> = (0..3).map(|i| r[i * 3] * local[0] + r[i * 3 + 1] * local[1] + r[i * 3 + 2] * local[2] + t[i]).collect();
+                assert_close(&format!("{what} world box kp {k}"), &world, &world_labels[k]);
+            }
+        }
+
+        // The i-th example is this frame (sequence order, frame order).
+        let ex = &parsed["examples"][i];
+        let rgb = l["image"]["file"].as_str().unwrap();
+        assert_eq!(ex["image/filename"], format!("{seq_key}/{rgb}"));
+        let image = std::fs::read(parsed_dir.join(format!("images/{i:06}.image"))).unwrap();
+        assert!(image == std::fs::read(frame_dir.join(rgb)).unwrap(), "{what}: image/encoded is the frame's JPEG byte for byte");
+        let alpha = std::fs::read(parsed_dir.join(format!("images/{i:06}.alpha"))).unwrap();
+        assert!(alpha == std::fs::read(frame_dir.join(format!("{index:06}.mask.png"))).unwrap(), "{what}: image/alpha is the mask PNG");
+        assert_eq!(ex["image/width"][0].as_u64(), Some(w));
+        assert_eq!(ex["image/height"][0].as_u64(), Some(h));
+        assert_eq!(ex["instance_num"][0].as_u64(), Some(objects.len() as u64));
+        let cat = |key: &str| -> Vec<f64> { objects.iter().flat_map(|o| rows(&o[key])).collect() };
+        assert_close(&format!("{what} point_2d"), &floats(&ex["point_2d"]), &cat("keypoints_normalized"));
+        assert_close(&format!("{what} point_3d"), &floats(&ex["point_3d"]), &cat("keypoints_3d"));
+        assert_close(&format!("{what} object/orientation"), &floats(&ex["object/orientation"]), &cat("rotation"));
+        let flat = |key: &str| -> Vec<f64> { objects.iter().flat_map(|o| floats(&o[key])).collect() };
+        assert_close(&format!("{what} object/translation"), &floats(&ex["object/translation"]), &flat("translation"));
+        assert_close(&format!("{what} object/scale"), &floats(&ex["object/scale"]), &flat("scale"));
+        assert_eq!(ex["point_num"], serde_json::json!(vec![9; objects.len()]));
+        assert_eq!(ex["object/name"], serde_json::json!(objects.iter().map(|o| o["category"].clone()).collect::<Vec<_>>()));
+        assert_eq!(ex["object/id"], serde_json::json!(objects.iter().map(|o| o["id"].clone()).collect::<Vec<_>>()));
+        assert_close(&format!("{what} camera/intrinsics"), &floats(&ex["camera/intrinsics"]), &rows(&l["camera"]["intrinsics"]));
+        assert_close(&format!("{what} camera/extrinsics"), &floats(&ex["camera/extrinsics"]), &rows(&l["camera"]["world_from_camera"]));
+        assert_eq!(ex["camera/view"], cam["view_matrix"]);
+        assert_eq!(ex["camera/projection"], cam["projection_matrix"]);
+    }
+
+    // The export is deterministic: export-objectron on the same dataset rewrites the same bytes.
+    let before: Vec<Vec<u8>> = files_under(&out.join("objectron")).iter().map(|p| std::fs::read(p).unwrap()).collect();
+    assert_ok(&arsynth(&["export-objectron", out.to_str().unwrap(), "--shard-frames", "5"]));
+    let after: Vec<Vec<u8>> = files_under(&out.join("objectron")).iter().map(|p| std::fs::read(p).unwrap()).collect();
+    assert!(before == after, "export-objectron reproduces generate's export byte for byte");
+}
+
+#[test]
+fn a_python_written_session_imports_generates_and_passes_check() {
+    let Some(shared) = shared() else { return };
+    if !python_has("google.protobuf, grpc_tools", PIP) {
+        return;
+    }
+    let trajectory = shared.join("assets/trajectories/arkit-pyojinkim/ARKit_camera_pose.txt");
+    let dir = tempfile::tempdir().unwrap();
+    // The "video": portrait frames rendered along the same poses.
+    let rendered = dir.path().join("rendered");
+    assert_ok(&arsynth(&["make-assets", "--scene-only", "--trajectory", trajectory.to_str().unwrap(), "--frames", "16", "--scene-dir", rendered.to_str().unwrap()]));
+    let geometry = dir.path().join("geometry.pbdata");
+    python(&tool("make_session.py"), &[
+        "--trajectory", trajectory.to_str().unwrap(), "--frames", "16", "--out", geometry.to_str().unwrap(),
+        "--proto-dir", shared.join("formats/objectron").to_str().unwrap(),
+    ]);
+    let scene = dir.path().join("scenes/session");
+    let r = arsynth(&[
+        "import-objectron", "--geometry", geometry.to_str().unwrap(), "--frames", rendered.join("frames").to_str().unwrap(),
+        "--out", scene.to_str().unwrap(), "--every", "2",
+    ]);
+    assert_ok(&r);
+    let said = String::from_utf8_lossy(&r.stdout);
+    assert!(said.contains("8 of 16 records") && said.contains("Clockwise") && said.contains("1 horizontal"), "{said}");
+
+    // The import turned the 1920×1440 landscape sensor session into the portrait frames:
+    // the same intrinsics and poses make-assets rendered them with.
+    let imported: Value = serde_json::from_str(&std::fs::read_to_string(scene.join("scene.json")).unwrap()).unwrap();
+    let original: Value = serde_json::from_str(&std::fs::read_to_string(rendered.join("scene.json")).unwrap()).unwrap();
+    for (j, fr) in imported["frames"].as_array().unwrap().iter().enumerate() {
+        let o = &original["frames"][2 * j];
+        assert_eq!(fr["image"], format!("frames/{:06}.jpg", 2 * j));
+        let (a, b) = (rows(&fr["intrinsics"]), rows(&o["intrinsics"]));
+        assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-3), "frame {j}: K {a:?} vs {b:?}");
+        let (a, b) = (rows(&fr["world_from_camera"]), rows(&o["world_from_camera"]));
+        assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-5), "frame {j}: pose {a:?} vs {b:?}");
+        let sh = floats(&fr["light"]["spherical_harmonics"]);
+        assert_eq!(sh.len(), 27);
+        // Stored as RGB triples per coefficient (ARKit's file holds 9 red, 9 green, 9 blue):
+        // the DC term is the bluish ambient's, the first linear term the warm sun's.
+        assert!(sh[0] < sh[1] && sh[1] < sh[2], "DC term blue > green > red: {sh:?}");
+        assert!(sh[3] > sh[4] && sh[4] > sh[5], "sun term red > green > blue: {sh:?}");
+    }
+    let planes = imported["planes"].as_array().unwrap();
+    assert_eq!(planes.len(), 2);
+    let floor = &planes[0];
+    assert_eq!(floor["alignment"], "horizontal");
+    assert!((rows(&floor["world_from_plane"])[7] + 1.3).abs() < 1e-6, "the floor at the session's floor height");
+    assert!((f(&floor["extent"][0]) - 3.6).abs() < 1e-5, "the plane's last (largest) extent is kept");
+
+    let out = dir.path().join("out");
+    let cfg = format!(
+        "seed = 3\n[sequences]\nper_scene = 1\nobjects = [2, 3]\n\n[[scenes]]\npath = \"{}\"\n\n[[meshes]]\npath = \"{}\"\n",
+        scene.display(),
+        root().join("meshes/procedural-shoe/shoe.obj").display()
+    );
+    generate(dir.path(), &cfg, &out, &["--objectron"]);
+    assert_eq!(frames(&out).len(), 8);
+    check_nocs_and_depth(&out);
+    assert_ok(&arsynth(&["check", out.to_str().unwrap(), "--quiet"]));
+    assert!(out.join("objectron/annotations/session/seq000.pbdata").exists());
+}
+
+// ---------------------------------------------------------------- malformed sessions
+
+const SENSOR: (i32, i32) = (1920, 1440);
+
+fn camera(i: usize) -> ArCamera {
+    let x = 0.02 * i as f32;
+    ArCamera {
+        transform: vec![1.0, 0.0, 0.0, x, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+        image_resolution_width: Some(SENSOR.0),
+        image_resolution_height: Some(SENSOR.1),
+        intrinsics: vec![1500.0, 0.0, 960.0, 0.0, 1500.0, 720.0, 0.0, 0.0, 1.0],
+        ..Default::default()
+    }
+}
+
+fn floor() -> ArPlaneAnchor {
+    ArPlaneAnchor {
+        identifier: Some("floor".into()),
+        transform: vec![1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.2, 0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, 1.0],
+        alignment: Some(PlaneAlignment::Horizontal as i32),
+        center: Some(Vec3f::new(0.0, 0.0, 0.0)),
+        extent: Some(Vec3f::new(2.0, 0.0, 2.0)),
+        ..Default::default()
+    }
+}
+
+fn session(n: usize) -> Vec<ArFrame> {
+    (0..n)
+        .map(|i| ArFrame { timestamp: Some(100.0 + i as f64 / 30.0), camera: Some(camera(i)), plane_anchor: vec![floor()], ..Default::default() })
+        .collect()
+}
+
+/// Landscape frames at a quarter of the sensor size (no turn).
+fn frames_dir(dir: &Path, n: usize) -> PathBuf {
+    let d = dir.join("frames");
+    std::fs::create_dir_all(&d).unwrap();
+    for i in 0..n {
+        image::RgbImage::from_pixel(480, 360, image::Rgb([90, 80, 70])).save(d.join(format!("{i:06}.png"))).unwrap();
+    }
+    d
+}
+
+fn import(dir: &Path, bytes: &[u8], frames: &Path) -> std::process::Output {
+    let g = dir.join("geometry.pbdata");
+    std::fs::write(&g, bytes).unwrap();
+    arsynth(&["import-objectron", "--geometry", g.to_str().unwrap(), "--frames", frames.to_str().unwrap(), "--out", dir.join("scene").to_str().unwrap()])
+}
+
+fn scene_frames(dir: &Path) -> usize {
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("scene/scene.json")).unwrap()).unwrap();
+    v["frames"].as_array().unwrap().len()
+}
+
+#[test]
+fn truncated_and_overlong_records_keep_the_whole_frames_before_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = frames_dir(dir.path(), 6);
+    let bytes = encode_pbdata(&session(6));
+    // Truncated last record.
+    let r = import(dir.path(), &bytes[..bytes.len() - 10], &frames);
+    assert_ok(&r);
+    let err = stderr(&r);
+    assert!(err.contains("record 5") && err.contains("truncated"), "{err}");
+    assert_eq!(scene_frames(dir.path()), 5);
+    // The scene is usable: sizes scaled from 1920×1440 to 480×360, no turn.
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("scene/scene.json")).unwrap()).unwrap();
+    assert_eq!(rows(&v["frames"][0]["intrinsics"]), vec![375.0, 0.0, 240.0, 0.0, 375.0, 180.0, 0.0, 0.0, 1.0]);
+
+    // A length prefix past the end of the file after record 2.
+    let mut cut = encode_pbdata(&session(3));
+    cut.extend_from_slice(&1_000_000u32.to_le_bytes());
+    cut.extend_from_slice(&[0u8; 40]);
+    let r = import(dir.path(), &cut, &frames);
+    assert_ok(&r);
+    let err = stderr(&r);
+    assert!(err.contains("record 3") && err.contains("1000000"), "{err}");
+    assert_eq!(scene_frames(dir.path()), 3);
+}
+
+#[test]
+fn frames_without_camera_or_with_nan_poses_are_skipped_by_index() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = frames_dir(dir.path(), 5);
+    let mut s = session(5);
+    s[1].camera = None;
+    s[3].camera.as_mut().unwrap().transform[3] = f32::NAN;
+    let r = import(dir.path(), &encode_pbdata(&s), &frames);
+    assert_ok(&r);
+    let err = stderr(&r);
+    assert!(err.contains("frame 1: no camera"), "{err}");
+    assert!(err.contains("frame 3: camera transform"), "{err}");
+    assert_eq!(scene_frames(dir.path()), 3);
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("scene/scene.json")).unwrap()).unwrap();
+    let names: Vec<&str> = v["frames"].as_array().unwrap().iter().map(|f| f["image"].as_str().unwrap()).collect();
+    assert_eq!(names, ["frames/000000.png", "frames/000002.png", "frames/000004.png"], "record i keeps image i");
+}
+
+#[test]
+fn a_frames_folder_shorter_than_the_stream_is_named_with_the_dropped_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = frames_dir(dir.path(), 4);
+    let r = import(dir.path(), &encode_pbdata(&session(7)), &frames);
+    assert_ok(&r);
+    let err = stderr(&r);
+    assert!(err.contains("4 images") && err.contains("frames 4..6"), "{err}");
+    assert_eq!(scene_frames(dir.path()), 4);
+}
+
+#[test]
+fn sessions_that_cannot_become_scenes_fail_clearly() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = frames_dir(dir.path(), 3);
+    // No horizontal plane: only a wall.
+    let mut s = session(3);
+    for f in &mut s {
+        f.plane_anchor[0].alignment = Some(PlaneAlignment::Vertical as i32);
+    }
+    let r = import(dir.path(), &encode_pbdata(&s), &frames);
+    assert!(!r.status.success());
+    let err = stderr(&r);
+    assert!(err.contains("geometry.pbdata") && err.contains("no horizontal plane"), "{err}");
+    assert!(!dir.path().join("scene/scene.json").exists(), "nothing half-written");
+
+    // Frames of the wrong shape for the camera.
+    let odd = dir.path().join("odd");
+    std::fs::create_dir_all(&odd).unwrap();
+    image::RgbImage::new(500, 500).save(odd.join("000000.png")).unwrap();
+    let err = stderr(&import(dir.path(), &encode_pbdata(&session(1)), &odd));
+    assert!(err.contains("500×500") && err.contains("1920×1440"), "{err}");
+
+    // An empty frames folder, an empty file, garbage.
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let err = stderr(&import(dir.path(), &encode_pbdata(&session(1)), &empty));
+    assert!(err.contains("no .jpg or .png images") && err.contains("ffmpeg"), "{err}");
+    let err = stderr(&import(dir.path(), b"", &frames));
+    assert!(err.contains("geometry.pbdata") && err.contains("empty"), "{err}");
+    let err = stderr(&import(dir.path(), b"\xff\xff\xff\xff garbage", &frames));
+    assert!(err.contains("no readable ARFrame"), "{err}");
+}
