@@ -1,25 +1,21 @@
 // arsynth mesh shaders. One vertex stage, three fragment stages:
 //  - fs_main:     one sample at the pixel centre: instance id, NOCS, depth (−Z, metres), never
-//                 blended, and the shaded colour (PBR metallic-roughness, an ambient term and one
-//                 directional light), all of the same surface point;
+//                 blended, and the shaded colour (PBR metallic-roughness, SH ambient, one
+//                 shadowed directional light, environment reflections), all of the same surface point;
+//  - vs_shadow:   depth from the directional light (the shadow map);
 //  - fs_coverage: multisampled silhouette coverage, the anti-aliasing weight of the colour
 //                 (shading runs once per pixel, not once per sample);
 //  - fs_solo:     coverage of one object alone (for visibility).
 
-struct Camera {
-    view: mat4x4<f32>,        // camera_from_world
-    proj: mat4x4<f32>,        // clip_from_camera (see conventions::Intrinsics::clip_from_camera)
-    light_dir: vec4<f32>,     // world direction the light travels in
-    light_color: vec4<f32>,   // irradiance of the directional light, linear RGB
-    ambient: vec4<f32>,       // ambient radiance, linear RGB
-    camera_pos: vec4<f32>,    // world
-};
+// (lighting.wgsl is prepended: the Camera uniform, SH, shadows, environment.)
 
 struct Instance {
     model: mat4x4<f32>,       // world_from_object (canonical frame, instance scale included)
     normal_matrix: mat4x4<f32>,
     nocs: vec4<f32>,          // x: 1 / ‖box diagonal‖ of the canonical (unscaled) mesh
     id: vec4<u32>,            // x: instance id (mask value)
+    tint: vec4<f32>,          // material variation: base-colour factor (rgb)
+    pbr_scale: vec4<f32>,     // material variation: x roughness, y specular (F0) multipliers
 };
 
 struct MaterialParams {
@@ -31,7 +27,6 @@ struct MaterialParams {
     has: vec4<u32>,
 };
 
-@group(0) @binding(0) var<uniform> camera: Camera;
 @group(1) @binding(0) var<uniform> instance: Instance;
 @group(2) @binding(0) var<uniform> material: MaterialParams;
 @group(2) @binding(1) var base_color_tex: texture_2d<f32>;
@@ -95,6 +90,11 @@ fn fs_main(in: VertexOut) -> MainOut {
     return out;
 }
 
+@vertex
+fn vs_shadow(v: VertexIn) -> @builtin(position) vec4<f32> {
+    return camera.light_view_proj * (instance.model * vec4<f32>(v.position, 1.0));
+}
+
 @fragment
 fn fs_coverage() -> @location(0) vec4<f32> {
     return vec4<f32>(1.0);
@@ -105,7 +105,6 @@ fn fs_solo() -> @location(0) u32 {
     return 1u;
 }
 
-const PI: f32 = 3.14159265;
 
 fn distribution_ggx(n_dot_h: f32, alpha: f32) -> f32 {
     let a2 = alpha * alpha;
@@ -151,9 +150,9 @@ fn shade(in: VertexOut) -> vec3<f32> {
         occ = textureSample(occlusion_tex, tex_sampler, in.uv).r;
     }
 
-    let albedo = (material.base_color * base_tex).rgb;
+    let albedo = min((material.base_color * base_tex).rgb * instance.tint.rgb, vec3<f32>(1.0));
     let metallic = clamp(material.pbr.x * mr.b, 0.0, 1.0);
-    let roughness = clamp(material.pbr.y * mr.g, 0.04, 1.0);
+    let roughness = clamp(material.pbr.y * mr.g * instance.pbr_scale.x, 0.04, 1.0);
     let ao = mix(1.0, occ, material.pbr.w);
 
     let v = normalize(camera.camera_pos.xyz - in.world_pos);
@@ -172,12 +171,24 @@ fn shade(in: VertexOut) -> vec3<f32> {
     let n_dot_v = max(dot(n, v), 1e-3);
     let n_dot_h = max(dot(n, h), 0.0);
     let alpha = roughness * roughness;
-    let f0 = mix(vec3<f32>(0.04), albedo, metallic);
+    let f0 = min(mix(vec3<f32>(0.04), albedo, metallic) * instance.pbr_scale.y, vec3<f32>(1.0));
     let fresnel = f0 + (vec3<f32>(1.0) - f0) * pow(1.0 - max(dot(h, v), 0.0), 5.0);
     let specular = fresnel * distribution_ggx(n_dot_h, alpha) * visibility_smith(n_dot_v, n_dot_l, alpha);
     let diffuse = (vec3<f32>(1.0) - fresnel) * (1.0 - metallic) * albedo / PI;
-    let direct = (diffuse + specular) * camera.light_color.rgb * n_dot_l;
-    // Ambient: Lambertian irradiance from a uniform environment plus a rough specular share.
-    let ambient = camera.ambient.rgb * ao * ((1.0 - metallic) * albedo + f0 * (1.0 - roughness * 0.7) * 0.5);
+    let direct = (diffuse + specular) * camera.light_color.rgb * n_dot_l * shadow_visibility(in.world_pos, n);
+    // Ambient: SH irradiance for the diffuse part; the reflection from the environment map
+    // (mip by roughness), or the SH toward the mirror direction without one, weighted by
+    // Karis's analytic split-sum approximation.
+    let r = reflect(-v, n);
+    var reflected = ambient_irradiance(r);
+    if (camera.env.x > 0.0) {
+        reflected = environment_radiance(r, roughness);
+    }
+    let c0 = vec4<f32>(-1.0, -0.0275, -0.572, 0.022);
+    let c1 = vec4<f32>(1.0, 0.0425, 1.04, -0.04);
+    let rr = roughness * c0 + c1;
+    let a004 = min(rr.x * rr.x, exp2(-9.28 * n_dot_v)) * rr.x + rr.y;
+    let ab = vec2<f32>(-1.04, 1.04) * a004 + rr.zw;
+    let ambient = ao * ((1.0 - metallic) * albedo * ambient_irradiance(n) + (f0 * ab.x + ab.y) * reflected);
     return min(direct + ambient, vec3<f32>(1.0));
 }

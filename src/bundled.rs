@@ -7,7 +7,7 @@ use crate::color::composite_covered;
 use crate::config::LightingConfig;
 use crate::conventions::{mat4_to_rows, Intrinsics};
 use crate::lighting::lighting_for;
-use crate::render::{DrawInstance, FrameRequest, GpuContext, Renderer, BackendChoice};
+use crate::render::{DrawInstance, FrameRequest, GpuContext, Lighting, Renderer, BackendChoice};
 use crate::scene::{Alignment, DirectionalLight, FrameRecord, LightEstimate, PlaneRecord, SceneFile, SCENE_FILE, SCENE_FORMAT};
 use anyhow::{bail, Context, Result};
 use glam::{DMat3, DMat4, DVec3};
@@ -205,7 +205,7 @@ pub fn make_scene(dir: &Path, spec: &SceneSpec) -> Result<usize> {
     let mean_eye = poses.iter().map(|(_, m)| m.transform_point3(DVec3::ZERO)).sum::<DVec3>() / poses.len() as f64;
     let floor_centre = DVec3::new(mean_eye.x, FLOOR_Y, mean_eye.z);
     let floor = floor_mesh(6.0, DVec3::new(floor_centre.x, 0.0, floor_centre.z));
-    let mut renderer = Renderer::new(GpuContext::new(spec.backend)?, w, h, 4)?;
+    let mut renderer = Renderer::new(GpuContext::new(spec.backend)?, w, h, 4, 64)?;
     let handle = renderer.add_mesh(&floor);
     let floor_pose = DMat4::from_translation(DVec3::new(0.0, FLOOR_Y, 0.0));
     // Above the floor's far edge: a plain wall.
@@ -221,8 +221,11 @@ pub fn make_scene(dir: &Path, spec: &SceneSpec) -> Result<usize> {
         let out = renderer.render(&FrameRequest {
             intrinsics: k,
             world_from_camera: *pose,
-            lighting: lighting_for(&light, &lighting_cfg),
-            instances: &[DrawInstance { mesh: handle, variant: None, world_from_object: floor_pose, id: 1 }],
+            // The floor is the whole scene: nothing to cast a shadow.
+            lighting: Lighting { shadows: false, ..lighting_for(&light, &lighting_cfg, None) },
+            instances: &[DrawInstance { mesh: handle, variant: None, world_from_object: floor_pose, id: 1, material: Default::default() }],
+            environment: None,
+            shadow_catcher: None,
         })?;
         let mut rgb = vec![0u8; (w * h * 3) as usize];
         composite_covered(&out.color, &out.coverage, w as usize, &wall, &mut rgb);
@@ -263,7 +266,7 @@ pub fn make_scene(dir: &Path, spec: &SceneSpec) -> Result<usize> {
             file.display()
         ),
     };
-    let scene = SceneFile { format: SCENE_FORMAT.into(), name: spec.name.clone(), source, frames: records, planes: vec![plane] };
+    let scene = SceneFile { format: SCENE_FORMAT.into(), name: spec.name.clone(), source, frames: records, planes: vec![plane], environment: None };
     let json = serde_json::to_vec_pretty(&scene)?;
     crate::output::write_atomic(&dir.join(SCENE_FILE), &json)?;
     Ok(poses.len())

@@ -3,6 +3,19 @@
 use glam::DVec3;
 use std::sync::OnceLock;
 
+/// Darkens an RGB8 frame by a per-pixel factor (255 = untouched, bytes kept exactly), in linear light.
+pub fn darken(rgb: &mut [u8], shade: &[u8]) {
+    let to_lin = lut_to_linear();
+    for (px, &s) in rgb.chunks_exact_mut(3).zip(shade) {
+        if s < 255 {
+            let f = s as f32 / 255.0;
+            for c in px.iter_mut() {
+                *c = encode_fast(to_lin[*c as usize] * f);
+            }
+        }
+    }
+}
+
 pub fn srgb_to_linear(v: u8) -> f32 {
     lut_to_linear()[v as usize]
 }
@@ -45,7 +58,7 @@ fn lut_to_srgb() -> &'static [u8; ENCODE_STEPS + 1] {
     })
 }
 
-fn encode_fast(l: f32) -> u8 {
+pub fn encode_fast(l: f32) -> u8 {
     let s = l.clamp(0.0, 1.0).sqrt();
     lut_to_srgb()[(s * ENCODE_STEPS as f32 + 0.5) as usize]
 }

@@ -22,6 +22,8 @@ pub struct Config {
     pub sequences: SequenceConfig,
     pub placement: PlacementConfig,
     pub lighting: LightingConfig,
+    pub camera: CameraConfig,
+    pub materials: MaterialConfig,
     pub render: RenderConfig,
     pub output: OutputConfig,
 }
@@ -95,6 +97,111 @@ pub struct LightingConfig {
     pub ambient: f64,
     /// Directional irradiance at a neutral estimate.
     pub directional: f64,
+    /// Equirectangular HDR environment (EXR): reflections, and the lights of frames whose
+    /// estimate has no SH. Wins over a scene's own `environment`.
+    pub environment: Option<PathBuf>,
+    /// Use an environment map at all (the config's or the scene's).
+    pub use_environment: bool,
+    /// Turns the environment about +y (degrees).
+    pub environment_rotation_deg: f64,
+    /// Multiplies the environment after its normalization to the neutral brightness.
+    pub environment_exposure: f64,
+    /// Light frames from their estimate's spherical harmonics when they have them.
+    pub use_estimate_sh: bool,
+    /// Multiplies the estimate's SH (their units depend on the AR framework).
+    pub estimate_sh_scale: f64,
+    pub shadows: ShadowConfig,
+    pub contact_shadow: ContactShadowConfig,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ShadowConfig {
+    /// Shadow map for the directional light: objects shadow each other and the plane.
+    pub enabled: bool,
+    /// Shadow-map side, texels.
+    pub map_size: u32,
+    /// 0–1: how much of the directional light a shadow takes away on the plane.
+    pub strength: f64,
+    /// Spacing of the 2×2 filter taps in texels (soft edges; each tap is itself bilinear).
+    pub softness: f64,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ContactShadowConfig {
+    /// Ambient occlusion on the plane around each object's footprint.
+    pub enabled: bool,
+    /// 0–1: ambient light taken away right at the footprint.
+    pub strength: f64,
+    /// Falloff distance as a share of the footprint's shorter side.
+    pub radius: f64,
+}
+
+/// Camera effects matched to each background frame. They change RGB only, never a label.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Master switch: off leaves the rendered objects exactly as shaded.
+    pub enabled: bool,
+    /// Exposure jitter of the objects, EV range (uniform).
+    pub exposure_ev: [f64; 2],
+    /// Share of the light's colour cast the camera's white balance removes (uniform range;
+    /// for frames lit by a colour temperature, not by SH or an environment).
+    pub white_balance: [f64; 2],
+    /// Sensor noise on object pixels, as a multiple of the frame's own noise level.
+    pub noise: f64,
+    /// Exposure time, seconds (uniform range): motion blur from the camera's motion.
+    pub shutter_s: [f64; 2],
+    /// Gaussian defocus blur of the objects, σ in pixels (uniform range).
+    pub defocus_px: [f64; 2],
+    /// Encode the RGB JPEG at the background frame's own JPEG quality (estimated from its
+    /// quantization table) instead of `output.jpeg_quality`.
+    pub match_jpeg: bool,
+}
+
+/// Bounded random material changes, per object (constant through its sequence).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MaterialConfig {
+    /// Per-channel base-colour factor in [1 − t, 1 + t].
+    pub tint: f64,
+    /// Roughness multiplier range.
+    pub roughness_scale: [f64; 2],
+    /// Specular (F0) multiplier range.
+    pub specular_scale: [f64; 2],
+}
+
+impl Default for ShadowConfig {
+    fn default() -> Self {
+        ShadowConfig { enabled: true, map_size: 1024, strength: 0.85, softness: 2.0 }
+    }
+}
+
+impl Default for ContactShadowConfig {
+    fn default() -> Self {
+        ContactShadowConfig { enabled: true, strength: 0.6, radius: 0.35 }
+    }
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        CameraConfig {
+            enabled: true,
+            exposure_ev: [-0.3, 0.3],
+            white_balance: [0.5, 0.9],
+            noise: 1.0,
+            shutter_s: [1.0 / 120.0, 1.0 / 40.0],
+            defocus_px: [0.0, 0.8],
+            match_jpeg: true,
+        }
+    }
+}
+
+impl Default for MaterialConfig {
+    fn default() -> Self {
+        MaterialConfig { tint: 0.08, roughness_scale: [0.85, 1.15], specular_scale: [0.8, 1.2] }
+    }
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -173,6 +280,8 @@ impl Default for Config {
             sequences: SequenceConfig::default(),
             placement: PlacementConfig::default(),
             lighting: LightingConfig::default(),
+            camera: CameraConfig::default(),
+            materials: MaterialConfig::default(),
             render: RenderConfig::default(),
             output: OutputConfig::default(),
         }
@@ -193,7 +302,19 @@ impl Default for PlacementConfig {
 
 impl Default for LightingConfig {
     fn default() -> Self {
-        LightingConfig { default_direction: [0.35, -1.0, 0.25], ambient: 0.45, directional: 2.6 }
+        LightingConfig {
+            default_direction: [0.35, -1.0, 0.25],
+            ambient: 0.45,
+            directional: 2.6,
+            environment: None,
+            use_environment: true,
+            environment_rotation_deg: 0.0,
+            environment_exposure: 1.0,
+            use_estimate_sh: true,
+            estimate_sh_scale: 1.0,
+            shadows: ShadowConfig::default(),
+            contact_shadow: ContactShadowConfig::default(),
+        }
     }
 }
 
@@ -241,8 +362,26 @@ impl Config {
         if written.contains_key("out") {
             fix(&mut config.out, true);
         }
+        if let Some(env) = &mut config.lighting.environment {
+            fix(env, true);
+        }
         config.validate().with_context(|| format!("invalid config {}", path.display()))?;
         Ok(config)
+    }
+
+    /// The same config with every realism feature of the renderer off: uniform ambient and
+    /// one unshadowed directional light from the light estimate's intensity and temperature,
+    /// no environment, no shadow catcher, no camera effects, no material variation. Placements
+    /// do not depend on any of these, so both configs place the same objects.
+    pub fn without_realism(&self) -> Config {
+        let mut c = self.clone();
+        c.lighting.use_environment = false;
+        c.lighting.use_estimate_sh = false;
+        c.lighting.shadows.enabled = false;
+        c.lighting.contact_shadow.enabled = false;
+        c.camera.enabled = false;
+        c.materials = MaterialConfig { tint: 0.0, roughness_scale: [1.0, 1.0], specular_scale: [1.0, 1.0] };
+        c
     }
 
     /// The bundled defaults, with paths found from the current folder or the source tree.
@@ -295,6 +434,39 @@ impl Config {
         if self.output.max_in_flight == 0 {
             bail!("output.max_in_flight must be at least 1");
         }
+        let l = &self.lighting;
+        let unit = |v: f64| (0.0..=1.0).contains(&v);
+        if !(l.environment_exposure.is_finite() && l.environment_exposure >= 0.0 && l.estimate_sh_scale.is_finite() && l.estimate_sh_scale >= 0.0)
+            || !l.environment_rotation_deg.is_finite()
+        {
+            bail!("lighting.environment_exposure and lighting.estimate_sh_scale must be finite and ≥ 0, environment_rotation_deg finite");
+        }
+        if !(64..=8192).contains(&l.shadows.map_size) || !unit(l.shadows.strength) || !(l.shadows.softness.is_finite() && l.shadows.softness >= 0.0) {
+            bail!("lighting.shadows: map_size must be 64–8192, strength in [0, 1], softness ≥ 0");
+        }
+        if !unit(l.contact_shadow.strength) || !(l.contact_shadow.radius.is_finite() && l.contact_shadow.radius > 0.0) {
+            bail!("lighting.contact_shadow: strength in [0, 1], radius > 0");
+        }
+        let c = &self.camera;
+        let range = |name: &str, r: [f64; 2], lo: f64, hi: f64| -> Result<()> {
+            if !(r[0].is_finite() && r[1].is_finite() && lo <= r[0] && r[0] <= r[1] && r[1] <= hi) {
+                bail!("{name} = {r:?} must be a range [min, max] within [{lo}, {hi}]");
+            }
+            Ok(())
+        };
+        range("camera.exposure_ev", c.exposure_ev, -4.0, 4.0)?;
+        range("camera.white_balance", c.white_balance, 0.0, 1.0)?;
+        range("camera.shutter_s", c.shutter_s, 0.0, 0.25)?;
+        range("camera.defocus_px", c.defocus_px, 0.0, 8.0)?;
+        if !(c.noise.is_finite() && (0.0..=10.0).contains(&c.noise)) {
+            bail!("camera.noise must lie in [0, 10]");
+        }
+        let m = &self.materials;
+        if !(m.tint.is_finite() && (0.0..=0.5).contains(&m.tint)) {
+            bail!("materials.tint must lie in [0, 0.5]");
+        }
+        range("materials.roughness_scale", m.roughness_scale, 0.0, 4.0)?;
+        range("materials.specular_scale", m.specular_scale, 0.0, 4.0)?;
         let d = glam::DVec3::from_array(self.lighting.default_direction);
         if !d.is_finite() || d.length() < 1e-9 {
             bail!("lighting.default_direction must be a finite non-zero vector");

@@ -9,15 +9,20 @@ use crate::config::Config;
 use crate::config::TargetsKind;
 use crate::labels::{frame_labels, LabelInput};
 use crate::mobilepose;
-use crate::lighting::lighting_for;
+use crate::lighting::environment::Environment;
+use crate::lighting::{frame_lights, lighting_for, PreparedEnvironment};
 use crate::output::manifest::{self, Counts, Manifest, MeshInfo, PlacedInfo, SceneInfo, SequenceInfo};
 use crate::output::{self, FrameFiles};
 use crate::placement::{place, PlacedObject, PlacementRequest};
-use crate::render::{DrawInstance, FrameRequest, GpuContext, MeshHandle, RenderOutput, Renderer, Ticket};
+use crate::render::{
+    DrawInstance, EnvironmentHandle, FrameRequest, GpuContext, MaterialJitter, MeshHandle, PlaneHandle, RenderOutput, Renderer, ShadowCatcher,
+    Ticket,
+};
 use crate::rng;
 use crate::scene::Scene;
 use anyhow::{bail, Context, Result};
 use rand::Rng;
+use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
@@ -28,15 +33,21 @@ pub struct Job {
     pub scenes: Vec<Scene>,
     pub meshes: Vec<MeshAsset>,
     pub plans: Vec<SequencePlan>,
+    /// Per scene: its environment map (the config's wins over the scene's), if any.
+    pub environments: Vec<Option<Arc<PreparedEnvironment>>>,
     pub warnings: Vec<String>,
     pub placement_ms: f64,
 }
 
 pub struct SequencePlan {
     pub scene: usize,
+    /// Index of the sequence within its scene (the rng streams' key).
+    pub sequence: usize,
     pub name: String,
     pub frames: Vec<usize>,
     pub objects: Vec<PlacedObject>,
+    /// Per object: its material variation (constant through the sequence).
+    pub materials: Vec<MaterialJitter>,
 }
 
 /// Loads scenes and meshes (every input error surfaces here, before rendering).
@@ -99,11 +110,48 @@ pub fn plan(config: Config, scenes: Vec<Scene>, meshes: Vec<MeshAsset>, mut warn
                 config: &config.placement,
             };
             let objects = place(&request, &mut place_rng, &mut warnings).with_context(|| format!("placing objects for {}/{name}", scene.name))?;
-            plans.push(SequencePlan { scene: si, name, frames, objects });
+            let mut material_rng = rng::stream(config.seed, &scene.name, s, None, "materials");
+            let materials = objects.iter().map(|_| material_jitter(&config.materials, &mut material_rng)).collect();
+            plans.push(SequencePlan { scene: si, sequence: s, name, frames, objects, materials });
         }
     }
+    let environments = load_environments(&config, &scenes, &mut warnings)?;
     let placement_ms = t0.elapsed().as_secs_f64() * 1e3;
-    Ok(Job { config, scenes, meshes, plans, warnings, placement_ms })
+    Ok(Job { config, scenes, meshes, plans, environments, warnings, placement_ms })
+}
+
+fn material_jitter(cfg: &crate::config::MaterialConfig, rng: &mut impl Rng) -> MaterialJitter {
+    let mut pick = |r: [f64; 2]| if r[1] > r[0] { rng.random_range(r[0]..=r[1]) as f32 } else { r[0] as f32 };
+    let t = cfg.tint;
+    let tint = [pick([1.0 - t, 1.0 + t]), pick([1.0 - t, 1.0 + t]), pick([1.0 - t, 1.0 + t])];
+    MaterialJitter { tint, roughness: pick(cfg.roughness_scale), specular: pick(cfg.specular_scale) }
+}
+
+/// Loads each environment map once (the config's for every scene, else each scene's own).
+fn load_environments(config: &Config, scenes: &[Scene], warnings: &mut Vec<String>) -> Result<Vec<Option<Arc<PreparedEnvironment>>>> {
+    let mut loaded: HashMap<std::path::PathBuf, Arc<PreparedEnvironment>> = HashMap::new();
+    let mut out = Vec::new();
+    for scene in scenes {
+        let path = config.lighting.environment.clone().or_else(|| scene.environment.clone()).filter(|_| config.lighting.use_environment);
+        let Some(path) = path else {
+            out.push(None);
+            continue;
+        };
+        if !loaded.contains_key(&path) {
+            let env = Environment::load(&path, config.lighting.environment_rotation_deg)?;
+            if env.clamped > 0 {
+                warnings.push(format!(
+                    "environment {}: {} of {} pixels had negative values (lossy encoding); clamped to 0",
+                    path.display(),
+                    env.clamped,
+                    env.width * env.height
+                ));
+            }
+            loaded.insert(path.clone(), Arc::new(PreparedEnvironment::new(env, &config.lighting)));
+        }
+        out.push(Some(Arc::clone(&loaded[&path])));
+    }
+    Ok(out)
 }
 
 /// Stage timings, milliseconds summed over frames.
@@ -149,7 +197,7 @@ struct SubmittedFrame {
     plan: usize,
     index: usize,
     scene_frame: usize,
-    background: image::RgbImage,
+    background: Background,
 }
 
 impl SubmittedFrame {
@@ -163,21 +211,33 @@ struct RenderedFrame {
     plan: usize,
     index: usize,
     scene_frame: usize,
-    background: image::RgbImage,
+    background: Background,
     render: RenderOutput,
 }
 
-/// A renderer with the job's meshes uploaded, for frames of one size.
+/// A decoded background frame and what the camera effects need to know about it.
+pub struct Background {
+    pub image: image::RgbImage,
+    /// Its noise level (8-bit σ), when camera effects are on.
+    pub noise_sigma: f32,
+    /// Its JPEG quality, when it is a JPEG.
+    pub jpeg_quality: Option<u8>,
+}
+
+/// A renderer with the job's meshes uploaded, for frames of one size; scene planes and
+/// environment maps are uploaded when a scene first needs them.
 pub struct PreparedRenderer {
     pub renderer: Renderer,
     pub handles: Vec<MeshHandle>,
+    planes: HashMap<usize, Vec<(usize, PlaneHandle)>>,
+    environments: HashMap<usize, EnvironmentHandle>,
 }
 
 impl PreparedRenderer {
-    pub fn new(ctx: GpuContext, meshes: &[MeshAsset], width: u32, height: u32, msaa: u32) -> Result<Self> {
-        let mut renderer = Renderer::new(ctx, width, height, msaa)?;
-        let handles = meshes.iter().map(|m| renderer.add_mesh(m)).collect();
-        Ok(PreparedRenderer { renderer, handles })
+    pub fn new(ctx: GpuContext, job: &Job, width: u32, height: u32) -> Result<Self> {
+        let mut renderer = Renderer::new(ctx, width, height, job.config.render.msaa, job.config.lighting.shadows.map_size)?;
+        let handles = job.meshes.iter().map(|m| renderer.add_mesh(m)).collect();
+        Ok(PreparedRenderer { renderer, handles, planes: HashMap::new(), environments: HashMap::new() })
     }
 
     pub fn render(&mut self, job: &Job, plan: &SequencePlan, scene_frame: usize) -> Result<RenderOutput> {
@@ -188,31 +248,64 @@ impl PreparedRenderer {
     pub fn submit(&mut self, job: &Job, plan: &SequencePlan, scene_frame: usize) -> Result<Ticket> {
         let scene = &job.scenes[plan.scene];
         let frame = &scene.frames[scene_frame];
+        let lighting_cfg = &job.config.lighting;
         let instances: Vec<DrawInstance> = plan
             .objects
             .iter()
-            .map(|o| DrawInstance {
+            .zip(&plan.materials)
+            .map(|(o, m)| DrawInstance {
                 mesh: self.handles[o.mesh],
                 variant: o.variant,
                 world_from_object: o.world_from_object_scaled(),
                 id: o.id,
+                material: *m,
             })
             .collect();
+        let env = job.environments[plan.scene].as_deref();
+        let environment = match env {
+            Some(e) => Some(*self.environments.entry(plan.scene).or_insert_with(|| self.renderer.add_environment(&e.env))),
+            None => None,
+        };
+        let planes: Vec<(usize, PlaneHandle)> = match self.planes.get(&plan.scene) {
+            Some(p) => p.clone(),
+            None => {
+                let uploaded: Vec<(usize, PlaneHandle)> = scene
+                    .planes
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, p)| p.alignment == crate::scene::Alignment::Horizontal)
+                    .map(|(i, p)| (i, self.renderer.add_plane(&p.world_polygon(), p.normal(), &p.triangles())))
+                    .collect();
+                self.planes.insert(plan.scene, uploaded.clone());
+                uploaded
+            }
+        };
+        let handles: Vec<PlaneHandle> = planes.iter().map(|(_, h)| *h).collect();
+        let catcher = (lighting_cfg.shadows.enabled || lighting_cfg.contact_shadow.enabled).then(|| ShadowCatcher {
+            planes: &handles,
+            contact_strength: if lighting_cfg.contact_shadow.enabled { lighting_cfg.contact_shadow.strength as f32 } else { 0.0 },
+            contact_radius: lighting_cfg.contact_shadow.radius as f32,
+            support: plan.objects.iter().map(|o| (scene.planes[o.plane].world_point(glam::DVec2::ZERO), scene.planes[o.plane].normal())).collect(),
+        });
         self.renderer.submit(&FrameRequest {
             intrinsics: frame.intrinsics,
             world_from_camera: frame.world_from_camera,
-            lighting: lighting_for(&frame.light, &job.config.lighting),
+            lighting: lighting_for(&frame.light, lighting_cfg, env),
             instances: &instances,
+            environment,
+            shadow_catcher: catcher,
         })
     }
 }
 
-pub fn decode_background(path: &Path, width: u32, height: u32) -> Result<image::RgbImage> {
-    let img = image::open(path).with_context(|| format!("decoding frame image {}", path.display()))?.to_rgb8();
+pub fn decode_background(path: &Path, width: u32, height: u32, camera_effects: bool) -> Result<Background> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading frame image {}", path.display()))?;
+    let img = image::load_from_memory(&bytes).with_context(|| format!("decoding frame image {}", path.display()))?.to_rgb8();
     if img.dimensions() != (width, height) {
         bail!("frame image {} is {}×{}, the scene says {width}×{height}", path.display(), img.width(), img.height());
     }
-    Ok(img)
+    let noise_sigma = if camera_effects { crate::camera_effects::noise_sigma(img.as_raw(), width as usize, height as usize) } else { 0.0 };
+    Ok(Background { image: img, noise_sigma, jpeg_quality: crate::camera_effects::jpeg_quality(&bytes) })
 }
 
 /// Runs the job into `out`. `progress` shows a bar on stderr.
@@ -261,7 +354,7 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
         .enumerate()
         .flat_map(|(pi, p)| p.frames.iter().enumerate().map(move |(i, &f)| (pi, i, f)))
         .collect();
-    let (bg_tx, bg_rx) = crossbeam_channel::bounded::<(Result<image::RgbImage>, f64)>(4);
+    let (bg_tx, bg_rx) = crossbeam_channel::bounded::<(Result<Background>, f64)>(4);
     let decoder = {
         let job = Arc::clone(&job);
         let work = work.clone();
@@ -269,7 +362,7 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
             for (pi, _, f) in work {
                 let scene = &job.scenes[job.plans[pi].scene];
                 let t = Instant::now();
-                let img = decode_background(&scene.frames[f].image, scene.width, scene.height);
+                let img = decode_background(&scene.frames[f].image, scene.width, scene.height, job.config.camera.enabled);
                 if bg_tx.send((img, t.elapsed().as_secs_f64() * 1e3)).is_err() {
                     return;
                 }
@@ -332,7 +425,7 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
                         Some(c) => c,
                         None => GpuContext::new(job.config.render.backend)?,
                     };
-                    renderers.push((size, PreparedRenderer::new(c, &job.meshes, size.0, size.1, job.config.render.msaa)?));
+                    renderers.push((size, PreparedRenderer::new(c, &job, size.0, size.1)?));
                     renderers.len() - 1
                 }
             };
@@ -427,6 +520,34 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
     })
 }
 
+/// The frame's RGB: the background darkened by the shadow catcher, the objects composited
+/// over it with the camera effects (when on). Also the JPEG quality to encode it with when
+/// it must match the background's.
+pub fn composite_frame(job: &Job, plan: &SequencePlan, index: usize, scene_frame: usize, background: Background, render: &RenderOutput) -> (Vec<u8>, Option<u8>) {
+    let scene = &job.scenes[plan.scene];
+    let (w, h) = (render.width, render.height);
+    let noise_sigma = background.noise_sigma;
+    let jpeg = background.jpeg_quality;
+    let mut bg = background.image.into_raw();
+    if let Some(shade) = &render.shade {
+        crate::color::darken(&mut bg, shade);
+    }
+    let camera = &job.config.camera;
+    if !camera.enabled {
+        let mut rgb = vec![0u8; (w * h * 3) as usize];
+        composite_covered(&render.color, &render.coverage, w as usize, &bg, &mut rgb);
+        return (rgb, None);
+    }
+    let frame = &scene.frames[scene_frame];
+    let lights = frame_lights(&frame.light, &job.config.lighting, job.environments[plan.scene].as_deref());
+    let centres: Vec<glam::DVec3> = plan.objects.iter().map(|o| o.world_box.translation).collect();
+    let mut rng = rng::stream(job.config.seed, &scene.name, plan.sequence, Some(index), "camera");
+    let fx = crate::camera_effects::draw(camera, scene, scene_frame, &centres, lights.temperature_tint, noise_sigma, &mut rng);
+    let rgb = crate::camera_effects::composite(&render.color, &render.coverage, w as usize, &bg, &fx, &mut rng);
+    // The objects get the frame's own compression.
+    (rgb, jpeg.filter(|_| camera.match_jpeg).map(|q| q.clamp(30, 100)))
+}
+
 fn encode_and_write(job: &Job, dir: &Path, f: RenderedFrame) -> Result<FrameResult> {
     let plan = &job.plans[f.plan];
     let scene = &job.scenes[plan.scene];
@@ -434,8 +555,7 @@ fn encode_and_write(job: &Job, dir: &Path, f: RenderedFrame) -> Result<FrameResu
     let files = FrameFiles::new(f.index, cfg.rgb_format);
     let (w, h) = (f.render.width, f.render.height);
     let t0 = Instant::now();
-    let mut rgb = vec![0u8; (w * h * 3) as usize];
-    composite_covered(&f.render.color, &f.render.coverage, w as usize, f.background.as_raw(), &mut rgb);
+    let (rgb, jpeg_quality) = composite_frame(job, plan, f.index, f.scene_frame, f.background, &f.render);
     let labels = frame_labels(&LabelInput {
         scene,
         sequence: &plan.name,
@@ -449,7 +569,10 @@ fn encode_and_write(job: &Job, dir: &Path, f: RenderedFrame) -> Result<FrameResu
         mesh_bounds: &f.render.mesh_bounds,
     });
     let t1 = Instant::now();
-    let rgb_bytes = output::encode_rgb(&rgb, w, h, cfg)?;
+    let rgb_bytes = match jpeg_quality {
+        Some(q) => output::encode_rgb(&rgb, w, h, &crate::config::OutputConfig { jpeg_quality: q, ..cfg.clone() })?,
+        None => output::encode_rgb(&rgb, w, h, cfg)?,
+    };
     let mask = output::encode_mask(&f.render.ids, w, h)?;
     let nocs = output::encode_nocs(&f.render.nocs, w, h, cfg.exr_compression)?;
     let depth = output::encode_depth(&f.render.depth, w, h, cfg.exr_compression)?;

@@ -9,6 +9,7 @@
 pub mod assets;
 pub mod bench;
 pub mod bundled;
+pub mod camera_effects;
 pub mod check;
 pub mod color;
 pub mod composite;

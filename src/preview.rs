@@ -2,9 +2,8 @@
 //! lays them out as a contact sheet: RGB with projected box wireframes and keypoint numbers,
 //! mask overlay with mask boxes, NOCS, depth. One PNG per scene; no dataset is written.
 
-use crate::color::composite_covered;
 use crate::conventions::BOX_EDGES;
-use crate::generate::{decode_background, Job, PreparedRenderer};
+use crate::generate::{composite_frame, decode_background, Job, PreparedRenderer};
 use crate::labels::{frame_labels, FrameLabels, LabelInput};
 use crate::render::GpuContext;
 use anyhow::{bail, Context, Result};
@@ -124,16 +123,15 @@ pub fn preview(job: &Job, scene_index: usize, count: usize, out_dir: &Path) -> R
     let n = count.min(plan.frames.len());
     let picks: Vec<usize> = (0..n).map(|i| if n == 1 { 0 } else { i * (plan.frames.len() - 1) / (n - 1) }).collect();
     let ctx = GpuContext::new(job.config.render.backend)?;
-    let mut renderer = PreparedRenderer::new(ctx, &job.meshes, scene.width, scene.height, job.config.render.msaa)?;
+    let mut renderer = PreparedRenderer::new(ctx, job, scene.width, scene.height)?;
     let (w, h) = (scene.width, scene.height);
     let mut sheet = RgbImage::new(w * 4, h * n as u32);
     let mut all_labels = Vec::new();
     for (row, &pick) in picks.iter().enumerate() {
         let scene_frame = plan.frames[pick];
-        let background = decode_background(&scene.frames[scene_frame].image, w, h)?;
+        let background = decode_background(&scene.frames[scene_frame].image, w, h, job.config.camera.enabled)?;
         let out = renderer.render(job, plan, scene_frame)?;
-        let mut rgb = vec![0u8; (w * h * 3) as usize];
-        composite_covered(&out.color, &out.coverage, w as usize, background.as_raw(), &mut rgb);
+        let (rgb, _) = composite_frame(job, plan, pick, scene_frame, background, &out);
         let labels = frame_labels(&LabelInput {
             scene,
             sequence: &plan.name,
@@ -196,4 +194,37 @@ pub fn preview(job: &Job, scene_index: usize, count: usize, out_dir: &Path) -> R
     sheet.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).context("encoding the contact sheet")?;
     crate::output::write_atomic(&path, &png)?;
     Ok(PreviewResult { path, frames: n, labels: all_labels })
+}
+
+/// A side-by-side sheet: per row one frame rendered with realism off (`plain`) and on
+/// (`job`); the two jobs must share their placements (same seed, scenes and meshes).
+pub fn realism_sheet(plain: &Job, job: &Job, scene_index: usize, count: usize, out_dir: &Path, name: &str) -> Result<PathBuf> {
+    let plan = job.plans.iter().find(|p| p.scene == scene_index).context("the scene has no planned sequence")?;
+    let plain_plan = plain.plans.iter().find(|p| p.scene == scene_index).context("the scene has no planned sequence")?;
+    let scene = &job.scenes[scene_index];
+    if count == 0 {
+        bail!("preview needs at least one frame");
+    }
+    let n = count.min(plan.frames.len());
+    let picks: Vec<usize> = (0..n).map(|i| if n == 1 { 0 } else { i * (plan.frames.len() - 1) / (n - 1) }).collect();
+    let (w, h) = (scene.width, scene.height);
+    let mut on = PreparedRenderer::new(GpuContext::new(job.config.render.backend)?, job, w, h)?;
+    let mut off = PreparedRenderer::new(GpuContext::new(plain.config.render.backend)?, plain, w, h)?;
+    let mut sheet = RgbImage::new(w * 2, h * n as u32);
+    for (row, &pick) in picks.iter().enumerate() {
+        let scene_frame = plan.frames[pick];
+        for (col, (j, p, r)) in [(plain, plain_plan, &mut off), (job, plan, &mut on)].into_iter().enumerate() {
+            let background = decode_background(&scene.frames[scene_frame].image, w, h, j.config.camera.enabled)?;
+            let out = r.render(j, p, scene_frame)?;
+            let (rgb, _) = composite_frame(j, p, pick, scene_frame, background, &out);
+            let tile = RgbImage::from_raw(w, h, rgb).expect("size");
+            image::imageops::replace(&mut sheet, &tile, (col as u32 * w) as i64, (row as u32 * h) as i64);
+        }
+    }
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let path = out_dir.join(format!("{name}.realism.png"));
+    let mut png = Vec::new();
+    sheet.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).context("encoding the sheet")?;
+    crate::output::write_atomic(&path, &png)?;
+    Ok(path)
 }

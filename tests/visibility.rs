@@ -43,10 +43,19 @@ fn an_occluded_object_has_visibility_below_one() {
         world_box: standing_box(on, xz, yaw, size),
     };
     let objects = vec![object(1, near_xz, &stand), object(2, far_xz, plane)];
-    let plan = SequencePlan { scene: 0, name: "occlusion".into(), frames: vec![0], objects };
-    let job = Job { config: config.clone(), scenes: scenes.clone(), meshes: meshes.clone(), plans: vec![plan], warnings: vec![], placement_ms: 0.0 };
+    let materials = vec![Default::default(); objects.len()];
+    let plan = SequencePlan { scene: 0, sequence: 0, name: "occlusion".into(), frames: vec![0], objects, materials };
+    let job = Job {
+        config: config.clone(),
+        scenes: scenes.clone(),
+        meshes: meshes.clone(),
+        plans: vec![plan],
+        environments: vec![None],
+        warnings: vec![],
+        placement_ms: 0.0,
+    };
     let ctx = GpuContext::new(config.render.backend).unwrap();
-    let mut renderer = PreparedRenderer::new(ctx, &job.meshes, scene.width, scene.height, 4).unwrap();
+    let mut renderer = PreparedRenderer::new(ctx, &job, scene.width, scene.height).unwrap();
     let out = renderer.render(&job, &job.plans[0], 0).unwrap();
     let labels = frame_labels(&LabelInput {
         scene: &job.scenes[0],

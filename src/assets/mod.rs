@@ -109,6 +109,41 @@ impl MeshAsset {
     pub fn positions(&self) -> impl Iterator<Item = Vec3> + '_ {
         self.primitives.iter().flat_map(|p| p.vertices.iter().map(|v| Vec3::from_array(v.position)))
     }
+
+    /// A coarse copy of the surface for casting shadows (soft shadows need no detail): vertex
+    /// clustering on a grid of `cells` along the longest side. Each cell's vertices merge into
+    /// their mean; triangles that collapse are dropped. Positions and triangle indices.
+    pub fn shadow_proxy(&self, cells: u32) -> (Vec<Vec3>, Vec<u32>) {
+        let (lo, hi) = self.positions().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), p| (lo.min(p), hi.max(p)));
+        let size = (hi - lo).max_element().max(1e-9) / cells.max(1) as f32;
+        let mut cell_of: std::collections::HashMap<[i32; 3], u32> = std::collections::HashMap::new();
+        let mut sums: Vec<(Vec3, u32)> = Vec::new();
+        let mut indices = Vec::new();
+        for p in &self.primitives {
+            let ids: Vec<u32> = p
+                .vertices
+                .iter()
+                .map(|v| {
+                    let q = Vec3::from_array(v.position);
+                    let key = ((q - lo) / size).floor().as_ivec3().to_array();
+                    let id = *cell_of.entry(key).or_insert_with(|| {
+                        sums.push((Vec3::ZERO, 0));
+                        sums.len() as u32 - 1
+                    });
+                    sums[id as usize].0 += q;
+                    sums[id as usize].1 += 1;
+                    id
+                })
+                .collect();
+            for t in p.indices.chunks_exact(3) {
+                let [a, b, c] = [ids[t[0] as usize], ids[t[1] as usize], ids[t[2] as usize]];
+                if a != b && b != c && a != c {
+                    indices.extend_from_slice(&[a, b, c]);
+                }
+            }
+        }
+        (sums.into_iter().map(|(s, n)| s / n as f32).collect(), indices)
+    }
 }
 
 /// Raw geometry from a loader, in source coordinates, before the canonical transform.

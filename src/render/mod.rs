@@ -10,6 +10,12 @@
 //! 3. solo passes: the coverage of objects that others may occlude, counted by a compute
 //!    shader (the denominator of visibility);
 //! 4. one copy of all targets into one staging buffer, one map.
+//!
+//! Before them, a shadow pass renders the objects' depth from the directional light
+//! (orthographic, fitted to the objects); the main pass and the shadow-catcher pass look it
+//! up. The shadow-catcher pass draws the scene's horizontal planes into a one-channel target:
+//! how much the objects darken the real plane there (shadow and contact occlusion), 1 where
+//! there is no plane.
 
 pub mod gpu;
 
@@ -34,16 +40,41 @@ const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const COVERAGE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
 const ZBUFFER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const SOLO_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Uint;
+const SHADE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
+const SHADOW_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+const ENV_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
+/// Most contact-shadow footprints the plane pass takes (shaders/plane.wgsl).
+const MAX_FOOTPRINTS: usize = 32;
+/// Grid cells along a mesh's longest side for its shadow-casting proxy (~5 mm for a shoe).
+const SHADOW_PROXY_CELLS: u32 = 48;
 
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
 struct CameraUniform {
     view: [[f32; 4]; 4],
     proj: [[f32; 4]; 4],
+    light_view_proj: [[f32; 4]; 4],
     light_dir: [f32; 4],
     light_color: [f32; 4],
-    ambient: [f32; 4],
     camera_pos: [f32; 4],
+    shadow: [f32; 4],
+    env: [f32; 4],
+    sh: [[f32; 4]; 9],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct FootprintUniform {
+    centre_radius: [f32; 4],
+    axis_a: [f32; 4],
+    axis_b: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct PlaneUniform {
+    info: [f32; 4],
+    footprints: [FootprintUniform; MAX_FOOTPRINTS],
 }
 
 #[repr(C)]
@@ -53,6 +84,8 @@ struct InstanceUniform {
     normal_matrix: [[f32; 4]; 4],
     nocs: [f32; 4],
     id: [u32; 4],
+    tint: [f32; 4],
+    pbr_scale: [f32; 4],
 }
 
 #[repr(C)]
@@ -63,14 +96,77 @@ struct MaterialUniform {
     has: [u32; 4],
 }
 
-/// Lighting for one frame, already in linear RGB.
+/// Lighting for one frame, already in linear RGB (see `lighting`).
 #[derive(Clone, Copy, Debug)]
 pub struct Lighting {
     /// World direction the directional light travels in.
     pub direction: Vec3,
+    /// Its irradiance on a surface facing it.
     pub directional: Vec3,
-    pub ambient: Vec3,
+    /// Ambient irradiance SH divided by π (diffuse = albedo × Σ cₖ Yₖ(n)).
+    pub irradiance_sh: [Vec3; 9],
+    /// Radiance scale of the frame's environment map (0: reflect the SH instead).
+    pub environment_scale: f32,
+    /// Render the shadow map (objects shadow each other and the planes).
+    pub shadows: bool,
+    /// 0–1: share of the directional light a shadow removes.
+    pub shadow_strength: f32,
+    /// Spacing of the shadow filter taps, texels.
+    pub shadow_softness: f32,
+    /// Environment map rotation about +y, radians.
+    pub environment_rotation: f32,
 }
+
+impl Lighting {
+    /// A uniform ambient radiance and one directional light, no shadows.
+    pub fn simple(direction: Vec3, directional: Vec3, ambient: Vec3) -> Lighting {
+        let mut irradiance_sh = [Vec3::ZERO; 9];
+        // Radiance a everywhere: E/π = a, and Y₀₀ = 1/(2√π).
+        irradiance_sh[0] = ambient * 2.0 * std::f32::consts::PI.sqrt();
+        Lighting {
+            direction,
+            directional,
+            irradiance_sh,
+            environment_scale: 0.0,
+            shadows: false,
+            shadow_strength: 1.0,
+            shadow_softness: 1.0,
+            environment_rotation: 0.0,
+        }
+    }
+}
+
+/// Random material variation of one object (multipliers; 1 = as authored).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MaterialJitter {
+    pub tint: [f32; 3],
+    pub roughness: f32,
+    pub specular: f32,
+}
+
+impl Default for MaterialJitter {
+    fn default() -> Self {
+        MaterialJitter { tint: [1.0; 3], roughness: 1.0, specular: 1.0 }
+    }
+}
+
+/// The plane pass's settings for one frame.
+#[derive(Clone, Debug)]
+pub struct ShadowCatcher<'a> {
+    pub planes: &'a [PlaneHandle],
+    /// 0–1: ambient taken away right at a footprint (0: no contact shadows).
+    pub contact_strength: f32,
+    /// Falloff distance as a share of each footprint's shorter side.
+    pub contact_radius: f32,
+    /// The plane every object stands on (world point and unit normal), for its footprint.
+    pub support: Vec<(glam::DVec3, glam::DVec3)>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PlaneHandle(usize);
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EnvironmentHandle(usize);
 
 /// One object to draw.
 #[derive(Clone, Debug)]
@@ -81,6 +177,7 @@ pub struct DrawInstance {
     pub world_from_object: DMat4,
     /// Mask value, 1..=65535.
     pub id: u16,
+    pub material: MaterialJitter,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -93,6 +190,7 @@ pub struct Ticket {
     mapped: std::sync::mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>,
     needs_solo: Vec<bool>,
     mesh_bounds: Vec<Option<[f64; 4]>>,
+    shaded: bool,
     submit_ms: f64,
 }
 
@@ -101,6 +199,9 @@ pub struct FrameRequest<'a> {
     pub world_from_camera: DMat4,
     pub lighting: Lighting,
     pub instances: &'a [DrawInstance],
+    pub environment: Option<EnvironmentHandle>,
+    /// `None`: no plane pass (the background stays as it is).
+    pub shadow_catcher: Option<ShadowCatcher<'a>>,
 }
 
 /// Everything one frame produces, row-major, top row first.
@@ -116,6 +217,9 @@ pub struct RenderOutput {
     pub nocs: Vec<half::f16>,
     /// −Z in metres, 0 where nothing was rendered.
     pub depth: Vec<f32>,
+    /// How much darker the background looks there (255 = untouched), from the plane pass;
+    /// `None` when it did not run.
+    pub shade: Option<Vec<u8>>,
     /// Pixels each instance covers in the image when drawn alone (in `instances` order);
     /// `None` where no other object can hide it, so that it equals its visible mask pixels.
     pub solo_pixels: Vec<Option<u32>>,
@@ -149,6 +253,17 @@ struct GpuMesh {
     inv_diagonal: f32,
     /// Vertex positions (canonical frame), for tight screen rectangles.
     positions: Vec<Vec3>,
+    /// Bounding sphere (canonical frame), for fitting the shadow map.
+    bounding_centre: Vec3,
+    bounding_radius: f32,
+    /// The coarse copy the shadow pass draws (vertex buffer, index buffer, index count).
+    shadow_proxy: (wgpu::Buffer, wgpu::Buffer, u32),
+}
+
+struct GpuPlane {
+    vertex_buffer: wgpu::Buffer,
+    index_buffer: wgpu::Buffer,
+    count: u32,
 }
 
 /// Two staging buffers, so one frame can render while the previous one is read back.
@@ -156,8 +271,8 @@ struct Readback {
     buffers: [wgpu::Buffer; 2],
     next: usize,
     outstanding: [bool; 2],
-    /// (offset, padded bytes per row, bytes per pixel) for colour, id, nocs, depth, coverage.
-    layout: [(u64, u32, u32); 5],
+    /// (offset, padded bytes per row, bytes per pixel) for colour, id, nocs, depth, coverage, shade.
+    layout: [(u64, u32, u32); 6],
     counts_offset: u64,
 }
 
@@ -167,7 +282,20 @@ pub struct Renderer {
     height: u32,
     msaa: u32,
     camera_buffer: wgpu::Buffer,
-    camera_bind_group: wgpu::BindGroup,
+    /// One per environment map (0: none, a black 1×1 map).
+    camera_bind_groups: Vec<wgpu::BindGroup>,
+    camera_layout: wgpu::BindGroupLayout,
+    shadow_view: wgpu::TextureView,
+    shadow_sampler: wgpu::Sampler,
+    env_sampler: wgpu::Sampler,
+    env_levels: Vec<u32>,
+    shadow_camera_bind_group: wgpu::BindGroup,
+    shadow_pipeline: wgpu::RenderPipeline,
+    shadow_map_size: u32,
+    plane_pipeline: wgpu::RenderPipeline,
+    plane_buffer: wgpu::Buffer,
+    plane_bind_group: wgpu::BindGroup,
+    planes: Vec<GpuPlane>,
     instance_buffer: wgpu::Buffer,
     instance_bind_group: wgpu::BindGroup,
     material_layout: wgpu::BindGroupLayout,
@@ -192,6 +320,7 @@ struct Targets {
     color: wgpu::Texture,
     coverage_msaa: Option<wgpu::TextureView>,
     coverage: wgpu::Texture,
+    shade: wgpu::Texture,
     solo_array: wgpu::Texture,
     solo_layers: Vec<wgpu::TextureView>,
 }
@@ -201,8 +330,9 @@ fn align(n: u32, a: u32) -> u32 {
 }
 
 impl Renderer {
-    /// Builds pipelines and targets for `width × height` frames with `msaa` colour samples (1 or 4).
-    pub fn new(ctx: GpuContext, width: u32, height: u32, msaa: u32) -> Result<Renderer> {
+    /// Builds pipelines and targets for `width × height` frames with `msaa` colour samples (1 or 4)
+    /// and a `shadow_map_size`² shadow map.
+    pub fn new(ctx: GpuContext, width: u32, height: u32, msaa: u32, shadow_map_size: u32) -> Result<Renderer> {
         if width == 0 || height == 0 {
             bail!("cannot render a {width}×{height} image");
         }
@@ -219,7 +349,11 @@ impl Renderer {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let mesh_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("mesh.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(include_str!("../../shaders/mesh.wgsl"))),
+            source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(concat!(include_str!("../../shaders/lighting.wgsl"), include_str!("../../shaders/mesh.wgsl")))),
+        });
+        let plane_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("plane.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(concat!(include_str!("../../shaders/lighting.wgsl"), include_str!("../../shaders/plane.wgsl")))),
         });
         let count_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("count.wgsl"),
@@ -236,9 +370,53 @@ impl Renderer {
             count: None,
         };
         let vf = wgpu::ShaderStages::VERTEX_FRAGMENT;
+        let fragment = wgpu::ShaderStages::FRAGMENT;
         let camera_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("camera"),
-            entries: &[uniform_entry(0, vf, false)],
+            entries: &[
+                uniform_entry(0, vf, false),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: fragment,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Depth,
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: fragment,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 3,
+                    visibility: fragment,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 4,
+                    visibility: fragment,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
+        });
+        // The shadow pass renders into the shadow map, so its group 0 holds the uniform only.
+        let shadow_camera_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("shadow camera"),
+            entries: &[uniform_entry(0, wgpu::ShaderStages::VERTEX, false)],
+        });
+        let plane_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("plane"),
+            entries: &[uniform_entry(0, fragment, false)],
         });
         let instance_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("instance"),
@@ -282,10 +460,51 @@ impl Renderer {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let camera_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("camera"),
-            layout: &camera_layout,
+        let shadow_camera_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("shadow camera"),
+            layout: &shadow_camera_layout,
             entries: &[wgpu::BindGroupEntry { binding: 0, resource: camera_buffer.as_entire_binding() }],
+        });
+        let plane_buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("plane"),
+            size: std::mem::size_of::<PlaneUniform>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let plane_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("plane"),
+            layout: &plane_layout,
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: plane_buffer.as_entire_binding() }],
+        });
+        let shadow_view = device
+            .create_texture(&wgpu::TextureDescriptor {
+                label: Some("shadow map"),
+                size: wgpu::Extent3d { width: shadow_map_size, height: shadow_map_size, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: SHADOW_FORMAT,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+                view_formats: &[],
+            })
+            .create_view(&Default::default());
+        let shadow_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("shadow"),
+            address_mode_u: wgpu::AddressMode::ClampToEdge,
+            address_mode_v: wgpu::AddressMode::ClampToEdge,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            compare: Some(wgpu::CompareFunction::LessEqual),
+            ..Default::default()
+        });
+        let env_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("environment"),
+            address_mode_u: wgpu::AddressMode::Repeat,
+            address_mode_v: wgpu::AddressMode::ClampToEdge,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
+            ..Default::default()
         });
         let instance_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("instance"),
@@ -370,6 +589,58 @@ impl Renderer {
         // Coverage of the union of all objects: no depth test needed.
         let coverage_pipeline = make_pipeline("coverage", "fs_coverage", &[target(COVERAGE_FORMAT)], None, msaa);
         let solo_pipeline = make_pipeline("solo", "fs_solo", &[target(SOLO_FORMAT)], None, 1);
+        let shadow_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("shadow"),
+            layout: Some(&device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("shadow"),
+                bind_group_layouts: &[Some(&shadow_camera_layout), Some(&instance_layout)],
+                immediate_size: 0,
+            })),
+            vertex: wgpu::VertexState {
+                module: &mesh_shader,
+                entry_point: Some("vs_shadow"),
+                compilation_options: Default::default(),
+                buffers: &[Some(vertex_layout.clone())],
+            },
+            // Both faces cast: scans are often open.
+            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: SHADOW_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: wgpu::DepthBiasState { constant: 2, slope_scale: 2.0, clamp: 0.0 },
+            }),
+            multisample: Default::default(),
+            fragment: None,
+            multiview_mask: None,
+            cache: None,
+        });
+        let plane_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("shadow catcher"),
+            layout: Some(&device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("shadow catcher"),
+                bind_group_layouts: &[Some(&camera_layout), Some(&plane_layout)],
+                immediate_size: 0,
+            })),
+            vertex: wgpu::VertexState {
+                module: &plane_shader,
+                entry_point: Some("vs_plane"),
+                compilation_options: Default::default(),
+                buffers: &[Some(vertex_layout.clone())],
+            },
+            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+            depth_stencil: None,
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &plane_shader,
+                entry_point: Some("fs_plane"),
+                compilation_options: Default::default(),
+                targets: &[target(SHADE_FORMAT)],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
 
         let count_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("count"),
@@ -433,7 +704,7 @@ impl Renderer {
             offset += row as u64 * height as u64;
             entry
         };
-        let rb_layout = [layout_entry(4), layout_entry(2), layout_entry(8), layout_entry(4), layout_entry(1)];
+        let rb_layout = [layout_entry(4), layout_entry(2), layout_entry(8), layout_entry(4), layout_entry(1), layout_entry(1)];
         let counts_offset = offset;
         let staging = || {
             device.create_buffer(&wgpu::BufferDescriptor {
@@ -465,12 +736,24 @@ impl Renderer {
         if let Some(e) = pollster::block_on(scope.pop()) {
             bail!("GPU adapter {} ({}) cannot build arsynth's pipelines: {e}", ctx.adapter.name, ctx.adapter.backend);
         }
-        Ok(Renderer {
+        let mut renderer = Renderer {
             width,
             height,
             msaa,
             camera_buffer,
-            camera_bind_group,
+            camera_bind_groups: Vec::new(),
+            camera_layout,
+            shadow_view,
+            shadow_sampler,
+            env_sampler,
+            env_levels: Vec::new(),
+            shadow_camera_bind_group,
+            shadow_pipeline,
+            shadow_map_size,
+            plane_pipeline,
+            plane_buffer,
+            plane_bind_group,
+            planes: Vec::new(),
             instance_buffer,
             instance_bind_group,
             material_layout,
@@ -486,7 +769,77 @@ impl Renderer {
             readback,
             meshes: Vec::new(),
             ctx,
-        })
+        };
+        // Environment 0: none (black), so every frame binds the same layout.
+        let black = half::f16::from_f32(0.0);
+        renderer.upload_environment(&[(1, 1, vec![black, black, black, half::f16::ONE])]);
+        Ok(renderer)
+    }
+
+    /// Uploads an environment map (RGBA half mip chain, level 0 first) for
+    /// [`FrameRequest::environment`].
+    pub fn add_environment(&mut self, env: &crate::lighting::environment::Environment) -> EnvironmentHandle {
+        self.upload_environment(&env.mip_chain(1.0))
+    }
+
+    fn upload_environment(&mut self, levels: &[(u32, u32, Vec<half::f16>)]) -> EnvironmentHandle {
+        let (w, h, _) = levels[0];
+        let texture = self.ctx.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("environment"),
+            size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+            mip_level_count: levels.len() as u32,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: ENV_FORMAT,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        for (mip, (lw, lh, data)) in levels.iter().enumerate() {
+            self.ctx.queue.write_texture(
+                wgpu::TexelCopyTextureInfo { texture: &texture, mip_level: mip as u32, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+                bytemuck::cast_slice(data),
+                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(8 * lw), rows_per_image: Some(*lh) },
+                wgpu::Extent3d { width: *lw, height: *lh, depth_or_array_layers: 1 },
+            );
+        }
+        let view = texture.create_view(&Default::default());
+        let bind_group = self.ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("camera"),
+            layout: &self.camera_layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: self.camera_buffer.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&self.shadow_view) },
+                wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&self.shadow_sampler) },
+                wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&view) },
+                wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::Sampler(&self.env_sampler) },
+            ],
+        });
+        self.camera_bind_groups.push(bind_group);
+        self.env_levels.push(levels.len() as u32);
+        EnvironmentHandle(self.camera_bind_groups.len() - 1)
+    }
+
+    /// Uploads a plane for the shadow-catcher pass: a triangulated polygon in world
+    /// coordinates with its unit normal.
+    pub fn add_plane(&mut self, positions: &[glam::DVec3], normal: glam::DVec3, triangles: &[[u32; 3]]) -> PlaneHandle {
+        use wgpu::util::DeviceExt;
+        let n = normal.as_vec3().to_array();
+        let vertices: Vec<crate::assets::Vertex> =
+            positions.iter().map(|p| crate::assets::Vertex { position: p.as_vec3().to_array(), normal: n, uv: [0.0; 2] }).collect();
+        let indices: Vec<u32> = triangles.iter().flatten().copied().collect();
+        let device = &self.ctx.device;
+        let vertex_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("plane"),
+            contents: bytemuck::cast_slice(&vertices),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let index_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("plane"),
+            contents: bytemuck::cast_slice(&indices),
+            usage: wgpu::BufferUsages::INDEX,
+        });
+        self.planes.push(GpuPlane { vertex_buffer, index_buffer, count: indices.len() as u32 });
+        PlaneHandle(self.planes.len() - 1)
     }
 
     /// Uploads a mesh once: vertices, indices, textures (with mipmaps), material bind groups.
@@ -564,13 +917,36 @@ impl Renderer {
                 GpuMaterial { bind_group }
             })
             .collect();
+        let (proxy_positions, proxy_indices) = mesh.shadow_proxy(SHADOW_PROXY_CELLS);
+        let proxy_vertices: Vec<crate::assets::Vertex> =
+            proxy_positions.iter().map(|p| crate::assets::Vertex { position: p.to_array(), normal: [0.0, 1.0, 0.0], uv: [0.0; 2] }).collect();
+        let shadow_proxy = (
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("shadow proxy"),
+                contents: bytemuck::cast_slice(&proxy_vertices),
+                usage: wgpu::BufferUsages::VERTEX,
+            }),
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("shadow proxy"),
+                contents: bytemuck::cast_slice(&proxy_indices),
+                usage: wgpu::BufferUsages::INDEX,
+            }),
+            proxy_indices.len() as u32,
+        );
+        let positions: Vec<Vec3> = mesh.positions().collect();
+        let (lo, hi) = positions.iter().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+        let bounding_centre = (lo + hi) * 0.5;
+        let bounding_radius = positions.iter().map(|p| p.distance(bounding_centre)).fold(0.0f32, f32::max);
         self.meshes.push(GpuMesh {
             vertex_buffer,
             index_buffer,
             ranges,
             materials,
             inv_diagonal: (1.0 / mesh.box_size.length()) as f32,
-            positions: mesh.positions().collect(),
+            positions,
+            bounding_centre,
+            bounding_radius,
+            shadow_proxy,
         });
         MeshHandle(self.meshes.len() - 1)
     }
@@ -593,15 +969,36 @@ impl Renderer {
         let queue = &self.ctx.queue;
         let camera_from_world = req.world_from_camera.inverse();
         let eye = req.world_from_camera.transform_point3(glam::DVec3::ZERO).as_vec3();
+        let env = req.environment.map_or(0, |e| e.0);
+        if env >= self.camera_bind_groups.len() {
+            bail!("environment handle {env} was never uploaded");
+        }
+        let light_dir = req.lighting.direction.normalize_or(Vec3::NEG_Y);
+        let shadow_fit = if req.lighting.shadows { self.fit_shadow_map(req.instances, light_dir) } else { None };
+        let (light_view_proj, texel_m) = shadow_fit.unwrap_or((Mat4::IDENTITY, 0.0));
         let cam = CameraUniform {
             view: camera_from_world.as_mat4().to_cols_array_2d(),
             proj: req.intrinsics.clip_from_camera(self.width, self.height, NEAR, FAR).as_mat4().to_cols_array_2d(),
-            light_dir: req.lighting.direction.normalize_or(Vec3::NEG_Y).extend(0.0).to_array(),
+            light_view_proj: light_view_proj.to_cols_array_2d(),
+            light_dir: light_dir.extend(0.0).to_array(),
             light_color: req.lighting.directional.extend(0.0).to_array(),
-            ambient: req.lighting.ambient.extend(0.0).to_array(),
             camera_pos: eye.extend(1.0).to_array(),
+            shadow: [
+                if shadow_fit.is_some() { 1.0 } else { 0.0 },
+                texel_m,
+                1.0 / self.shadow_map_size as f32,
+                req.lighting.shadow_softness,
+            ],
+            env: [
+                if env == 0 { 0.0 } else { req.lighting.environment_scale },
+                self.env_levels[env] as f32,
+                req.lighting.environment_rotation,
+                req.lighting.shadow_strength,
+            ],
+            sh: req.lighting.irradiance_sh.map(|c| c.extend(0.0).to_array()),
         };
         queue.write_buffer(&self.camera_buffer, 0, bytemuck::bytes_of(&cam));
+        let camera_group = &self.camera_bind_groups[env];
         let mut instance_bytes = vec![0u8; UNIFORM_STRIDE as usize * n.max(1)];
         for (i, inst) in req.instances.iter().enumerate() {
             if inst.mesh.0 >= self.meshes.len() {
@@ -613,6 +1010,8 @@ impl Renderer {
                 normal_matrix: model.inverse().transpose().to_cols_array_2d(),
                 nocs: Vec4::new(self.meshes[inst.mesh.0].inv_diagonal, 0.0, 0.0, 0.0).to_array(),
                 id: [inst.id as u32, 0, 0, 0],
+                tint: Vec3::from_array(inst.material.tint).extend(1.0).to_array(),
+                pbr_scale: [inst.material.roughness, inst.material.specular, 1.0, 1.0],
             };
             let at = i * UNIFORM_STRIDE as usize;
             instance_bytes[at..at + std::mem::size_of::<InstanceUniform>()].copy_from_slice(bytemuck::bytes_of(&u));
@@ -620,6 +1019,30 @@ impl Renderer {
         queue.write_buffer(&self.instance_buffer, 0, &instance_bytes);
 
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
+        if shadow_fit.is_some() {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("shadow"),
+                color_attachments: &[],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.shadow_view,
+                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.shadow_pipeline);
+            pass.set_bind_group(0, &self.shadow_camera_bind_group, &[]);
+            for (i, inst) in req.instances.iter().enumerate() {
+                let mesh = &self.meshes[inst.mesh.0];
+                pass.set_bind_group(1, &self.instance_bind_group, &[(i as u64 * UNIFORM_STRIDE) as u32]);
+                let (vertices, indices, count) = &mesh.shadow_proxy;
+                pass.set_vertex_buffer(0, vertices.slice(..));
+                pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..*count, 0, 0..1);
+            }
+        }
         let t = &self.targets;
         let views = [
             t.id.create_view(&Default::default()),
@@ -651,8 +1074,52 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            self.draw_instances(&mut pass, &self.main_pipeline, req.instances, None);
+            self.draw_instances(&mut pass, camera_group, &self.main_pipeline, req.instances, None);
         }
+        let shaded = match &req.shadow_catcher {
+            Some(catcher) if !catcher.planes.is_empty() => {
+                let mut params = PlaneUniform::zeroed();
+                let footprints = self.footprints(req.instances, catcher);
+                // The planes are horizontal: their ambient and sun terms are the same everywhere.
+                let n = catcher.support.first().map_or(glam::DVec3::Y, |s| s.1).as_vec3();
+                let ambient = ambient_irradiance(&req.lighting.irradiance_sh, n).dot(LUMINANCE);
+                let sun = req.lighting.directional.dot(LUMINANCE) * n.dot(-light_dir).max(0.0) / std::f32::consts::PI;
+                params.info = [footprints.len() as f32, catcher.contact_strength, ambient, sun];
+                for (slot, f) in params.footprints.iter_mut().zip(footprints) {
+                    *slot = f;
+                }
+                queue.write_buffer(&self.plane_buffer, 0, bytemuck::bytes_of(&params));
+                let shade_view = t.shade.create_view(&Default::default());
+                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("shadow catcher"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view: &shade_view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::WHITE), store: wgpu::StoreOp::Store },
+                    })],
+                    depth_stencil_attachment: None,
+                    timestamp_writes: None,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                });
+                pass.set_pipeline(&self.plane_pipeline);
+                // Shadows and contact occlusion can only fall near the objects: the rest of
+                // the target stays 1 without running the fragment shader there.
+                let [x, y, w, h] = self.shade_rect(req, catcher, light_dir, &camera_from_world);
+                pass.set_scissor_rect(x, y, w, h);
+                pass.set_bind_group(0, camera_group, &[]);
+                pass.set_bind_group(1, &self.plane_bind_group, &[]);
+                for h in catcher.planes.iter().filter(|_| w > 0 && h > 0) {
+                    let plane = self.planes.get(h.0).context("plane handle was never uploaded")?;
+                    pass.set_vertex_buffer(0, plane.vertex_buffer.slice(..));
+                    pass.set_index_buffer(plane.index_buffer.slice(..), wgpu::IndexFormat::Uint32);
+                    pass.draw_indexed(0..plane.count, 0, 0..1);
+                }
+                true
+            }
+            _ => false,
+        };
         // Without MSAA the coverage is the main pass's own (the colour's alpha): no second pass.
         if let Some(msaa) = &t.coverage_msaa {
             let coverage_view = t.coverage.create_view(&Default::default());
@@ -670,7 +1137,7 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            self.draw_instances(&mut pass, &self.coverage_pipeline, req.instances, None);
+            self.draw_instances(&mut pass, camera_group, &self.coverage_pipeline, req.instances, None);
         }
         // An object no other object's screen rectangle reaches cannot be occluded: its
         // solo coverage is its visible coverage, counted from the id mask. Only the others
@@ -693,7 +1160,7 @@ impl Renderer {
             });
             let [x, y, w, h] = screen_rects[i];
             pass.set_scissor_rect(x, y, w, h);
-            self.draw_instances(&mut pass, &self.solo_pipeline, req.instances, Some(i));
+            self.draw_instances(&mut pass, camera_group, &self.solo_pipeline, req.instances, Some(i));
         }
         encoder.clear_buffer(&self.counts_buffer, 0, None);
         if needs_solo.iter().any(|b| *b) {
@@ -710,9 +1177,9 @@ impl Renderer {
         self.readback.outstanding[slot] = true;
         self.readback.next = 1 - slot;
         let staging = &self.readback.buffers[slot];
-        let targets = [&t.color, &t.id, &t.nocs, &t.depth_out, &t.coverage];
-        let copied = if t.coverage_msaa.is_some() { 5 } else { 4 };
-        for (texture, (offset, row, _)) in targets.into_iter().zip(self.readback.layout).take(copied) {
+        let targets = [&t.color, &t.id, &t.nocs, &t.depth_out, &t.coverage, &t.shade];
+        let copy = [true, true, true, true, t.coverage_msaa.is_some(), shaded];
+        for ((texture, (offset, row, _)), _) in targets.into_iter().zip(self.readback.layout).zip(copy).filter(|(_, c)| *c) {
             encoder.copy_texture_to_buffer(
                 texture.as_image_copy(),
                 wgpu::TexelCopyBufferInfo {
@@ -729,12 +1196,12 @@ impl Renderer {
             let _ = tx.send(r);
         });
         let submit_ms = started.elapsed().as_secs_f64() * 1e3;
-        Ok(Ticket { slot, submission, mapped: rx, needs_solo, mesh_bounds, submit_ms })
+        Ok(Ticket { slot, submission, mapped: rx, needs_solo, mesh_bounds, shaded, submit_ms })
     }
 
     /// Waits for a submitted frame and copies its targets out.
     pub fn collect(&mut self, ticket: Ticket) -> Result<RenderOutput> {
-        let Ticket { slot, submission, mapped, needs_solo, mesh_bounds, submit_ms } = ticket;
+        let Ticket { slot, submission, mapped, needs_solo, mesh_bounds, shaded, submit_ms } = ticket;
         let started = std::time::Instant::now();
         let n = needs_solo.len();
         let device = &self.ctx.device;
@@ -771,6 +1238,7 @@ impl Renderer {
             } else {
                 color.chunks_exact(4).map(|c| c[3]).collect()
             };
+            let shade: Option<Vec<u8>> = shaded.then(|| rows(&data, layout[5], w, h));
             let c = self.readback.counts_offset as usize;
             let counted: &[u32] = bytemuck::cast_slice::<u8, u32>(&data[c..c + 4 * n]);
             let solo_pixels: Vec<Option<u32>> = needs_solo.iter().zip(counted).map(|(&solo, &count)| solo.then_some(count)).collect();
@@ -782,6 +1250,7 @@ impl Renderer {
                 ids,
                 nocs,
                 depth,
+                shade,
                 solo_pixels,
                 mesh_bounds,
                 gpu_ms: submit_ms + (gpu_done - started).as_secs_f64() * 1e3,
@@ -793,8 +1262,112 @@ impl Renderer {
         Ok(out)
     }
 
-    fn draw_instances(&self, pass: &mut wgpu::RenderPass, pipelines: &[wgpu::RenderPipeline; 2], instances: &[DrawInstance], only: Option<usize>) {
-        pass.set_bind_group(0, &self.camera_bind_group, &[]);
+    /// Orthographic light view-projection around the objects' bounding spheres, and one
+    /// shadow texel in metres; `None` with nothing to cast.
+    fn fit_shadow_map(&self, instances: &[DrawInstance], light_dir: Vec3) -> Option<(Mat4, f32)> {
+        let spheres: Vec<(Vec3, f32)> = instances
+            .iter()
+            .map(|inst| {
+                let mesh = &self.meshes[inst.mesh.0];
+                let m = inst.world_from_object.as_mat4();
+                let scale = m.x_axis.truncate().length().max(m.y_axis.truncate().length()).max(m.z_axis.truncate().length());
+                (m.transform_point3(mesh.bounding_centre), mesh.bounding_radius * scale)
+            })
+            .collect();
+        if spheres.is_empty() {
+            return None;
+        }
+        let centre = spheres.iter().map(|s| s.0).sum::<Vec3>() / spheres.len() as f32;
+        let radius = spheres.iter().map(|(c, r)| c.distance(centre) + r).fold(0.0f32, f32::max).max(1e-3);
+        let up = if light_dir.y.abs() > 0.9 { Vec3::Z } else { Vec3::Y };
+        let eye = centre - light_dir * (radius + 1.0);
+        let view = Mat4::look_at_rh(eye, centre, up);
+        let proj = Mat4::orthographic_rh(-radius, radius, -radius, radius, 0.01, 2.0 * radius + 2.0);
+        Some((proj * view, 2.0 * radius / self.shadow_map_size as f32))
+    }
+
+    /// The pixel rectangle [x, y, w, h] where the objects can darken their planes: around
+    /// each object's footprint (contact reach) and its shadow cast along the light onto its
+    /// plane. The whole image when a point of it is behind the camera or there are several
+    /// planes (a shadow may fall on another one).
+    fn shade_rect(&self, req: &FrameRequest, catcher: &ShadowCatcher, light_dir: Vec3, camera_from_world: &DMat4) -> [u32; 4] {
+        let full = [0, 0, self.width, self.height];
+        if catcher.planes.len() != 1 {
+            return full;
+        }
+        let l = light_dir.as_dvec3();
+        let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        for (inst, (p0, n)) in req.instances.iter().zip(&catcher.support) {
+            let mesh = &self.meshes[inst.mesh.0];
+            let m = inst.world_from_object;
+            let scale = m.x_axis.truncate().length().max(m.y_axis.truncate().length()).max(m.z_axis.truncate().length());
+            let c = m.transform_point3(mesh.bounding_centre.as_dvec3());
+            let r = mesh.bounding_radius as f64 * scale;
+            let u = n.any_orthonormal_vector();
+            let v = n.cross(u);
+            let mut discs = vec![(c - *n * (c - *p0).dot(*n), r * (1.0 + 2.0 * catcher.contact_radius as f64))];
+            let ln = l.dot(*n);
+            if req.lighting.shadows && ln < -1e-3 {
+                let t = (*p0 - c).dot(*n) / ln;
+                discs.push((c + l * t, r / -ln + r));
+            }
+            for (centre, radius) in discs {
+                for (su, sv) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+                    let w = centre + (u * su + v * sv) * radius;
+                    let pc = camera_from_world.transform_point3(w);
+                    if -pc.z < NEAR {
+                        return full;
+                    }
+                    let Some(uv) = req.intrinsics.project(pc) else { return full };
+                    b = [b[0].min(uv.x), b[1].min(uv.y), b[2].max(uv.x), b[3].max(uv.y)];
+                }
+            }
+        }
+        if !b[0].is_finite() {
+            return [0, 0, 0, 0];
+        }
+        self.screen_rect(Some(b))
+    }
+
+    /// Each object's footprint on the plane it stands on: its box's lowest face projected
+    /// into the plane, for contact shadows.
+    fn footprints(&self, instances: &[DrawInstance], catcher: &ShadowCatcher) -> Vec<FootprintUniform> {
+        if catcher.contact_strength <= 0.0 {
+            return Vec::new();
+        }
+        instances
+            .iter()
+            .zip(&catcher.support)
+            .take(MAX_FOOTPRINTS)
+            .map(|(inst, (point, normal))| {
+                let mesh = &self.meshes[inst.mesh.0];
+                let m = inst.world_from_object;
+                let (lo, hi) = mesh.positions.iter().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+                let centre = m.transform_point3(((lo + hi) * 0.5).as_dvec3());
+                let on_plane = centre - *normal * (centre - *point).dot(*normal);
+                let flat = |v: glam::DVec3| v - *normal * v.dot(*normal);
+                let ax = flat(m.transform_vector3(glam::DVec3::X * ((hi.x - lo.x) * 0.5) as f64));
+                let az = flat(m.transform_vector3(glam::DVec3::Z * ((hi.z - lo.z) * 0.5) as f64));
+                let (ha, hb) = (ax.length(), az.length());
+                let radius = catcher.contact_radius as f64 * 2.0 * ha.min(hb);
+                FootprintUniform {
+                    centre_radius: on_plane.as_vec3().extend(radius.max(1e-3) as f32).to_array(),
+                    axis_a: ax.normalize_or_zero().as_vec3().extend(ha as f32).to_array(),
+                    axis_b: az.normalize_or_zero().as_vec3().extend(hb as f32).to_array(),
+                }
+            })
+            .collect()
+    }
+
+    fn draw_instances(
+        &self,
+        pass: &mut wgpu::RenderPass,
+        camera_group: &wgpu::BindGroup,
+        pipelines: &[wgpu::RenderPipeline; 2],
+        instances: &[DrawInstance],
+        only: Option<usize>,
+    ) {
+        pass.set_bind_group(0, camera_group, &[]);
         for (i, inst) in instances.iter().enumerate() {
             if only.is_some_and(|o| o != i) {
                 continue;
@@ -843,6 +1416,14 @@ impl Renderer {
     }
 }
 
+const LUMINANCE: Vec3 = Vec3::new(0.2126, 0.7152, 0.0722);
+
+/// CPU twin of the shaders' `ambient_irradiance` (lighting.wgsl).
+fn ambient_irradiance(sh: &[Vec3; 9], n: Vec3) -> Vec3 {
+    let y = crate::lighting::sh::basis(n.as_dvec3());
+    (0..9).map(|k| sh[k] * y[k] as f32).sum::<Vec3>().max(Vec3::ZERO)
+}
+
 fn targets_solo_array_view(t: &Targets) -> wgpu::TextureView {
     t.solo_array.create_view(&wgpu::TextureViewDescriptor {
         dimension: Some(wgpu::TextureViewDimension::D2Array),
@@ -886,6 +1467,7 @@ impl Targets {
             color: make("color", COLOR_FORMAT, 1, rt_copy, 1),
             coverage_msaa: (msaa > 1).then(|| make("coverage msaa", COVERAGE_FORMAT, msaa, rt, 1).create_view(&Default::default())),
             coverage: make("coverage", COVERAGE_FORMAT, 1, rt_copy, 1),
+            shade: make("shade", SHADE_FORMAT, 1, rt_copy, 1),
             solo_layers,
             solo_array,
         }

@@ -24,6 +24,10 @@ pub struct SceneFile {
     pub source: String,
     pub frames: Vec<FrameRecord>,
     pub planes: Vec<PlaneRecord>,
+    /// Optional equirectangular HDR environment (EXR) recorded with the session, relative to
+    /// the scene folder: reflections, and the lights of frames without SH.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub environment: Option<String>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -99,6 +103,7 @@ pub struct Scene {
     pub height: u32,
     pub frames: Vec<Frame>,
     pub planes: Vec<Plane>,
+    pub environment: Option<PathBuf>,
 }
 
 #[derive(Clone, Debug)]
@@ -122,6 +127,18 @@ pub struct Plane {
 impl Plane {
     pub fn normal(&self) -> DVec3 {
         self.world_from_plane.transform_vector3(DVec3::Y).normalize()
+    }
+    /// Triangles of the boundary polygon (indices into `polygon`), by ear clipping: ARKit
+    /// boundaries are simple but often not convex.
+    pub fn triangles(&self) -> Vec<[u32; 3]> {
+        let flat: Vec<f64> = self.polygon.iter().flat_map(|p| [p.x, p.y]).collect();
+        let idx = earcutr::earcut(&flat, &[], 2).unwrap_or_default();
+        idx.chunks_exact(3).map(|t| [t[0] as u32, t[1] as u32, t[2] as u32]).collect()
+    }
+
+    /// The boundary polygon in world coordinates.
+    pub fn world_polygon(&self) -> Vec<DVec3> {
+        self.polygon.iter().map(|p| self.world_point(*p)).collect()
     }
     pub fn world_point(&self, xz: DVec2) -> DVec3 {
         self.world_from_plane.transform_point3(DVec3::new(xz.x, 0.0, xz.y))
@@ -234,7 +251,13 @@ impl Scene {
             planes.push(resolve_plane(p).with_context(|| format!("plane {i} ({:?})", p.id))?);
         }
         let (width, height, _) = size.expect("at least one frame");
-        Ok(Scene { name: file.name, dir: dir.to_path_buf(), source: file.source, width, height, frames, planes })
+        let environment = file.environment.as_ref().map(|e| dir.join(e));
+        if let Some(e) = &environment {
+            if !e.is_file() {
+                bail!("environment {} does not exist", e.display());
+            }
+        }
+        Ok(Scene { name: file.name, dir: dir.to_path_buf(), source: file.source, width, height, frames, planes, environment })
     }
 
     pub fn horizontal_planes(&self) -> impl Iterator<Item = &Plane> {
@@ -307,6 +330,17 @@ mod tests {
         assert!(point_in_polygon(DVec2::new(0.5, 0.5), &sq));
         assert!(!point_in_polygon(DVec2::new(1.5, 0.5), &sq));
         assert!((polygon_area(&sq) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_concave_boundary_triangulates_to_its_area() {
+        // An L shape: area 3.
+        let poly: Vec<DVec2> = [(0.0, 0.0), (2.0, 0.0), (2.0, 1.0), (1.0, 1.0), (1.0, 2.0), (0.0, 2.0)].iter().map(|&(x, y)| DVec2::new(x, y)).collect();
+        let p = Plane { id: "l".into(), alignment: Alignment::Horizontal, world_from_plane: DMat4::IDENTITY, polygon: poly.clone() };
+        let tris = p.triangles();
+        assert_eq!(tris.len(), 4);
+        let area: f64 = tris.iter().map(|t| polygon_area(&[poly[t[0] as usize], poly[t[1] as usize], poly[t[2] as usize]]).abs()).sum();
+        assert!((area - 3.0).abs() < 1e-12);
     }
 
     #[test]

@@ -153,6 +153,7 @@ pub fn import(opts: &ImportOptions) -> Result<ImportReport> {
         ),
         frames: records_out,
         planes: planes.clone(),
+        environment: None,
     };
     let json = serde_json::to_vec_pretty(&scene).context("serializing the scene")?;
     crate::output::write_atomic(&out.join(SCENE_FILE), &json)?;
