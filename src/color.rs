@@ -166,6 +166,30 @@ mod tests {
     }
 
     #[test]
+    fn color_temperature_matches_the_published_planckian_locus() {
+        // CIE 1931 chromaticities of the Planckian radiator (Wyszecki & Stiles; the usual
+        // published table): 2700 K, 5000 K, 6500 K.
+        let published = [(2700.0, 0.4599, 0.4106), (5000.0, 0.3451, 0.3516), (6500.0, 0.3135, 0.3236)];
+        // xy → linear sRGB with the IEC 61966-2-1 matrix, written here independently.
+        let rgb = |x: f64, y: f64| {
+            let (cx, cy, cz) = (x / y, 1.0, (1.0 - x - y) / y);
+            DVec3::new(
+                3.2406 * cx - 1.5372 * cy - 0.4986 * cz,
+                -0.9689 * cx + 1.8758 * cy + 0.0415 * cz,
+                0.0557 * cx - 0.2040 * cy + 1.0570 * cz,
+            )
+        };
+        let white = rgb(published[2].1, published[2].2);
+        for (k, x, y) in published {
+            let want = rgb(x, y) / white;
+            let want = want / want.max_element();
+            let got = kelvin_to_linear_rgb(k);
+            let err = ((got - want) / want).abs().max_element();
+            assert!(err < 0.01, "{k} K: {got} vs published {want} ({:.2} %)", err * 100.0);
+        }
+    }
+
+    #[test]
     fn color_temperature_is_neutral_at_6500_and_warm_below() {
         let n = kelvin_to_linear_rgb(6500.0);
         assert!((n - DVec3::ONE).abs().max_element() < 1e-9);

@@ -483,13 +483,15 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
                 objects: p
                     .objects
                     .iter()
-                    .map(|o| PlacedInfo {
+                    .zip(&p.materials)
+                    .map(|(o, material)| PlacedInfo {
                         id: o.id,
                         mesh: job.meshes[o.mesh].id.clone(),
                         variant: o.variant.map(|v| job.meshes[o.mesh].variants[v].clone()),
                         world_rotation: crate::conventions::mat3_to_rows(&o.world_box.rotation),
                         world_translation: o.world_box.translation.to_array(),
                         scale: o.world_box.scale.to_array(),
+                        material: *material,
                     })
                     .collect(),
             })

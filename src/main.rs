@@ -140,6 +140,12 @@ enum Command {
         frames: usize,
         #[arg(long)]
         seed: Option<u64>,
+        /// Instead: a sheet of the same frames with realism off (left) and on (right).
+        #[arg(long)]
+        compare_realism: bool,
+        /// Light the scene with this equirectangular HDR environment (sets lighting.environment).
+        #[arg(long)]
+        environment: Option<PathBuf>,
     },
     /// Time the generate pipeline: frames/s and per-stage milliseconds.
     Bench {
@@ -344,7 +350,7 @@ fn run(cli: Cli) -> Result<()> {
                 s.rejected + job.cutouts.len() + job.distractors.len()
             );
         }
-        Command::Preview { scene, config, out, frames, seed } => {
+        Command::Preview { scene, config, out, frames, seed, compare_realism, environment } => {
             let mut config = load_config(&config)?;
             if let Some(s) = seed {
                 config.seed = s;
@@ -354,6 +360,9 @@ fn run(cli: Cli) -> Result<()> {
                 config.scenes = vec![SceneEntry { path: as_path }];
             }
             config.sequences.per_scene = 1;
+            if let Some(env) = environment {
+                config.lighting.environment = Some(env);
+            }
             let (scenes, meshes, warnings) = generate::load_inputs(&config)?;
             for w in &warnings {
                 eprintln!("warning: {w}");
@@ -365,6 +374,18 @@ fn run(cli: Cli) -> Result<()> {
                     scenes.iter().map(|s| s.name.as_str()).collect::<Vec<_>>()
                 ),
             };
+            if compare_realism {
+                let plain_config = config.without_realism();
+                let name = match &config.lighting.environment {
+                    Some(e) => format!("{}-{}", scenes[index].name, e.file_stem().and_then(|s| s.to_str()).unwrap_or("environment")),
+                    None => scenes[index].name.clone(),
+                };
+                let plain = generate::plan(plain_config, scenes.clone(), meshes.clone(), vec![])?;
+                let job = generate::plan(config, scenes, meshes, warnings)?;
+                let path = preview::realism_sheet(&plain, &job, index, frames, &out, &name)?;
+                println!("wrote {} ({frames} frames; left realism off, right on)", path.display());
+                return Ok(());
+            }
             let job = generate::plan(config, scenes, meshes, warnings)?;
             let result = preview::preview(&job, index, frames, &out)?;
             let objects: usize = result.labels.iter().map(|l| l.objects.len()).sum();

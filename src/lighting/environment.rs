@@ -179,6 +179,14 @@ mod tests {
                 assert!(env.rgb.iter().flatten().all(|v| *v >= 0.0));
                 let (dir, c) = env.sh().dominant_light().expect("indoor HDRIs have a brightest side");
                 assert!(dir.is_normalized() && c.max_element() > 0.0);
+                let cfg = crate::config::LightingConfig::default();
+                let p = crate::lighting::PreparedEnvironment::new(env.clone(), &cfg);
+                let l = crate::lighting::frame_lights(&crate::scene::LightEstimate::neutral(), &cfg, Some(&p));
+                let up = l.ambient.irradiance().eval(DVec3::Y) / std::f64::consts::PI;
+                eprintln!(
+                    "{}: {} negative pixels clamped; toward dominant light {:.2}; sun irradiance {:.2}, ambient up {:.2}, normalization {:.3}",
+                    path.file_name().unwrap().to_string_lossy(), env.clamped, dir, l.directional, up, p.normalization
+                );
                 n += 1;
             }
         }

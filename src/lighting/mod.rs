@@ -44,7 +44,8 @@ pub struct FrameLights {
 pub struct PreparedEnvironment {
     pub env: Environment,
     pub sh: Sh9,
-    /// Makes a white surface facing up as bright as under the config's neutral lights.
+    /// Makes white surfaces facing up and sideways as bright, on average, as under the
+    /// config's neutral lights.
     pub normalization: f64,
     /// Where its light comes from: toward the dominant light, world frame.
     pub dominant: Option<DVec3>,
@@ -53,10 +54,19 @@ pub struct PreparedEnvironment {
 impl PreparedEnvironment {
     pub fn new(env: Environment, cfg: &LightingConfig) -> Self {
         let sh = env.sh();
-        let up = sh.irradiance().eval(DVec3::Y).dot(LUMINANCE) / PI;
+        // Mean brightness of white surfaces facing up and sideways (what a camera sees of an
+        // object on a floor), over the upper directions of a 3×3×3 grid.
+        let dirs: Vec<DVec3> = (0..27)
+            .map(|i| DVec3::new((i % 3) as f64 - 1.0, ((i / 3) % 3) as f64 - 1.0, (i / 9) as f64 - 1.0))
+            .filter(|v| v.length() > 0.5 && v.y >= 0.0)
+            .map(|v| v.normalize())
+            .collect();
+        let mean = |f: &dyn Fn(DVec3) -> f64| dirs.iter().map(|d| f(*d)).sum::<f64>() / dirs.len() as f64;
+        let irradiance = sh.irradiance();
+        let env_mean = mean(&|d| irradiance.eval(d).dot(LUMINANCE) / PI);
         let default_toward = -DVec3::from_array(cfg.default_direction).normalize();
-        let reference = cfg.ambient + cfg.directional * default_toward.y.max(0.0) / PI;
-        let normalization = if up > 1e-12 { reference / up } else { 1.0 };
+        let reference = mean(&|d| cfg.ambient + cfg.directional * d.dot(default_toward).max(0.0) / PI);
+        let normalization = if env_mean > 1e-12 { reference / env_mean } else { 1.0 };
         let dominant = sh.dominant_light().map(|(d, _)| d);
         PreparedEnvironment { env, sh, normalization, dominant }
     }
@@ -71,9 +81,9 @@ pub fn frame_lights(estimate: &LightEstimate, cfg: &LightingConfig, env: Option<
     // Takes the dominant light out of an SH radiance: along `toward` when given.
     let split = |radiance: Sh9, toward: Option<DVec3>| -> FrameLights {
         let toward = toward.or_else(|| radiance.dominant_light().map(|(d, _)| d)).unwrap_or(-DVec3::from_array(cfg.default_direction).normalize());
-        let sun = radiance.fit_directional(toward);
+        let (ambient, sun) = radiance.split_directional(toward);
         FrameLights {
-            ambient: radiance.without_directional(toward, sun),
+            ambient,
             direction: -toward,
             directional: sun,
             environment_scale: env_scale,
@@ -159,12 +169,18 @@ mod tests {
     #[test]
     fn an_environment_is_normalized_to_the_neutral_brightness() {
         let cfg = LightingConfig::default();
-        let env = Environment::from_fn(64, 32, |d| DVec3::splat(40.0) * (1.0 + d.y));
-        let p = PreparedEnvironment::new(env, &cfg);
-        let l = frame_lights(&LightEstimate::neutral(), &cfg, Some(&p));
-        let up = (l.ambient.irradiance().eval(DVec3::Y) / PI + l.directional * (-l.direction).y.max(0.0) / PI).dot(LUMINANCE);
-        let reference = cfg.ambient + cfg.directional * (-DVec3::from_array(cfg.default_direction).normalize()).y / PI;
-        assert!((up - reference).abs() < 0.02 * reference, "{up} vs {reference}");
-        assert!(l.direction.y < -0.9, "a sky brighter above lights from above: {}", l.direction);
+        // Two skies of very different absolute brightness light the scene alike.
+        let dim = PreparedEnvironment::new(Environment::from_fn(64, 32, |d| DVec3::splat(0.4) * (1.0 + d.y)), &cfg);
+        let bright = PreparedEnvironment::new(Environment::from_fn(64, 32, |d| DVec3::splat(400.0) * (1.0 + d.y)), &cfg);
+        let a = frame_lights(&LightEstimate::neutral(), &cfg, Some(&dim));
+        let b = frame_lights(&LightEstimate::neutral(), &cfg, Some(&bright));
+        // (The maps are stored as f32: equal to float precision.)
+        assert!((a.directional - b.directional).abs().max_element() < 1e-5, "{} vs {}", a.directional, b.directional);
+        assert!((ambient_up(&a) - ambient_up(&b)).abs().max_element() < 1e-5);
+        assert!((dim.normalization / bright.normalization / 1000.0 - 1.0).abs() < 1e-5);
+        assert!(a.direction.y < -0.9, "a sky brighter above lights from above: {}", a.direction);
+        // Half the lumens, half the light.
+        let half = frame_lights(&LightEstimate { ambient_intensity: 500.0, ..LightEstimate::neutral() }, &cfg, Some(&dim));
+        assert!((ambient_up(&half) * 2.0 - ambient_up(&a)).abs().max_element() < 1e-9);
     }
 }

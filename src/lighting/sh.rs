@@ -87,6 +87,43 @@ impl Sh9 {
         ((1..9).map(|k| self.0[k] * y[k]).sum::<DVec3>() / yy).max(DVec3::ZERO)
     }
 
+    /// Splits this radiance into an ambient SH and a delta light from `toward_light`. The
+    /// light is the least-squares fit, scaled down where needed so that what remains is still
+    /// an ambient: at least half the mean radiance, and in every direction at least a quarter
+    /// of the irradiance there was. A broad source (a window, a softbox) is not a delta: all
+    /// of its anisotropy in one light would leave the shadows black.
+    pub fn split_directional(&self, toward_light: DVec3) -> (Sh9, DVec3) {
+        let c = self.fit_directional(toward_light);
+        let lum = |v: DVec3| v.dot(LUMINANCE);
+        // The 26 directions of a 3×3×3 grid around the origin.
+        let dirs: Vec<DVec3> = (0..27)
+            .map(|i| DVec3::new((i % 3) as f64 - 1.0, ((i / 3) % 3) as f64 - 1.0, (i / 9) as f64 - 1.0))
+            .filter(|v| v.length() > 0.5)
+            .map(|v| v.normalize())
+            .collect();
+        let before: Vec<f64> = dirs.iter().map(|d| lum(self.irradiance().eval(*d))).collect();
+        let ok = |k: f64| {
+            let rest = self.without_directional(toward_light, c * k);
+            let e = rest.irradiance();
+            lum(rest.0[0]) >= 0.5 * lum(self.0[0]) && dirs.iter().zip(&before).all(|(d, b)| lum(e.eval(*d)) >= 0.25 * b.max(0.0))
+        };
+        let k = if ok(1.0) {
+            1.0
+        } else {
+            let (mut lo, mut hi) = (0.0, 1.0);
+            for _ in 0..30 {
+                let mid = 0.5 * (lo + hi);
+                if ok(mid) {
+                    lo = mid
+                } else {
+                    hi = mid
+                }
+            }
+            lo
+        };
+        (self.without_directional(toward_light, c * k), c * k)
+    }
+
     /// This SH without a delta light of colour `c` from `toward_light`; the constant term is
     /// kept ≥ 0 so that what remains is still a plausible ambient.
     pub fn without_directional(&self, toward_light: DVec3, c: DVec3) -> Sh9 {

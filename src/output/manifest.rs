@@ -78,6 +78,9 @@ pub struct PlacedInfo {
     pub world_rotation: [[f64; 3]; 3],
     pub world_translation: [f64; 3],
     pub scale: [f64; 3],
+    /// Its material variation (base-colour tint, roughness and specular multipliers).
+    #[serde(default)]
+    pub material: crate::render::MaterialJitter,
 }
 
 impl SceneInfo {

@@ -248,6 +248,7 @@ mod tests {
                 world_rotation: [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]],
                 world_translation: [1.0, -1.3, 0.5],
                 scale: [0.1, 0.08, 0.28],
+                material: Default::default(),
             }],
         };
         let cats = BTreeMap::from([("m".to_string(), "shoe".to_string())]);
