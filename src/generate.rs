@@ -229,7 +229,7 @@ pub struct Background {
 pub struct PreparedRenderer {
     pub renderer: Renderer,
     pub handles: Vec<MeshHandle>,
-    planes: HashMap<usize, Vec<(usize, PlaneHandle)>>,
+    planes: HashMap<usize, Vec<PlaneHandle>>,
     environments: HashMap<usize, EnvironmentHandle>,
 }
 
@@ -266,21 +266,17 @@ impl PreparedRenderer {
             Some(e) => Some(*self.environments.entry(plan.scene).or_insert_with(|| self.renderer.add_environment(&e.env))),
             None => None,
         };
-        let planes: Vec<(usize, PlaneHandle)> = match self.planes.get(&plan.scene) {
+        let handles: Vec<PlaneHandle> = match self.planes.get(&plan.scene) {
             Some(p) => p.clone(),
             None => {
-                let uploaded: Vec<(usize, PlaneHandle)> = scene
-                    .planes
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, p)| p.alignment == crate::scene::Alignment::Horizontal)
-                    .map(|(i, p)| (i, self.renderer.add_plane(&p.world_polygon(), p.normal(), &p.triangles())))
+                let uploaded: Vec<PlaneHandle> = scene
+                    .horizontal_planes()
+                    .map(|p| self.renderer.add_plane(&p.world_polygon(), p.normal(), &p.triangles()))
                     .collect();
                 self.planes.insert(plan.scene, uploaded.clone());
                 uploaded
             }
         };
-        let handles: Vec<PlaneHandle> = planes.iter().map(|(_, h)| *h).collect();
         let catcher = (lighting_cfg.shadows.enabled || lighting_cfg.contact_shadow.enabled).then(|| ShadowCatcher {
             planes: &handles,
             contact_strength: if lighting_cfg.contact_shadow.enabled { lighting_cfg.contact_shadow.strength as f32 } else { 0.0 },
@@ -470,7 +466,7 @@ pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
             objects,
             placed_objects: job.plans.iter().map(|p| p.objects.len()).sum(),
         },
-        scenes: job.scenes.iter().map(SceneInfo::of).collect(),
+        scenes: job.scenes.iter().zip(&job.environments).map(|(s, e)| SceneInfo::of(s, e.as_ref().map(|e| e.env.path.as_path()))).collect(),
         meshes: job.meshes.iter().map(MeshInfo::of).collect(),
         sequences: job
             .plans

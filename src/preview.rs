@@ -113,6 +113,12 @@ pub struct PreviewResult {
     pub labels: Vec<FrameLabels>,
 }
 
+/// `count` indices spread evenly over `0..len`, first and last included.
+fn spread(count: usize, len: usize) -> Vec<usize> {
+    let n = count.min(len);
+    (0..n).map(|i| if n == 1 { 0 } else { i * (len - 1) / (n - 1) }).collect()
+}
+
 /// Renders `count` frames of the first sequence of scene `scene_index` into a contact sheet.
 pub fn preview(job: &Job, scene_index: usize, count: usize, out_dir: &Path) -> Result<PreviewResult> {
     let plan = job.plans.iter().find(|p| p.scene == scene_index).context("the scene has no planned sequence")?;
@@ -120,8 +126,8 @@ pub fn preview(job: &Job, scene_index: usize, count: usize, out_dir: &Path) -> R
     if count == 0 {
         bail!("preview needs at least one frame");
     }
-    let n = count.min(plan.frames.len());
-    let picks: Vec<usize> = (0..n).map(|i| if n == 1 { 0 } else { i * (plan.frames.len() - 1) / (n - 1) }).collect();
+    let picks = spread(count, plan.frames.len());
+    let n = picks.len();
     let ctx = GpuContext::new(job.config.render.backend)?;
     let mut renderer = PreparedRenderer::new(ctx, job, scene.width, scene.height)?;
     let (w, h) = (scene.width, scene.height);
@@ -205,8 +211,8 @@ pub fn realism_sheet(plain: &Job, job: &Job, scene_index: usize, count: usize, o
     if count == 0 {
         bail!("preview needs at least one frame");
     }
-    let n = count.min(plan.frames.len());
-    let picks: Vec<usize> = (0..n).map(|i| if n == 1 { 0 } else { i * (plan.frames.len() - 1) / (n - 1) }).collect();
+    let picks = spread(count, plan.frames.len());
+    let n = picks.len();
     let (w, h) = (scene.width, scene.height);
     let mut on = PreparedRenderer::new(GpuContext::new(job.config.render.backend)?, job, w, h)?;
     let mut off = PreparedRenderer::new(GpuContext::new(plain.config.render.backend)?, plain, w, h)?;

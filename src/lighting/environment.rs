@@ -7,7 +7,6 @@
 
 use super::sh::{basis, Sh9};
 use anyhow::{bail, Context, Result};
-use exr::prelude::*;
 use glam::DVec3;
 use std::path::{Path, PathBuf};
 
@@ -26,21 +25,8 @@ pub struct Environment {
 
 impl Environment {
     pub fn load(path: &Path, rotation_deg: f64) -> Result<Environment> {
-        let image = read()
-            .no_deep_data()
-            .largest_resolution_level()
-            .rgb_channels(
-                |res, _| (res.width(), res.height(), vec![[0f32; 3]; res.width() * res.height()]),
-                |img: &mut (usize, usize, Vec<[f32; 3]>), pos, (r, g, b): (f32, f32, f32)| {
-                    let w = img.0;
-                    img.2[pos.y() * w + pos.x()] = [r, g, b];
-                },
-            )
-            .first_valid_layer()
-            .all_attributes()
-            .from_file(path)
+        let (width, height, mut rgb) = crate::output::read_exr_rgb(path)
             .with_context(|| format!("reading environment {} (an equirectangular RGB EXR)", path.display()))?;
-        let (width, height, mut rgb) = image.layer_data.channel_data.pixels;
         if width < 4 || height < 2 {
             bail!("environment {} is {width}×{height}; too small", path.display());
         }

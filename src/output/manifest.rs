@@ -45,6 +45,8 @@ pub struct SceneInfo {
     pub width: u32,
     pub height: u32,
     pub source: String,
+    /// The environment map that lit it (the config's or the scene's), if any.
+    pub environment: Option<String>,
 }
 
 #[derive(Serialize)]
@@ -84,8 +86,9 @@ pub struct PlacedInfo {
 }
 
 impl SceneInfo {
-    pub fn of(scene: &Scene) -> Self {
+    pub fn of(scene: &Scene, environment: Option<&std::path::Path>) -> Self {
         SceneInfo {
+            environment: environment.map(|p| p.display().to_string()),
             name: scene.name.clone(),
             path: scene.dir.display().to_string(),
             frames: scene.frames.len(),

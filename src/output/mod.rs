@@ -158,6 +158,11 @@ pub fn encode_npy(data: &[f32], shape: &[u64]) -> Result<Vec<u8>> {
 
 /// Reads a NOCS EXR back (for tests, checks and previews): RGB per pixel.
 pub fn read_nocs(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>)> {
+    read_exr_rgb(path).with_context(|| format!("reading NOCS {}", path.display()))
+}
+
+/// The R, G, B channels of an EXR's first valid layer, row-major.
+pub fn read_exr_rgb(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>)> {
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
@@ -172,8 +177,7 @@ pub fn read_nocs(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>)> {
         .all_attributes()
         // Callers read many files in parallel: one thread per file avoids contention.
         .non_parallel()
-        .from_file(path)
-        .with_context(|| format!("reading NOCS {}", path.display()))?;
+        .from_file(path)?;
     Ok(image.layer_data.channel_data.pixels)
 }
 
