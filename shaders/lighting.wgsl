@@ -9,7 +9,8 @@ struct Camera {
     light_dir: vec4<f32>,     // world direction the light travels in
     light_color: vec4<f32>,   // irradiance of the directional light, linear RGB
     camera_pos: vec4<f32>,    // world
-    // x: shadows on (1) / off (0), y: one shadow texel in metres, z: 1 / map size, w: filter spacing in texels
+    // x: depth bias in shadow NDC (0: shadows off), y: one shadow texel in metres, z: 1 / map size,
+    // w: filter spacing in texels
     shadow: vec4<f32>,
     // x: environment radiance scale (0: none), y: its mip levels, z: its rotation (rad), w: shadow strength
     env: vec4<f32>,
@@ -55,7 +56,7 @@ fn shadow_visibility(world_pos: vec3<f32>, n: vec3<f32>) -> f32 {
         return 1.0;
     }
     let s = camera.shadow.z * camera.shadow.w * 0.5;
-    let z = ndc.z - 0.002;
+    let z = ndc.z - camera.shadow.x;
     let lit = textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(-s, -s), z)
         + textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(s, -s), z)
         + textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(-s, s), z)

@@ -45,6 +45,10 @@ const SHADOW_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const ENV_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
 /// Most contact-shadow footprints the plane pass takes (shaders/plane.wgsl).
 const MAX_FOOTPRINTS: usize = 32;
+/// How far behind the objects (along the light) the shadow map still sees receivers, metres.
+const SHADOW_REACH_M: f32 = 30.0;
+/// Depth bias of shadow lookups, metres along the light (with the normal offset, against acne).
+const SHADOW_BIAS_M: f32 = 0.004;
 /// Grid cells along a mesh's longest side for its shadow-casting proxy (~5 mm for a shoe).
 const SHADOW_PROXY_CELLS: u32 = 48;
 
@@ -975,7 +979,7 @@ impl Renderer {
         }
         let light_dir = req.lighting.direction.normalize_or(Vec3::NEG_Y);
         let shadow_fit = if req.lighting.shadows { self.fit_shadow_map(req.instances, light_dir) } else { None };
-        let (light_view_proj, texel_m) = shadow_fit.unwrap_or((Mat4::IDENTITY, 0.0));
+        let (light_view_proj, texel_m, bias) = shadow_fit.unwrap_or((Mat4::IDENTITY, 0.0, 0.0));
         let cam = CameraUniform {
             view: camera_from_world.as_mat4().to_cols_array_2d(),
             proj: req.intrinsics.clip_from_camera(self.width, self.height, NEAR, FAR).as_mat4().to_cols_array_2d(),
@@ -984,7 +988,8 @@ impl Renderer {
             light_color: req.lighting.directional.extend(0.0).to_array(),
             camera_pos: eye.extend(1.0).to_array(),
             shadow: [
-                if shadow_fit.is_some() { 1.0 } else { 0.0 },
+                // > 0 turns shadows on.
+                bias,
                 texel_m,
                 1.0 / self.shadow_map_size as f32,
                 req.lighting.shadow_softness,
@@ -1262,9 +1267,9 @@ impl Renderer {
         Ok(out)
     }
 
-    /// Orthographic light view-projection around the objects' bounding spheres, and one
-    /// shadow texel in metres; `None` with nothing to cast.
-    fn fit_shadow_map(&self, instances: &[DrawInstance], light_dir: Vec3) -> Option<(Mat4, f32)> {
+    /// Orthographic light view-projection around the objects' bounding spheres, one shadow
+    /// texel in metres and the depth bias in NDC units; `None` with nothing to cast.
+    fn fit_shadow_map(&self, instances: &[DrawInstance], light_dir: Vec3) -> Option<(Mat4, f32, f32)> {
         let spheres: Vec<(Vec3, f32)> = instances
             .iter()
             .map(|inst| {
@@ -1282,8 +1287,11 @@ impl Renderer {
         let up = if light_dir.y.abs() > 0.9 { Vec3::Z } else { Vec3::Y };
         let eye = centre - light_dir * (radius + 1.0);
         let view = Mat4::look_at_rh(eye, centre, up);
-        let proj = Mat4::orthographic_rh(-radius, radius, -radius, radius, 0.01, 2.0 * radius + 2.0);
-        Some((proj * view, 2.0 * radius / self.shadow_map_size as f32))
+        // Far reaches well past the objects: under a low sun their shadows fall far along the
+        // light, and plane points beyond the far plane would read as lit.
+        let (near, far) = (0.01, 2.0 * radius + 1.0 + SHADOW_REACH_M);
+        let proj = Mat4::orthographic_rh(-radius, radius, -radius, radius, near, far);
+        Some((proj * view, 2.0 * radius / self.shadow_map_size as f32, SHADOW_BIAS_M / (far - near)))
     }
 
     /// The pixel rectangle [x, y, w, h] where the objects can darken their planes: around
