@@ -44,7 +44,7 @@ enum Command {
         /// The session's `geometry.pbdata` (length-prefixed ARFrame records).
         #[arg(long)]
         geometry: PathBuf,
-        /// Folder of the video's frames, one image per record in name order
+        /// Folder of the video's frames, one image per record, in order (by number when the names are numbers)
         /// (`ffmpeg -i video.MOV -start_number 0 -q:v 2 DIR/%06d.jpg`).
         #[arg(long)]
         frames: PathBuf,

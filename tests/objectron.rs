@@ -318,6 +318,23 @@ fn frames_without_camera_or_with_nan_poses_are_skipped_by_index() {
 }
 
 #[test]
+fn unpadded_frame_numbers_pair_with_records_by_number() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().join("frames");
+    std::fs::create_dir_all(&d).unwrap();
+    // ffmpeg's %d: 0.png … 11.png, which sort 0, 1, 10, 11, 2, … by name.
+    for i in 0..12 {
+        image::RgbImage::from_pixel(480, 360, image::Rgb([i as u8 * 20, 80, 70])).save(d.join(format!("{i}.png"))).unwrap();
+    }
+    assert_ok(&import(dir.path(), &encode_pbdata(&session(12)), &d));
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("scene/scene.json")).unwrap()).unwrap();
+    for (i, fr) in v["frames"].as_array().unwrap().iter().enumerate() {
+        let img = image::open(dir.path().join("scene").join(fr["image"].as_str().unwrap())).unwrap().to_rgb8();
+        assert_eq!(img.get_pixel(0, 0)[0], i as u8 * 20, "record {i} got another frame's image");
+    }
+}
+
+#[test]
 fn a_frames_folder_shorter_than_the_stream_is_named_with_the_dropped_frames() {
     let dir = tempfile::tempdir().unwrap();
     let frames = frames_dir(dir.path(), 4);

@@ -1,6 +1,6 @@
 //! Import of an Objectron AR session (`geometry.pbdata` + the video's frames extracted to a
 //! folder) as a native scene. Record `i` of the stream belongs to the `i`-th image of the
-//! folder in name order (what `ffmpeg -start_number 0 .../%06d.jpg` writes).
+//! folder in order (by number when every name is a number, as ffmpeg writes them, else by name).
 //!
 //! Objectron stores video turned relative to the sensor's landscape intrinsics; the turn is
 //! found from the image size against `image_resolution_*` and, when the image is portrait,
@@ -191,7 +191,13 @@ fn frame_images(dir: &Path) -> Result<Vec<PathBuf>> {
     if images.is_empty() {
         bail!("the frames folder {} holds no .jpg or .png images (extract them with ffmpeg, see README)", dir.display());
     }
-    images.sort();
+    // ffmpeg's %d names (1.jpg, 2.jpg, …, 10.jpg) sort by number, other names by name.
+    let number = |p: &PathBuf| p.file_stem().and_then(|s| s.to_str()).and_then(|s| s.parse::<u64>().ok());
+    if images.iter().all(|p| number(p).is_some()) {
+        images.sort_by_key(number);
+    } else {
+        images.sort();
+    }
     Ok(images)
 }
 
