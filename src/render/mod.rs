@@ -121,25 +121,6 @@ pub struct Lighting {
     pub environment_rotation: f32,
 }
 
-impl Lighting {
-    /// A uniform ambient radiance and one directional light, no shadows.
-    pub fn simple(direction: Vec3, directional: Vec3, ambient: Vec3) -> Lighting {
-        let mut irradiance_sh = [Vec3::ZERO; 9];
-        // Radiance a everywhere: E/π = a, and Y₀₀ = 1/(2√π).
-        irradiance_sh[0] = ambient * 2.0 * std::f32::consts::PI.sqrt();
-        Lighting {
-            direction,
-            directional,
-            irradiance_sh,
-            environment_scale: 0.0,
-            shadows: false,
-            shadow_strength: 1.0,
-            shadow_softness: 1.0,
-            environment_rotation: 0.0,
-        }
-    }
-}
-
 /// Random material variation of one object (multipliers; 1 = as authored).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MaterialJitter {
