@@ -211,7 +211,7 @@ pub fn composite(color: &[u8], coverage: &[u8], width: usize, background: &[u8],
         layer = motion_blur(&layer, lw, lh, m, &active);
     }
     if fx.defocus_sigma >= 0.05 {
-        gaussian_blur(&mut layer, lw, lh, fx.defocus_sigma, &active);
+        crate::filter::convolve_separable(&mut layer, lw, lh, &crate::filter::gaussian_kernel(fx.defocus_sigma as f64), Some(&active));
     }
     let noise = Normal::new(0.0f32, fx.noise_sigma.max(0.0)).expect("finite σ");
     for y in y0..y1 {
@@ -304,52 +304,6 @@ fn motion_blur(layer: &[[f32; 4]], w: usize, h: usize, m: [f32; 2], active: &[bo
         }
     }
     out
-}
-
-/// Separable Gaussian of σ pixels, transparent outside the layer; only `active` pixels are
-/// computed (the others are 0 and stay 0).
-fn gaussian_blur(layer: &mut [[f32; 4]], w: usize, h: usize, sigma: f32, active: &[bool]) {
-    let r = (3.0 * sigma).ceil() as isize;
-    let kernel: Vec<f32> = (-r..=r).map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp()).collect();
-    let norm: f32 = kernel.iter().sum();
-    let kernel: Vec<f32> = kernel.iter().map(|k| k / norm).collect();
-    let mut tmp = vec![[0f32; 4]; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            if !active[y * w + x] {
-                continue;
-            }
-            let mut acc = [0f32; 4];
-            for (k, &kv) in kernel.iter().enumerate() {
-                let sx = x as isize + k as isize - r;
-                if sx >= 0 && (sx as usize) < w {
-                    let p = layer[y * w + sx as usize];
-                    for c in 0..4 {
-                        acc[c] += p[c] * kv;
-                    }
-                }
-            }
-            tmp[y * w + x] = acc;
-        }
-    }
-    for y in 0..h {
-        for x in 0..w {
-            if !active[y * w + x] {
-                continue;
-            }
-            let mut acc = [0f32; 4];
-            for (k, &kv) in kernel.iter().enumerate() {
-                let sy = y as isize + k as isize - r;
-                if sy >= 0 && (sy as usize) < h {
-                    let p = tmp[sy as usize * w + x];
-                    for c in 0..4 {
-                        acc[c] += p[c] * kv;
-                    }
-                }
-            }
-            layer[y * w + x] = acc;
-        }
-    }
 }
 
 #[cfg(test)]

@@ -15,6 +15,7 @@ pub mod color;
 pub mod composite;
 pub mod config;
 pub mod conventions;
+pub mod filter;
 pub mod formats;
 pub mod generate;
 pub mod geometry;

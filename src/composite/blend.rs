@@ -9,6 +9,7 @@
 
 use super::config::{Blend, CompositeConfig};
 use super::layout::{Coverage, Paste};
+use crate::filter::{convolve_separable, gaussian_kernel};
 use glam::DVec2;
 
 /// An 8-bit RGB image (sRGB-encoded, as the photos are); blending math is float.
@@ -91,31 +92,6 @@ fn layer(cov: &Coverage, pad: usize, transfer: Option<Transfer>) -> Layer {
         }
     }
     Layer { x0, y0, w, h, inside, sharp, premult }
-}
-
-/// Separable convolution of the premultiplied layer with a symmetric 1D kernel.
-fn convolve_separable(l: &mut Layer, kernel: &[f32]) {
-    let r = kernel.len() / 2;
-    let mut tmp = vec![[0f32; 4]; l.premult.len()];
-    for pass in 0..2 {
-        let (src, dst) = if pass == 0 { (&l.premult, &mut tmp) } else { (&tmp, &mut l.premult) };
-        let (lines, len, line_stride, px_stride) = if pass == 0 { (l.h, l.w, l.w, 1) } else { (l.w, l.h, 1, l.w) };
-        for line in 0..lines {
-            let base = line * line_stride;
-            for i in 0..len {
-                let (lo, hi) = (i.saturating_sub(r), (i + r + 1).min(len));
-                let mut acc = [0f32; 4];
-                for j in lo..hi {
-                    let wk = kernel[j + r - i];
-                    let s = src[base + j * px_stride];
-                    for c in 0..4 {
-                        acc[c] += wk * s[c];
-                    }
-                }
-                dst[base + i * px_stride] = acc;
-            }
-        }
-    }
 }
 
 /// Smears the premultiplied layer along `angle` over `length` pixels (a line kernel).
@@ -231,13 +207,6 @@ fn poisson(canvas: &mut Canvas, l: &Layer, iterations: usize) {
     }
 }
 
-fn gaussian_kernel(sigma: f64) -> Vec<f32> {
-    let r = (3.0 * sigma).ceil() as i64;
-    let k: Vec<f32> = (-r..=r).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp() as f32).collect();
-    let s: f32 = k.iter().sum();
-    k.into_iter().map(|v| v / s).collect()
-}
-
 /// Draws every paste, in order, onto the background with `mode`.
 pub fn render(background: &Canvas, pastes: &[(&Paste, &Coverage)], mode: Blend, cfg: &CompositeConfig) -> Canvas {
     let mut canvas = Canvas { width: background.width, height: background.height, rgb: background.rgb.clone() };
@@ -257,12 +226,12 @@ pub fn render(background: &Canvas, pastes: &[(&Paste, &Coverage)], mode: Blend, 
         match mode {
             Blend::None | Blend::All => over(&mut canvas, &l),
             Blend::Gaussian => {
-                convolve_separable(&mut l, &gaussian_kernel(cfg.gaussian_sigma));
+                convolve_separable(&mut l.premult, l.w, l.h, &gaussian_kernel(cfg.gaussian_sigma), None);
                 over(&mut canvas, &l);
             }
             Blend::Box => {
                 let n = 2 * cfg.box_radius + 1;
-                convolve_separable(&mut l, &vec![1.0 / n as f32; n]);
+                convolve_separable(&mut l.premult, l.w, l.h, &vec![1.0 / n as f32; n], None);
                 over(&mut canvas, &l);
             }
             Blend::Motion => {
@@ -278,14 +247,6 @@ pub fn render(background: &Canvas, pastes: &[(&Paste, &Coverage)], mode: Blend, 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn gaussian_kernel_is_normalized_and_symmetric() {
-        let k = gaussian_kernel(1.5);
-        assert!((k.iter().sum::<f32>() - 1.0).abs() < 1e-6);
-        assert_eq!(k.len(), 11);
-        assert!((k[0] - k[10]).abs() < 1e-9);
-    }
 
     #[test]
     fn poisson_of_a_flat_object_takes_the_background() {
