@@ -4,7 +4,7 @@
 //! and JPEG at the frame's own quality. Only RGB changes: masks, NOCS, depth and labels are
 //! the renderer's, exact. Background pixels no object touches keep their bytes.
 
-use crate::color::{encode_fast, srgb_to_linear};
+use crate::color::{covered_neighbour, encode_fast, srgb_to_linear};
 use crate::config::CameraConfig;
 use crate::scene::Scene;
 use glam::{DVec2, DVec3};
@@ -233,16 +233,6 @@ pub fn composite(color: &[u8], coverage: &[u8], width: usize, background: &[u8],
         }
     }
     out
-}
-
-fn covered_neighbour(color: &[u8], width: usize, height: usize, x: usize, y: usize) -> Option<usize> {
-    const NEIGHBOURS: [(isize, isize); 8] = [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)];
-    NEIGHBOURS.iter().find_map(|(dx, dy)| {
-        let (nx, ny) = (x as isize + dx, y as isize + dy);
-        let inside = nx >= 0 && ny >= 0 && (nx as usize) < width && (ny as usize) < height;
-        let j = ny as usize * width + nx as usize;
-        (inside && color[j * 4 + 3] == 255).then_some(j)
-    })
 }
 
 /// Per pixel: is any covered pixel within `reach` (Chebyshev distance)? From a summed-area table.

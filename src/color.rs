@@ -3,6 +3,18 @@
 use glam::DVec3;
 use std::sync::OnceLock;
 
+/// The index of a neighbour of (x, y) whose centre an object covers (colour alpha 255):
+/// where an edge pixel whose own centre missed takes its colour from.
+pub fn covered_neighbour(color: &[u8], width: usize, height: usize, x: usize, y: usize) -> Option<usize> {
+    const NEIGHBOURS: [(isize, isize); 8] = [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)];
+    NEIGHBOURS.iter().find_map(|(dx, dy)| {
+        let (nx, ny) = (x as isize + dx, y as isize + dy);
+        let inside = nx >= 0 && ny >= 0 && (nx as usize) < width && (ny as usize) < height;
+        let j = ny as usize * width + nx as usize;
+        (inside && color[j * 4 + 3] == 255).then_some(j)
+    })
+}
+
 /// Darkens an RGB8 frame by a per-pixel factor (255 = untouched, bytes kept exactly), in linear light.
 pub fn darken(rgb: &mut [u8], shade: &[u8]) {
     let to_lin = lut_to_linear();
@@ -70,7 +82,6 @@ pub fn encode_fast(l: f32) -> u8 {
 pub fn composite_covered(color: &[u8], coverage: &[u8], width: usize, background_rgb: &[u8], out_rgb: &mut [u8]) {
     let to_lin = lut_to_linear();
     let height = coverage.len() / width.max(1);
-    const NEIGHBOURS: [(isize, isize); 8] = [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)];
     for (i, &a) in coverage.iter().enumerate() {
         let bg = &background_rgb[i * 3..i * 3 + 3];
         let dst = &mut out_rgb[i * 3..i * 3 + 3];
@@ -78,17 +89,7 @@ pub fn composite_covered(color: &[u8], coverage: &[u8], width: usize, background
             dst.copy_from_slice(bg);
             continue;
         }
-        let source = if color[i * 4 + 3] == 255 {
-            Some(i)
-        } else {
-            let (x, y) = ((i % width) as isize, (i / width) as isize);
-            NEIGHBOURS.iter().find_map(|(dx, dy)| {
-                let (nx, ny) = (x + dx, y + dy);
-                let inside = nx >= 0 && ny >= 0 && (nx as usize) < width && (ny as usize) < height;
-                let j = ny as usize * width + nx as usize;
-                (inside && color[j * 4 + 3] == 255).then_some(j)
-            })
-        };
+        let source = if color[i * 4 + 3] == 255 { Some(i) } else { covered_neighbour(color, width, height, i % width, i / width) };
         let Some(j) = source else {
             dst.copy_from_slice(bg);
             continue;
