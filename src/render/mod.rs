@@ -238,8 +238,11 @@ struct GpuMesh {
     inv_diagonal: f32,
     /// Vertex positions (canonical frame), for tight screen rectangles.
     positions: Vec<Vec3>,
-    /// Bounding sphere (canonical frame), for fitting the shadow map.
+    /// Centre of the canonical-frame bounding box, which is also the bounding sphere's.
     bounding_centre: Vec3,
+    /// Half size of that box (contact-shadow footprints).
+    half_extent: Vec3,
+    /// Bounding-sphere radius (fitting the shadow map, the shadow catcher's rectangle).
     bounding_radius: f32,
     /// The coarse copy the shadow pass draws (vertex buffer, index buffer, index count).
     shadow_proxy: (wgpu::Buffer, wgpu::Buffer, u32),
@@ -930,6 +933,7 @@ impl Renderer {
             inv_diagonal: (1.0 / mesh.box_size.length()) as f32,
             positions,
             bounding_centre,
+            half_extent: (hi - lo) * 0.5,
             bounding_radius,
             shadow_proxy,
         });
@@ -1248,16 +1252,22 @@ impl Renderer {
         Ok(out)
     }
 
+    /// An instance's bounding sphere in the world (its uniform scale included).
+    fn world_sphere(&self, inst: &DrawInstance) -> (glam::DVec3, f64) {
+        let mesh = &self.meshes[inst.mesh.0];
+        let m = inst.world_from_object;
+        let scale = m.x_axis.truncate().length().max(m.y_axis.truncate().length()).max(m.z_axis.truncate().length());
+        (m.transform_point3(mesh.bounding_centre.as_dvec3()), mesh.bounding_radius as f64 * scale)
+    }
+
     /// Orthographic light view-projection around the objects' bounding spheres, one shadow
     /// texel in metres and the depth bias in NDC units; `None` with nothing to cast.
     fn fit_shadow_map(&self, instances: &[DrawInstance], light_dir: Vec3) -> Option<(Mat4, f32, f32)> {
         let spheres: Vec<(Vec3, f32)> = instances
             .iter()
             .map(|inst| {
-                let mesh = &self.meshes[inst.mesh.0];
-                let m = inst.world_from_object.as_mat4();
-                let scale = m.x_axis.truncate().length().max(m.y_axis.truncate().length()).max(m.z_axis.truncate().length());
-                (m.transform_point3(mesh.bounding_centre), mesh.bounding_radius * scale)
+                let (c, r) = self.world_sphere(inst);
+                (c.as_vec3(), r as f32)
             })
             .collect();
         if spheres.is_empty() {
@@ -1287,11 +1297,7 @@ impl Renderer {
         let l = light_dir.as_dvec3();
         let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
         for (inst, (p0, n)) in req.instances.iter().zip(&catcher.support) {
-            let mesh = &self.meshes[inst.mesh.0];
-            let m = inst.world_from_object;
-            let scale = m.x_axis.truncate().length().max(m.y_axis.truncate().length()).max(m.z_axis.truncate().length());
-            let c = m.transform_point3(mesh.bounding_centre.as_dvec3());
-            let r = mesh.bounding_radius as f64 * scale;
+            let (c, r) = self.world_sphere(inst);
             let u = n.any_orthonormal_vector();
             let v = n.cross(u);
             let mut discs = vec![(c - *n * (c - *p0).dot(*n), r * (1.0 + 2.0 * catcher.contact_radius as f64))];
@@ -1331,12 +1337,11 @@ impl Renderer {
             .map(|(inst, (point, normal))| {
                 let mesh = &self.meshes[inst.mesh.0];
                 let m = inst.world_from_object;
-                let (lo, hi) = mesh.positions.iter().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
-                let centre = m.transform_point3(((lo + hi) * 0.5).as_dvec3());
+                let centre = m.transform_point3(mesh.bounding_centre.as_dvec3());
                 let on_plane = centre - *normal * (centre - *point).dot(*normal);
                 let flat = |v: glam::DVec3| v - *normal * v.dot(*normal);
-                let ax = flat(m.transform_vector3(glam::DVec3::X * ((hi.x - lo.x) * 0.5) as f64));
-                let az = flat(m.transform_vector3(glam::DVec3::Z * ((hi.z - lo.z) * 0.5) as f64));
+                let ax = flat(m.transform_vector3(glam::DVec3::X * mesh.half_extent.x as f64));
+                let az = flat(m.transform_vector3(glam::DVec3::Z * mesh.half_extent.z as f64));
                 let (ha, hb) = (ax.length(), az.length());
                 let radius = catcher.contact_radius as f64 * 2.0 * ha.min(hb);
                 FootprintUniform {
