@@ -56,11 +56,7 @@ impl PreparedEnvironment {
         let sh = env.sh();
         // Mean brightness of white surfaces facing up and sideways (what a camera sees of an
         // object on a floor), over the upper directions of a 3×3×3 grid.
-        let dirs: Vec<DVec3> = (0..27)
-            .map(|i| DVec3::new((i % 3) as f64 - 1.0, ((i / 3) % 3) as f64 - 1.0, (i / 9) as f64 - 1.0))
-            .filter(|v| v.length() > 0.5 && v.y >= 0.0)
-            .map(|v| v.normalize())
-            .collect();
+        let dirs: Vec<DVec3> = sh::grid_directions().into_iter().filter(|v| v.y >= 0.0).collect();
         let mean = |f: &dyn Fn(DVec3) -> f64| dirs.iter().map(|d| f(*d)).sum::<f64>() / dirs.len() as f64;
         let irradiance = sh.irradiance();
         let env_mean = mean(&|d| irradiance.eval(d).dot(LUMINANCE) / PI);

@@ -95,12 +95,7 @@ impl Sh9 {
     pub fn split_directional(&self, toward_light: DVec3) -> (Sh9, DVec3) {
         let c = self.fit_directional(toward_light);
         let lum = |v: DVec3| v.dot(LUMINANCE);
-        // The 26 directions of a 3×3×3 grid around the origin.
-        let dirs: Vec<DVec3> = (0..27)
-            .map(|i| DVec3::new((i % 3) as f64 - 1.0, ((i / 3) % 3) as f64 - 1.0, (i / 9) as f64 - 1.0))
-            .filter(|v| v.length() > 0.5)
-            .map(|v| v.normalize())
-            .collect();
+        let dirs = grid_directions();
         let before: Vec<f64> = dirs.iter().map(|d| lum(self.irradiance().eval(*d))).collect();
         let ok = |k: f64| {
             let rest = self.without_directional(toward_light, c * k);
@@ -131,6 +126,16 @@ impl Sh9 {
         out.0[0] = out.0[0].max(DVec3::ZERO);
         out
     }
+}
+
+/// The 26 unit directions from the centre of a 3×3×3 grid to its other cells: a coarse
+/// even sampling of the sphere, for checking lights in every direction.
+pub fn grid_directions() -> Vec<DVec3> {
+    (0..27)
+        .map(|i| DVec3::new((i % 3) as f64 - 1.0, ((i / 3) % 3) as f64 - 1.0, (i / 9) as f64 - 1.0))
+        .filter(|v| v.length() > 0.5)
+        .map(|v| v.normalize())
+        .collect()
 }
 
 /// Rec. 709 / sRGB luminance weights of linear RGB.
