@@ -113,20 +113,31 @@ pub struct PreviewResult {
     pub labels: Vec<FrameLabels>,
 }
 
-/// `count` indices spread evenly over `0..len`, first and last included.
-fn spread(count: usize, len: usize) -> Vec<usize> {
-    let n = count.min(len);
-    (0..n).map(|i| if n == 1 { 0 } else { i * (len - 1) / (n - 1) }).collect()
+/// The first planned sequence of scene `scene_index` and `count` of its frame indices,
+/// spread evenly, first and last included.
+fn pick_frames(job: &Job, scene_index: usize, count: usize) -> Result<(&crate::generate::SequencePlan, Vec<usize>)> {
+    let plan = job.plans.iter().find(|p| p.scene == scene_index).context("the scene has no planned sequence")?;
+    if count == 0 {
+        bail!("preview needs at least one frame");
+    }
+    let (n, len) = (count.min(plan.frames.len()), plan.frames.len());
+    Ok((plan, (0..n).map(|i| if n == 1 { 0 } else { i * (len - 1) / (n - 1) }).collect()))
+}
+
+/// Writes a sheet as `out_dir/name` (PNG, atomically).
+fn write_sheet(sheet: &RgbImage, out_dir: &Path, name: &str) -> Result<PathBuf> {
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let path = out_dir.join(name);
+    let mut png = Vec::new();
+    sheet.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).context("encoding the sheet")?;
+    crate::output::write_atomic(&path, &png)?;
+    Ok(path)
 }
 
 /// Renders `count` frames of the first sequence of scene `scene_index` into a contact sheet.
 pub fn preview(job: &Job, scene_index: usize, count: usize, out_dir: &Path) -> Result<PreviewResult> {
-    let plan = job.plans.iter().find(|p| p.scene == scene_index).context("the scene has no planned sequence")?;
+    let (plan, picks) = pick_frames(job, scene_index, count)?;
     let scene = &job.scenes[scene_index];
-    if count == 0 {
-        bail!("preview needs at least one frame");
-    }
-    let picks = spread(count, plan.frames.len());
     let n = picks.len();
     let ctx = GpuContext::new(job.config.render.backend)?;
     let mut renderer = PreparedRenderer::new(ctx, job, scene.width, scene.height)?;
@@ -194,24 +205,16 @@ pub fn preview(job: &Job, scene_index: usize, count: usize, out_dir: &Path) -> R
         }
         all_labels.push(labels);
     }
-    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    let path = out_dir.join(format!("{}.preview.png", scene.name));
-    let mut png = Vec::new();
-    sheet.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).context("encoding the contact sheet")?;
-    crate::output::write_atomic(&path, &png)?;
+    let path = write_sheet(&sheet, out_dir, &format!("{}.preview.png", scene.name))?;
     Ok(PreviewResult { path, frames: n, labels: all_labels })
 }
 
 /// A side-by-side sheet: per row one frame rendered with realism off (`plain`) and on
 /// (`job`); the two jobs must share their placements (same seed, scenes and meshes).
 pub fn realism_sheet(plain: &Job, job: &Job, scene_index: usize, count: usize, out_dir: &Path, name: &str) -> Result<PathBuf> {
-    let plan = job.plans.iter().find(|p| p.scene == scene_index).context("the scene has no planned sequence")?;
-    let plain_plan = plain.plans.iter().find(|p| p.scene == scene_index).context("the scene has no planned sequence")?;
+    let (plan, picks) = pick_frames(job, scene_index, count)?;
+    let (plain_plan, _) = pick_frames(plain, scene_index, count)?;
     let scene = &job.scenes[scene_index];
-    if count == 0 {
-        bail!("preview needs at least one frame");
-    }
-    let picks = spread(count, plan.frames.len());
     let n = picks.len();
     let (w, h) = (scene.width, scene.height);
     let mut on = PreparedRenderer::new(GpuContext::new(job.config.render.backend)?, job, w, h)?;
@@ -227,10 +230,5 @@ pub fn realism_sheet(plain: &Job, job: &Job, scene_index: usize, count: usize, o
             image::imageops::replace(&mut sheet, &tile, (col as u32 * w) as i64, (row as u32 * h) as i64);
         }
     }
-    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    let path = out_dir.join(format!("{name}.realism.png"));
-    let mut png = Vec::new();
-    sheet.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).context("encoding the sheet")?;
-    crate::output::write_atomic(&path, &png)?;
-    Ok(path)
+    write_sheet(&sheet, out_dir, &format!("{name}.realism.png"))
 }
