@@ -225,12 +225,13 @@ pub struct Background {
 }
 
 /// A renderer with the job's meshes uploaded, for frames of one size; scene planes and
-/// environment maps are uploaded when a scene first needs them.
+/// environment maps are uploaded when a frame first needs them.
 pub struct PreparedRenderer {
     pub renderer: Renderer,
     pub handles: Vec<MeshHandle>,
     planes: HashMap<usize, Vec<PlaneHandle>>,
-    environments: HashMap<usize, EnvironmentHandle>,
+    /// By map file: scenes lit by the same map share one upload.
+    environments: HashMap<std::path::PathBuf, EnvironmentHandle>,
 }
 
 impl PreparedRenderer {
@@ -263,7 +264,7 @@ impl PreparedRenderer {
             .collect();
         let env = job.environments[plan.scene].as_deref();
         let environment = match env {
-            Some(e) => Some(*self.environments.entry(plan.scene).or_insert_with(|| self.renderer.add_environment(&e.env))),
+            Some(e) => Some(*self.environments.entry(e.env.path.clone()).or_insert_with(|| self.renderer.add_environment(&e.env))),
             None => None,
         };
         let handles: Vec<PlaneHandle> = match self.planes.get(&plan.scene) {
