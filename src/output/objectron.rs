@@ -78,7 +78,8 @@ pub fn export(dataset: &Path, sequences: &[SequenceInfo], categories: &BTreeMap<
             let image = std::fs::read(&image_path).with_context(|| format!("reading {}", image_path.display()))?;
             let mask_path = dir.join(&names.mask);
             let mask = std::fs::read(&mask_path).with_context(|| format!("reading {}", mask_path.display()))?;
-            annotation.frame_annotations.push(frame_annotation(&labels));
+            let cam = camera(&labels);
+            annotation.frame_annotations.push(frame_annotation(&labels, cam.clone()));
 
             if summary.frames % shard_frames == 0 {
                 if let Some(w) = writer.take() {
@@ -89,7 +90,7 @@ pub fn export(dataset: &Path, sequences: &[SequenceInfo], categories: &BTreeMap<
                 summary.tfrecords.push(name);
             }
             let relative = format!("{}/{}/{}", seq.scene, seq.sequence, labels.image.file);
-            let example = tf_example(&labels, image, mask, &relative);
+            let example = tf_example(&labels, cam, image, mask, &relative);
             writer.as_mut().expect("a shard is open").write(&example.encode_to_vec())?;
             summary.frames += 1;
         }
@@ -155,7 +156,7 @@ fn camera(labels: &FrameLabels) -> ArCamera {
     }
 }
 
-fn frame_annotation(labels: &FrameLabels) -> FrameAnnotation {
+fn frame_annotation(labels: &FrameLabels, camera: ArCamera) -> FrameAnnotation {
     let annotations = labels
         .objects
         .iter()
@@ -182,7 +183,7 @@ fn frame_annotation(labels: &FrameLabels) -> FrameAnnotation {
     FrameAnnotation {
         frame_id: labels.frame.index as i32,
         annotations,
-        camera: Some(camera(labels)),
+        camera: Some(camera),
         timestamp: labels.frame.timestamp,
         plane_center: labels.plane.as_ref().map(|p| f32s(&p.center)).unwrap_or_default(),
         plane_normal: labels.plane.as_ref().map(|p| f32s(&p.normal)).unwrap_or_default(),
@@ -192,9 +193,8 @@ fn frame_annotation(labels: &FrameLabels) -> FrameAnnotation {
 /// One frame as Objectron's training records hold it; per-instance features are
 /// concatenated in label order. `image/alpha` is the frame's 16-bit instance mask PNG
 /// (values are `object/id`).
-fn tf_example(labels: &FrameLabels, image: Vec<u8>, mask: Vec<u8>, filename: &str) -> Example {
+fn tf_example(labels: &FrameLabels, cam: ArCamera, image: Vec<u8>, mask: Vec<u8>, filename: &str) -> Example {
     let objects = &labels.objects;
-    let cam = camera(labels);
     let format = if labels.image.file.ends_with(".png") { "png" } else { "jpeg" };
     let mut f = BTreeMap::new();
     let mut put = |k: &str, v: Feature| {
