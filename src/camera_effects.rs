@@ -28,10 +28,6 @@ impl FrameEffects {
     pub const NONE: FrameEffects = FrameEffects { gain: [1.0; 3], motion_px: [0.0; 2], defocus_sigma: 0.0, noise_sigma: 0.0 };
 }
 
-fn uniform(rng: &mut impl Rng, r: [f64; 2]) -> f64 {
-    if r[1] > r[0] { rng.random_range(r[0]..=r[1]) } else { r[0] }
-}
-
 /// Draws one frame's effects. `light_tint`: the colour the frame's lights were tinted with
 /// (a colour temperature), which the camera's white balance partly removes; `None` when
 /// the lights came from SH or an environment, already in the camera's colours.
@@ -44,10 +40,10 @@ pub fn draw(
     frame_noise_sigma: f32,
     rng: &mut impl Rng,
 ) -> FrameEffects {
-    let ev = uniform(rng, cfg.exposure_ev);
-    let adapt = uniform(rng, cfg.white_balance);
-    let shutter = uniform(rng, cfg.shutter_s);
-    let defocus = uniform(rng, cfg.defocus_px);
+    let ev = crate::rng::in_range(rng, cfg.exposure_ev);
+    let adapt = crate::rng::in_range(rng, cfg.white_balance);
+    let shutter = crate::rng::in_range(rng, cfg.shutter_s);
+    let defocus = crate::rng::in_range(rng, cfg.defocus_px);
     let exposure = 2f64.powf(ev);
     let wb = match light_tint {
         Some(t) => {

@@ -121,7 +121,7 @@ pub fn plan(config: Config, scenes: Vec<Scene>, meshes: Vec<MeshAsset>, mut warn
 }
 
 fn material_jitter(cfg: &crate::config::MaterialConfig, rng: &mut impl Rng) -> MaterialJitter {
-    let mut pick = |r: [f64; 2]| if r[1] > r[0] { rng.random_range(r[0]..=r[1]) as f32 } else { r[0] as f32 };
+    let mut pick = |r: [f64; 2]| rng::in_range(rng, r) as f32;
     let t = cfg.tint;
     let tint = [pick([1.0 - t, 1.0 + t]), pick([1.0 - t, 1.0 + t]), pick([1.0 - t, 1.0 + t])];
     MaterialJitter { tint, roughness: pick(cfg.roughness_scale), specular: pick(cfg.specular_scale) }
