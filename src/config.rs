@@ -1,8 +1,7 @@
 //! The generation config (TOML). Every field has a default, so an empty file (or none)
 //! runs the bundled procedural scene and shoe. README.md documents each field.
 
-use crate::assets::MeshOverrides;
-use crate::render::BackendChoice;
+use crate::conventions::{Axis, MAX_OBJECTS_PER_FRAME};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -50,6 +49,36 @@ pub struct MeshEntry {
 
 fn one() -> f64 {
     1.0
+}
+
+/// Per-mesh canonical-frame settings; every field optional. The same fields make a mesh's
+/// sidecar file (`<stem>.arsynth.toml`) and its inline `[[meshes]]` overrides.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshOverrides {
+    /// Source axis pointing up (out of the sole).
+    pub up: Option<Axis>,
+    /// Source axis pointing to the front (the toe).
+    pub front: Option<Axis>,
+    /// Real length along the front axis in metres (rescales the mesh).
+    pub length_m: Option<f64>,
+    /// Multiplier from source units to metres (ignored when `length_m` is set).
+    pub scale: Option<f64>,
+    pub category: Option<String>,
+}
+
+impl MeshOverrides {
+    /// These settings, each missing one taken from `other`.
+    pub fn or(&self, other: Option<&MeshOverrides>) -> MeshOverrides {
+        let o = other.cloned().unwrap_or_default();
+        MeshOverrides {
+            up: self.up.or(o.up),
+            front: self.front.or(o.front),
+            length_m: self.length_m.or(o.length_m),
+            scale: self.scale.or(o.scale),
+            category: self.category.clone().or(o.category),
+        }
+    }
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -212,6 +241,28 @@ pub struct RenderConfig {
     pub backend: BackendChoice,
 }
 
+/// Which wgpu backend to open.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BackendChoice {
+    /// Vulkan when an adapter exists, else GL (llvmpipe through EGL), else anything.
+    #[default]
+    Auto,
+    Vulkan,
+    Gl,
+}
+
+impl BackendChoice {
+    /// The wgpu backends to request.
+    pub fn backends(self) -> wgpu::Backends {
+        match self {
+            BackendChoice::Auto => wgpu::Backends::all(),
+            BackendChoice::Vulkan => wgpu::Backends::VULKAN,
+            BackendChoice::Gl => wgpu::Backends::GL,
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum RgbFormat {
@@ -238,9 +289,25 @@ pub struct OutputConfig {
     /// Training targets written beside each frame: "none" or "mobilepose".
     pub targets: TargetsKind,
     /// Heatmap σ settings of the MobilePose targets.
-    pub mobilepose: crate::mobilepose::TargetConfig,
+    pub mobilepose: MobilePoseTargetConfig,
     /// Objectron export after the last frame (annotation `Sequence`s and TFRecords).
     pub objectron: ObjectronExportConfig,
+}
+
+/// Heatmap σ of the MobilePose training targets.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MobilePoseTargetConfig {
+    /// σ as a fraction of the longer side of the projected box.
+    pub sigma_scale: f64,
+    /// Smallest σ, in heatmap cells.
+    pub sigma_min: f64,
+}
+
+impl Default for MobilePoseTargetConfig {
+    fn default() -> Self {
+        Self { sigma_scale: 0.1, sigma_min: 1.0 }
+    }
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -332,13 +399,21 @@ impl Default for OutputConfig {
             exr_compression: ExrCompression::Rle,
             max_in_flight: 8,
             targets: TargetsKind::None,
-            mobilepose: crate::mobilepose::TargetConfig::default(),
+            mobilepose: MobilePoseTargetConfig::default(),
             objectron: ObjectronExportConfig::default(),
         }
     }
 }
 
 impl Config {
+    /// The config at `path`, or the bundled defaults without one.
+    pub fn load_or_bundled(path: Option<&Path>) -> Result<Config> {
+        match path {
+            Some(p) => Config::load(p),
+            None => Ok(Config::bundled()),
+        }
+    }
+
     /// Reads a config; relative paths written in it are taken from the config file's folder,
     /// the defaults of fields it leaves out are the bundled ones.
     pub fn load(path: &Path) -> Result<Config> {
@@ -409,14 +484,14 @@ impl Config {
             }
         }
         let [lo, hi] = self.sequences.objects;
-        if lo == 0 || lo > hi || hi > crate::render::MAX_INSTANCES {
-            bail!("sequences.objects = [{lo}, {hi}] must satisfy 1 ≤ min ≤ max ≤ {}", crate::render::MAX_INSTANCES);
+        if lo == 0 || lo > hi || hi > MAX_OBJECTS_PER_FRAME {
+            bail!("sequences.objects = [{lo}, {hi}] must satisfy 1 ≤ min ≤ max ≤ {MAX_OBJECTS_PER_FRAME}");
         }
         if self.sequences.per_scene == 0 || self.sequences.stride == 0 {
             bail!("sequences.per_scene and sequences.stride must be at least 1");
         }
         let p = &self.placement;
-        if !(0.0..=1.0).contains(&p.min_visible_fraction) || !(p.target_region > 0.0 && p.target_region <= 1.0) {
+        if !((0.0..=1.0).contains(&p.min_visible_fraction) && p.target_region > 0.0 && p.target_region <= 1.0) {
             bail!("placement.min_visible_fraction and placement.target_region must lie in [0, 1]");
         }
         if !(p.margin_m.is_finite() && p.margin_m >= 0.0) || p.max_attempts == 0 {
@@ -434,45 +509,65 @@ impl Config {
         if self.output.max_in_flight == 0 {
             bail!("output.max_in_flight must be at least 1");
         }
-        let l = &self.lighting;
+        self.lighting.validate()?;
+        validate_camera_and_materials(&self.camera, &self.materials)?;
+        Ok(())
+    }
+}
+
+impl LightingConfig {
+    /// Every lighting field in range.
+    fn validate(&self) -> Result<()> {
         let unit = |v: f64| (0.0..=1.0).contains(&v);
-        if !(l.environment_exposure.is_finite() && l.environment_exposure >= 0.0 && l.estimate_sh_scale.is_finite() && l.estimate_sh_scale >= 0.0)
-            || !l.environment_rotation_deg.is_finite()
+        if !(self.environment_exposure.is_finite()
+            && self.environment_exposure >= 0.0
+            && self.estimate_sh_scale.is_finite()
+            && self.estimate_sh_scale >= 0.0
+            && self.environment_rotation_deg.is_finite())
         {
             bail!("lighting.environment_exposure and lighting.estimate_sh_scale must be finite and ≥ 0, environment_rotation_deg finite");
         }
-        if !(64..=8192).contains(&l.shadows.map_size) || !unit(l.shadows.strength) || !(l.shadows.softness.is_finite() && l.shadows.softness >= 0.0) {
+        if !((64..=8192).contains(&self.shadows.map_size)
+            && unit(self.shadows.strength)
+            && self.shadows.softness.is_finite()
+            && self.shadows.softness >= 0.0)
+        {
             bail!("lighting.shadows: map_size must be 64–8192, strength in [0, 1], softness ≥ 0");
         }
-        if !unit(l.contact_shadow.strength) || !(l.contact_shadow.radius.is_finite() && l.contact_shadow.radius > 0.0) {
+        if !(unit(self.contact_shadow.strength) && self.contact_shadow.radius.is_finite() && self.contact_shadow.radius > 0.0) {
             bail!("lighting.contact_shadow: strength in [0, 1], radius > 0");
         }
-        let c = &self.camera;
-        let range = |name: &str, r: [f64; 2], lo: f64, hi: f64| -> Result<()> {
-            if !(r[0].is_finite() && r[1].is_finite() && lo <= r[0] && r[0] <= r[1] && r[1] <= hi) {
-                bail!("{name} = {r:?} must be a range [min, max] within [{lo}, {hi}]");
-            }
-            Ok(())
-        };
-        range("camera.exposure_ev", c.exposure_ev, -4.0, 4.0)?;
-        range("camera.white_balance", c.white_balance, 0.0, 1.0)?;
-        range("camera.shutter_s", c.shutter_s, 0.0, 0.25)?;
-        range("camera.defocus_px", c.defocus_px, 0.0, 8.0)?;
-        if !(c.noise.is_finite() && (0.0..=10.0).contains(&c.noise)) {
-            bail!("camera.noise must lie in [0, 10]");
-        }
-        let m = &self.materials;
-        if !(m.tint.is_finite() && (0.0..=0.5).contains(&m.tint)) {
-            bail!("materials.tint must lie in [0, 0.5]");
-        }
-        range("materials.roughness_scale", m.roughness_scale, 0.0, 4.0)?;
-        range("materials.specular_scale", m.specular_scale, 0.0, 4.0)?;
-        let d = glam::DVec3::from_array(self.lighting.default_direction);
+        let d = glam::DVec3::from_array(self.default_direction);
         if !d.is_finite() || d.length() < 1e-9 {
             bail!("lighting.default_direction must be a finite non-zero vector");
         }
         Ok(())
     }
+}
+
+/// A range [min, max] within [lo, hi].
+fn check_range(name: &str, r: [f64; 2], lo: f64, hi: f64) -> Result<()> {
+    if !(r[0].is_finite() && r[1].is_finite() && lo <= r[0] && r[0] <= r[1] && r[1] <= hi) {
+        bail!("{name} = {r:?} must be a range [min, max] within [{lo}, {hi}]");
+    }
+    Ok(())
+}
+
+/// Camera effects and material variation in range.
+fn validate_camera_and_materials(c: &CameraConfig, m: &MaterialConfig) -> Result<()> {
+    check_range("camera.exposure_ev", c.exposure_ev, -4.0, 4.0)?;
+    check_range("camera.white_balance", c.white_balance, 0.0, 1.0)?;
+    check_range("camera.shutter_s", c.shutter_s, 0.0, 0.25)?;
+    check_range("camera.defocus_px", c.defocus_px, 0.0, 8.0)?;
+    if !(c.noise.is_finite() && (0.0..=10.0).contains(&c.noise)) {
+        bail!("camera.noise must lie in [0, 10]");
+    }
+    if !(m.tint.is_finite() && (0.0..=0.5).contains(&m.tint)) {
+        bail!("materials.tint must lie in [0, 0.5]");
+    }
+    check_range("materials.roughness_scale", m.roughness_scale, 0.0, 4.0)?;
+    check_range("materials.specular_scale", m.specular_scale, 0.0, 4.0)?;
+    Ok(())
 }
 
 /// Bundled assets live beside Cargo.toml; a user may run the binary from elsewhere.
@@ -503,7 +598,7 @@ mod tests {
     #[test]
     fn mesh_overrides_parse_inline() {
         let c: Config = toml::from_str("[[meshes]]\npath = \"a.obj\"\nup = \"+z\"\nlength_m = 0.28\n").unwrap();
-        assert_eq!(c.meshes[0].overrides.up, Some(crate::assets::Axis::PosZ));
+        assert_eq!(c.meshes[0].overrides.up, Some(Axis::PosZ));
         assert_eq!(c.meshes[0].overrides.length_m, Some(0.28));
     }
 

@@ -31,11 +31,14 @@ impl Intrinsics {
 
     /// Projects a camera-frame point; `None` when it is not in front of the camera.
     pub fn project(&self, p: DVec3) -> Option<DVec2> {
-        if p.z >= 0.0 {
-            return None;
-        }
+        (p.z < 0.0).then(|| self.project_any(p))
+    }
+
+    /// The projection formula applied whatever the sign of Z (a point behind the camera
+    /// lands mirrored): labels keep every keypoint's projection, truncated or not.
+    pub fn project_any(&self, p: DVec3) -> DVec2 {
         let depth = -p.z;
-        Some(DVec2::new(self.cx + self.fx * p.x / depth, self.cy - self.fy * p.y / depth))
+        DVec2::new(self.cx + self.fx * p.x / depth, self.cy - self.fy * p.y / depth)
     }
 
     /// The camera-frame point at `depth` (= −Z) metres behind pixel `uv`.
@@ -49,9 +52,7 @@ impl Intrinsics {
     }
 
     pub fn is_valid(&self) -> bool {
-        [self.fx, self.fy, self.cx, self.cy].iter().all(|v| v.is_finite())
-            && self.fx > 0.0
-            && self.fy > 0.0
+        [self.fx, self.fy, self.cx, self.cy].iter().all(|v| v.is_finite()) && self.fx > 0.0 && self.fy > 0.0
     }
 
     /// The clip-space matrix that makes the rasterizer agree with [`Intrinsics::project`]:
@@ -63,12 +64,14 @@ impl Intrinsics {
         // Columns (glam is column-major). Row i of the clip vector is row i below.
         // clip_x = (2fx/W)·X − (2cx/W − 1)·Z ; clip_y = (2fy/H)·Y − (1 − 2cy/H)·Z
         // clip_z = a·Z + b ; clip_w = −Z
-        DMat4::from_cols_array(&[
-            2.0 * self.fx / w, 0.0, 0.0, 0.0, //
-            0.0, 2.0 * self.fy / h, 0.0, 0.0, //
-            -(2.0 * self.cx / w - 1.0), -(1.0 - 2.0 * self.cy / h), a, -1.0, //
-            0.0, 0.0, b, 0.0,
-        ])
+        #[rustfmt::skip]
+        let cols = [
+            2.0 * self.fx / w,          0.0,                        0.0, 0.0,
+            0.0,                        2.0 * self.fy / h,          0.0, 0.0,
+            -(2.0 * self.cx / w - 1.0), -(1.0 - 2.0 * self.cy / h), a,   -1.0,
+            0.0,                        0.0,                        b,   0.0,
+        ];
+        DMat4::from_cols_array(&cols)
     }
 }
 
@@ -149,6 +152,7 @@ pub const BOX_VERTEX_SIGNS: [[f64; 3]; 8] = [
 ];
 
 /// The 12 box edges as keypoint indices (1-based: 0 is the centre).
+#[rustfmt::skip]
 pub const BOX_EDGES: [[usize; 2]; 12] = [
     [1, 2], [3, 4], [5, 6], [7, 8], // along z
     [1, 3], [2, 4], [5, 7], [6, 8], // along y
@@ -177,11 +181,7 @@ impl OrientedBox {
     /// The same box seen from another frame: `frame_from_here · box`.
     pub fn transformed(&self, frame_from_here: &DMat4) -> Self {
         let r = DMat3::from_mat4(*frame_from_here);
-        Self {
-            rotation: r * self.rotation,
-            translation: frame_from_here.transform_point3(self.translation),
-            scale: self.scale,
-        }
+        Self { rotation: r * self.rotation, translation: frame_from_here.transform_point3(self.translation), scale: self.scale }
     }
 }
 
@@ -244,13 +244,62 @@ pub fn is_rigid(m: &DMat4) -> bool {
     err < 1e-3 && r.determinant() > 0.0 && (row3 - glam::DVec4::new(0.0, 0.0, 0.0, 1.0)).abs().max_element() < 1e-9
 }
 
+/// A signed axis of a source frame (`"+x"`, `"-z"`, …), as meshes and sidecars name them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Axis {
+    #[serde(rename = "+x")]
+    PosX,
+    #[serde(rename = "-x")]
+    NegX,
+    #[serde(rename = "+y")]
+    PosY,
+    #[serde(rename = "-y")]
+    NegY,
+    #[serde(rename = "+z")]
+    PosZ,
+    #[serde(rename = "-z")]
+    NegZ,
+}
+
+impl Axis {
+    pub const ALL: [Axis; 6] = [Axis::PosX, Axis::NegX, Axis::PosY, Axis::NegY, Axis::PosZ, Axis::NegZ];
+    pub fn vector(self) -> DVec3 {
+        match self {
+            Axis::PosX => DVec3::X,
+            Axis::NegX => DVec3::NEG_X,
+            Axis::PosY => DVec3::Y,
+            Axis::NegY => DVec3::NEG_Y,
+            Axis::PosZ => DVec3::Z,
+            Axis::NegZ => DVec3::NEG_Z,
+        }
+    }
+    pub fn index(self) -> usize {
+        match self {
+            Axis::PosX | Axis::NegX => 0,
+            Axis::PosY | Axis::NegY => 1,
+            Axis::PosZ | Axis::NegZ => 2,
+        }
+    }
+    pub fn from_index(index: usize, positive: bool) -> Axis {
+        Axis::ALL[index * 2 + usize::from(!positive)]
+    }
+    pub fn name(self) -> &'static str {
+        ["+x", "-x", "+y", "-y", "+z", "-z"][Axis::ALL.iter().position(|a| *a == self).unwrap()]
+    }
+}
+
+/// Most objects in one frame: the renderer's visibility layers, and far below the mask's
+/// 16-bit ids.
+pub const MAX_OBJECTS_PER_FRAME: usize = 32;
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn orthonormalized_is_exactly_rigid_and_close() {
-        let mut m = DMat4::from_rotation_translation(glam::DQuat::from_euler(glam::EulerRot::YXZ, 0.3, -0.2, 0.1), DVec3::new(1.0, 2.0, 3.0));
+        let mut m =
+            DMat4::from_rotation_translation(glam::DQuat::from_euler(glam::EulerRot::YXZ, 0.3, -0.2, 0.1), DVec3::new(1.0, 2.0, 3.0));
         m.x_axis.x += 2e-6; // as a pose log rounded to 6 decimals would be
         m.y_axis.z -= 1e-6;
         let o = orthonormalized(&m);

@@ -1,31 +1,37 @@
 //! arsynth: synthetic training data for real-time 3D object detection and pose estimation
-//! of unseen objects (the MobilePose setting).
+//! of unseen objects (the MobilePose setting). ARCHITECTURE.md is the map; in short, data
+//! flows one way:
 //!
-//! Data flows one way: scene + assets → placement → render → labels → writers.
-//! `check` reads datasets back: geometry, the MobilePose targets/decoder and reference
-//! models (`model`) validate what the writers wrote.
-//! `conventions` holds the frames, projection, box and NOCS conventions all of them share.
+//! ```text
+//! scene/ + assets/ + lighting/  →  plan/  →  render/  →  products/  →  output/
+//!   (inputs)                       (job,     (GPU)       (RGB, labels,  (frame files,
+//!                                  frame specs)           targets)       manifest, Objectron)
+//! ```
+//!
+//! `commands/` drives it (`generate`, `preview`, `bench`, `make-assets`); `composite/` is the
+//! Synthetic-2D job and `check/` reads datasets back. The leaves at the bottom
+//! (`conventions`, `config`, `io`, `formats`, `geometry`, `color`, `filter`, `rng`, `draw`)
+//! import nothing above them.
+
+#![warn(clippy::too_many_lines)]
 
 pub mod assets;
-pub mod bench;
-pub mod bundled;
-pub mod camera_effects;
 pub mod check;
 pub mod color;
+pub mod commands;
 pub mod composite;
 pub mod config;
 pub mod conventions;
+pub mod draw;
 pub mod filter;
 pub mod formats;
-pub mod generate;
 pub mod geometry;
-pub mod labels;
+pub mod io;
 pub mod lighting;
-pub mod mobilepose;
-pub mod model;
 pub mod output;
-pub mod placement;
-pub mod preview;
+pub mod plan;
+pub mod products;
 pub mod render;
+pub mod rendering;
 pub mod rng;
 pub mod scene;

@@ -124,7 +124,15 @@ fn a_box_shifted_by_five_centimetres_is_flagged() {
         let shift = [0.05, 0.0, 0.0];
         let t = vec3(&o["translation"]);
         o["translation"] = serde_json::json!([t[0] + shift[0], t[1] + shift[1], t[2] + shift[2]]);
-        let kp: Vec<[f64; 3]> = o["keypoints_3d"].as_array().unwrap().iter().map(|p| { let p = vec3(p); [p[0] + shift[0], p[1] + shift[1], p[2] + shift[2]] }).collect();
+        let kp: Vec<[f64; 3]> = o["keypoints_3d"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| {
+                let p = vec3(p);
+                [p[0] + shift[0], p[1] + shift[1], p[2] + shift[2]]
+            })
+            .collect();
         let kp2: Vec<[f64; 2]> = kp.iter().map(|p| [cx + fx * p[0] / -p[2], cy - fy * p[1] / -p[2]]).collect();
         o["keypoints_normalized"] = serde_json::json!(kp.iter().zip(&kp2).map(|(p, q)| [q[0] / w, q[1] / h, -p[2]]).collect::<Vec<_>>());
         o["keypoints_3d"] = serde_json::json!(kp);
@@ -204,10 +212,11 @@ fn bad_datasets_and_models_fail_clearly() {
 /// The reference model's official test vectors: tract with the float16 weights folded
 /// must reproduce the TFLite runtime within 0.01 px and 0.001 score.
 #[test]
+#[ignore = "needs ../shared"]
 fn reference_model_reproduces_the_official_test_vectors() {
-    let Some(shared) = shared() else { return };
+    let shared = shared();
     let model_path = shared.join("models/object_detection_3d_sneakers.tflite");
-    let model = arsynth::model::TwoStageModel::from_tflite(std::fs::read(&model_path).unwrap()).unwrap();
+    let model = arsynth::check::model::TwoStageModel::from_tflite(std::fs::read(&model_path).unwrap()).unwrap();
     let dir = shared.join("models/sneakers-reference");
     let expected: Value = serde_json::from_slice(&std::fs::read(dir.join("expected.json")).unwrap()).unwrap();
     let cases = expected["cases"].as_array().unwrap();
@@ -227,13 +236,22 @@ fn reference_model_reproduces_the_official_test_vectors() {
 }
 
 #[test]
+#[ignore = "needs ../shared"]
 fn check_with_the_reference_model_reports_ap_and_2d_error() {
-    let Some(shared) = shared() else { return };
+    let shared = shared();
     let (_, clean) = dataset();
     let dir = tempfile::tempdir().unwrap();
     let report_dir = dir.path().join("report");
     let model = shared.join("models/object_detection_3d_sneakers.tflite");
-    let o = arsynth(&["check", clean.to_str().unwrap(), "--quiet", "--model", model.to_str().unwrap(), "--report", report_dir.to_str().unwrap()]);
+    let o = arsynth(&[
+        "check",
+        clean.to_str().unwrap(),
+        "--quiet",
+        "--model",
+        model.to_str().unwrap(),
+        "--report",
+        report_dir.to_str().unwrap(),
+    ]);
     assert_ok(&o);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("AP@0.5 3D IoU"), "{stdout}");

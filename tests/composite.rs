@@ -47,8 +47,18 @@ fn composite(dir: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
     let cfg = dir.join("composite.toml");
     write(&cfg, "objects = [2, 4]\ndistractors = [1, 1]\nmin_visibility = 0.3\n[categories]\nsneakers = \"shoe\"\n");
     let mut args = vec![
-        "composite", "--quiet", "--cutouts", cut.to_str().unwrap(), "--backgrounds", bg.to_str().unwrap(),
-        "--distractors", dis.to_str().unwrap(), "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(),
+        "composite",
+        "--quiet",
+        "--cutouts",
+        cut.to_str().unwrap(),
+        "--backgrounds",
+        bg.to_str().unwrap(),
+        "--distractors",
+        dis.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
     ];
     args.extend_from_slice(extra);
     arsynth(&args)
@@ -64,7 +74,11 @@ fn alpha(img: &RgbaImage, x: f64, y: f64) -> f64 {
     let (x0, y0) = (fx.floor(), fy.floor());
     let (ax, ay) = (fx - x0, fy - y0);
     let get = |x: f64, y: f64| {
-        if x < 0.0 || y < 0.0 || x >= img.width() as f64 || y >= img.height() as f64 { 0.0 } else { img.get_pixel(x as u32, y as u32).0[3] as f64 / 255.0 }
+        if x < 0.0 || y < 0.0 || x >= img.width() as f64 || y >= img.height() as f64 {
+            0.0
+        } else {
+            img.get_pixel(x as u32, y as u32).0[3] as f64 / 255.0
+        }
     };
     (get(x0, y0) * (1.0 - ax) + get(x0 + 1.0, y0) * ax) * (1.0 - ay) + (get(x0, y0 + 1.0) * (1.0 - ax) + get(x0 + 1.0, y0 + 1.0) * ax) * ay
 }
@@ -97,12 +111,17 @@ fn masks_and_occlusion_match_an_independent_recomputation() {
         let labels = json(&out.join(format!("{i:06}.labels.json")));
         let (w, h) = (f(&labels["image"]["width"]) as usize, f(&labels["image"]["height"]) as usize);
         assert_eq!((w, h), (640, 480));
-        let (mw, mh, mask) = arsynth::output::read_mask(&out.join(format!("{i:06}.mask.png"))).unwrap();
+        let (mw, mh, mask) = arsynth::io::codec::read_mask(&out.join(format!("{i:06}.mask.png"))).unwrap();
         assert_eq!((mw as usize, mh as usize), (w, h));
         // Every paste in its recorded order; later ones cover earlier ones, distractors are 0.
         let mut layers: Vec<(u64, Option<u64>, Value, String)> = vec![];
         for o in labels["objects"].as_array().unwrap() {
-            layers.push((o["paste"]["order"].as_u64().unwrap(), Some(o["id"].as_u64().unwrap()), o["paste"].clone(), o["cutout"].as_str().unwrap().into()));
+            layers.push((
+                o["paste"]["order"].as_u64().unwrap(),
+                Some(o["id"].as_u64().unwrap()),
+                o["paste"].clone(),
+                o["cutout"].as_str().unwrap().into(),
+            ));
         }
         for d in labels["distractors"].as_array().unwrap() {
             layers.push((d["paste"]["order"].as_u64().unwrap(), None, d["paste"].clone(), d["cutout"].as_str().unwrap().into()));
@@ -164,10 +183,9 @@ fn masks_and_occlusion_match_an_independent_recomputation() {
 
 /// pycocotools reads coco.json and each RLE decodes to exactly the written mask.
 #[test]
+#[ignore = "needs python3 with pycocotools and numpy"]
 fn coco_json_loads_with_pycocotools_and_decodes_to_the_masks() {
-    if !python_has("pycocotools.coco, numpy", "pip install pycocotools numpy") {
-        return;
-    }
+    require_python("pycocotools.coco, numpy", "pip install pycocotools numpy");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     assert_ok(&composite(dir.path(), &out, &["--count", "6", "--blend", "gaussian"]));
@@ -189,15 +207,21 @@ for ann in coco.loadAnns(coco.getAnnIds()):
     np.save(f"{sys.argv[2]}/{ann['id']}.npy", np.ascontiguousarray(m))
 print("ok", len(coco.getAnnIds()))
 "#;
-    let o = Command::new("python3").args(["-c", script, out.join("coco.json").to_str().unwrap(), decoded.to_str().unwrap()]).output().unwrap();
+    let o =
+        Command::new("python3").args(["-c", script, out.join("coco.json").to_str().unwrap(), decoded.to_str().unwrap()]).output().unwrap();
     assert!(o.status.success(), "pycocotools: {}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     let coco = json(&out.join("coco.json"));
-    let images: std::collections::HashMap<u64, String> = coco["images"].as_array().unwrap().iter().map(|i| (i["id"].as_u64().unwrap(), i["file_name"].as_str().unwrap().to_string())).collect();
+    let images: std::collections::HashMap<u64, String> = coco["images"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| (i["id"].as_u64().unwrap(), i["file_name"].as_str().unwrap().to_string()))
+        .collect();
     let mut n = 0;
     for ann in coco["annotations"].as_array().unwrap() {
         let file = &images[&ann["image_id"].as_u64().unwrap()];
         let stem = &file[..6];
-        let (_, _, mask) = arsynth::output::read_mask(&out.join(format!("{stem}.mask.png"))).unwrap();
+        let (_, _, mask) = arsynth::io::codec::read_mask(&out.join(format!("{stem}.mask.png"))).unwrap();
         let labels = json(&out.join(format!("{stem}.labels.json")));
         // Annotations of an image are its objects in id order.
         let ids: Vec<u64> = labels["objects"].as_array().unwrap().iter().map(|o| o["id"].as_u64().unwrap()).collect();
@@ -223,10 +247,28 @@ fn bad_cutouts_are_rejected_with_their_reasons() {
     RgbaImage::new(64, 64).save(cut.join("sneakers/empty.png")).unwrap();
     std::fs::write(cut.join("sneakers/broken.png"), b"\x89PNG garbage").unwrap();
     let out = dir.path().join("out");
-    let o = arsynth(&["composite", "--quiet", "--cutouts", cut.to_str().unwrap(), "--backgrounds", bg.to_str().unwrap(), "--count", "3", "--out", out.to_str().unwrap()]);
+    let o = arsynth(&[
+        "composite",
+        "--quiet",
+        "--cutouts",
+        cut.to_str().unwrap(),
+        "--backgrounds",
+        bg.to_str().unwrap(),
+        "--count",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_ok(&o);
     let rejected = json(&out.join("rejected.json"));
-    let reason = |name: &str| rejected.as_array().unwrap().iter().find(|r| r["file"].as_str().unwrap().ends_with(name)).map(|r| r["reason"].as_str().unwrap().to_string());
+    let reason = |name: &str| {
+        rejected
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["file"].as_str().unwrap().ends_with(name))
+            .map(|r| r["reason"].as_str().unwrap().to_string())
+    };
     assert_eq!(reason("opaque.png").as_deref(), Some("no_alpha"));
     assert_eq!(reason("tiny.png").as_deref(), Some("too_small"));
     assert_eq!(reason("empty.png").as_deref(), Some("nearly_empty"));
@@ -262,7 +304,18 @@ fn bad_inputs_fail_clearly_and_write_nothing() {
     let (cut, _, bg) = inputs(dir.path());
     let out = dir.path().join("out");
     let run = |cut: &Path, bg: &Path, extra: &[&str]| {
-        let mut args = vec!["composite", "--quiet", "--cutouts", cut.to_str().unwrap(), "--backgrounds", bg.to_str().unwrap(), "--count", "2", "--out", out.to_str().unwrap()];
+        let mut args = vec![
+            "composite",
+            "--quiet",
+            "--cutouts",
+            cut.to_str().unwrap(),
+            "--backgrounds",
+            bg.to_str().unwrap(),
+            "--count",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ];
         args.extend_from_slice(extra);
         arsynth(&args)
     };
@@ -288,13 +341,24 @@ fn bad_inputs_fail_clearly_and_write_nothing() {
 }
 
 #[test]
+#[ignore = "needs ../shared"]
 fn runs_on_the_shared_cutouts_and_backgrounds() {
-    let Some(shared) = shared() else { return };
+    let shared = shared();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let o = arsynth(&[
-        "composite", "--quiet", "--cutouts", shared.join("assets/cutouts").to_str().unwrap(),
-        "--backgrounds", shared.join("assets/backgrounds").to_str().unwrap(), "--count", "10", "--blend", "all", "--out", out.to_str().unwrap(),
+        "composite",
+        "--quiet",
+        "--cutouts",
+        shared.join("assets/cutouts").to_str().unwrap(),
+        "--backgrounds",
+        shared.join("assets/backgrounds").to_str().unwrap(),
+        "--count",
+        "10",
+        "--blend",
+        "all",
+        "--out",
+        out.to_str().unwrap(),
     ]);
     assert_ok(&o);
     let manifest = json(&out.join("manifest.json"));

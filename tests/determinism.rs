@@ -6,10 +6,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    files_under(dir)
-        .into_iter()
-        .map(|p| (p.strip_prefix(dir).unwrap().display().to_string(), std::fs::read(&p).unwrap()))
-        .collect()
+    files_under(dir).into_iter().map(|p| (p.strip_prefix(dir).unwrap().display().to_string(), std::fs::read(&p).unwrap())).collect()
 }
 
 #[test]

@@ -59,7 +59,8 @@ fn keypoints_match_reprojection_of_the_labelled_box() {
             let tw = vec3(&obj["world_translation"]);
             let rc = mat3(&obj["rotation"]);
             let tc = vec3(&obj["translation"]);
-            let wfc = [[f(&m[0][0]), f(&m[0][1]), f(&m[0][2])], [f(&m[1][0]), f(&m[1][1]), f(&m[1][2])], [f(&m[2][0]), f(&m[2][1]), f(&m[2][2])]];
+            let wfc =
+                [[f(&m[0][0]), f(&m[0][1]), f(&m[0][2])], [f(&m[1][0]), f(&m[1][1]), f(&m[1][2])], [f(&m[2][0]), f(&m[2][1]), f(&m[2][2])]];
             let t = [f(&m[0][3]), f(&m[1][3]), f(&m[2][3])];
             let tw2 = mul(&wfc, tc);
             assert!((0..3).all(|c| (tw2[c] + t[c] - tw[c]).abs() < 1e-9));

@@ -15,8 +15,8 @@ fn tool(name: &str) -> PathBuf {
     root().join("tools/objectron").join(name)
 }
 
-fn proto_dir() -> Option<PathBuf> {
-    shared().map(|s| s.join("formats/objectron"))
+fn proto_dir() -> PathBuf {
+    shared().join("formats/objectron")
 }
 
 fn floats(v: &Value) -> Vec<f64> {
@@ -38,15 +38,19 @@ fn assert_close(what: &str, got: &[f64], want: &[f64]) {
 fn labels_in(out: &Path) -> Vec<(PathBuf, Value)> {
     let mut v: Vec<PathBuf> = files_under(out).into_iter().filter(|p| p.to_string_lossy().ends_with(".labels.json")).collect();
     v.sort();
-    v.into_iter().map(|p| { let j = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap(); (p, j) }).collect()
+    v.into_iter()
+        .map(|p| {
+            let j = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+            (p, j)
+        })
+        .collect()
 }
 
 #[test]
+#[ignore = "needs ../shared and python3 with protobuf, grpcio-tools, tfrecord, numpy"]
 fn export_round_trips_through_python_protobuf_and_tfrecord() {
-    let Some(protos) = proto_dir() else { return };
-    if !python_has("google.protobuf, grpc_tools, tfrecord, numpy", PIP) {
-        return;
-    }
+    let protos = proto_dir();
+    require_python("google.protobuf, grpc_tools, tfrecord, numpy", PIP);
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let cfg = config_text("seed = 5\n[sequences]\nper_scene = 2\nframes = 7\nobjects = [2, 3]\n[output.objectron]\nshard_frames = 5");
@@ -58,96 +62,28 @@ fn export_round_trips_through_python_protobuf_and_tfrecord() {
     let labels = labels_in(&out);
     assert_eq!(labels.len(), 14);
     assert_eq!(parsed["records_crc_checked"], 14, "every record's framing and CRCs verified in Python");
-    let shards: std::collections::BTreeSet<&str> = parsed["examples"].as_array().unwrap().iter().map(|e| e["shard"].as_str().unwrap()).collect();
-    assert_eq!(shards.into_iter().collect::<Vec<_>>(), ["records-00000-of-00003.tfrecord", "records-00001-of-00003.tfrecord", "records-00002-of-00003.tfrecord"]);
+    let shards: std::collections::BTreeSet<&str> =
+        parsed["examples"].as_array().unwrap().iter().map(|e| e["shard"].as_str().unwrap()).collect();
+    assert_eq!(
+        shards.into_iter().collect::<Vec<_>>(),
+        ["records-00000-of-00003.tfrecord", "records-00001-of-00003.tfrecord", "records-00002-of-00003.tfrecord"]
+    );
     let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(manifest["objectron"]["frames"], 14);
 
     for (i, (path, l)) in labels.iter().enumerate() {
-        let frame_dir = path.parent().unwrap();
         let seq_key = format!("{}/{}", l["frame"]["scene"].as_str().unwrap(), l["frame"]["sequence"].as_str().unwrap());
         let seq = &parsed["sequences"][&seq_key];
         let index = l["frame"]["index"].as_u64().unwrap() as usize;
         let fa = &seq["frames"][index];
         let what = format!("{seq_key} frame {index}");
-        assert_eq!(fa["frame_id"].as_u64().unwrap() as usize, index);
-        assert!((f(&fa["timestamp"]) - f(&l["frame"]["timestamp"])).abs() < 1e-12);
-        let cam = &fa["camera"];
-        assert_close(&format!("{what} transform"), &floats(&cam["transform"]), &rows(&l["camera"]["world_from_camera"]));
-        assert_close(&format!("{what} intrinsics"), &floats(&cam["intrinsics"]), &rows(&l["camera"]["intrinsics"]));
-        let (w, h) = (l["image"]["width"].as_u64().unwrap(), l["image"]["height"].as_u64().unwrap());
-        assert_eq!((cam["width"].as_u64().unwrap(), cam["height"].as_u64().unwrap()), (w, h));
-        assert_close(&format!("{what} plane centre"), &floats(&fa["plane_center"]), &floats(&l["plane"]["center"]));
-        assert_close(&format!("{what} plane normal"), &floats(&fa["plane_normal"]), &floats(&l["plane"]["normal"]));
-        let view = floats(&cam["view_matrix"]);
-        let proj = floats(&cam["projection_matrix"]);
-        let objects = l["objects"].as_array().unwrap();
-        let anns = fa["annotations"].as_array().unwrap();
-        assert_eq!(anns.len(), objects.len(), "{what}: one annotation per labelled object");
-        for (o, a) in objects.iter().zip(anns) {
-            assert_eq!(a["object_id"], o["id"]);
-            assert_close(&format!("{what} rotation"), &floats(&a["rotation"]), &rows(&o["rotation"]));
-            assert_close(&format!("{what} translation"), &floats(&a["translation"]), &floats(&o["translation"]));
-            assert_close(&format!("{what} scale"), &floats(&a["scale"]), &floats(&o["scale"]));
-            assert!((f(&a["visibility"]) - f(&o["visibility"])).abs() < 1e-6);
-            for (k, kp) in a["keypoints"].as_array().unwrap().iter().enumerate() {
-                assert_eq!(kp["id"].as_u64().unwrap() as usize, k);
-                assert_close(&format!("{what} point_3d {k}"), &floats(&kp["point_3d"]), &floats(&o["keypoints_3d"][k]));
-                assert_close(&format!("{what} point_2d {k}"), &floats(&kp["point_2d"]), &floats(&o["keypoints_normalized"][k]));
-                // Independently: the world keypoint through the exported view and GL projection
-                // matrices lands on the normalized point.
-                let world = {
-                    let wfc = rows(&l["camera"]["world_from_camera"]);
-                    let p = floats(&o["keypoints_3d"][k]);
-                    [0, 1, 2].map(|r| wfc[r * 4] * p[0] + wfc[r * 4 + 1] * p[1] + wfc[r * 4 + 2] * p[2] + wfc[r * 4 + 3])
-                };
-                let cam_p: Vec<f64> = (0..4).map(|r| view[r * 4] * world[0] + view[r * 4 + 1] * world[1] + view[r * 4 + 2] * world[2] + view[r * 4 + 3]).collect();
-                let clip: Vec<f64> = (0..4).map(|r| (0..4).map(|c| proj[r * 4 + c] * cam_p[c]).sum()).collect();
-                let (u, v) = ((clip[0] / clip[3] + 1.0) / 2.0, (1.0 - clip[1] / clip[3]) / 2.0);
-                let n = floats(&o["keypoints_normalized"][k]);
-                assert!((u - n[0]).abs() < 1e-5 && (v - n[1]).abs() < 1e-5 && (-cam_p[2] - n[2]).abs() < 1e-5, "{what} kp {k}: ({u}, {v}) vs {n:?}");
-            }
-            // The sequence's world box: rotation · scale · keypoint + translation.
-            let obj = seq["objects"].as_array().unwrap().iter().find(|s| s["id"] == o["id"]).expect("object in the sequence");
-            assert_eq!(obj["category"], o["category"]);
-            assert_eq!((obj["type"].as_i64(), obj["method"].as_i64()), (Some(1), Some(2)), "BOUNDING_BOX, AUGMENTATION");
-            let (r, t, s) = (floats(&obj["rotation"]), floats(&obj["translation"]), floats(&obj["scale"]));
-            let world_labels = box_keypoints(&serde_json::json!({
-                "rotation": o["world_rotation"], "translation": o["world_translation"], "scale": o["scale"]
-            }));
-            for (k, kp) in obj["keypoints"].as_array().unwrap().iter().enumerate() {
-                let u = floats(kp);
-                let local = [u[0] * s[0], u[1] * s[1], u[2] * s[2]];
-                let world: Vec<f64> = (0..3).map(|i| r[i * 3] * local[0] + r[i * 3 + 1] * local[1] + r[i * 3 + 2] * local[2] + t[i]).collect();
-                assert_close(&format!("{what} world box kp {k}"), &world, &world_labels[k]);
-            }
+        check_frame_annotation(&what, l, fa, index);
+        for (o, a) in l["objects"].as_array().unwrap().iter().zip(fa["annotations"].as_array().unwrap()) {
+            check_object_annotation(&what, l, &fa["camera"], o, a);
+            check_sequence_object(&what, seq, o);
         }
-
         // The i-th example is this frame (sequence order, frame order).
-        let ex = &parsed["examples"][i];
-        let rgb = l["image"]["file"].as_str().unwrap();
-        assert_eq!(ex["image/filename"], format!("{seq_key}/{rgb}"));
-        let image = std::fs::read(parsed_dir.join(format!("images/{i:06}.image"))).unwrap();
-        assert!(image == std::fs::read(frame_dir.join(rgb)).unwrap(), "{what}: image/encoded is the frame's JPEG byte for byte");
-        let alpha = std::fs::read(parsed_dir.join(format!("images/{i:06}.alpha"))).unwrap();
-        assert!(alpha == std::fs::read(frame_dir.join(format!("{index:06}.mask.png"))).unwrap(), "{what}: image/alpha is the mask PNG");
-        assert_eq!(ex["image/width"][0].as_u64(), Some(w));
-        assert_eq!(ex["image/height"][0].as_u64(), Some(h));
-        assert_eq!(ex["instance_num"][0].as_u64(), Some(objects.len() as u64));
-        let cat = |key: &str| -> Vec<f64> { objects.iter().flat_map(|o| rows(&o[key])).collect() };
-        assert_close(&format!("{what} point_2d"), &floats(&ex["point_2d"]), &cat("keypoints_normalized"));
-        assert_close(&format!("{what} point_3d"), &floats(&ex["point_3d"]), &cat("keypoints_3d"));
-        assert_close(&format!("{what} object/orientation"), &floats(&ex["object/orientation"]), &cat("rotation"));
-        let flat = |key: &str| -> Vec<f64> { objects.iter().flat_map(|o| floats(&o[key])).collect() };
-        assert_close(&format!("{what} object/translation"), &floats(&ex["object/translation"]), &flat("translation"));
-        assert_close(&format!("{what} object/scale"), &floats(&ex["object/scale"]), &flat("scale"));
-        assert_eq!(ex["point_num"], serde_json::json!(vec![9; objects.len()]));
-        assert_eq!(ex["object/name"], serde_json::json!(objects.iter().map(|o| o["category"].clone()).collect::<Vec<_>>()));
-        assert_eq!(ex["object/id"], serde_json::json!(objects.iter().map(|o| o["id"].clone()).collect::<Vec<_>>()));
-        assert_close(&format!("{what} camera/intrinsics"), &floats(&ex["camera/intrinsics"]), &rows(&l["camera"]["intrinsics"]));
-        assert_close(&format!("{what} camera/extrinsics"), &floats(&ex["camera/extrinsics"]), &rows(&l["camera"]["world_from_camera"]));
-        assert_eq!(ex["camera/view"], cam["view_matrix"]);
-        assert_eq!(ex["camera/projection"], cam["projection_matrix"]);
+        check_example(&what, &parsed["examples"][i], l, &fa["camera"], &seq_key, (&parsed_dir, i), path.parent().unwrap());
     }
 
     // The export is deterministic: export-objectron on the same dataset rewrites the same bytes.
@@ -157,33 +93,171 @@ fn export_round_trips_through_python_protobuf_and_tfrecord() {
     assert!(before == after, "export-objectron reproduces generate's export byte for byte");
 }
 
-#[test]
-fn a_python_written_session_imports_generates_and_passes_check() {
-    let Some(shared) = shared() else { return };
-    if !python_has("google.protobuf, grpc_tools", PIP) {
-        return;
+/// A frame's annotation against its labels: id, timestamp, camera, plane, one annotation per object.
+fn check_frame_annotation(what: &str, l: &Value, fa: &Value, index: usize) {
+    assert_eq!(fa["frame_id"].as_u64().unwrap() as usize, index);
+    assert!((f(&fa["timestamp"]) - f(&l["frame"]["timestamp"])).abs() < 1e-12);
+    let cam = &fa["camera"];
+    assert_close(&format!("{what} transform"), &floats(&cam["transform"]), &rows(&l["camera"]["world_from_camera"]));
+    assert_close(&format!("{what} intrinsics"), &floats(&cam["intrinsics"]), &rows(&l["camera"]["intrinsics"]));
+    let (w, h) = (l["image"]["width"].as_u64().unwrap(), l["image"]["height"].as_u64().unwrap());
+    assert_eq!((cam["width"].as_u64().unwrap(), cam["height"].as_u64().unwrap()), (w, h));
+    assert_close(&format!("{what} plane centre"), &floats(&fa["plane_center"]), &floats(&l["plane"]["center"]));
+    assert_close(&format!("{what} plane normal"), &floats(&fa["plane_normal"]), &floats(&l["plane"]["normal"]));
+    assert_eq!(
+        fa["annotations"].as_array().unwrap().len(),
+        l["objects"].as_array().unwrap().len(),
+        "{what}: one annotation per labelled object"
+    );
+}
+
+/// One object's annotation against its label; each world keypoint, through the exported view
+/// and GL projection matrices (computed here independently), lands on its normalized point.
+fn check_object_annotation(what: &str, l: &Value, cam: &Value, o: &Value, a: &Value) {
+    let (view, proj) = (floats(&cam["view_matrix"]), floats(&cam["projection_matrix"]));
+    assert_eq!(a["object_id"], o["id"]);
+    assert_close(&format!("{what} rotation"), &floats(&a["rotation"]), &rows(&o["rotation"]));
+    assert_close(&format!("{what} translation"), &floats(&a["translation"]), &floats(&o["translation"]));
+    assert_close(&format!("{what} scale"), &floats(&a["scale"]), &floats(&o["scale"]));
+    assert!((f(&a["visibility"]) - f(&o["visibility"])).abs() < 1e-6);
+    for (k, kp) in a["keypoints"].as_array().unwrap().iter().enumerate() {
+        assert_eq!(kp["id"].as_u64().unwrap() as usize, k);
+        assert_close(&format!("{what} point_3d {k}"), &floats(&kp["point_3d"]), &floats(&o["keypoints_3d"][k]));
+        assert_close(&format!("{what} point_2d {k}"), &floats(&kp["point_2d"]), &floats(&o["keypoints_normalized"][k]));
+        let world = {
+            let wfc = rows(&l["camera"]["world_from_camera"]);
+            let p = floats(&o["keypoints_3d"][k]);
+            [0, 1, 2].map(|r| wfc[r * 4] * p[0] + wfc[r * 4 + 1] * p[1] + wfc[r * 4 + 2] * p[2] + wfc[r * 4 + 3])
+        };
+        let cam_p: Vec<f64> =
+            (0..4).map(|r| view[r * 4] * world[0] + view[r * 4 + 1] * world[1] + view[r * 4 + 2] * world[2] + view[r * 4 + 3]).collect();
+        let clip: Vec<f64> = (0..4).map(|r| (0..4).map(|c| proj[r * 4 + c] * cam_p[c]).sum()).collect();
+        let (u, v) = ((clip[0] / clip[3] + 1.0) / 2.0, (1.0 - clip[1] / clip[3]) / 2.0);
+        let n = floats(&o["keypoints_normalized"][k]);
+        assert!(
+            (u - n[0]).abs() < 1e-5 && (v - n[1]).abs() < 1e-5 && (-cam_p[2] - n[2]).abs() < 1e-5,
+            "{what} kp {k}: ({u}, {v}) vs {n:?}"
+        );
     }
+}
+
+/// The sequence's world box: rotation · scale · unit keypoint + translation is the label's world box.
+fn check_sequence_object(what: &str, seq: &Value, o: &Value) {
+    let obj = seq["objects"].as_array().unwrap().iter().find(|s| s["id"] == o["id"]).expect("object in the sequence");
+    assert_eq!(obj["category"], o["category"]);
+    assert_eq!((obj["type"].as_i64(), obj["method"].as_i64()), (Some(1), Some(2)), "BOUNDING_BOX, AUGMENTATION");
+    let (r, t, s) = (floats(&obj["rotation"]), floats(&obj["translation"]), floats(&obj["scale"]));
+    let world_labels = box_keypoints(&serde_json::json!({
+        "rotation": o["world_rotation"], "translation": o["world_translation"], "scale": o["scale"]
+    }));
+    for (k, kp) in obj["keypoints"].as_array().unwrap().iter().enumerate() {
+        let u = floats(kp);
+        let local = [u[0] * s[0], u[1] * s[1], u[2] * s[2]];
+        let world: Vec<f64> = (0..3).map(|i| r[i * 3] * local[0] + r[i * 3 + 1] * local[1] + r[i * 3 + 2] * local[2] + t[i]).collect();
+        assert_close(&format!("{what} world box kp {k}"), &world, &world_labels[k]);
+    }
+}
+
+/// The frame's tf.Example against its labels, its JPEG and its mask (`parsed`: the reader's
+/// folder and the example's index).
+fn check_example(what: &str, ex: &Value, l: &Value, cam: &Value, seq_key: &str, (parsed_dir, i): (&Path, usize), frame_dir: &Path) {
+    let objects = l["objects"].as_array().unwrap();
+    let index = l["frame"]["index"].as_u64().unwrap() as usize;
+    let rgb = l["image"]["file"].as_str().unwrap();
+    assert_eq!(ex["image/filename"], format!("{seq_key}/{rgb}"));
+    let image = std::fs::read(parsed_dir.join(format!("images/{i:06}.image"))).unwrap();
+    assert!(image == std::fs::read(frame_dir.join(rgb)).unwrap(), "{what}: image/encoded is the frame's JPEG byte for byte");
+    let alpha = std::fs::read(parsed_dir.join(format!("images/{i:06}.alpha"))).unwrap();
+    assert!(alpha == std::fs::read(frame_dir.join(format!("{index:06}.mask.png"))).unwrap(), "{what}: image/alpha is the mask PNG");
+    assert_eq!(ex["image/width"][0], l["image"]["width"]);
+    assert_eq!(ex["image/height"][0], l["image"]["height"]);
+    assert_eq!(ex["instance_num"][0].as_u64(), Some(objects.len() as u64));
+    let cat = |key: &str| -> Vec<f64> { objects.iter().flat_map(|o| rows(&o[key])).collect() };
+    assert_close(&format!("{what} point_2d"), &floats(&ex["point_2d"]), &cat("keypoints_normalized"));
+    assert_close(&format!("{what} point_3d"), &floats(&ex["point_3d"]), &cat("keypoints_3d"));
+    assert_close(&format!("{what} object/orientation"), &floats(&ex["object/orientation"]), &cat("rotation"));
+    let flat = |key: &str| -> Vec<f64> { objects.iter().flat_map(|o| floats(&o[key])).collect() };
+    assert_close(&format!("{what} object/translation"), &floats(&ex["object/translation"]), &flat("translation"));
+    assert_close(&format!("{what} object/scale"), &floats(&ex["object/scale"]), &flat("scale"));
+    assert_eq!(ex["point_num"], serde_json::json!(vec![9; objects.len()]));
+    assert_eq!(ex["object/name"], serde_json::json!(objects.iter().map(|o| o["category"].clone()).collect::<Vec<_>>()));
+    assert_eq!(ex["object/id"], serde_json::json!(objects.iter().map(|o| o["id"].clone()).collect::<Vec<_>>()));
+    assert_close(&format!("{what} camera/intrinsics"), &floats(&ex["camera/intrinsics"]), &rows(&l["camera"]["intrinsics"]));
+    assert_close(&format!("{what} camera/extrinsics"), &floats(&ex["camera/extrinsics"]), &rows(&l["camera"]["world_from_camera"]));
+    assert_eq!(ex["camera/view"], cam["view_matrix"]);
+    assert_eq!(ex["camera/projection"], cam["projection_matrix"]);
+}
+
+#[test]
+#[ignore = "needs ../shared and python3 with protobuf, grpcio-tools"]
+fn a_python_written_session_imports_generates_and_passes_check() {
+    let shared = shared();
+    require_python("google.protobuf, grpc_tools", PIP);
     let trajectory = shared.join("assets/trajectories/arkit-pyojinkim/ARKit_camera_pose.txt");
     let dir = tempfile::tempdir().unwrap();
-    // The "video": portrait frames rendered along the same poses.
-    let rendered = dir.path().join("rendered");
-    assert_ok(&arsynth(&["make-assets", "--scene-only", "--trajectory", trajectory.to_str().unwrap(), "--frames", "16", "--scene-dir", rendered.to_str().unwrap()]));
-    let geometry = dir.path().join("geometry.pbdata");
-    python(&tool("make_session.py"), &[
-        "--trajectory", trajectory.to_str().unwrap(), "--frames", "16", "--out", geometry.to_str().unwrap(),
-        "--proto-dir", shared.join("formats/objectron").to_str().unwrap(),
-    ]);
+    let (rendered, geometry) = (dir.path().join("rendered"), dir.path().join("geometry.pbdata"));
+    session_from_python(&shared, &trajectory, &rendered, &geometry);
     let scene = dir.path().join("scenes/session");
     let r = arsynth(&[
-        "import-objectron", "--geometry", geometry.to_str().unwrap(), "--frames", rendered.join("frames").to_str().unwrap(),
-        "--out", scene.to_str().unwrap(), "--every", "2",
+        "import-objectron",
+        "--geometry",
+        geometry.to_str().unwrap(),
+        "--frames",
+        rendered.join("frames").to_str().unwrap(),
+        "--out",
+        scene.to_str().unwrap(),
+        "--every",
+        "2",
     ]);
     assert_ok(&r);
     let said = String::from_utf8_lossy(&r.stdout);
     assert!(said.contains("8 of 16 records") && said.contains("Clockwise") && said.contains("1 horizontal"), "{said}");
+    check_imported_scene(&scene, &rendered);
 
-    // The import turned the 1920×1440 landscape sensor session into the portrait frames:
-    // the same intrinsics and poses make-assets rendered them with.
+    let out = dir.path().join("out");
+    let cfg = format!(
+        "seed = 3\n[sequences]\nper_scene = 1\nobjects = [2, 3]\n\n[[scenes]]\npath = \"{}\"\n\n[[meshes]]\npath = \"{}\"\n",
+        scene.display(),
+        root().join("meshes/procedural-shoe/shoe.obj").display()
+    );
+    generate(dir.path(), &cfg, &out, &["--objectron"]);
+    assert_eq!(frames(&out).len(), 8);
+    check_nocs_and_depth(&out);
+    assert_ok(&arsynth(&["check", out.to_str().unwrap(), "--quiet"]));
+    assert!(out.join("objectron/annotations/session/seq000.pbdata").exists());
+}
+
+/// A 16-frame session along the ARKit trajectory: its "video" (portrait frames rendered by
+/// make-assets) into `rendered`, its geometry.pbdata written by the Python tool.
+fn session_from_python(shared: &Path, trajectory: &Path, rendered: &Path, geometry: &Path) {
+    assert_ok(&arsynth(&[
+        "make-assets",
+        "--scene-only",
+        "--trajectory",
+        trajectory.to_str().unwrap(),
+        "--frames",
+        "16",
+        "--scene-dir",
+        rendered.to_str().unwrap(),
+    ]));
+    python(
+        &tool("make_session.py"),
+        &[
+            "--trajectory",
+            trajectory.to_str().unwrap(),
+            "--frames",
+            "16",
+            "--out",
+            geometry.to_str().unwrap(),
+            "--proto-dir",
+            shared.join("formats/objectron").to_str().unwrap(),
+        ],
+    );
+}
+
+/// The import turned the 1920×1440 landscape sensor session into the portrait frames: the
+/// same intrinsics and poses make-assets rendered them with, SH in RGB triples, the planes.
+fn check_imported_scene(scene: &Path, rendered: &Path) {
     let imported: Value = serde_json::from_str(&std::fs::read_to_string(scene.join("scene.json")).unwrap()).unwrap();
     let original: Value = serde_json::from_str(&std::fs::read_to_string(rendered.join("scene.json")).unwrap()).unwrap();
     for (j, fr) in imported["frames"].as_array().unwrap().iter().enumerate() {
@@ -206,18 +280,6 @@ fn a_python_written_session_imports_generates_and_passes_check() {
     assert_eq!(floor["alignment"], "horizontal");
     assert!((rows(&floor["world_from_plane"])[7] + 1.3).abs() < 1e-6, "the floor at the session's floor height");
     assert!((f(&floor["extent"][0]) - 3.6).abs() < 1e-5, "the plane's last (largest) extent is kept");
-
-    let out = dir.path().join("out");
-    let cfg = format!(
-        "seed = 3\n[sequences]\nper_scene = 1\nobjects = [2, 3]\n\n[[scenes]]\npath = \"{}\"\n\n[[meshes]]\npath = \"{}\"\n",
-        scene.display(),
-        root().join("meshes/procedural-shoe/shoe.obj").display()
-    );
-    generate(dir.path(), &cfg, &out, &["--objectron"]);
-    assert_eq!(frames(&out).len(), 8);
-    check_nocs_and_depth(&out);
-    assert_ok(&arsynth(&["check", out.to_str().unwrap(), "--quiet"]));
-    assert!(out.join("objectron/annotations/session/seq000.pbdata").exists());
 }
 
 // ---------------------------------------------------------------- malformed sessions
@@ -248,7 +310,12 @@ fn floor() -> ArPlaneAnchor {
 
 fn session(n: usize) -> Vec<ArFrame> {
     (0..n)
-        .map(|i| ArFrame { timestamp: Some(100.0 + i as f64 / 30.0), camera: Some(camera(i)), plane_anchor: vec![floor()], ..Default::default() })
+        .map(|i| ArFrame {
+            timestamp: Some(100.0 + i as f64 / 30.0),
+            camera: Some(camera(i)),
+            plane_anchor: vec![floor()],
+            ..Default::default()
+        })
         .collect()
 }
 
@@ -265,7 +332,15 @@ fn frames_dir(dir: &Path, n: usize) -> PathBuf {
 fn import(dir: &Path, bytes: &[u8], frames: &Path) -> std::process::Output {
     let g = dir.join("geometry.pbdata");
     std::fs::write(&g, bytes).unwrap();
-    arsynth(&["import-objectron", "--geometry", g.to_str().unwrap(), "--frames", frames.to_str().unwrap(), "--out", dir.join("scene").to_str().unwrap()])
+    arsynth(&[
+        "import-objectron",
+        "--geometry",
+        g.to_str().unwrap(),
+        "--frames",
+        frames.to_str().unwrap(),
+        "--out",
+        dir.join("scene").to_str().unwrap(),
+    ])
 }
 
 fn scene_frames(dir: &Path) -> usize {

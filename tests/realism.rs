@@ -82,7 +82,9 @@ fn hits_plane(scene: &Value, labels: &Value, u: f64, v: f64) -> bool {
 
 fn run(dir: &Path, name: &str, extra: &str) -> (PathBuf, Vec<FrameData>) {
     let out = dir.join(name);
-    let cfg = config_text(&format!("seed = 21\n[sequences]\nper_scene = 1\nframes = 4\nobjects = [3, 3]\n[output]\nrgb_format = \"png\"\n{extra}"));
+    let cfg = config_text(&format!(
+        "seed = 21\n[sequences]\nper_scene = 1\nframes = 4\nobjects = [3, 3]\n[output]\nrgb_format = \"png\"\n{extra}"
+    ));
     generate(dir, &cfg, &out, &[]);
     let f = frames(&out);
     (out, f)
@@ -104,7 +106,12 @@ fn the_shadow_catcher_darkens_plane_pixels_only() {
             }
             let (x, y) = (i % frame.width, i / frame.width);
             for c in 0..3 {
-                assert!(img[i * 3 + c] <= bg[i * 3 + c].saturating_add(1), "({x}, {y}) got brighter: {:?} vs {:?}", &img[i * 3..i * 3 + 3], &bg[i * 3..i * 3 + 3]);
+                assert!(
+                    img[i * 3 + c] <= bg[i * 3 + c].saturating_add(1),
+                    "({x}, {y}) got brighter: {:?} vs {:?}",
+                    &img[i * 3..i * 3 + 3],
+                    &bg[i * 3..i * 3 + 3]
+                );
             }
             darkened += 1;
             if !hits_plane(&scene, &frame.labels, x as f64 + 0.5, y as f64 + 0.5) {
@@ -163,8 +170,9 @@ fn realism_changes_rgb_only() {
 }
 
 #[test]
+#[ignore = "needs ../shared"]
 fn an_hdri_lights_the_scene_and_its_negative_values_are_reported() {
-    let Some(shared) = shared() else { return };
+    let shared = shared();
     let dir = tempfile::tempdir().unwrap();
     let hdri = shared.join("assets/hdri/studio.exr");
     let (out, frames) = run(dir.path(), "hdri", &format!("[lighting]\nenvironment = \"{}\"", hdri.display()));

@@ -1,13 +1,14 @@
 //! The real assets in ../shared: the glTF shoe with material variants and the two GSO OBJs
-//! (z-up, metric, texture missing). Skipped loudly without ../shared; never skipped in CI.
+//! (z-up, metric, texture missing). Ignored by default (they need ../shared); CI runs them.
 
 mod common;
 use common::*;
 use std::collections::HashSet;
 
 #[test]
+#[ignore = "needs ../shared"]
 fn gltf_variants_shoe_gets_different_variants_and_exact_labels() {
-    let Some(shared) = shared() else { return };
+    let shared = shared();
     let mesh = shared.join("assets/meshes/materials-variants-shoe/MaterialsVariantsShoe.gltf");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
@@ -31,8 +32,9 @@ fn gltf_variants_shoe_gets_different_variants_and_exact_labels() {
 }
 
 #[test]
+#[ignore = "needs ../shared"]
 fn gso_objs_warn_about_their_missing_texture_and_stand_upright() {
-    let Some(shared) = shared() else { return };
+    let shared = shared();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let mut meshes = String::new();
@@ -60,14 +62,21 @@ fn gso_objs_warn_about_their_missing_texture_and_stand_upright() {
 }
 
 #[test]
+#[ignore = "needs ../shared"]
 fn a_scene_rendered_along_the_real_arkit_trajectory_generates_exact_labels() {
-    let Some(shared) = shared() else { return };
+    let shared = shared();
     let trajectory = shared.join("assets/trajectories/arkit-pyojinkim/ARKit_camera_pose.txt");
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("arkit-floor");
     let r = arsynth(&[
-        "make-assets", "--scene-only", "--trajectory", trajectory.to_str().unwrap(),
-        "--frames", "12", "--scene-dir", scene.to_str().unwrap(),
+        "make-assets",
+        "--scene-only",
+        "--trajectory",
+        trajectory.to_str().unwrap(),
+        "--frames",
+        "12",
+        "--scene-dir",
+        scene.to_str().unwrap(),
     ]);
     assert_ok(&r);
     let out = dir.path().join("out");
@@ -96,10 +105,10 @@ fn pack_glb(gltf: &std::path::Path, glb: &std::path::Path) {
     let mut bin = std::fs::read(gltf.with_file_name(uri)).unwrap();
     json["buffers"][0].as_object_mut().unwrap().remove("uri");
     let mut text = serde_json::to_vec(&json).unwrap();
-    while text.len() % 4 != 0 {
+    while !text.len().is_multiple_of(4) {
         text.push(b' ');
     }
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let total = 12 + 8 + text.len() + 8 + bin.len();
@@ -117,8 +126,9 @@ fn pack_glb(gltf: &std::path::Path, glb: &std::path::Path) {
 }
 
 #[test]
+#[ignore = "needs ../shared"]
 fn glb_loads_like_its_gltf() {
-    let Some(shared) = shared() else { return };
+    let shared = shared();
     let src = shared.join("assets/meshes/materials-variants-shoe");
     let dir = tempfile::tempdir().unwrap();
     for e in std::fs::read_dir(&src).unwrap() {

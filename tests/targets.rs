@@ -5,7 +5,7 @@
 mod common;
 use arsynth::conventions::{mat3_from_rows, Intrinsics, OrientedBox};
 use arsynth::geometry::{epnp, iou};
-use arsynth::mobilepose::{self, DecoderConfig};
+use arsynth::products::mobilepose::{self, DecoderConfig};
 use common::*;
 use glam::DVec3;
 use serde_json::Value;
@@ -18,7 +18,11 @@ fn npy(path: &Path) -> (Vec<u64>, Vec<f32>) {
 }
 
 fn label_box(o: &Value) -> OrientedBox {
-    OrientedBox { rotation: mat3_from_rows(&mat3(&o["rotation"])), translation: DVec3::from_array(vec3(&o["translation"])), scale: DVec3::from_array(vec3(&o["scale"])) }
+    OrientedBox {
+        rotation: mat3_from_rows(&mat3(&o["rotation"])),
+        translation: DVec3::from_array(vec3(&o["translation"])),
+        scale: DVec3::from_array(vec3(&o["scale"])),
+    }
 }
 
 fn dataset(dir: &Path) -> PathBuf {
@@ -37,11 +41,19 @@ fn decodable(labels: &Value, window_cells: f64) -> Vec<u64> {
         .filter(|o| {
             let c = &o["keypoints_2d"][0];
             let (u, v) = (f(&c[0]), f(&c[1]));
-            let apart = objs.iter().all(|q| q["id"] == o["id"] || {
-                let d = &q["keypoints_2d"][0];
-                ((f(&d[0]) - u) / 16.0).abs().max(((f(&d[1]) - v) / 16.0).abs()) > window_cells + 1.0
+            let apart = objs.iter().all(|q| {
+                q["id"] == o["id"] || {
+                    let d = &q["keypoints_2d"][0];
+                    ((f(&d[0]) - u) / 16.0).abs().max(((f(&d[1]) - v) / 16.0).abs()) > window_cells + 1.0
+                }
             });
-            o["pixels"].as_u64().unwrap() > 0 && !o["truncated"].as_bool().unwrap() && u >= 0.0 && v >= 0.0 && u < w - 16.0 && v < h - 16.0 && apart
+            o["pixels"].as_u64().unwrap() > 0
+                && !o["truncated"].as_bool().unwrap()
+                && u >= 0.0
+                && v >= 0.0
+                && u < w - 16.0
+                && v < h - 16.0
+                && apart
         })
         .map(|o| o["id"].as_u64().unwrap())
         .collect()
@@ -91,18 +103,15 @@ fn targets_match_the_labels_and_decode_back_to_the_labelled_boxes() {
             }
         }
         let cfg = DecoderConfig::default();
-        let detections = mobilepose::decode(&heat, &offsets, 30, 40, 640, 480, &k, &cfg);
+        let heads = mobilepose::Heads { heatmap: &heat, offsets: &offsets, rows: 30, cols: 40 };
+        let detections = mobilepose::decode(&heads, 640, 480, &k, &cfg);
         for id in decodable(&fr.labels, cfg.local_max_distance as f64) {
             let o = fr.labels["objects"].as_array().unwrap().iter().find(|o| o["id"] == id).unwrap();
             let truth = label_box(o);
             let c = &o["keypoints_2d"][0];
             let best = detections
                 .iter()
-                .filter_map(|d| {
-                    let dist = ((d.keypoints_2d[0].x - f(&c[0])).powi(2) + (d.keypoints_2d[0].y - f(&c[1])).powi(2)).sqrt();
-                    (dist < 16.0).then_some(d)
-                })
-                .next()
+                .find(|d| ((d.keypoints_2d[0].x - f(&c[0])).powi(2) + (d.keypoints_2d[0].y - f(&c[1])).powi(2)).sqrt() < 16.0)
                 .unwrap_or_else(|| panic!("object {id} of {} was not decoded", fr.dir.display()));
             let est = best.box_up_to_scale.unwrap();
             let est = epnp::scaled(&est, epnp::scale_from_oracle(&est, truth.translation).unwrap());
@@ -120,7 +129,7 @@ fn targets_match_the_labels_and_decode_back_to_the_labelled_boxes() {
 fn sigma(o: &Value) -> f64 {
     let b = &o["bbox_projected"];
     let long = ((f(&b[2]) - f(&b[0])) / 16.0).max((f(&b[3]) - f(&b[1])) / 16.0);
-    let cfg = mobilepose::TargetConfig::default();
+    let cfg = arsynth::config::MobilePoseTargetConfig::default();
     (cfg.sigma_scale * long).max(cfg.sigma_min)
 }
 
@@ -132,12 +141,24 @@ fn constant_onnx(heat: &[f32], offsets: &[f32]) -> Vec<u8> {
         value: Some(type_proto::Value::TensorType(type_proto::Tensor {
             elem_type: 1,
             shape: Some(TensorShapeProto {
-                dim: d.iter().map(|&v| tensor_shape_proto::Dimension { value: Some(tensor_shape_proto::dimension::Value::DimValue(v)), ..Default::default() }).collect(),
+                dim: d
+                    .iter()
+                    .map(|&v| tensor_shape_proto::Dimension {
+                        value: Some(tensor_shape_proto::dimension::Value::DimValue(v)),
+                        ..Default::default()
+                    })
+                    .collect(),
             }),
         })),
         ..Default::default()
     };
-    let tensor = |name: &str, d: &[i64], data: &[f32]| TensorProto { name: name.into(), dims: d.to_vec(), data_type: 1, float_data: data.to_vec(), ..Default::default() };
+    let tensor = |name: &str, d: &[i64], data: &[f32]| TensorProto {
+        name: name.into(),
+        dims: d.to_vec(),
+        data_type: 1,
+        float_data: data.to_vec(),
+        ..Default::default()
+    };
     let node = |op: &str, inputs: &[&str], output: &str, attribute: Vec<AttributeProto>| NodeProto {
         op_type: op.into(),
         input: inputs.iter().map(|s| s.to_string()).collect(),
@@ -155,7 +176,11 @@ fn constant_onnx(heat: &[f32], offsets: &[f32]) -> Vec<u8> {
             node("Add", &["nothing", "heat_const"], "heatmap", vec![]),
             node("Add", &["nothing", "offsets_const"], "offsets", vec![]),
         ],
-        initializer: vec![tensor("zero", &[], &[0.0]), tensor("heat_const", &[1, 30, 40, 1], heat), tensor("offsets_const", &[1, 30, 40, 16], offsets)],
+        initializer: vec![
+            tensor("zero", &[], &[0.0]),
+            tensor("heat_const", &[1, 30, 40, 1], heat),
+            tensor("offsets_const", &[1, 30, 40, 16], offsets),
+        ],
         input: vec![ValueInfoProto { name: "image".into(), r#type: Some(dims(&[1, 480, 640, 3])), ..Default::default() }],
         output: vec![
             ValueInfoProto { name: "heatmap".into(), r#type: Some(dims(&[1, 30, 40, 1])), ..Default::default() },
@@ -163,7 +188,13 @@ fn constant_onnx(heat: &[f32], offsets: &[f32]) -> Vec<u8> {
         ],
         ..Default::default()
     };
-    ModelProto { ir_version: 7, opset_import: vec![OperatorSetIdProto { domain: String::new(), version: 13 }], graph: Some(graph), ..Default::default() }.encode_to_vec()
+    ModelProto {
+        ir_version: 7,
+        opset_import: vec![OperatorSetIdProto { domain: String::new(), version: 13 }],
+        graph: Some(graph),
+        ..Default::default()
+    }
+    .encode_to_vec()
 }
 
 #[test]
@@ -185,7 +216,17 @@ fn a_one_stage_onnx_model_is_decoded_and_scored_by_check() {
 
     let report = dir.path().join("report");
     let root = dir.path().join("single");
-    let o = arsynth(&["check", root.to_str().unwrap(), "--quiet", "--model", model.to_str().unwrap(), "--report", report.to_str().unwrap(), "--min-pixels", "1"]);
+    let o = arsynth(&[
+        "check",
+        root.to_str().unwrap(),
+        "--quiet",
+        "--model",
+        model.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+        "--min-pixels",
+        "1",
+    ]);
     assert_ok(&o);
     let r: Value = serde_json::from_slice(&std::fs::read(report.join("report.json")).unwrap()).unwrap();
     assert!(r["summary"]["model"]["kind"].as_str().unwrap().starts_with("one-stage"));

@@ -2,24 +2,24 @@
 //! camera's view must leave the far one partly hidden (visibility < 1) and the near one whole.
 
 use arsynth::config::Config;
-use arsynth::generate::{self, Job, PreparedRenderer, SequencePlan};
-use arsynth::labels::{frame_labels, LabelInput};
-use arsynth::placement::{standing_box, PlacedObject};
+use arsynth::plan::placement::{standing_box, PlacedObject};
+use arsynth::plan::{load, FrameRef, Job, SequencePlan};
+use arsynth::products::labels::frame_labels;
+use arsynth::products::FrameContext;
 use arsynth::render::GpuContext;
+use arsynth::rendering::PreparedRenderer;
 use glam::{DVec2, DVec3};
 
 #[test]
 fn an_occluded_object_has_visibility_below_one() {
     let config = Config::bundled();
-    let (scenes, meshes, _) = generate::load_inputs(&config).unwrap();
+    let load::Inputs { scenes, meshes, .. } = load::inputs(&config).unwrap();
     let scene = &scenes[0];
     let plane = &scene.planes[0];
     let frame = &scene.frames[0];
     let eye = frame.world_from_camera.transform_point3(DVec3::ZERO);
-    let centre_ray = frame.world_from_camera.transform_vector3(frame.intrinsics.ray(DVec2::new(
-        scene.width as f64 / 2.0,
-        scene.height as f64 / 2.0,
-    )));
+    let centre_ray =
+        frame.world_from_camera.transform_vector3(frame.intrinsics.ray(DVec2::new(scene.width as f64 / 2.0, scene.height as f64 / 2.0)));
     let far_xz = plane.intersect_ray(eye, centre_ray).expect("the camera sees the floor");
     let plane_from_world = plane.world_from_plane.inverse();
     let eye_xz = plane_from_world.transform_point3(eye);
@@ -49,32 +49,24 @@ fn an_occluded_object_has_visibility_below_one() {
         config: config.clone(),
         scenes: scenes.clone(),
         meshes: meshes.clone(),
-        plans: vec![plan],
+        sequences: vec![plan],
         environments: vec![None],
         warnings: vec![],
         placement_ms: 0.0,
     };
-    let ctx = GpuContext::new(config.render.backend).unwrap();
+    let ctx = GpuContext::new(config.render.backend.backends()).unwrap();
     let mut renderer = PreparedRenderer::new(ctx, &job, scene.width, scene.height).unwrap();
-    let out = renderer.render(&job, &job.plans[0], 0).unwrap();
-    let labels = frame_labels(&LabelInput {
-        scene: &job.scenes[0],
-        sequence: "occlusion",
-        index: 0,
-        scene_frame: 0,
-        image_file: String::new(),
-        objects: &job.plans[0].objects,
-        meshes: &job.meshes,
-        ids: &out.ids,
-        solo_pixels: &out.solo_pixels,
-        mesh_bounds: &out.mesh_bounds,
-    });
+    let frame = FrameRef { sequence: 0, index: 0, scene_frame: 0 };
+    let spec = job.frame_spec(frame);
+    let out = renderer.render(&job, &spec).unwrap();
+    let labels = frame_labels(&FrameContext::of(&job, frame), &spec, &out, String::new());
     assert_eq!(labels.objects.len(), 2);
     let near = &labels.objects[0];
     let far = &labels.objects[1];
     assert_eq!(near.visibility, 1.0, "nothing stands in front of the near shoe");
     assert!(far.visibility < 0.95 && far.visibility > 0.05, "far shoe visibility {}", far.visibility);
     // The denominator is the far shoe's own unoccluded coverage: more than what is visible.
-    assert!(out.solo_pixels[1].unwrap() > far.pixels);
-    assert_eq!(out.solo_pixels[0], Some(near.pixels));
+    let solo = |id: u16| out.objects.iter().find(|o| o.id == id).unwrap().solo_pixels;
+    assert!(solo(2).unwrap() > far.pixels);
+    assert_eq!(solo(1), Some(near.pixels));
 }

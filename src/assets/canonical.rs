@@ -8,97 +8,28 @@
 //! lower (a shoe's toe is lower than its heel collar). Units are taken as metres.
 
 use super::{MeshAsset, RawMesh};
+use crate::config::MeshOverrides;
+use crate::conventions::Axis;
 use anyhow::{bail, Context, Result};
 use glam::{DMat3, DVec3, Vec3};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::path::{Path, PathBuf};
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Axis {
-    #[serde(rename = "+x")]
-    PosX,
-    #[serde(rename = "-x")]
-    NegX,
-    #[serde(rename = "+y")]
-    PosY,
-    #[serde(rename = "-y")]
-    NegY,
-    #[serde(rename = "+z")]
-    PosZ,
-    #[serde(rename = "-z")]
-    NegZ,
+/// The sidecar file of a mesh: `<stem>.arsynth.toml` beside it.
+pub fn sidecar_path(mesh: &Path) -> PathBuf {
+    let stem = mesh.file_stem().and_then(|s| s.to_str()).unwrap_or("mesh");
+    mesh.with_file_name(format!("{stem}.arsynth.toml"))
 }
 
-impl Axis {
-    pub const ALL: [Axis; 6] = [Axis::PosX, Axis::NegX, Axis::PosY, Axis::NegY, Axis::PosZ, Axis::NegZ];
-    pub fn vector(self) -> DVec3 {
-        match self {
-            Axis::PosX => DVec3::X,
-            Axis::NegX => DVec3::NEG_X,
-            Axis::PosY => DVec3::Y,
-            Axis::NegY => DVec3::NEG_Y,
-            Axis::PosZ => DVec3::Z,
-            Axis::NegZ => DVec3::NEG_Z,
-        }
+/// The mesh's sidecar settings, if it has a sidecar.
+pub fn find_sidecar(mesh: &Path) -> Result<Option<MeshOverrides>> {
+    let path = sidecar_path(mesh);
+    if !path.exists() {
+        return Ok(None);
     }
-    pub fn index(self) -> usize {
-        match self {
-            Axis::PosX | Axis::NegX => 0,
-            Axis::PosY | Axis::NegY => 1,
-            Axis::PosZ | Axis::NegZ => 2,
-        }
-    }
-    fn from_index(index: usize, positive: bool) -> Axis {
-        Axis::ALL[index * 2 + usize::from(!positive)]
-    }
-    pub fn name(self) -> &'static str {
-        ["+x", "-x", "+y", "-y", "+z", "-z"][Axis::ALL.iter().position(|a| *a == self).unwrap()]
-    }
-}
-
-/// Per-mesh settings; every field optional. Used both as the sidecar file and in the config.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Sidecar {
-    /// Source axis pointing up (out of the sole).
-    pub up: Option<Axis>,
-    /// Source axis pointing to the front (the toe).
-    pub front: Option<Axis>,
-    /// Real length along the front axis in metres (rescales the mesh).
-    pub length_m: Option<f64>,
-    /// Multiplier from source units to metres (ignored when `length_m` is set).
-    pub scale: Option<f64>,
-    pub category: Option<String>,
-}
-
-pub type MeshOverrides = Sidecar;
-
-impl Sidecar {
-    pub fn path_for(mesh: &Path) -> PathBuf {
-        let stem = mesh.file_stem().and_then(|s| s.to_str()).unwrap_or("mesh");
-        mesh.with_file_name(format!("{stem}.arsynth.toml"))
-    }
-
-    pub fn find(mesh: &Path) -> Result<Option<Sidecar>> {
-        let path = Self::path_for(mesh);
-        if !path.exists() {
-            return Ok(None);
-        }
-        let text = std::fs::read_to_string(&path).with_context(|| format!("reading sidecar {}", path.display()))?;
-        let s: Sidecar = toml::from_str(&text).with_context(|| format!("parsing sidecar {}", path.display()))?;
-        Ok(Some(s))
-    }
-
-    fn or(&self, other: Option<&Sidecar>) -> Sidecar {
-        let o = other.cloned().unwrap_or_default();
-        Sidecar {
-            up: self.up.or(o.up),
-            front: self.front.or(o.front),
-            length_m: self.length_m.or(o.length_m),
-            scale: self.scale.or(o.scale),
-            category: self.category.clone().or(o.category),
-        }
-    }
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading sidecar {}", path.display()))?;
+    let s: MeshOverrides = toml::from_str(&text).with_context(|| format!("parsing sidecar {}", path.display()))?;
+    Ok(Some(s))
 }
 
 /// How the mesh was put into the canonical frame (written into the manifest).
@@ -115,7 +46,7 @@ pub struct CanonicalFrame {
     pub centre_offset: [f64; 3],
 }
 
-pub(super) fn canonicalize(raw: RawMesh, path: &Path, overrides: &MeshOverrides, sidecar: Option<&Sidecar>) -> Result<MeshAsset> {
+pub(super) fn canonicalize(raw: RawMesh, path: &Path, overrides: &MeshOverrides, sidecar: Option<&MeshOverrides>) -> Result<MeshAsset> {
     let settings = overrides.or(sidecar);
     let origin = |from_config: bool| if from_config { "config" } else { "sidecar" };
     let (up, up_from) = match settings.up {
@@ -141,19 +72,7 @@ pub(super) fn canonicalize(raw: RawMesh, path: &Path, overrides: &MeshOverrides,
     let rotated_bounds = bounds(&raw, |p| rot * p);
     let raw_length = rotated_bounds.1.z - rotated_bounds.0.z;
     let mut warnings = raw.warnings;
-    let (scale, scale_from) = if let Some(len) = settings.length_m {
-        if !(len.is_finite() && len > 0.0) {
-            bail!("length_m {len} must be positive");
-        }
-        (len / raw_length, format!("length_m = {len}"))
-    } else if let Some(s) = settings.scale {
-        if !(s.is_finite() && s > 0.0) {
-            bail!("scale {s} must be positive");
-        }
-        (s, "scale".to_string())
-    } else {
-        (1.0, "metres (as stored)".to_string())
-    };
+    let (scale, scale_from) = metric_scale(&settings, raw_length)?;
     let category = settings.category.clone().unwrap_or_else(|| "shoe".to_string());
     let length = raw_length * scale;
     if let Some((lo, hi)) = category_length_prior(&category) {
@@ -181,15 +100,8 @@ pub(super) fn canonicalize(raw: RawMesh, path: &Path, overrides: &MeshOverrides,
             v.normal = (rot32 * Vec3::from_array(v.normal)).normalize_or(Vec3::Y).to_array();
         }
     }
-    let id = path.file_stem().and_then(|s| s.to_str()).unwrap_or("mesh").to_string();
-    let id = if id == "model" {
-        // GSO folders all call their mesh model.obj: the folder names it.
-        path.parent().and_then(|d| d.file_name()).and_then(|s| s.to_str()).unwrap_or("model").to_string()
-    } else {
-        id
-    };
     Ok(MeshAsset {
-        id,
+        id: mesh_id(path),
         path: path.to_path_buf(),
         category,
         primitives,
@@ -202,6 +114,34 @@ pub(super) fn canonicalize(raw: RawMesh, path: &Path, overrides: &MeshOverrides,
         warnings,
         winding: String::new(),
     })
+}
+
+/// Source units → metres, and where that came from: `length_m`, `scale`, or metres as stored.
+fn metric_scale(settings: &MeshOverrides, raw_length: f64) -> Result<(f64, String)> {
+    if let Some(len) = settings.length_m {
+        if !(len.is_finite() && len > 0.0) {
+            bail!("length_m {len} must be positive");
+        }
+        Ok((len / raw_length, format!("length_m = {len}")))
+    } else if let Some(s) = settings.scale {
+        if !(s.is_finite() && s > 0.0) {
+            bail!("scale {s} must be positive");
+        }
+        Ok((s, "scale".to_string()))
+    } else {
+        Ok((1.0, "metres (as stored)".to_string()))
+    }
+}
+
+/// The mesh's id: its file stem, or for GSO's `model.obj` its folder's name.
+fn mesh_id(path: &Path) -> String {
+    let id = path.file_stem().and_then(|s| s.to_str()).unwrap_or("mesh").to_string();
+    if id == "model" {
+        // GSO folders all call their mesh model.obj: the folder names it.
+        path.parent().and_then(|d| d.file_name()).and_then(|s| s.to_str()).unwrap_or("model").to_string()
+    } else {
+        id
+    }
 }
 
 /// Plausible real lengths for a category (metres).
@@ -283,13 +223,32 @@ mod tests {
         let mut verts = Vec::new();
         let mut idx = Vec::new();
         let corners = [
-            [-0.05, -0.14, 0.0], [0.05, -0.14, 0.0], [0.05, 0.14, 0.0], [-0.05, 0.14, 0.0],
-            [-0.05, -0.14, 0.12], [0.05, -0.14, 0.12], [0.05, 0.14, 0.03], [-0.05, 0.14, 0.03],
+            [-0.05, -0.14, 0.0],
+            [0.05, -0.14, 0.0],
+            [0.05, 0.14, 0.0],
+            [-0.05, 0.14, 0.0],
+            [-0.05, -0.14, 0.12],
+            [0.05, -0.14, 0.12],
+            [0.05, 0.14, 0.03],
+            [-0.05, 0.14, 0.03],
         ];
         for c in corners {
             verts.push(Vertex { position: c, normal: [0.0, 0.0, 1.0], uv: [0.0; 2] });
         }
-        for f in [[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4], [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]] {
+        for f in [
+            [0, 2, 1],
+            [0, 3, 2],
+            [4, 5, 6],
+            [4, 6, 7],
+            [0, 1, 5],
+            [0, 5, 4],
+            [1, 2, 6],
+            [1, 6, 5],
+            [2, 3, 7],
+            [2, 7, 6],
+            [3, 0, 4],
+            [3, 4, 7],
+        ] {
             idx.extend_from_slice(&f);
         }
         RawMesh {

@@ -1,7 +1,8 @@
 //! glTF 2.0 (.gltf, .glb): node transforms, metallic-roughness materials with base colour,
 //! normal, metallic-roughness and occlusion textures, KHR_materials_variants.
 
-use super::{canonical::Axis, compute_normals, decode_texture, keep_texture, Material, Primitive, RawMesh, Texture, Vertex};
+use super::{compute_normals, decode_texture, keep_texture, Material, Primitive, RawMesh, Texture, Vertex};
+use crate::conventions::Axis;
 use anyhow::{Context, Result};
 use glam::{Mat3, Mat4, Vec3};
 use std::collections::HashMap;
@@ -11,61 +12,13 @@ pub(super) fn load(path: &Path) -> Result<RawMesh> {
     let gltf = gltf::Gltf::open(path).with_context(|| format!("parsing glTF {}", path.display()))?;
     let base = path.parent().unwrap_or(Path::new("."));
     let document = gltf.document;
-    let buffers = gltf::import_buffers(&document, Some(base), gltf.blob)
-        .with_context(|| format!("reading the buffers of {}", path.display()))?;
+    let buffers =
+        gltf::import_buffers(&document, Some(base), gltf.blob).with_context(|| format!("reading the buffers of {}", path.display()))?;
     let mut warnings = Vec::new();
-    let variants: Vec<String> =
-        document.variants().map(|vs| vs.map(|v| v.name().to_string()).collect()).unwrap_or_default();
-
-    // Textures are decoded once per (image, colour space).
-    let mut textures: Vec<Texture> = Vec::new();
-    let mut texture_slots: HashMap<(usize, bool), Option<usize>> = HashMap::new();
-    let mut texture_for = |tex: gltf::texture::Texture, srgb: bool, warnings: &mut Vec<String>| -> Option<usize> {
-        let image = tex.source();
-        *texture_slots.entry((image.index(), srgb)).or_insert_with(|| {
-            let (name, bytes) = match image.source() {
-                gltf::image::Source::Uri { uri, .. } => {
-                    let file = base.join(percent_decode(uri));
-                    match std::fs::read(&file) {
-                        Ok(b) => (file.display().to_string(), b),
-                        Err(e) => {
-                            warnings.push(format!(
-                                "mesh {}: texture {} cannot be read ({e}); rendering with the base colour",
-                                path.display(),
-                                file.display()
-                            ));
-                            return None;
-                        }
-                    }
-                }
-                gltf::image::Source::View { view, .. } => {
-                    let data = &buffers[view.buffer().index()];
-                    let bytes = data[view.offset()..view.offset() + view.length()].to_vec();
-                    (format!("{} (embedded image {})", path.display(), image.index()), bytes)
-                }
-            };
-            keep_texture(decode_texture(&name, &bytes, srgb), &mut textures, warnings, path)
-        })
-    };
-
-    let mut materials: Vec<Material> = Vec::new();
-    for m in document.materials() {
-        let pbr = m.pbr_metallic_roughness();
-        let mut mat = Material::plain(m.name().unwrap_or("material"), pbr.base_color_factor(), pbr.roughness_factor());
-        mat.metallic_factor = pbr.metallic_factor();
-        mat.base_color_texture = pbr.base_color_texture().and_then(|t| texture_for(t.texture(), true, &mut warnings));
-        mat.metallic_roughness_texture =
-            pbr.metallic_roughness_texture().and_then(|t| texture_for(t.texture(), false, &mut warnings));
-        if let Some(n) = m.normal_texture() {
-            mat.normal_scale = n.scale();
-            mat.normal_texture = texture_for(n.texture(), false, &mut warnings);
-        }
-        if let Some(o) = m.occlusion_texture() {
-            mat.occlusion_strength = o.strength();
-            mat.occlusion_texture = texture_for(o.texture(), false, &mut warnings);
-        }
-        materials.push(mat);
-    }
+    let variants: Vec<String> = document.variants().map(|vs| vs.map(|v| v.name().to_string()).collect()).unwrap_or_default();
+    let mut images = Images { path, base, buffers: &buffers, textures: Vec::new(), slots: HashMap::new() };
+    let mut materials: Vec<Material> = document.materials().map(|m| material(&m, &mut images, &mut warnings)).collect();
+    let textures = images.textures;
     let default_material = materials.len();
     materials.push(Material::plain("default", [0.8, 0.8, 0.8, 1.0], 0.6));
 
@@ -79,7 +32,6 @@ pub(super) fn load(path: &Path) -> Result<RawMesh> {
     while let Some((node, parent)) = stack.pop() {
         let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
         if let Some(mesh) = node.mesh() {
-            let normal_m = Mat3::from_mat4(world).inverse().transpose();
             for prim in mesh.primitives() {
                 if prim.mode() != gltf::mesh::Mode::Triangles {
                     warnings.push(format!(
@@ -91,52 +43,7 @@ pub(super) fn load(path: &Path) -> Result<RawMesh> {
                     ));
                     continue;
                 }
-                let reader = prim.reader(|b| Some(&buffers[b.index()]));
-                let Some(positions) = reader.read_positions() else { continue };
-                let positions: Vec<[f32; 3]> = positions.collect();
-                let normals: Option<Vec<[f32; 3]>> = reader.read_normals().map(|n| n.collect());
-                let uvs: Option<Vec<[f32; 2]>> = reader.read_tex_coords(0).map(|t| t.into_f32().collect());
-                let indices: Vec<u32> = match reader.read_indices() {
-                    Some(i) => i.into_u32().collect(),
-                    None => (0..positions.len() as u32).collect(),
-                };
-                let mut vertices: Vec<Vertex> = positions
-                    .iter()
-                    .enumerate()
-                    .map(|(i, p)| Vertex {
-                        position: world.transform_point3(Vec3::from_array(*p)).to_array(),
-                        normal: normals
-                            .as_ref()
-                            .map(|n| (normal_m * Vec3::from_array(n[i])).normalize_or(Vec3::Y).to_array())
-                            .unwrap_or([0.0, 1.0, 0.0]),
-                        uv: uvs.as_ref().map(|u| u[i]).unwrap_or([0.0, 0.0]),
-                    })
-                    .collect();
-                let mut indices = indices;
-                if world.determinant() < 0.0 {
-                    for t in indices.chunks_exact_mut(3) {
-                        t.swap(1, 2);
-                    }
-                }
-                if normals.is_none() {
-                    compute_normals(&mut vertices, &indices);
-                }
-                let mut variant_materials = vec![None; variants.len()];
-                for mapping in prim.mappings() {
-                    let mi = mapping.material().index().unwrap_or(default_material);
-                    for &v in mapping.variants() {
-                        if let Some(slot) = variant_materials.get_mut(v as usize) {
-                            *slot = Some(mi);
-                        }
-                    }
-                }
-                primitives.push(Primitive {
-                    vertices,
-                    indices,
-                    material: prim.material().index().unwrap_or(default_material),
-                    variant_materials,
-                    double_sided: prim.material().double_sided(),
-                });
+                primitives.extend(primitive(&prim, world, &buffers, variants.len(), default_material));
             }
         }
         for child in node.children() {
@@ -144,6 +51,126 @@ pub(super) fn load(path: &Path) -> Result<RawMesh> {
         }
     }
     Ok(RawMesh { primitives, materials, textures, variants, warnings, up_known: Some(Axis::PosY), winding_from_geometry: false })
+}
+
+/// The file's images, decoded once per (image, colour space) on first use.
+struct Images<'a> {
+    path: &'a Path,
+    base: &'a Path,
+    buffers: &'a [gltf::buffer::Data],
+    textures: Vec<Texture>,
+    slots: HashMap<(usize, bool), Option<usize>>,
+}
+
+impl Images<'_> {
+    /// The texture index of `tex`; `None` (with a warning) when it cannot be read or decoded.
+    fn get(&mut self, tex: gltf::texture::Texture, srgb: bool, warnings: &mut Vec<String>) -> Option<usize> {
+        let image = tex.source();
+        if let Some(slot) = self.slots.get(&(image.index(), srgb)) {
+            return *slot;
+        }
+        let slot = self.decode(&image, srgb, warnings);
+        self.slots.insert((image.index(), srgb), slot);
+        slot
+    }
+
+    fn decode(&mut self, image: &gltf::Image, srgb: bool, warnings: &mut Vec<String>) -> Option<usize> {
+        let (name, bytes) = match image.source() {
+            gltf::image::Source::Uri { uri, .. } => {
+                let file = self.base.join(percent_decode(uri));
+                match std::fs::read(&file) {
+                    Ok(b) => (file.display().to_string(), b),
+                    Err(e) => {
+                        warnings.push(format!(
+                            "mesh {}: texture {} cannot be read ({e}); rendering with the base colour",
+                            self.path.display(),
+                            file.display()
+                        ));
+                        return None;
+                    }
+                }
+            }
+            gltf::image::Source::View { view, .. } => {
+                let data = &self.buffers[view.buffer().index()];
+                let bytes = data[view.offset()..view.offset() + view.length()].to_vec();
+                (format!("{} (embedded image {})", self.path.display(), image.index()), bytes)
+            }
+        };
+        keep_texture(decode_texture(&name, &bytes, srgb), &mut self.textures, warnings, self.path)
+    }
+}
+
+/// A glTF metallic-roughness material with its textures.
+fn material(m: &gltf::Material, images: &mut Images, warnings: &mut Vec<String>) -> Material {
+    let pbr = m.pbr_metallic_roughness();
+    let mut mat = Material::plain(m.name().unwrap_or("material"), pbr.base_color_factor(), pbr.roughness_factor());
+    mat.metallic_factor = pbr.metallic_factor();
+    mat.base_color_texture = pbr.base_color_texture().and_then(|t| images.get(t.texture(), true, warnings));
+    mat.metallic_roughness_texture = pbr.metallic_roughness_texture().and_then(|t| images.get(t.texture(), false, warnings));
+    if let Some(n) = m.normal_texture() {
+        mat.normal_scale = n.scale();
+        mat.normal_texture = images.get(n.texture(), false, warnings);
+    }
+    if let Some(o) = m.occlusion_texture() {
+        mat.occlusion_strength = o.strength();
+        mat.occlusion_texture = images.get(o.texture(), false, warnings);
+    }
+    mat
+}
+
+/// A triangle primitive in the mesh's frame (`world`: its node's transform); `None` without positions.
+fn primitive(
+    prim: &gltf::Primitive,
+    world: Mat4,
+    buffers: &[gltf::buffer::Data],
+    variants: usize,
+    default_material: usize,
+) -> Option<Primitive> {
+    let normal_m = Mat3::from_mat4(world).inverse().transpose();
+    let reader = prim.reader(|b| Some(&buffers[b.index()]));
+    let positions: Vec<[f32; 3]> = reader.read_positions()?.collect();
+    let normals: Option<Vec<[f32; 3]>> = reader.read_normals().map(|n| n.collect());
+    let uvs: Option<Vec<[f32; 2]>> = reader.read_tex_coords(0).map(|t| t.into_f32().collect());
+    let mut indices: Vec<u32> = match reader.read_indices() {
+        Some(i) => i.into_u32().collect(),
+        None => (0..positions.len() as u32).collect(),
+    };
+    let mut vertices: Vec<Vertex> = positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| Vertex {
+            position: world.transform_point3(Vec3::from_array(*p)).to_array(),
+            normal: normals
+                .as_ref()
+                .map(|n| (normal_m * Vec3::from_array(n[i])).normalize_or(Vec3::Y).to_array())
+                .unwrap_or([0.0, 1.0, 0.0]),
+            uv: uvs.as_ref().map(|u| u[i]).unwrap_or([0.0, 0.0]),
+        })
+        .collect();
+    if world.determinant() < 0.0 {
+        for t in indices.chunks_exact_mut(3) {
+            t.swap(1, 2);
+        }
+    }
+    if normals.is_none() {
+        compute_normals(&mut vertices, &indices);
+    }
+    let mut variant_materials = vec![None; variants];
+    for mapping in prim.mappings() {
+        let mi = mapping.material().index().unwrap_or(default_material);
+        for &v in mapping.variants() {
+            if let Some(slot) = variant_materials.get_mut(v as usize) {
+                *slot = Some(mi);
+            }
+        }
+    }
+    Some(Primitive {
+        vertices,
+        indices,
+        material: prim.material().index().unwrap_or(default_material),
+        variant_materials,
+        double_sided: prim.material().double_sided(),
+    })
 }
 
 /// glTF URIs are percent-encoded (`My%20Texture.png`).

@@ -6,7 +6,9 @@ mod gltf_loader;
 mod obj_loader;
 pub mod procedural_shoe;
 
-pub use canonical::{category_length_prior, Axis, CanonicalFrame, MeshOverrides, Sidecar};
+use crate::config::MeshOverrides;
+use crate::conventions::Axis;
+pub use canonical::{category_length_prior, find_sidecar, sidecar_path, CanonicalFrame};
 
 use anyhow::{bail, Context, Result};
 use glam::{DVec3, Vec3};
@@ -201,7 +203,7 @@ pub fn load_mesh(path: &Path, overrides: &MeshOverrides) -> Result<MeshAsset> {
     } else {
         "glTF doubleSided flags".to_string()
     };
-    let sidecar = Sidecar::find(path)?;
+    let sidecar = find_sidecar(path)?;
     let mut asset = canonical::canonicalize(raw, path, overrides, sidecar.as_ref())?;
     asset.winding = winding;
     asset.attribution = read_attribution(path);

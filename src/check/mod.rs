@@ -3,15 +3,16 @@
 //! and `report.html`; any self-consistency violation makes the run fail.
 
 pub mod consistency;
+pub mod model;
 pub mod reference;
 mod report;
 
 use crate::geometry::metrics::{self, ApSummary, ScoredMatch};
-use crate::labels::FrameLabels;
-use crate::model::ReferenceModel;
+use crate::products::labels::FrameLabels;
 use anyhow::{bail, Context, Result};
-use consistency::{FrameFiles, ObjectCheck};
+use consistency::{FramePaths, ObjectCheck};
 use indicatif::{ProgressBar, ProgressStyle};
+use model::ReferenceModel;
 use rayon::prelude::*;
 use reference::Prediction;
 use serde::Serialize;
@@ -106,6 +107,66 @@ pub struct Report {
     pub objects: Vec<ObjectReport>,
 }
 
+/// The command line's choices.
+#[derive(Clone, Debug)]
+pub struct CommandOptions {
+    pub dataset: PathBuf,
+    pub model: Option<PathBuf>,
+    /// Report folder; default DATASET/check.
+    pub report: Option<PathBuf>,
+    pub min_pixels: u32,
+    pub heatmap_threshold: f32,
+    pub local_max_distance: usize,
+    /// Worker threads, 0 = all cores.
+    pub threads: usize,
+    pub progress: bool,
+}
+
+/// The whole command; what to print. With self-consistency violations the summary is
+/// printed here and the error names them.
+pub fn command(c: &CommandOptions) -> Result<String> {
+    if c.threads > 0 {
+        rayon::ThreadPoolBuilder::new().num_threads(c.threads).build_global().context("starting the thread pool")?;
+    }
+    let report_dir = c.report.clone().unwrap_or_else(|| c.dataset.join("check"));
+    let opts = CheckOptions {
+        model: c.model.clone(),
+        report_dir: report_dir.clone(),
+        reference: reference::Options {
+            min_pixels: c.min_pixels,
+            decoder: crate::products::mobilepose::DecoderConfig {
+                local_max_distance: c.local_max_distance,
+                heatmap_threshold: c.heatmap_threshold,
+            },
+        },
+    };
+    let r = run(&c.dataset, &opts, c.progress)?;
+    let s = &r.summary;
+    let mut text =
+        format!("checked {} frames, {} objects in {:.1} s ({:.0} frames/s)", s.frames, s.objects, s.seconds, s.frames_per_second);
+    if let (Some(min), Some(mean)) = (s.epnp_round_trip_min_iou, s.epnp_round_trip_mean_iou) {
+        text += &format!("\nEPnP round trip from labelled keypoints: 3D IoU min {min:.6}, mean {mean:.6}");
+    }
+    if let Some(m) = &s.model {
+        text += &format!(
+            "\nreference model: {} of {} objects predicted; AP@0.5 3D IoU {:.3} (oracle scale), {:.3} (plane scale); mean 2D error {:.4} ({:.4} modulo symmetry); mean score {:.3}",
+            m.detected, m.evaluated, m.ap_oracle_scale.ap_at_50, m.ap_plane_scale.ap_at_50, m.mean_error_2d, m.mean_error_2d_symmetric, m.mean_score
+        );
+    }
+    text += &format!("\nreport: {}", report_dir.join(report::HTML_FILE).display());
+    if s.violations > 0 {
+        println!("{text}");
+        let reasons: Vec<String> = s.violations_by_reason.iter().map(|(k, v)| format!("{k} ×{v}")).collect();
+        bail!(
+            "{} self-consistency violations: {} (details in {})",
+            s.violations,
+            reasons.join(", "),
+            report_dir.join(report::JSON_FILE).display()
+        );
+    }
+    Ok(text + "\nno self-consistency violations")
+}
+
 /// Frames checked at once: bounds memory (decoded masks, NOCS, depth) on long datasets.
 const CHUNK: usize = 64;
 
@@ -121,59 +182,37 @@ pub fn run(dataset: &Path, opts: &CheckOptions, progress: bool) -> Result<Report
         Some(p) => Some(ReferenceModel::load(p)?),
         None => None,
     };
-    crate::output::ensure_writable_dir(&opts.report_dir)?;
+    crate::io::fs::ensure_writable_dir(&opts.report_dir)?;
 
     let start = std::time::Instant::now();
     let bar = if progress { ProgressBar::new(frames.len() as u64) } else { ProgressBar::hidden() };
-    bar.set_style(ProgressStyle::with_template("{spinner} checking [{bar:40}] {pos}/{len} frames ({per_sec}, eta {eta})").unwrap().progress_chars("=> "));
-
-    let mut flags: Vec<Flag> = Vec::new();
-    let mut objects: Vec<ObjectReport> = Vec::new();
-    let mut unmatched_scores: Vec<f64> = Vec::new();
-    let mut sequences: HashMap<(String, String), HashMap<u16, (String, [f64; 3], [[f64; 3]; 3])>> = HashMap::new();
-    let relative = |p: &Path| p.strip_prefix(dataset).unwrap_or(p).display().to_string();
-
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} checking [{bar:40}] {pos}/{len} frames ({per_sec}, eta {eta})")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    let mut found = Findings::default();
     for chunk in frames.chunks(CHUNK) {
         let results: Vec<Result<FrameResult>> = chunk.par_iter().map(|f| check_one(f, model.as_ref(), &opts.reference)).collect();
         for (files, r) in chunk.iter().zip(results) {
-            let r = r?;
+            found.add(dataset, files, r?);
             bar.inc(1);
-            flags.extend(r.flags);
-            let Some(labels) = r.labels else { continue };
-            // Ids stable within a sequence: the same mesh and world pose in every frame.
-            let seq = sequences.entry((labels.frame.scene.clone(), labels.frame.sequence.clone())).or_default();
-            for o in &labels.objects {
-                let entry = seq.entry(o.id).or_insert((o.mesh.clone(), o.world_translation, o.world_rotation));
-                let moved = entry.1.iter().zip(&o.world_translation).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-                let turned = entry.2.iter().flatten().zip(o.world_rotation.iter().flatten()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-                if entry.0 != o.mesh || moved > 1e-6 || turned > 1e-6 {
-                    flags.push(Flag {
-                        frame: files.labels.display().to_string(),
-                        object: Some(o.id),
-                        reason: Reason::IdUnstable,
-                        detail: format!("id {} was {} earlier in the sequence; now {} (moved {moved:.2e} m, turned {turned:.2e})", o.id, entry.0, o.mesh),
-                    });
-                }
-            }
-            unmatched_scores.extend(r.unmatched_scores);
-            for ((o, c), p) in labels.objects.iter().zip(r.objects).zip(r.predictions) {
-                objects.push(ObjectReport { frame: relative(&files.labels), id: o.id, mesh: o.mesh.clone(), consistency: c, prediction: p });
-            }
         }
     }
     bar.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();
+    let Findings { mut flags, objects, unmatched_scores, .. } = found;
     // Frames named relative to the dataset, as objects are.
     for f in &mut flags {
-        f.frame = relative(Path::new(&f.frame));
+        f.frame = relative(dataset, Path::new(&f.frame));
     }
-
     let mut by_reason: BTreeMap<String, usize> = BTreeMap::new();
     for f in &flags {
         *by_reason.entry(f.reason.code()).or_default() += 1;
     }
     let epnp: Vec<f64> = objects.iter().filter_map(|o| o.consistency.epnp_iou).collect();
-    let model_summary = model.as_ref().map(|m| model_summary(m, opts.model.as_deref().unwrap(), &objects, &unmatched_scores, opts.reference.min_pixels));
+    let model_summary =
+        model.as_ref().map(|m| model_summary(m, opts.model.as_deref().unwrap(), &objects, &unmatched_scores, opts.reference.min_pixels));
     let report = Report {
         summary: Summary {
             dataset: dataset.display().to_string(),
@@ -194,6 +233,62 @@ pub fn run(dataset: &Path, opts: &CheckOptions, progress: bool) -> Result<Report
     Ok(report)
 }
 
+fn relative(dataset: &Path, p: &Path) -> String {
+    p.strip_prefix(dataset).unwrap_or(p).display().to_string()
+}
+
+/// What the frames checked so far found.
+#[derive(Default)]
+struct Findings {
+    flags: Vec<Flag>,
+    objects: Vec<ObjectReport>,
+    unmatched_scores: Vec<f64>,
+    /// Per (scene, sequence), per id: the mesh and world pose it first had.
+    sequences: HashMap<(String, String), HashMap<u16, FirstSeen>>,
+}
+
+/// An object's mesh, world translation and world rotation where it was first seen.
+type FirstSeen = (String, [f64; 3], [[f64; 3]; 3]);
+
+impl Findings {
+    fn add(&mut self, dataset: &Path, files: &FramePaths, r: FrameResult) {
+        self.flags.extend(r.flags);
+        let Some(labels) = r.labels else { return };
+        self.check_ids_stable(files, &labels);
+        self.unmatched_scores.extend(r.unmatched_scores);
+        for ((o, c), p) in labels.objects.iter().zip(r.objects).zip(r.predictions) {
+            self.objects.push(ObjectReport {
+                frame: relative(dataset, &files.labels),
+                id: o.id,
+                mesh: o.mesh.clone(),
+                consistency: c,
+                prediction: p,
+            });
+        }
+    }
+
+    /// Ids stable within a sequence: the same mesh and world pose in every frame.
+    fn check_ids_stable(&mut self, files: &FramePaths, labels: &FrameLabels) {
+        let seq = self.sequences.entry((labels.frame.scene.clone(), labels.frame.sequence.clone())).or_default();
+        for o in &labels.objects {
+            let entry = seq.entry(o.id).or_insert((o.mesh.clone(), o.world_translation, o.world_rotation));
+            let moved = entry.1.iter().zip(&o.world_translation).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let turned = entry.2.iter().flatten().zip(o.world_rotation.iter().flatten()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            if entry.0 != o.mesh || moved > 1e-6 || turned > 1e-6 {
+                self.flags.push(Flag {
+                    frame: files.labels.display().to_string(),
+                    object: Some(o.id),
+                    reason: Reason::IdUnstable,
+                    detail: format!(
+                        "id {} was {} earlier in the sequence; now {} (moved {moved:.2e} m, turned {turned:.2e})",
+                        o.id, entry.0, o.mesh
+                    ),
+                });
+            }
+        }
+    }
+}
+
 struct FrameResult {
     labels: Option<FrameLabels>,
     objects: Vec<ObjectCheck>,
@@ -202,7 +297,7 @@ struct FrameResult {
     unmatched_scores: Vec<f64>,
 }
 
-fn check_one(files: &FrameFiles, model: Option<&ReferenceModel>, opts: &reference::Options) -> Result<FrameResult> {
+fn check_one(files: &FramePaths, model: Option<&ReferenceModel>, opts: &reference::Options) -> Result<FrameResult> {
     let check = consistency::check_frame(files);
     let mut predictions = vec![None; check.objects.len()];
     let mut unmatched_scores = vec![];
@@ -240,7 +335,8 @@ fn model_summary(model: &ReferenceModel, path: &Path, objects: &[ObjectReport], 
     let preds: Vec<&Prediction> = objects.iter().filter_map(|o| o.prediction.as_ref()).collect();
     let fps = unmatched.iter().map(|&score| ScoredMatch { score, iou: 0.0 });
     let oracle: Vec<ScoredMatch> = preds.iter().map(|p| ScoredMatch { score: p.score, iou: p.iou_oracle }).chain(fps.clone()).collect();
-    let plane: Vec<ScoredMatch> = preds.iter().map(|p| ScoredMatch { score: p.score, iou: p.iou_plane.unwrap_or(0.0) }).chain(fps).collect();
+    let plane: Vec<ScoredMatch> =
+        preds.iter().map(|p| ScoredMatch { score: p.score, iou: p.iou_plane.unwrap_or(0.0) }).chain(fps).collect();
     let n = preds.len().max(1) as f64;
     ModelSummary {
         model: path.display().to_string(),

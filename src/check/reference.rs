@@ -2,12 +2,12 @@
 //! infer, map back, EPnP) or a one-stage MobilePose (heatmap peaks, displacements, EPnP).
 
 use super::consistency::camera_box;
+use super::model::crop::{self, CropWindow};
+use super::model::ReferenceModel;
 use crate::conventions::{Intrinsics, OrientedBox};
 use crate::geometry::{epnp, iou, metrics};
-use crate::labels::{FrameLabels, ObjectLabel};
-use crate::mobilepose::{self, DecoderConfig};
-use crate::model::crop::{self, CropWindow};
-use crate::model::ReferenceModel;
+use crate::products::labels::{FrameLabels, ObjectLabel};
+use crate::products::mobilepose::{self, DecoderConfig};
 use anyhow::Result;
 use glam::{DVec2, DVec3};
 use image::RgbImage;
@@ -69,7 +69,12 @@ fn evaluate(keypoints: [DVec2; 9], score: f64, o: &ObjectLabel, labels: &FrameLa
 /// Predictions for every evaluated object of a frame, in label order (`None`: not
 /// evaluated or, for a one-stage model, not detected), plus unmatched detections'
 /// scores (false positives for AP).
-pub fn predict_frame(model: &ReferenceModel, labels: &FrameLabels, rgb: &RgbImage, opts: &Options) -> Result<(Vec<Option<Prediction>>, Vec<f64>)> {
+pub fn predict_frame(
+    model: &ReferenceModel,
+    labels: &FrameLabels,
+    rgb: &RgbImage,
+    opts: &Options,
+) -> Result<(Vec<Option<Prediction>>, Vec<f64>)> {
     match model {
         ReferenceModel::TwoStage(m) => {
             let mut out = Vec::with_capacity(labels.objects.len());
@@ -89,7 +94,8 @@ pub fn predict_frame(model: &ReferenceModel, labels: &FrameLabels, rgb: &RgbImag
             let (ih, iw, _) = m.input;
             let res = m.infer(&crop::resize(rgb, iw, ih))?;
             let k = Intrinsics::from_matrix(&labels.camera.intrinsics);
-            let detections = mobilepose::decode(&res.heatmap, &res.offsets, res.rows, res.cols, labels.image.width, labels.image.height, &k, &opts.decoder);
+            let heads = mobilepose::Heads { heatmap: &res.heatmap, offsets: &res.offsets, rows: res.rows, cols: res.cols };
+            let detections = mobilepose::decode(&heads, labels.image.width, labels.image.height, &k, &opts.decoder);
             // Greedy matching: each label takes the nearest unused detection centre within
             // half its projected box.
             let mut used = vec![false; detections.len()];

@@ -177,7 +177,17 @@ mod tests {
     #[test]
     fn annotation_counts_equal_the_full_image_runs() {
         let (w, h) = (7, 5);
-        let mask: Vec<u16> = (0..w * h).map(|i| if (i % 7 == 3 || i % 7 == 4) && i / 7 > 0 { 2 } else if i == 0 { 1 } else { 0 }).collect();
+        let mask: Vec<u16> = (0..w * h)
+            .map(|i| {
+                if (i % 7 == 3 || i % 7 == 4) && i / 7 > 0 {
+                    2
+                } else if i == 0 {
+                    1
+                } else {
+                    0
+                }
+            })
+            .collect();
         for value in [1u16, 2] {
             let binary: Vec<bool> = mask.iter().map(|&v| v == value).collect();
             let (rle, area, _) = annotation(&mask, w, h, value, [0.0, 0.0, w as f64, h as f64]).unwrap();

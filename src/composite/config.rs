@@ -64,7 +64,14 @@ pub struct FilterConfig {
 
 impl Default for FilterConfig {
     fn default() -> Self {
-        Self { min_size: 16, min_object_fraction: 0.01, max_opaque_fraction: 0.995, max_border_fraction: 0.5, min_main_component: 0.6, max_partial_fraction: 0.5 }
+        Self {
+            min_size: 16,
+            min_object_fraction: 0.01,
+            max_opaque_fraction: 0.995,
+            max_border_fraction: 0.5,
+            min_main_component: 0.6,
+            max_partial_fraction: 0.5,
+        }
     }
 }
 
@@ -167,12 +174,18 @@ impl CompositeConfig {
         }
         range("scale", self.scale, 1e-3)?;
         range("motion_length", self.motion_length, 0.0)?;
-        for (name, v) in [("nominal_size", self.nominal_size), ("max_truncation", self.max_truncation), ("min_visibility", self.min_visibility), ("flip_probability", self.flip_probability), ("color_transfer", self.color_transfer)] {
+        for (name, v) in [
+            ("nominal_size", self.nominal_size),
+            ("max_truncation", self.max_truncation),
+            ("min_visibility", self.min_visibility),
+            ("flip_probability", self.flip_probability),
+            ("color_transfer", self.color_transfer),
+        ] {
             if !(0.0..=1.0).contains(&v) {
                 bail!("{name} = {v} must be within [0, 1]");
             }
         }
-        if !(self.gaussian_sigma.is_finite() && self.gaussian_sigma > 0.0) || !self.max_rotation_deg.is_finite() {
+        if !(self.gaussian_sigma.is_finite() && self.gaussian_sigma > 0.0 && self.max_rotation_deg.is_finite()) {
             bail!("gaussian_sigma must be positive and max_rotation_deg finite");
         }
         if !(1..=100).contains(&self.jpeg_quality) {

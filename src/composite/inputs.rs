@@ -16,7 +16,9 @@ pub fn find_images(root: &Path, extensions: &[&str]) -> Result<Vec<PathBuf>> {
     if !root.is_dir() {
         bail!("{} is not a directory", root.display());
     }
-    crate::output::files_below(root, |p| p.extension().and_then(|e| e.to_str()).is_some_and(|e| extensions.contains(&e.to_ascii_lowercase().as_str())))
+    crate::io::fs::files_below(root, |p| {
+        p.extension().and_then(|e| e.to_str()).is_some_and(|e| extensions.contains(&e.to_ascii_lowercase().as_str()))
+    })
 }
 
 /// Decodes by the file's content: a JPEG renamed `.png` is still read (and then judged).
@@ -83,12 +85,22 @@ pub fn judge(img: DynamicImage, f: &FilterConfig) -> std::result::Result<RgbaIma
     let visible = alpha.iter().filter(|&&a| a > 0).count();
     let partial = alpha.iter().filter(|&&a| (13..=242).contains(&a)).count();
     if (solid as f64) < f.min_object_fraction * n {
-        return Err((Rejection::NearlyEmpty, format!("{:.2} % of pixels are object (alpha ≥ 0.5), at least {:.2} % needed", 100.0 * solid as f64 / n, 100.0 * f.min_object_fraction)));
+        return Err((
+            Rejection::NearlyEmpty,
+            format!(
+                "{:.2} % of pixels are object (alpha ≥ 0.5), at least {:.2} % needed",
+                100.0 * solid as f64 / n,
+                100.0 * f.min_object_fraction
+            ),
+        ));
     }
     if opaque as f64 >= f.max_opaque_fraction * n {
         return Err((Rejection::Opaque, format!("{:.1} % of pixels are opaque: no real transparency", 100.0 * opaque as f64 / n)));
     }
-    let border: Vec<u8> = (0..w).flat_map(|x| [alpha[x as usize], alpha[((h - 1) * w + x) as usize]]).chain((0..h).flat_map(|y| [alpha[(y * w) as usize], alpha[(y * w + w - 1) as usize]])).collect();
+    let border: Vec<u8> = (0..w)
+        .flat_map(|x| [alpha[x as usize], alpha[((h - 1) * w + x) as usize]])
+        .chain((0..h).flat_map(|y| [alpha[(y * w) as usize], alpha[(y * w + w - 1) as usize]]))
+        .collect();
     let on_border = border.iter().filter(|&&a| a >= 128).count() as f64 / border.len() as f64;
     if on_border > f.max_border_fraction {
         return Err((Rejection::TouchesBorder, format!("the object covers {:.0} % of the image border", 100.0 * on_border)));
@@ -97,7 +109,11 @@ pub fn judge(img: DynamicImage, f: &FilterConfig) -> std::result::Result<RgbaIma
     if (largest as f64) < f.min_main_component * solid as f64 || partial as f64 > f.max_partial_fraction * visible as f64 {
         return Err((
             Rejection::NoisyAlpha,
-            format!("largest connected part holds {:.0} % of the object, {:.0} % of visible pixels are partly transparent", 100.0 * largest as f64 / solid as f64, 100.0 * partial as f64 / visible.max(1) as f64),
+            format!(
+                "largest connected part holds {:.0} % of the object, {:.0} % of visible pixels are partly transparent",
+                100.0 * largest as f64 / solid as f64,
+                100.0 * partial as f64 / visible.max(1) as f64
+            ),
         ));
     }
     Ok(rgba)
@@ -140,7 +156,8 @@ fn largest_component(alpha: &[u8], w: usize, h: usize) -> usize {
 /// The category of a cut-out: its folder below the root (mapped through `categories`),
 /// `default_category` for files directly in the root.
 pub fn category(root: &Path, file: &Path, categories: &BTreeMap<String, String>, default_category: &str) -> String {
-    let folder = file.parent().and_then(|p| p.strip_prefix(root).ok()).and_then(|p| p.components().next()).and_then(|c| c.as_os_str().to_str());
+    let folder =
+        file.parent().and_then(|p| p.strip_prefix(root).ok()).and_then(|p| p.components().next()).and_then(|c| c.as_os_str().to_str());
     match folder {
         Some(f) => categories.get(f).cloned().unwrap_or_else(|| f.to_string()),
         None => default_category.to_string(),
@@ -148,13 +165,20 @@ pub fn category(root: &Path, file: &Path, categories: &BTreeMap<String, String>,
 }
 
 /// Every cut-out under `root`, judged in parallel (in path order).
-pub fn load_cutouts(root: &Path, f: &FilterConfig, categories: &BTreeMap<String, String>, default_category: &str) -> Result<(Vec<Cutout>, Vec<Rejected>)> {
+pub fn load_cutouts(
+    root: &Path,
+    f: &FilterConfig,
+    categories: &BTreeMap<String, String>,
+    default_category: &str,
+) -> Result<(Vec<Cutout>, Vec<Rejected>)> {
     use rayon::prelude::*;
     let files = find_images(root, &CUTOUT_EXTENSIONS)?;
     if files.is_empty() {
         bail!("no cut-outs (.png or .webp) under {}", root.display());
     }
-    let judged: Vec<(PathBuf, std::result::Result<(u32, u32), (Rejection, String)>)> = files
+    // Per file: its size when accepted, else why not.
+    type Judged = std::result::Result<(u32, u32), (Rejection, String)>;
+    let judged: Vec<(PathBuf, Judged)> = files
         .into_par_iter()
         .map(|p| {
             let r = match decode(&p) {
@@ -226,7 +250,8 @@ mod tests {
         assert_eq!(judge(DynamicImage::ImageRgba8(full), &cfg()).unwrap_err().0, Rejection::Opaque);
         assert_eq!(judge(DynamicImage::ImageRgba8(disc(64, 64, 40.0)), &cfg()).unwrap_err().0, Rejection::TouchesBorder);
         // Salt-and-pepper alpha: no dominant component.
-        let noise = RgbaImage::from_fn(64, 64, |x, y| image::Rgba([9, 9, 9, if (x * 7 + y * 13) % 5 == 0 && (x + y) % 2 == 0 { 255 } else { 0 }]));
+        let noise =
+            RgbaImage::from_fn(64, 64, |x, y| image::Rgba([9, 9, 9, if (x * 7 + y * 13) % 5 == 0 && (x + y) % 2 == 0 { 255 } else { 0 }]));
         assert_eq!(judge(DynamicImage::ImageRgba8(noise), &cfg()).unwrap_err().0, Rejection::NoisyAlpha);
     }
 

@@ -76,13 +76,6 @@ pub struct Layout {
     pub pastes: Vec<Paste>,
 }
 
-/// Bilinear alpha in [0, 1] at cut-out point `p`; 0 outside the cut-out.
-pub fn alpha_at(img: &RgbaImage, p: DVec2) -> f32 {
-    let Some((idx, wts)) = taps(img, p) else { return 0.0 };
-    let raw = img.as_raw();
-    (0..4).map(|k| idx[k].map_or(0.0, |i| raw[i + 3] as f32) * wts[k]).sum::<f32>() / 255.0
-}
-
 /// The four bilinear taps at cut-out point `p` (pixel centres at i + 0.5): byte offsets
 /// of the RGBA pixels (`None` outside the cut-out) and their weights.
 #[inline]

@@ -13,8 +13,9 @@ pub mod config;
 pub mod inputs;
 pub mod layout;
 
-use crate::config::OutputConfig;
-use crate::output::{self, write_atomic};
+use crate::io::codec::{encode_grey8, encode_mask, encode_rgb};
+use crate::io::fs::{ensure_writable_dir, write_atomic};
+use crate::io::layout::{CompositeFiles, COCO_FILE, MANIFEST_FILE, REJECTED_FILE};
 use anyhow::{bail, Context, Result};
 use blend::Canvas;
 use config::CompositeConfig;
@@ -29,6 +30,53 @@ use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
+
+/// The command line's choices; each `Some` overrides the config.
+#[derive(Clone, Debug)]
+pub struct CommandOptions {
+    pub cutouts: PathBuf,
+    pub backgrounds: PathBuf,
+    pub distractors: Option<PathBuf>,
+    pub count: Option<usize>,
+    pub out: PathBuf,
+    pub config: Option<PathBuf>,
+    pub seed: Option<u64>,
+    pub blend: Option<config::Blend>,
+    /// Worker threads, 0 = all cores.
+    pub threads: usize,
+    pub progress: bool,
+}
+
+/// The whole command (rejected cut-outs listed on stderr); what to print.
+pub fn command(c: &CommandOptions) -> Result<String> {
+    if c.threads > 0 {
+        rayon::ThreadPoolBuilder::new().num_threads(c.threads).build_global().context("starting the thread pool")?;
+    }
+    let mut cfg = match &c.config {
+        Some(p) => CompositeConfig::load(p)?,
+        None => CompositeConfig::default(),
+    };
+    cfg.count = c.count.unwrap_or(cfg.count);
+    cfg.seed = c.seed.unwrap_or(cfg.seed);
+    cfg.blend = c.blend.unwrap_or(cfg.blend);
+    let job = prepare(cfg, &c.cutouts, &c.backgrounds, c.distractors.as_deref())?;
+    for r in &job.rejected {
+        eprintln!("rejected cut-out {}: {:?}, {}", r.file, r.reason, r.detail);
+    }
+    let s = run(&job, &c.out, c.progress)?;
+    Ok(format!(
+        "wrote {} composites ({} images, {} objects, {} dropped as covered) to {} in {:.1} s ({:.1} images/s); {} of {} cut-outs rejected (see {REJECTED_FILE})",
+        s.composites,
+        s.images,
+        s.objects,
+        s.dropped,
+        c.out.display(),
+        s.seconds,
+        s.images_per_second(),
+        s.rejected,
+        s.rejected + job.cutouts.len() + job.distractors.len()
+    ))
+}
 
 /// Everything validated before the first composite is made.
 pub struct CompositeJob {
@@ -57,7 +105,12 @@ fn attributions(roots: &[&Path]) -> Vec<String> {
     out
 }
 
-pub fn prepare(config: CompositeConfig, cutouts_root: &Path, backgrounds_root: &Path, distractors_root: Option<&Path>) -> Result<CompositeJob> {
+pub fn prepare(
+    config: CompositeConfig,
+    cutouts_root: &Path,
+    backgrounds_root: &Path,
+    distractors_root: Option<&Path>,
+) -> Result<CompositeJob> {
     config.validate()?;
     let (cutouts, mut rejected) = inputs::load_cutouts(cutouts_root, &config.filter, &config.categories, &config.default_category)
         .with_context(|| format!("cut-outs {}", cutouts_root.display()))?;
@@ -66,7 +119,8 @@ pub fn prepare(config: CompositeConfig, cutouts_root: &Path, backgrounds_root: &
     }
     let distractors = match distractors_root {
         Some(d) => {
-            let (ok, rej) = inputs::load_cutouts(d, &config.filter, &config.categories, &config.default_category).with_context(|| format!("distractors {}", d.display()))?;
+            let (ok, rej) = inputs::load_cutouts(d, &config.filter, &config.categories, &config.default_category)
+                .with_context(|| format!("distractors {}", d.display()))?;
             rejected.extend(rej);
             ok
         }
@@ -231,25 +285,92 @@ fn sample_background(img: &RgbImage, crop: &BackgroundCrop, w: u32, h: u32) -> C
     Canvas { width: w as usize, height: h as usize, rgb }
 }
 
-/// The file stem of composite `index`.
-pub fn stem(index: usize) -> String {
-    format!("{index:06}")
+/// One composite's layout: its background crop and the pastes in drawing order.
+struct Drawn {
+    bg_path: PathBuf,
+    bg: Arc<RgbImage>,
+    crop: BackgroundCrop,
+    pastes: Vec<(Paste, Arc<RgbaImage>)>,
+    coverages: Vec<Coverage>,
+}
+
+/// After occlusion: the instance mask, each paste's id (labelled and kept ones) and whether it is kept.
+struct Occlusion {
+    mask: Vec<u16>,
+    ids: Vec<Option<u16>>,
+    keep: Vec<bool>,
 }
 
 fn make_one(job: &CompositeJob, index: usize, out: &Path, cutouts: &Cache<RgbaImage>, backgrounds: &Cache<RgbImage>) -> Result<Made> {
     let cfg = &job.config;
+    let (w, h) = (cfg.width, cfg.height);
+    let drawn = draw_layout(job, index, cutouts, backgrounds)?;
+    let occ = occlude(&drawn, cfg.min_visibility, w, h);
+    let dropped = drawn.pastes.iter().zip(&occ.keep).filter(|((p, _), k)| !p.distractor && !**k).count();
+    let files = CompositeFiles::new(index);
+    let (objects, semantic) = object_records(job, &drawn, &occ, w);
+
+    let background = sample_background(&drawn.bg, &drawn.crop, w, h);
+    let visible: Vec<(&Paste, &Coverage)> =
+        drawn.pastes.iter().zip(&drawn.coverages).zip(&occ.keep).filter(|(_, k)| **k).map(|(((p, _), c), _)| (p, c)).collect();
+    let mut images = vec![];
+    for mode in cfg.blend.modes() {
+        let canvas = blend::render(&background, &visible, mode, cfg);
+        let file = files.rgb(mode.name(), cfg.rgb_format);
+        write_atomic(&out.join(&file), &encode_rgb(canvas.as_bytes(), w, h, cfg.rgb_format, cfg.jpeg_quality)?)?;
+        images.push(file);
+    }
+    write_atomic(&out.join(&files.mask), &encode_mask(&occ.mask, w, h)?)?;
+    write_atomic(&out.join(&files.semantic), &encode_grey8(&semantic, w, h)?)?;
+    let distractors: Vec<DistractorRecord> = drawn
+        .pastes
+        .iter()
+        .filter(|(p, _)| p.distractor)
+        .map(|(p, _)| DistractorRecord { cutout: job.distractors[p.source].file.display().to_string(), paste: p.clone() })
+        .collect();
+    let labels = CompositeLabels {
+        image: output_labels::ImageRef { width: w, height: h, file: images[0].clone() },
+        images: cfg
+            .blend
+            .modes()
+            .iter()
+            .zip(&images)
+            .map(|(m, f)| output_labels::BlendImage { blend: m.name().into(), file: f.clone() })
+            .collect(),
+        frame: output_labels::FrameRef {
+            index,
+            background: drawn.bg_path.display().to_string(),
+            background_crop: drawn.crop,
+            mask: files.mask.clone(),
+            semantic: files.semantic.clone(),
+        },
+        objects: objects.clone(),
+        distractors,
+        dropped,
+    };
+    // Labels last: a composite with labels has all its files.
+    write_atomic(&out.join(&files.labels), &serde_json::to_vec_pretty(&labels)?)?;
+    let categories = objects.iter().map(|o| (o.id, job.categories.binary_search(&o.category).unwrap() as u32 + 1, o.bbox_mask)).collect();
+    Ok(Made { images, objects: categories, mask: occ.mask, dropped })
+}
+
+/// Draws composite `index`'s layout from its own random stream: background and crop, then
+/// the pastes (objects and distractors in random order) with their coverage.
+fn draw_layout(job: &CompositeJob, index: usize, cutouts: &Cache<RgbaImage>, backgrounds: &Cache<RgbImage>) -> Result<Drawn> {
+    let cfg = &job.config;
     let mut rng = crate::rng::stream(cfg.seed, "composite", 0, Some(index), "layout");
     let (w, h) = (cfg.width, cfg.height);
-
     let bg_index = rng.random_range(0..job.backgrounds.len());
     let bg_path = &job.backgrounds[bg_index];
     let bg = backgrounds.get(bg_path, inputs::decode_background)?;
     // Cover the output with a random crop at up to 1.25× zoom.
     let cover = (bg.width() as f64 / w as f64).min(bg.height() as f64 / h as f64);
     let step = cover / rng.random_range(1.0..1.25);
-    let origin = [rng.random_range(0.0..=(bg.width() as f64 - w as f64 * step).max(0.0)), rng.random_range(0.0..=(bg.height() as f64 - h as f64 * step).max(0.0))];
+    let origin = [
+        rng.random_range(0.0..=(bg.width() as f64 - w as f64 * step).max(0.0)),
+        rng.random_range(0.0..=(bg.height() as f64 - h as f64 * step).max(0.0)),
+    ];
     let crop = BackgroundCrop { source: bg_index, origin, step };
-
     let n_objects = rng.random_range(cfg.objects[0]..=cfg.objects[1]);
     let n_distractors = if job.distractors.is_empty() { 0 } else { rng.random_range(cfg.distractors[0]..=cfg.distractors[1]) };
     let mut kinds: Vec<bool> = std::iter::repeat_n(false, n_objects).chain(std::iter::repeat_n(true, n_distractors)).collect();
@@ -264,10 +385,14 @@ fn make_one(job: &CompositeJob, index: usize, out: &Path, cutouts: &Cache<RgbaIm
         pastes.push((paste, img));
     }
     let coverages: Vec<Coverage> = pastes.iter().map(|(p, img)| layout::coverage(img, &p.image_from_cutout, w, h)).collect();
+    Ok(Drawn { bg_path: bg_path.clone(), bg, crop, pastes, coverages })
+}
 
-    // Occlusion: drop labelled pastes left below min_visibility, until none is.
+/// Occlusion: drops labelled pastes left below `min_visibility`, until none is.
+fn occlude(drawn: &Drawn, min_visibility: f64, w: u32, h: u32) -> Occlusion {
+    let (pastes, coverages) = (&drawn.pastes, &drawn.coverages);
     let mut keep: Vec<bool> = vec![true; pastes.len()];
-    let (mask, ids) = loop {
+    loop {
         let mut ids: Vec<Option<u16>> = vec![None; pastes.len()];
         let mut next = 1u16;
         for (i, (p, _)) in pastes.iter().enumerate() {
@@ -293,33 +418,34 @@ fn make_one(job: &CompositeJob, index: usize, out: &Path, cutouts: &Cache<RgbaIm
         for i in 0..pastes.len() {
             if let Some(id) = ids[i] {
                 let full = coverages[i].pixels as f64;
-                if full == 0.0 || (visible[id as usize] as f64) < cfg.min_visibility * full {
+                if full == 0.0 || (visible[id as usize] as f64) < min_visibility * full {
                     keep[i] = false;
                     changed = true;
                 }
             }
         }
         if !changed {
-            break (mask, ids);
+            return Occlusion { mask, ids, keep };
         }
-    };
-    let dropped = pastes.iter().zip(&keep).filter(|((p, _), k)| !p.distractor && !**k).count();
+    }
+}
 
-    let stem = stem(index);
+/// The labelled objects' records (visible bounds and pixels from the mask) and the semantic mask.
+fn object_records(job: &CompositeJob, drawn: &Drawn, occ: &Occlusion, w: u32) -> (Vec<ObjectRecord>, Vec<u8>) {
     let mut objects = vec![];
-    let mut semantic = vec![0u8; mask.len()];
     let mut id_category = vec![0u8; 256];
-    for (i, (p, _)) in pastes.iter().enumerate() {
-        let Some(id) = ids[i].filter(|_| keep[i]) else { continue };
+    for (i, (p, _)) in drawn.pastes.iter().enumerate() {
+        let Some(id) = occ.ids[i].filter(|_| occ.keep[i]) else { continue };
         let c = &job.cutouts[p.source];
         let cat_index = job.categories.binary_search(&c.category).expect("category listed") as u8 + 1;
         id_category[id as usize] = cat_index;
         let (mut x0, mut y0, mut x1, mut y1, mut n) = (u32::MAX, u32::MAX, 0, 0, 0u32);
         // Its visible pixels lie within its own coverage rectangle.
-        let r = coverages[i].rect;
+        let cov = &drawn.coverages[i];
+        let r = cov.rect;
         for y in r[1]..r[3] {
             for x in r[0]..r[2] {
-                if mask[y * w as usize + x] == id {
+                if occ.mask[y * w as usize + x] == id {
                     let (x, y) = (x as u32, y as u32);
                     (x0, y0, x1, y1, n) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y), n + 1);
                 }
@@ -331,51 +457,14 @@ fn make_one(job: &CompositeJob, index: usize, out: &Path, cutouts: &Cache<RgbaIm
             cutout: c.file.display().to_string(),
             bbox_mask: [x0 as f64, y0 as f64, x1 as f64 + 1.0, y1 as f64 + 1.0],
             pixels: n,
-            full_pixels: coverages[i].pixels as u32,
-            visibility: n as f64 / coverages[i].pixels as f64,
-            truncated: coverages[i].truncated,
+            full_pixels: cov.pixels as u32,
+            visibility: n as f64 / cov.pixels as f64,
+            truncated: cov.truncated,
             paste: p.clone(),
         });
     }
-    for (s, &m) in semantic.iter_mut().zip(&mask) {
-        *s = id_category[m as usize];
-    }
-
-    let background = sample_background(&bg, &crop, w, h);
-    let drawn: Vec<(&Paste, &Coverage)> = pastes.iter().zip(&coverages).zip(&keep).filter(|(_, k)| **k).map(|(((p, _), c), _)| (p, c)).collect();
-    let out_cfg = OutputConfig { rgb_format: cfg.rgb_format, jpeg_quality: cfg.jpeg_quality, ..OutputConfig::default() };
-    let ext = match cfg.rgb_format {
-        crate::config::RgbFormat::Jpeg => "jpg",
-        crate::config::RgbFormat::Png => "png",
-    };
-    let mut images = vec![];
-    for mode in cfg.blend.modes() {
-        let canvas = blend::render(&background, &drawn, mode, cfg);
-        let file = format!("{stem}.{}.rgb.{ext}", mode.name());
-        write_atomic(&out.join(&file), &output::encode_rgb(canvas.as_bytes(), w, h, &out_cfg)?)?;
-        images.push(file);
-    }
-    let mask_file = format!("{stem}.mask.png");
-    let semantic_file = format!("{stem}.semantic.png");
-    write_atomic(&out.join(&mask_file), &output::encode_mask(&mask, w, h)?)?;
-    write_atomic(&out.join(&semantic_file), &output::encode_grey8(&semantic, w, h)?)?;
-    let distractors: Vec<DistractorRecord> = pastes
-        .iter()
-        .filter(|(p, _)| p.distractor)
-        .map(|(p, _)| DistractorRecord { cutout: job.distractors[p.source].file.display().to_string(), paste: p.clone() })
-        .collect();
-    let labels = CompositeLabels {
-        image: output_labels::ImageRef { width: w, height: h, file: images[0].clone() },
-        images: cfg.blend.modes().iter().zip(&images).map(|(m, f)| output_labels::BlendImage { blend: m.name().into(), file: f.clone() }).collect(),
-        frame: output_labels::FrameRef { index, background: bg_path.display().to_string(), background_crop: crop, mask: mask_file, semantic: semantic_file },
-        objects: objects.clone(),
-        distractors,
-        dropped,
-    };
-    // Labels last: a composite with labels has all its files.
-    write_atomic(&out.join(format!("{stem}.labels.json")), &serde_json::to_vec_pretty(&labels)?)?;
-    let categories = objects.iter().map(|o| (o.id, job.categories.binary_search(&o.category).unwrap() as u32 + 1, o.bbox_mask)).collect();
-    Ok(Made { images, objects: categories, mask, dropped })
+    let semantic = occ.mask.iter().map(|&m| id_category[m as usize]).collect();
+    (objects, semantic)
 }
 
 #[derive(Serialize)]
@@ -404,80 +493,119 @@ struct ManifestCounts {
 
 /// Makes every composite; writes `coco.json`, `rejected.json` and `manifest.json` at the end.
 pub fn run(job: &CompositeJob, out: &Path, progress: bool) -> Result<Summary> {
-    output::ensure_writable_dir(out)?;
-    for stale in ["manifest.json", "coco.json"] {
+    ensure_writable_dir(out)?;
+    for stale in [MANIFEST_FILE, COCO_FILE] {
         let p = out.join(stale);
         if p.exists() {
             std::fs::remove_file(&p).with_context(|| format!("removing the old {}", p.display()))?;
         }
     }
     let cfg = &job.config;
-    write_atomic(&out.join("rejected.json"), &serde_json::to_vec_pretty(&job.rejected)?)?;
+    write_atomic(&out.join(REJECTED_FILE), &serde_json::to_vec_pretty(&job.rejected)?)?;
     let start = std::time::Instant::now();
     let bar = if progress { ProgressBar::new(cfg.count as u64) } else { ProgressBar::hidden() };
-    bar.set_style(ProgressStyle::with_template("{spinner} compositing [{bar:40}] {pos}/{len} ({per_sec}, eta {eta})").unwrap().progress_chars("=> "));
-    let cutout_cache = Cache::new(512);
-    let background_cache = Cache::new(16);
-    let (w, h) = (cfg.width as usize, cfg.height as usize);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} compositing [{bar:40}] {pos}/{len} ({per_sec}, eta {eta})").unwrap().progress_chars("=> "),
+    );
+    let caches = (Cache::new(512), Cache::new(16));
     let mut coco = coco::Dataset {
         info: serde_json::json!({"description": "arsynth composite (Synthetic-2D)", "version": env!("CARGO_PKG_VERSION")}),
         images: vec![],
         annotations: vec![],
-        categories: job.categories.iter().enumerate().map(|(i, c)| coco::Category { id: i as u32 + 1, name: c.clone(), supercategory: c.clone() }).collect(),
+        categories: job
+            .categories
+            .iter()
+            .enumerate()
+            .map(|(i, c)| coco::Category { id: i as u32 + 1, name: c.clone(), supercategory: c.clone() })
+            .collect(),
     };
     let (mut objects, mut dropped) = (0, 0);
     const CHUNK: usize = 64;
     for chunk_start in (0..cfg.count).step_by(CHUNK) {
         let indices: Vec<usize> = (chunk_start..(chunk_start + CHUNK).min(cfg.count)).collect();
-        let made: Vec<Result<(Made, Vec<(u16, coco::Rle, u64, [f64; 4])>)>> = indices
-            .par_iter()
-            .map(|&i| {
-                let m = make_one(job, i, out, &cutout_cache, &background_cache)?;
-                let anns = m.objects.iter().filter_map(|&(id, _, bbox)| coco::annotation(&m.mask, w, h, id, bbox).map(|(rle, area, bbox)| (id, rle, area, bbox))).collect();
-                bar.inc(1);
-                Ok((m, anns))
-            })
-            .collect();
+        let made: Vec<Result<(Made, Vec<Annotated>)>> = indices.par_iter().map(|&i| make_annotated(job, i, out, &caches, &bar)).collect();
         for (i, r) in indices.iter().zip(made) {
-            let (m, anns) = r.with_context(|| format!("composite {i} failed; manifest.json and coco.json were not written, so the dataset is incomplete"))?;
+            let (m, anns) = r.with_context(|| {
+                format!("composite {i} failed; {MANIFEST_FILE} and {COCO_FILE} were not written, so the dataset is incomplete")
+            })?;
             objects += m.objects.len();
             dropped += m.dropped;
-            for file in &m.images {
-                let image_id = coco.images.len() as u64 + 1;
-                coco.images.push(coco::Image { id: image_id, file_name: file.clone(), width: cfg.width, height: cfg.height });
-                for (id, rle, area, bbox) in &anns {
-                    let category_id = m.objects.iter().find(|o| o.0 == *id).unwrap().1;
-                    coco.annotations.push(coco::Annotation { id: coco.annotations.len() as u64 + 1, image_id, category_id, segmentation: rle.clone(), area: *area, bbox: *bbox, iscrowd: 0 });
-                }
-            }
+            add_to_coco(&mut coco, &m, &anns, cfg.width, cfg.height);
         }
     }
     bar.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();
-    write_atomic(&out.join("coco.json"), &serde_json::to_vec(&coco)?)?;
+    write_atomic(&out.join(COCO_FILE), &serde_json::to_vec(&coco)?)?;
+    let counts = ManifestCounts {
+        composites: cfg.count,
+        images: coco.images.len(),
+        objects,
+        dropped_objects: dropped,
+        cutouts_accepted: job.cutouts.len(),
+        cutouts_rejected: job.rejected.len(),
+        distractors: job.distractors.len(),
+        backgrounds: job.backgrounds.len(),
+    };
+    write_manifest(job, out, counts)?;
+    Ok(Summary { composites: cfg.count, images: coco.images.len(), objects, dropped, rejected: job.rejected.len(), seconds })
+}
+
+/// One labelled object's COCO annotation: id, RLE, area, box.
+type Annotated = (u16, coco::Rle, u64, [f64; 4]);
+
+/// Makes composite `index` and its objects' COCO annotations.
+fn make_annotated(
+    job: &CompositeJob,
+    index: usize,
+    out: &Path,
+    (cutouts, backgrounds): &(Cache<RgbaImage>, Cache<RgbImage>),
+    bar: &ProgressBar,
+) -> Result<(Made, Vec<Annotated>)> {
+    let (w, h) = (job.config.width as usize, job.config.height as usize);
+    let m = make_one(job, index, out, cutouts, backgrounds)?;
+    let anns = m
+        .objects
+        .iter()
+        .filter_map(|&(id, _, bbox)| coco::annotation(&m.mask, w, h, id, bbox).map(|(rle, area, bbox)| (id, rle, area, bbox)))
+        .collect();
+    bar.inc(1);
+    Ok((m, anns))
+}
+
+/// One COCO image per rendering of the composite, each with every object's annotation.
+fn add_to_coco(coco: &mut coco::Dataset, m: &Made, anns: &[Annotated], width: u32, height: u32) {
+    for file in &m.images {
+        let image_id = coco.images.len() as u64 + 1;
+        coco.images.push(coco::Image { id: image_id, file_name: file.clone(), width, height });
+        for (id, rle, area, bbox) in anns {
+            let category_id = m.objects.iter().find(|o| o.0 == *id).unwrap().1;
+            coco.annotations.push(coco::Annotation {
+                id: coco.annotations.len() as u64 + 1,
+                image_id,
+                category_id,
+                segmentation: rle.clone(),
+                area: *area,
+                bbox: *bbox,
+                iscrowd: 0,
+            });
+        }
+    }
+}
+
+fn write_manifest(job: &CompositeJob, out: &Path, counts: ManifestCounts) -> Result<()> {
     let mut by_reason = BTreeMap::new();
     for r in &job.rejected {
         *by_reason.entry(serde_json::to_value(r.reason)?.as_str().unwrap_or("").to_string()).or_default() += 1;
     }
     let manifest = Manifest {
         tool: format!("arsynth {}", env!("CARGO_PKG_VERSION")),
-        config: cfg,
+        config: &job.config,
         cutouts: job.cutouts_root.display().to_string(),
         backgrounds: job.backgrounds_root.display().to_string(),
-        counts: ManifestCounts {
-            composites: cfg.count,
-            images: coco.images.len(),
-            objects,
-            dropped_objects: dropped,
-            cutouts_accepted: job.cutouts.len(),
-            cutouts_rejected: job.rejected.len(),
-            distractors: job.distractors.len(),
-            backgrounds: job.backgrounds.len(),
-        },
+        counts,
         rejected_by_reason: by_reason,
         categories: &job.categories,
         attributions: &job.attributions,
     };
-    write_atomic(&out.join("manifest.json"), &serde_json::to_vec_pretty(&manifest)?)?;
-    Ok(Summary { composites: cfg.count, images: coco.images.len(), objects, dropped, rejected: job.rejected.len(), seconds })
+    write_atomic(&out.join(MANIFEST_FILE), &serde_json::to_vec_pretty(&manifest)?)
 }

@@ -77,11 +77,7 @@ mod tests {
     use crate::formats::objectron::ArCamera;
 
     fn frame(t: f64) -> ArFrame {
-        ArFrame {
-            timestamp: Some(t),
-            camera: Some(ArCamera { transform: vec![1.0; 16], ..Default::default() }),
-            ..Default::default()
-        }
+        ArFrame { timestamp: Some(t), camera: Some(ArCamera { transform: vec![1.0; 16], ..Default::default() }), ..Default::default() }
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! TFRecord framing: per record a u64 little-endian length, the masked CRC32C of those 8
 //! bytes, the data, and the masked CRC32C of the data (TensorFlow's `record_writer.cc`).
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use std::io::Write;
 use std::path::Path;
 
@@ -50,44 +50,40 @@ impl TfRecordWriter {
     }
 }
 
-/// Reads every record of a TFRecord file, checking both CRCs of each.
-pub fn read_records(path: &Path) -> Result<Vec<Vec<u8>>> {
-    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    parse_records(&bytes).with_context(|| format!("reading {}", path.display()))
-}
-
-pub fn parse_records(bytes: &[u8]) -> Result<Vec<Vec<u8>>> {
-    let mut records = Vec::new();
-    let mut at = 0usize;
-    while at < bytes.len() {
-        let i = records.len();
-        if bytes.len() - at < 12 {
-            bail!("record {i} at byte {at}: truncated header");
-        }
-        let len_bytes = &bytes[at..at + 8];
-        let crc = u32::from_le_bytes(bytes[at + 8..at + 12].try_into().expect("4 bytes"));
-        if crc != masked_crc32c(len_bytes) {
-            bail!("record {i} at byte {at}: length CRC mismatch");
-        }
-        let len = u64::from_le_bytes(len_bytes.try_into().expect("8 bytes")) as usize;
-        let body = at + 12;
-        if len.checked_add(4).map_or(true, |n| n > bytes.len() - body) {
-            bail!("record {i} at byte {at}: length {len} runs past the end of the file");
-        }
-        let data = &bytes[body..body + len];
-        let crc = u32::from_le_bytes(bytes[body + len..body + len + 4].try_into().expect("4 bytes"));
-        if crc != masked_crc32c(data) {
-            bail!("record {i} at byte {at}: data CRC mismatch");
-        }
-        records.push(data.to_vec());
-        at = body + len + 4;
-    }
-    Ok(records)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use anyhow::bail;
+
+    /// Every record of a TFRecord stream, checking both CRCs of each (the writer's tests read with it).
+    fn parse_records(bytes: &[u8]) -> Result<Vec<Vec<u8>>> {
+        let mut records = Vec::new();
+        let mut at = 0usize;
+        while at < bytes.len() {
+            let i = records.len();
+            if bytes.len() - at < 12 {
+                bail!("record {i} at byte {at}: truncated header");
+            }
+            let len_bytes = &bytes[at..at + 8];
+            let crc = u32::from_le_bytes(bytes[at + 8..at + 12].try_into().expect("4 bytes"));
+            if crc != masked_crc32c(len_bytes) {
+                bail!("record {i} at byte {at}: length CRC mismatch");
+            }
+            let len = u64::from_le_bytes(len_bytes.try_into().expect("8 bytes")) as usize;
+            let body = at + 12;
+            if len.checked_add(4).is_none_or(|n| n > bytes.len() - body) {
+                bail!("record {i} at byte {at}: length {len} runs past the end of the file");
+            }
+            let data = &bytes[body..body + len];
+            let crc = u32::from_le_bytes(bytes[body + len..body + len + 4].try_into().expect("4 bytes"));
+            if crc != masked_crc32c(data) {
+                bail!("record {i} at byte {at}: data CRC mismatch");
+            }
+            records.push(data.to_vec());
+            at = body + len + 4;
+        }
+        Ok(records)
+    }
 
     #[test]
     fn crc32c_and_mask_match_published_values() {
@@ -95,7 +91,7 @@ mod tests {
         assert_eq!(crc32c::crc32c(b"123456789"), 0xE306_9283);
         // The mask by hand.
         let crc: u32 = 0xE306_9283;
-        assert_eq!(masked_crc32c(b"123456789"), ((crc >> 15) | (crc << 17)).wrapping_add(0xa282ead8));
+        assert_eq!(masked_crc32c(b"123456789"), crc.rotate_right(15).wrapping_add(0xa282ead8));
         // An empty record as TensorFlow writes it: 8 zero bytes, then masked CRCs.
         let mut out = Vec::new();
         frame_record(&mut out, b"");

@@ -136,7 +136,13 @@ mod tests {
 
     /// A random box in front of the camera and inside the image.
     fn random_box(rng: &mut ChaCha8Rng) -> OrientedBox {
-        let q = DQuat::from_xyzw(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)).normalize();
+        let q = DQuat::from_xyzw(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        )
+        .normalize();
         OrientedBox {
             rotation: DMat3::from_quat(q),
             translation: DVec3::new(rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2), rng.random_range(-1.5..-0.6)),

@@ -188,10 +188,20 @@ mod tests {
     }
 
     fn random_box(rng: &mut ChaCha8Rng, spread: f64) -> OrientedBox {
-        let q = DQuat::from_xyzw(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)).normalize();
+        let q = DQuat::from_xyzw(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        )
+        .normalize();
         OrientedBox {
             rotation: DMat3::from_quat(q),
-            translation: DVec3::new(rng.random_range(-spread..spread), rng.random_range(-spread..spread), rng.random_range(-spread..spread)),
+            translation: DVec3::new(
+                rng.random_range(-spread..spread),
+                rng.random_range(-spread..spread),
+                rng.random_range(-spread..spread),
+            ),
             scale: DVec3::new(rng.random_range(0.2..1.5), rng.random_range(0.2..1.5), rng.random_range(0.2..1.5)),
         }
     }
@@ -251,7 +261,12 @@ mod tests {
             let b = random_box(&mut rng, 0.6);
             let ab = iou(&a, &b);
             assert!((ab - iou(&b, &a)).abs() < 1e-9, "{ab} vs {}", iou(&b, &a));
-            let q = DQuat::from_euler(glam::EulerRot::XYZ, rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0));
+            let q = DQuat::from_euler(
+                glam::EulerRot::XYZ,
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-3.0..3.0),
+            );
             let m = DMat4::from_rotation_translation(q, DVec3::new(rng.random_range(-5.0..5.0), 1.0, -2.0));
             let moved = iou(&a.transformed(&m), &b.transformed(&m));
             assert!((ab - moved).abs() < 1e-9, "{ab} vs {moved}");

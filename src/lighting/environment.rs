@@ -25,7 +25,7 @@ pub struct Environment {
 
 impl Environment {
     pub fn load(path: &Path, rotation_deg: f64) -> Result<Environment> {
-        let (width, height, mut rgb) = crate::output::read_exr_rgb(path)
+        let (width, height, mut rgb) = crate::io::codec::read_exr_rgb(path)
             .with_context(|| format!("reading environment {} (an equirectangular RGB EXR)", path.display()))?;
         if width < 4 || height < 2 {
             bail!("environment {} is {width}×{height}; too small", path.display());
@@ -48,9 +48,8 @@ impl Environment {
 
     pub fn from_fn(width: usize, height: usize, f: impl Fn(DVec3) -> DVec3) -> Environment {
         let mut e = Environment { path: PathBuf::from("<generated>"), width, height, rgb: vec![], rotation: 0.0, clamped: 0 };
-        e.rgb = (0..width * height)
-            .map(|i| f(e.direction((i % width) as f64 + 0.5, (i / width) as f64 + 0.5)).as_vec3().to_array())
-            .collect();
+        e.rgb =
+            (0..width * height).map(|i| f(e.direction((i % width) as f64 + 0.5, (i / width) as f64 + 0.5)).as_vec3().to_array()).collect();
         e
     }
 
@@ -132,7 +131,9 @@ mod tests {
 
     #[test]
     fn a_directional_environment_gives_its_direction_back() {
-        for (toward, rotation) in [(DVec3::new(0.3, 0.8, -0.5), 0.0), (DVec3::new(-0.7, 0.4, 0.6), 40.0), (DVec3::new(0.1, -0.2, 0.97), -90.0)] {
+        for (toward, rotation) in
+            [(DVec3::new(0.3, 0.8, -0.5), 0.0), (DVec3::new(-0.7, 0.4, 0.6), 40.0), (DVec3::new(0.1, -0.2, 0.97), -90.0)]
+        {
             let toward = toward.normalize();
             // A small bright disc (5° radius) over a dim uniform ambient.
             let mut env = Environment::from_fn(512, 256, |_| DVec3::ZERO);
@@ -150,12 +151,10 @@ mod tests {
     }
 
     #[test]
+    #[ignore = "needs ../shared"]
     fn the_shared_hdris_load_with_their_negative_values_clamped() {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/assets/hdri");
-        let Ok(entries) = std::fs::read_dir(&dir) else {
-            eprintln!("SKIPPED: {} is not present", dir.display());
-            return;
-        };
+        let entries = std::fs::read_dir(&dir).unwrap_or_else(|e| panic!("{}: {e}; this test needs ../shared", dir.display()));
         let mut n = 0;
         for e in entries {
             let path = e.unwrap().path();

@@ -17,10 +17,10 @@ pub mod sh;
 
 use crate::color::kelvin_to_linear_rgb;
 use crate::config::LightingConfig;
-use crate::render::Lighting;
+use crate::render::request::Lighting;
 use crate::scene::LightEstimate;
 use environment::Environment;
-use glam::DVec3;
+use glam::{DVec3, Vec3};
 use sh::{Sh9, LUMINANCE};
 use std::f64::consts::PI;
 
@@ -76,15 +76,10 @@ pub fn frame_lights(estimate: &LightEstimate, cfg: &LightingConfig, env: Option<
     let env_scale = env.map_or(0.0, |e| e.normalization * scale * cfg.environment_exposure);
     // Takes the dominant light out of an SH radiance: along `toward` when given.
     let split = |radiance: Sh9, toward: Option<DVec3>| -> FrameLights {
-        let toward = toward.or_else(|| radiance.dominant_light().map(|(d, _)| d)).unwrap_or(-DVec3::from_array(cfg.default_direction).normalize());
+        let toward =
+            toward.or_else(|| radiance.dominant_light().map(|(d, _)| d)).unwrap_or(-DVec3::from_array(cfg.default_direction).normalize());
         let (ambient, sun) = radiance.split_directional(toward);
-        FrameLights {
-            ambient,
-            direction: -toward,
-            directional: sun,
-            environment_scale: env_scale,
-            temperature_tint: None,
-        }
+        FrameLights { ambient, direction: -toward, directional: sun, environment_scale: env_scale, temperature_tint: None }
     };
     match (&estimate.spherical_harmonics, env) {
         (Some(sh), _) if cfg.use_estimate_sh => split(Sh9::from_triples(sh).scaled(cfg.estimate_sh_scale), estimate_toward),
@@ -124,6 +119,19 @@ pub fn to_render(l: &FrameLights, cfg: &LightingConfig) -> Lighting {
         shadow_softness: cfg.shadows.softness as f32,
         environment_rotation: cfg.environment_rotation_deg.to_radians() as f32,
     }
+}
+
+/// What the shadow catcher takes away on a plane with unit normal `normal`: the luminance of
+/// the ambient irradiance there, and of the directional light's irradiance ÷ π (the shaders'
+/// `ambient_irradiance` and sun terms, computed once per frame on the CPU).
+pub fn plane_light(l: &Lighting, normal: DVec3) -> (f32, f32) {
+    let n = normal.as_vec3();
+    let y = sh::basis(n.as_dvec3());
+    let ambient = (0..9).map(|k| l.irradiance_sh[k] * y[k] as f32).sum::<Vec3>().max(Vec3::ZERO);
+    let luminance = LUMINANCE.as_vec3();
+    let light_dir = l.direction.normalize_or(Vec3::NEG_Y);
+    let sun = l.directional.dot(luminance) * n.dot(-light_dir).max(0.0) / std::f32::consts::PI;
+    (ambient.dot(luminance), sun)
 }
 
 #[cfg(test)]

@@ -155,16 +155,16 @@ mod tests {
             let r = (1.0 - z * z).sqrt();
             let phi = i as f64 * std::f64::consts::PI * (3.0 - 5f64.sqrt());
             let y = basis(DVec3::new(r * phi.cos(), r * phi.sin(), z));
-            for a in 0..9 {
-                for b in 0..9 {
-                    gram[a][b] += y[a] * y[b] * 4.0 * std::f64::consts::PI / n as f64;
+            for (a, row) in gram.iter_mut().enumerate() {
+                for (b, g) in row.iter_mut().enumerate() {
+                    *g += y[a] * y[b] * 4.0 * std::f64::consts::PI / n as f64;
                 }
             }
         }
-        for a in 0..9 {
-            for b in 0..9 {
+        for (a, row) in gram.iter().enumerate() {
+            for (b, g) in row.iter().enumerate() {
                 let want = if a == b { 1.0 } else { 0.0 };
-                assert!((gram[a][b] - want).abs() < 1e-3, "⟨Y{a}, Y{b}⟩ = {}", gram[a][b]);
+                assert!((g - want).abs() < 1e-3, "⟨Y{a}, Y{b}⟩ = {g}");
             }
         }
     }

@@ -4,6 +4,8 @@
 
 use crate::assets::{CanonicalFrame, MeshAsset};
 use crate::config::Config;
+use crate::conventions::mat3_to_rows;
+use crate::plan::{Job, SequencePlan};
 use crate::render::AdapterReport;
 use crate::scene::Scene;
 use serde::{Deserialize, Serialize};
@@ -24,7 +26,16 @@ pub struct Manifest {
     pub warnings: Vec<String>,
     /// What the Objectron export wrote (`output.objectron.export`).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub objectron: Option<super::objectron::ExportSummary>,
+    pub objectron: Option<ObjectronSummary>,
+}
+
+/// What the Objectron export wrote (paths relative to the dataset).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ObjectronSummary {
+    pub sequences: usize,
+    pub frames: usize,
+    pub annotations: Vec<String>,
+    pub tfrecords: Vec<String>,
 }
 
 #[derive(Serialize, Default, Clone, Copy)]
@@ -83,6 +94,61 @@ pub struct PlacedInfo {
     /// Its material variation (base-colour tint, roughness and specular multipliers).
     #[serde(default)]
     pub material: crate::render::MaterialJitter,
+}
+
+impl Manifest {
+    /// The manifest of a finished job whose frames labelled `objects` object instances.
+    pub fn of_job(job: &Job, adapter: AdapterReport, objects: usize) -> Manifest {
+        Manifest {
+            tool: "arsynth",
+            version: env!("CARGO_PKG_VERSION"),
+            seed: job.config.seed,
+            config: job.config.clone(),
+            adapter,
+            counts: Counts {
+                sequences: job.sequences.len(),
+                frames: job.frame_count(),
+                objects,
+                placed_objects: job.sequences.iter().map(|p| p.objects.len()).sum(),
+            },
+            scenes: job
+                .scenes
+                .iter()
+                .zip(&job.environments)
+                .map(|(s, e)| SceneInfo::of(s, e.as_ref().map(|e| e.env.path.as_path())))
+                .collect(),
+            meshes: job.meshes.iter().map(MeshInfo::of).collect(),
+            sequences: job.sequences.iter().map(|p| SequenceInfo::of(job, p)).collect(),
+            attributions: attributions(&job.scenes, &job.meshes),
+            warnings: job.warnings.clone(),
+            objectron: None,
+        }
+    }
+}
+
+impl SequenceInfo {
+    fn of(job: &Job, p: &SequencePlan) -> SequenceInfo {
+        SequenceInfo {
+            scene: job.scene_of(p).name.clone(),
+            sequence: p.name.clone(),
+            frames: p.frames.len(),
+            scene_frames: p.frames.clone(),
+            objects: p
+                .objects
+                .iter()
+                .zip(&p.materials)
+                .map(|(o, material)| PlacedInfo {
+                    id: o.id,
+                    mesh: job.meshes[o.mesh].id.clone(),
+                    variant: o.variant.map(|v| job.meshes[o.mesh].variants[v].clone()),
+                    world_rotation: mat3_to_rows(&o.world_box.rotation),
+                    world_translation: o.world_box.translation.to_array(),
+                    scale: o.world_box.scale.to_array(),
+                    material: *material,
+                })
+                .collect(),
+        }
+    }
 }
 
 impl SceneInfo {

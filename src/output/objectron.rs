@@ -4,31 +4,22 @@
 //! (`objectron/tfrecords/records-SSSSS-of-NNNNN.tfrecord`). Everything is read back from the
 //! dataset's own files, so the export holds exactly what the labels and images hold.
 
-use super::manifest::SequenceInfo;
+use super::manifest::{ObjectronSummary, SequenceInfo};
 use crate::conventions::{mat4_from_rows, mat4_to_rows, Intrinsics, AR_PROJECTION_FAR, AR_PROJECTION_NEAR, BOX_VERTEX_SIGNS};
 use crate::formats::objectron::{
-    AnnotatedKeyPoint, ArCamera, FrameAnnotation, KeyPoint, NormalizedPoint2D, Object, ObjectAnnotation, ObjectMethod, ObjectType,
-    Point3D, Sequence, TrackingState,
+    AnnotatedKeyPoint, ArCamera, FrameAnnotation, KeyPoint, NormalizedPoint2D, Object, ObjectAnnotation, ObjectMethod, ObjectType, Point3D,
+    Sequence, TrackingState,
 };
 use crate::formats::tf_example::{Example, Feature};
 use crate::formats::tfrecord::TfRecordWriter;
-use crate::labels::FrameLabels;
+use crate::io::fs::write_atomic;
+use crate::io::layout::{objectron_annotation, objectron_records, objectron_records_dir, sequence_dir, FrameFiles, MANIFEST_FILE};
+use crate::products::labels::FrameLabels;
 use anyhow::{bail, Context, Result};
 use prost::Message;
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::Path;
-
-pub const EXPORT_DIR: &str = "objectron";
-
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct ExportSummary {
-    pub sequences: usize,
-    pub frames: usize,
-    /// Paths relative to the dataset.
-    pub annotations: Vec<String>,
-    pub tfrecords: Vec<String>,
-}
 
 /// The parts of `manifest.json` the export needs.
 #[derive(Deserialize)]
@@ -44,8 +35,8 @@ struct MeshCategory {
 }
 
 /// Exports a dataset folder written by `generate` (its manifest says what it holds).
-pub fn export_dataset(dataset: &Path, shard_frames: usize) -> Result<ExportSummary> {
-    let path = dataset.join("manifest.json");
+pub fn export_dataset(dataset: &Path, shard_frames: usize) -> Result<ObjectronSummary> {
+    let path = dataset.join(MANIFEST_FILE);
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("reading {} (a dataset without a manifest did not finish)", path.display()))?;
     let m: ManifestView = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
@@ -54,23 +45,28 @@ pub fn export_dataset(dataset: &Path, shard_frames: usize) -> Result<ExportSumma
 }
 
 /// `categories`: mesh id → category.
-pub fn export(dataset: &Path, sequences: &[SequenceInfo], categories: &BTreeMap<String, String>, shard_frames: usize) -> Result<ExportSummary> {
+pub fn export(
+    dataset: &Path,
+    sequences: &[SequenceInfo],
+    categories: &BTreeMap<String, String>,
+    shard_frames: usize,
+) -> Result<ObjectronSummary> {
     if shard_frames == 0 {
         bail!("frames per TFRecord shard must be at least 1");
     }
     let total: usize = sequences.iter().map(|s| s.frames).sum();
     let shards = total.div_ceil(shard_frames).max(1);
-    let records_dir = dataset.join(EXPORT_DIR).join("tfrecords");
+    let records_dir = dataset.join(objectron_records_dir());
     std::fs::create_dir_all(&records_dir).with_context(|| format!("creating {}", records_dir.display()))?;
-    let shard_name = |s: usize| format!("{EXPORT_DIR}/tfrecords/records-{s:05}-of-{shards:05}.tfrecord");
-    let mut summary = ExportSummary { sequences: sequences.len(), frames: 0, annotations: Vec::new(), tfrecords: Vec::new() };
+    let shard_name = |s: usize| objectron_records(s, shards);
+    let mut summary = ObjectronSummary { sequences: sequences.len(), frames: 0, annotations: Vec::new(), tfrecords: Vec::new() };
     let mut writer: Option<TfRecordWriter> = None;
     for seq in sequences {
-        let dir = dataset.join(&seq.scene).join(&seq.sequence);
+        let dir = sequence_dir(dataset, &seq.scene, &seq.sequence);
         let mut annotation = Sequence { objects: sequence_objects(seq, categories)?, frame_annotations: Vec::new() };
         for index in 0..seq.frames {
             // The labels and mask names do not depend on the RGB format; the image is named in the labels.
-            let names = super::FrameFiles::new(index, crate::config::RgbFormat::Jpeg);
+            let names = FrameFiles::new(index);
             let labels_path = dir.join(&names.labels);
             let text = std::fs::read_to_string(&labels_path).with_context(|| format!("reading {}", labels_path.display()))?;
             let labels: FrameLabels = serde_json::from_str(&text).with_context(|| format!("parsing {}", labels_path.display()))?;
@@ -81,7 +77,7 @@ pub fn export(dataset: &Path, sequences: &[SequenceInfo], categories: &BTreeMap<
             let cam = camera(&labels);
             annotation.frame_annotations.push(frame_annotation(&labels, cam.clone()));
 
-            if summary.frames % shard_frames == 0 {
+            if summary.frames.is_multiple_of(shard_frames) {
                 if let Some(w) = writer.take() {
                     w.finish()?;
                 }
@@ -94,10 +90,11 @@ pub fn export(dataset: &Path, sequences: &[SequenceInfo], categories: &BTreeMap<
             writer.as_mut().expect("a shard is open").write(&example.encode_to_vec())?;
             summary.frames += 1;
         }
-        let name = format!("{EXPORT_DIR}/annotations/{}/{}.pbdata", seq.scene, seq.sequence);
+        let name = objectron_annotation(&seq.scene, &seq.sequence);
         let path = dataset.join(&name);
-        std::fs::create_dir_all(path.parent().expect("has a parent")).with_context(|| format!("creating the folder of {}", path.display()))?;
-        super::write_atomic(&path, &annotation.encode_to_vec())?;
+        std::fs::create_dir_all(path.parent().expect("has a parent"))
+            .with_context(|| format!("creating the folder of {}", path.display()))?;
+        write_atomic(&path, &annotation.encode_to_vec())?;
         summary.annotations.push(name);
     }
     if let Some(w) = writer.take() {
@@ -121,11 +118,17 @@ fn f32s(v: &[f64]) -> Vec<f32> {
 /// Objects in the world frame, with Objectron's 9 unit-box keypoints.
 fn sequence_objects(seq: &SequenceInfo, categories: &BTreeMap<String, String>) -> Result<Vec<Object>> {
     let mut unit = vec![KeyPoint { x: 0.0, y: 0.0, z: 0.0, ..Default::default() }];
-    unit.extend(BOX_VERTEX_SIGNS.iter().map(|s| KeyPoint { x: 0.5 * s[0] as f32, y: 0.5 * s[1] as f32, z: 0.5 * s[2] as f32, ..Default::default() }));
+    unit.extend(BOX_VERTEX_SIGNS.iter().map(|s| KeyPoint {
+        x: 0.5 * s[0] as f32,
+        y: 0.5 * s[1] as f32,
+        z: 0.5 * s[2] as f32,
+        ..Default::default()
+    }));
     seq.objects
         .iter()
         .map(|o| {
-            let category = categories.get(&o.mesh).with_context(|| format!("sequence {}: mesh {:?} is not in the manifest", seq.sequence, o.mesh))?;
+            let category =
+                categories.get(&o.mesh).with_context(|| format!("sequence {}: mesh {:?} is not in the manifest", seq.sequence, o.mesh))?;
             Ok(Object {
                 id: o.id as i32,
                 category: category.clone(),
@@ -232,6 +235,7 @@ fn tf_example(labels: &FrameLabels, cam: ArCamera, image: Vec<u8>, mask: Vec<u8>
 mod tests {
     use super::*;
     use crate::conventions::mat3_from_rows;
+    use crate::output::manifest::PlacedInfo;
 
     #[test]
     fn unit_keypoints_scaled_and_posed_give_the_world_box() {
@@ -241,7 +245,7 @@ mod tests {
             sequence: "q".into(),
             frames: 0,
             scene_frames: vec![],
-            objects: vec![super::super::manifest::PlacedInfo {
+            objects: vec![PlacedInfo {
                 id: 3,
                 mesh: "m".into(),
                 variant: None,

@@ -1,17 +1,7 @@
 //! The wgpu device: every backend requested, Vulkan preferred, a clear error when none exists.
 
 use anyhow::{anyhow, bail, Context, Result};
-use serde::{Deserialize, Serialize};
-
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum BackendChoice {
-    /// Vulkan when an adapter exists, else GL (llvmpipe through EGL), else anything.
-    #[default]
-    Auto,
-    Vulkan,
-    Gl,
-}
+use serde::Serialize;
 
 /// What the manifest and logs say about the adapter.
 #[derive(Clone, Debug, Serialize)]
@@ -32,18 +22,27 @@ pub struct GpuContext {
 const INSTALL_HINT: &str = "install a driver: `apt-get install mesa-vulkan-drivers` (Vulkan, lavapipe) \
 or Mesa's EGL/GL (`apt-get install libegl1 libgl1-mesa-dri`, llvmpipe)";
 
+/// The backends by name, e.g. "Vulkan or GL".
+fn describe(backends: wgpu::Backends) -> String {
+    let names =
+        [(wgpu::Backends::VULKAN, "Vulkan"), (wgpu::Backends::GL, "GL"), (wgpu::Backends::METAL, "Metal"), (wgpu::Backends::DX12, "DX12")];
+    let found: Vec<&str> = names.iter().filter(|(b, _)| backends.contains(*b)).map(|(_, n)| *n).collect();
+    if found.is_empty() {
+        format!("{backends:?}")
+    } else {
+        found.join(" or ")
+    }
+}
+
 impl GpuContext {
-    pub fn new(choice: BackendChoice) -> Result<GpuContext> {
+    /// Opens the best adapter among `backends` (`config::BackendChoice::backends`).
+    pub fn new(backends: wgpu::Backends) -> Result<GpuContext> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-        desc.backends = match choice {
-            BackendChoice::Auto => wgpu::Backends::all(),
-            BackendChoice::Vulkan => wgpu::Backends::VULKAN,
-            BackendChoice::Gl => wgpu::Backends::GL,
-        };
+        desc.backends = backends;
         let instance = wgpu::Instance::new(desc);
         let mut adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
         if adapters.is_empty() {
-            bail!("no GPU adapter found for backend {choice:?}; {INSTALL_HINT}");
+            bail!("no GPU adapter found for {}; {INSTALL_HINT}", describe(backends));
         }
         // Vulkan first, then GL; within a backend a real GPU before a software one.
         let rank = |a: &wgpu::Adapter| {

@@ -11,6 +11,12 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 pub const SCENE_FILE: &str = "scene.json";
+
+/// Where scene writers (`make-assets`, `import-objectron`) store frame `index`'s image,
+/// relative to the scene folder.
+pub fn frame_image_name(index: usize, extension: &str) -> String {
+    format!("frames/{index:06}.{extension}")
+}
 pub const SCENE_FORMAT: &str = "arsynth-scene/1";
 
 /// `scene.json` as stored.
@@ -195,8 +201,7 @@ impl Scene {
     pub fn load(dir: &Path) -> Result<Scene> {
         let path = dir.join(SCENE_FILE);
         let text = std::fs::read_to_string(&path).with_context(|| format!("reading scene {}", path.display()))?;
-        let file: SceneFile =
-            serde_json::from_str(&text).with_context(|| format!("parsing scene {}", path.display()))?;
+        let file: SceneFile = serde_json::from_str(&text).with_context(|| format!("parsing scene {}", path.display()))?;
         Self::from_file(file, dir).with_context(|| format!("invalid scene {}", path.display()))
     }
 
@@ -211,8 +216,7 @@ impl Scene {
         let mut frames = Vec::with_capacity(file.frames.len());
         for (i, f) in file.frames.iter().enumerate() {
             let image = dir.join(&f.image);
-            let (w, h) = image::image_dimensions(&image)
-                .with_context(|| format!("frame {i}: cannot read image {}", image.display()))?;
+            let (w, h) = image::image_dimensions(&image).with_context(|| format!("frame {i}: cannot read image {}", image.display()))?;
             if w == 0 || h == 0 {
                 bail!("frame {i}: image {} has zero size", image.display());
             }
@@ -335,7 +339,8 @@ mod tests {
     #[test]
     fn a_concave_boundary_triangulates_to_its_area() {
         // An L shape: area 3.
-        let poly: Vec<DVec2> = [(0.0, 0.0), (2.0, 0.0), (2.0, 1.0), (1.0, 1.0), (1.0, 2.0), (0.0, 2.0)].iter().map(|&(x, y)| DVec2::new(x, y)).collect();
+        let poly: Vec<DVec2> =
+            [(0.0, 0.0), (2.0, 0.0), (2.0, 1.0), (1.0, 1.0), (1.0, 2.0), (0.0, 2.0)].iter().map(|&(x, y)| DVec2::new(x, y)).collect();
         let p = Plane { id: "l".into(), alignment: Alignment::Horizontal, world_from_plane: DMat4::IDENTITY, polygon: poly.clone() };
         let tris = p.triangles();
         assert_eq!(tris.len(), 4);
@@ -359,12 +364,7 @@ mod tests {
 
     #[test]
     fn ray_hits_plane() {
-        let p = Plane {
-            id: "f".into(),
-            alignment: Alignment::Horizontal,
-            world_from_plane: DMat4::IDENTITY,
-            polygon: vec![],
-        };
+        let p = Plane { id: "f".into(), alignment: Alignment::Horizontal, world_from_plane: DMat4::IDENTITY, polygon: vec![] };
         let hit = p.intersect_ray(DVec3::new(0.0, 1.0, 0.0), DVec3::new(1.0, -1.0, 0.0).normalize()).unwrap();
         assert!((hit - DVec2::new(1.0, 0.0)).length() < 1e-12);
         assert!(p.intersect_ray(DVec3::new(0.0, 1.0, 0.0), DVec3::Y).is_none());

@@ -65,9 +65,62 @@ pub fn import(opts: &ImportOptions) -> Result<ImportReport> {
     if img_w == 0 || img_h == 0 {
         bail!("frame image {} has zero size", images[0].display());
     }
+    let usable = usable_frames(&stream.frames, images.len(), opts, &geometry, &mut warnings)?;
+    let turn = image_turn(&usable, opts, &geometry, (img_w, img_h))?;
+    let planes = final_planes(&stream.frames, &mut warnings, &geometry);
+    let horizontal = planes.iter().filter(|p| p.alignment == Alignment::Horizontal).count();
+    if horizontal == 0 {
+        bail!("{geometry}: no horizontal plane anchor in any frame; objects need a horizontal plane to stand on (scan the floor or table until ARKit detects it)");
+    }
+    let out = &opts.out;
+    let name =
+        opts.name.clone().or_else(|| out.file_name().and_then(|n| n.to_str()).map(str::to_string)).unwrap_or_else(|| "objectron".into());
+    let (rotation, sx) = (turn.rotation, turn.scale.0);
+    let scene = SceneFile {
+        format: SCENE_FORMAT.into(),
+        name,
+        source: format!(
+            "imported by arsynth import-objectron from {geometry} and the frames in {} (images turned {rotation:?} from the sensor, scaled ×{sx:.4}, every {} record)",
+            opts.frames.display(),
+            opts.every
+        ),
+        frames: copy_frames(&usable, &images, opts, &turn)?,
+        planes: planes.clone(),
+        environment: None,
+    };
+    let json = serde_json::to_vec_pretty(&scene).context("serializing the scene")?;
+    crate::io::fs::write_atomic(&out.join(SCENE_FILE), &json)?;
+    // Everything the generator will rely on, checked now; a scene that fails is not left behind.
+    let loaded = match Scene::load(out) {
+        Ok(s) => s,
+        Err(e) => {
+            let _ = std::fs::remove_file(out.join(SCENE_FILE));
+            return Err(e);
+        }
+    };
+    Ok(ImportReport {
+        records: stream.frames.len(),
+        frames: loaded.frames.len(),
+        rotation,
+        scale: sx,
+        width: loaded.width,
+        height: loaded.height,
+        horizontal_planes: horizontal,
+        planes: planes.len(),
+        warnings,
+    })
+}
 
+/// The records with a usable camera and an image (record `i` goes with image `i`).
+fn usable_frames(
+    frames: &[Option<ArFrame>],
+    images: usize,
+    opts: &ImportOptions,
+    geometry: &str,
+    warnings: &mut Vec<String>,
+) -> Result<Vec<SensorFrame>> {
     let mut usable = Vec::new();
-    for (record, frame) in stream.frames.iter().enumerate() {
+    for (record, frame) in frames.iter().enumerate() {
         let Some(frame) = frame else { continue };
         match sensor_frame(record, frame) {
             Ok(Some(f)) => usable.push(f),
@@ -75,30 +128,51 @@ pub fn import(opts: &ImportOptions) -> Result<ImportReport> {
             Err(e) => warnings.push(format!("{geometry}: frame {record}: {e:#}; skipped")),
         }
     }
-    let records = stream.frames.len();
-    if images.len() < records {
+    let records = frames.len();
+    if images < records {
         warnings.push(format!(
-            "{}: {} images but {geometry} has {records} records: frames {}..{} have no image and are dropped",
+            "{}: {images} images but {geometry} has {records} records: frames {images}..{} have no image and are dropped",
             opts.frames.display(),
-            images.len(),
-            images.len(),
             records - 1
         ));
-        usable.retain(|f| f.record < images.len());
-    } else if images.len() > records {
-        warnings.push(format!("{}: {} images but only {records} records: the last {} images are not used", opts.frames.display(), images.len(), images.len() - records));
+        usable.retain(|f| f.record < images);
+    } else if images > records {
+        warnings.push(format!(
+            "{}: {images} images but only {records} records: the last {} images are not used",
+            opts.frames.display(),
+            images - records
+        ));
     }
     if usable.is_empty() {
         bail!("{geometry}: no frame has a usable camera and an image ({})", warnings.join("; "));
     }
+    Ok(usable)
+}
 
+/// How the stored frames relate to the sensor's image.
+struct ImageTurn {
+    rotation: ImageRotation,
+    /// The sensor's image size (one per session).
+    resolution: (f64, f64),
+    /// Stored-image pixels per (turned) sensor pixel, x and y.
+    scale: (f64, f64),
+}
+
+/// The sensor's resolution, the turn of the stored images (given or detected) and their scale.
+fn image_turn(usable: &[SensorFrame], opts: &ImportOptions, geometry: &str, (img_w, img_h): (u32, u32)) -> Result<ImageTurn> {
     let resolution = usable[0].resolution;
     if let Some(f) = usable.iter().find(|f| f.resolution != resolution) {
-        bail!("{geometry}: frame {} reports image resolution {:?}, frame {} {:?}; one session has one resolution", f.record, f.resolution, usable[0].record, resolution);
+        bail!(
+            "{geometry}: frame {} reports image resolution {:?}, frame {} {:?}; one session has one resolution",
+            f.record,
+            f.resolution,
+            usable[0].record,
+            resolution
+        );
     }
     let rotation = match opts.rotation {
         Some(r) => r,
-        None => detect_rotation(&usable, resolution, (img_w as f64, img_h as f64))
+        None => detect_rotation(usable, resolution, (img_w as f64, img_h as f64))
             .with_context(|| format!("frame images in {} are {img_w}×{img_h}", opts.frames.display()))?,
     };
     let (stored_w, stored_h) = rotation.stored_size(resolution.0, resolution.1);
@@ -110,72 +184,35 @@ pub fn import(opts: &ImportOptions) -> Result<ImportReport> {
             resolution.1
         );
     }
+    Ok(ImageTurn { rotation, resolution, scale: (sx, sy) })
+}
 
-    let planes = final_planes(&stream.frames, &mut warnings, &geometry);
-    let horizontal = planes.iter().filter(|p| p.alignment == Alignment::Horizontal).count();
-    if horizontal == 0 {
-        bail!("{geometry}: no horizontal plane anchor in any frame; objects need a horizontal plane to stand on (scan the floor or table until ARKit detects it)");
-    }
-
+/// Copies every `every`-th usable frame's image into `out/frames/`; their records, with K
+/// and the pose turned and scaled to the stored image.
+fn copy_frames(usable: &[SensorFrame], images: &[PathBuf], opts: &ImportOptions, turn: &ImageTurn) -> Result<Vec<FrameRecord>> {
     let out = &opts.out;
     let frames_dir = out.join("frames");
     std::fs::create_dir_all(&frames_dir).with_context(|| format!("creating {}", frames_dir.display()))?;
-    let mut records_out = Vec::new();
+    let (resolution, (sx, sy)) = (turn.resolution, turn.scale);
+    let mut records = Vec::new();
     let t0 = usable[0].timestamp;
     for f in usable.iter().filter(|f| f.record % opts.every == 0) {
         let src = &images[f.record];
         let ext = src.extension().and_then(|e| e.to_str()).unwrap_or("jpg").to_ascii_lowercase();
-        let name = format!("frames/{:06}.{ext}", f.record);
+        let name = super::frame_image_name(f.record, &ext);
         std::fs::copy(src, out.join(&name)).with_context(|| format!("copying {} to {}", src.display(), out.join(&name).display()))?;
-        let k = rotation.stored_intrinsics(&f.k, resolution.0, resolution.1);
+        let k = turn.rotation.stored_intrinsics(&f.k, resolution.0, resolution.1);
         // Scaling the image scales focal lengths and the principal point (pixel-edge origin).
         let k = Intrinsics { fx: k.fx * sx, fy: k.fy * sy, cx: k.cx * sx, cy: k.cy * sy };
-        records_out.push(FrameRecord {
+        records.push(FrameRecord {
             image: name,
             timestamp: f.timestamp - t0,
             intrinsics: k.to_matrix(),
-            world_from_camera: mat4_to_rows(&(f.world_from_sensor * rotation.sensor_from_stored())),
+            world_from_camera: mat4_to_rows(&(f.world_from_sensor * turn.rotation.sensor_from_stored())),
             light: f.light.clone(),
         });
     }
-    let name = opts
-        .name
-        .clone()
-        .or_else(|| out.file_name().and_then(|n| n.to_str()).map(str::to_string))
-        .unwrap_or_else(|| "objectron".into());
-    let scene = SceneFile {
-        format: SCENE_FORMAT.into(),
-        name,
-        source: format!(
-            "imported by arsynth import-objectron from {geometry} and the frames in {} (images turned {rotation:?} from the sensor, scaled ×{sx:.4}, every {} record)",
-            opts.frames.display(),
-            opts.every
-        ),
-        frames: records_out,
-        planes: planes.clone(),
-        environment: None,
-    };
-    let json = serde_json::to_vec_pretty(&scene).context("serializing the scene")?;
-    crate::output::write_atomic(&out.join(SCENE_FILE), &json)?;
-    // Everything the generator will rely on, checked now; a scene that fails is not left behind.
-    let loaded = match Scene::load(out) {
-        Ok(s) => s,
-        Err(e) => {
-            let _ = std::fs::remove_file(out.join(SCENE_FILE));
-            return Err(e);
-        }
-    };
-    Ok(ImportReport {
-        records,
-        frames: loaded.frames.len(),
-        rotation,
-        scale: sx,
-        width: loaded.width,
-        height: loaded.height,
-        horizontal_planes: horizontal,
-        planes: planes.len(),
-        warnings,
-    })
+    Ok(records)
 }
 
 fn frame_images(dir: &Path) -> Result<Vec<PathBuf>> {
@@ -347,16 +384,18 @@ fn plane_record(id: &str, a: &ArPlaneAnchor) -> Result<Option<PlaneRecord>> {
     let boundary: Vec<[f64; 2]> = a
         .geometry
         .as_ref()
-        .map(|g| g.boundary_vertices.iter().map(|v| { let p = v.to_array(); [p[0], p[2]] }).collect())
+        .map(|g| {
+            g.boundary_vertices
+                .iter()
+                .map(|v| {
+                    let p = v.to_array();
+                    [p[0], p[2]]
+                })
+                .collect()
+        })
         .unwrap_or_default();
-    let record = PlaneRecord {
-        id: id.to_string(),
-        alignment,
-        world_from_plane: mat4_to_rows(&m),
-        center,
-        extent: [extent[0], extent[2]],
-        boundary,
-    };
+    let record =
+        PlaneRecord { id: id.to_string(), alignment, world_from_plane: mat4_to_rows(&m), center, extent: [extent[0], extent[2]], boundary };
     super::resolve_plane(&record)?;
     Ok(Some(record))
 }

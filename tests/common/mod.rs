@@ -9,18 +9,13 @@ pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// `../shared` beside the project, if present. In CI (CI=true) its absence is a failure.
-pub fn shared() -> Option<PathBuf> {
+/// `../shared` beside the project. Tests that need it are `#[ignore = "needs ../shared"]`, so
+/// `cargo test` reports them as ignored; run with `-- --include-ignored` (as CI does), they
+/// fail here when it is missing instead of passing without checking anything.
+pub fn shared() -> PathBuf {
     let p = root().join("../shared");
-    if p.join("assets").exists() {
-        Some(p)
-    } else {
-        if std::env::var("CI").map(|v| v == "true" || v == "1").unwrap_or(false) {
-            panic!("../shared is missing in CI: tests that need the real assets cannot be skipped there");
-        }
-        eprintln!("SKIPPED: ../shared is not beside the project; the test that needs its real assets did not run");
-        None
-    }
+    assert!(p.join("assets").exists(), "{} is missing: this test needs the real assets in ../shared", p.display());
+    p
 }
 
 pub fn arsynth(args: &[&str]) -> Output {
@@ -96,16 +91,15 @@ pub fn files_under(dir: &Path) -> Vec<PathBuf> {
 
 /// Every frame of a dataset, in path order.
 pub fn frames(out: &Path) -> Vec<FrameData> {
-    let label_files: Vec<PathBuf> =
-        files_under(out).into_iter().filter(|p| p.to_string_lossy().ends_with(".labels.json")).collect();
+    let label_files: Vec<PathBuf> = files_under(out).into_iter().filter(|p| p.to_string_lossy().ends_with(".labels.json")).collect();
     label_files
         .into_iter()
         .map(|lp| {
             let labels: Value = serde_json::from_str(&std::fs::read_to_string(&lp).unwrap()).unwrap();
             let stem = lp.to_string_lossy().trim_end_matches(".labels.json").to_string();
-            let (w, h, mask) = arsynth::output::read_mask(Path::new(&format!("{stem}.mask.png"))).unwrap();
-            let (nw, nh, nocs) = arsynth::output::read_nocs(Path::new(&format!("{stem}.nocs.exr"))).unwrap();
-            let (dw, dh, depth) = arsynth::output::read_depth(Path::new(&format!("{stem}.depth.exr"))).unwrap();
+            let (w, h, mask) = arsynth::io::codec::read_mask(Path::new(&format!("{stem}.mask.png"))).unwrap();
+            let (nw, nh, nocs) = arsynth::io::codec::read_nocs(Path::new(&format!("{stem}.nocs.exr"))).unwrap();
+            let (dw, dh, depth) = arsynth::io::codec::read_depth(Path::new(&format!("{stem}.depth.exr"))).unwrap();
             assert_eq!((w as usize, h as usize), (nw, nh));
             assert_eq!((nw, nh), (dw, dh));
             assert_eq!(labels["image"]["width"].as_u64().unwrap() as usize, nw);
@@ -210,21 +204,11 @@ pub fn check_nocs_and_depth(out: &Path) {
     assert_eq!(depth_ok, total, "depth differs from the NOCS point's depth by more than 1 mm");
 }
 
-/// True when `python3` can import `modules` (comma-separated). In CI (CI=true) their absence
-/// is a failure; elsewhere the test says loudly that it was skipped.
-pub fn python_has(modules: &str, install: &str) -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", &format!("import {modules}")])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !ok {
-        if std::env::var("CI").map(|v| v == "true" || v == "1").unwrap_or(false) {
-            panic!("python3 with {modules} is required in CI (.ci/run installs it: {install})");
-        }
-        eprintln!("SKIPPED: python3 with {modules} is not installed ({install})");
-    }
-    ok
+/// Fails unless `python3` can import `modules` (comma-separated). Tests that need a Python
+/// client are `#[ignore]`d by default (see [`shared`]); `.ci/run` installs the clients.
+pub fn require_python(modules: &str, install: &str) {
+    let ok = Command::new("python3").args(["-c", &format!("import {modules}")]).output().map(|o| o.status.success()).unwrap_or(false);
+    assert!(ok, "this test needs python3 with {modules} ({install})");
 }
 
 /// Runs `python3 script args…`, panicking with its output on failure.

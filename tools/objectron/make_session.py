@@ -25,7 +25,7 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import objectron_pb  # noqa: E402
 
-FLOOR_Y = -1.3  # the bundled scenes' floor height (src/bundled.rs)
+FLOOR_Y = -1.3  # the bundled scenes' floor height (src/commands/make_assets.rs)
 
 
 def read_trajectory(path, start, step, frames):

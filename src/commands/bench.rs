@@ -1,42 +1,59 @@
 //! `arsynth bench`: the whole generate pipeline on a fixed workload (640×480 bundled scene,
 //! 3 shoes, every output), printing frames/s and per-stage milliseconds per frame.
 
-use crate::config::{Config, MeshEntry};
-use crate::generate::{self, Summary};
+use super::generate::{self, Summary};
+use crate::check::model::{ReferenceModel, CROP_SIZE};
 use crate::check::{self, reference, CheckOptions};
-use crate::mobilepose::DecoderConfig;
-use crate::model::{ReferenceModel, CROP_SIZE};
+use crate::config::{Config, MeshEntry};
+use crate::plan::{self, load};
+use crate::products::mobilepose::DecoderConfig;
 use anyhow::Result;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
-use std::path::PathBuf;
 
 pub struct BenchOptions {
     pub frames: usize,
     pub mesh: Option<PathBuf>,
     pub threads: usize,
-    pub config: Option<Config>,
+    /// TOML config; `None`: the bundled defaults.
+    pub config: Option<PathBuf>,
+    /// Then time `check` on the frames written …
+    pub check: bool,
+    /// … and the reference model.
+    pub model: Option<PathBuf>,
+}
+
+/// The whole command: the workload (its figures printed as soon as they are known), then
+/// `check` when asked; what is left to print.
+pub fn command(opts: &BenchOptions) -> Result<String> {
+    let (summary, triangles, dataset) = run(opts)?;
+    let report = report(&summary, triangles);
+    if !opts.check {
+        return Ok(report);
+    }
+    println!("{report}");
+    check(dataset.path(), opts.model.as_deref())
 }
 
 /// Runs the workload; returns the summary, the triangle count of the first mesh and the
 /// (temporary) dataset it wrote.
-pub fn run(opts: BenchOptions) -> Result<(Summary, usize, tempfile::TempDir)> {
-    let mut config: Config = opts.config.unwrap_or_else(Config::bundled);
-    if let Some(mesh) = opts.mesh {
-        config.meshes = vec![MeshEntry { path: mesh, weight: 1.0, overrides: Default::default() }];
+pub fn run(opts: &BenchOptions) -> Result<(Summary, usize, tempfile::TempDir)> {
+    let mut config = Config::load_or_bundled(opts.config.as_deref())?;
+    if let Some(mesh) = &opts.mesh {
+        config.meshes = vec![MeshEntry { path: mesh.clone(), weight: 1.0, overrides: Default::default() }];
     }
     config.sequences.objects = [3, 3];
     config.threads = opts.threads;
     let out = tempfile::Builder::new().prefix("arsynth-bench").tempdir()?;
-    let (scenes, meshes, warnings) = generate::load_inputs(&config)?;
+    let inputs = load::inputs(&config)?;
     // As many sequences of the first scene as the frame count needs.
-    let scene_frames = scenes[0].frames.len().max(1);
+    let scene_frames = inputs.scenes[0].frames.len().max(1);
     config.scenes.truncate(1);
-    let scenes = scenes.into_iter().take(1).collect();
+    let scenes = inputs.scenes.into_iter().take(1).collect();
     config.sequences.frames = opts.frames.min(scene_frames);
     config.sequences.per_scene = opts.frames.div_ceil(scene_frames).max(1);
-    let triangles = meshes[0].triangle_count();
-    let job = generate::plan(config, scenes, meshes, warnings)?;
+    let triangles = inputs.meshes[0].triangle_count();
+    let job = plan::plan(config, scenes, inputs.meshes, inputs.warnings)?;
     let summary = generate::run(job, out.path(), true)?;
     Ok((summary, triangles, out))
 }

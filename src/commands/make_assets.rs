@@ -2,16 +2,17 @@
 //! and a procedural AR session: a textured wooden floor rendered by arsynth's own renderer
 //! along a handheld-like camera path, or along a real ARKit trajectory when one is given.
 
-use crate::assets::{procedural_shoe, CanonicalFrame, Axis, Material, MeshAsset, Primitive, Texture, Vertex};
+use crate::assets::{procedural_shoe, CanonicalFrame, Material, MeshAsset, Primitive, Texture, Vertex};
 use crate::color::composite_covered;
-use crate::config::LightingConfig;
-use crate::conventions::{mat4_to_rows, Intrinsics};
+use crate::config::{BackendChoice, LightingConfig};
+use crate::conventions::{mat4_to_rows, Axis, Intrinsics};
+use crate::io::fs::write_atomic;
 use crate::lighting::lighting_for;
-use crate::render::{DrawInstance, FrameRequest, GpuContext, Lighting, Renderer, BackendChoice};
+use crate::render::{DrawInstance, FrameRequest, GpuContext, Lighting, Renderer};
 use crate::scene::{Alignment, DirectionalLight, FrameRecord, LightEstimate, PlaneRecord, SceneFile, SCENE_FILE, SCENE_FORMAT};
 use anyhow::{bail, Context, Result};
 use glam::{DMat3, DMat4, DVec3};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 pub const DEFAULT_SCENE_DIR: &str = "scenes/procedural-floor";
 pub const DEFAULT_MESH_DIR: &str = "meshes/procedural-shoe";
@@ -99,7 +100,13 @@ fn floor_mesh(half: f64, centre: DVec3) -> MeshAsset {
         id: "floor".into(),
         path: "procedural".into(),
         category: "floor".into(),
-        primitives: vec![Primitive { vertices, indices: vec![0, 2, 1, 0, 3, 2], material: 0, variant_materials: vec![], double_sided: true }],
+        primitives: vec![Primitive {
+            vertices,
+            indices: vec![0, 2, 1, 0, 3, 2],
+            material: 0,
+            variant_materials: vec![],
+            double_sided: true,
+        }],
         materials: vec![material],
         textures: vec![floor_texture()],
         variants: vec![],
@@ -189,14 +196,49 @@ fn light_at(t: f64) -> LightEstimate {
     }
 }
 
+/// The command line's choices.
+#[derive(Clone, Debug)]
+pub struct MakeAssetsOptions {
+    /// Follow this ARKit trajectory instead of a generated handheld path …
+    pub trajectory: Option<PathBuf>,
+    /// … from its `start`-th pose, every `step`-th pose.
+    pub start: usize,
+    pub step: usize,
+    pub frames: usize,
+    pub scene_dir: PathBuf,
+    /// Scene name (default: the scene folder's name).
+    pub name: Option<String>,
+    pub mesh_dir: PathBuf,
+    /// Only the scene, not the shoe.
+    pub scene_only: bool,
+}
+
+/// The whole command: the shoe (unless `scene_only`; said as soon as it is written), then
+/// the scene; what it wrote.
+pub fn command(opts: &MakeAssetsOptions) -> Result<String> {
+    if !opts.scene_only {
+        let tris = make_shoe(&opts.mesh_dir)?;
+        println!("wrote the procedural shoe ({tris} triangles) to {}", opts.mesh_dir.display());
+    }
+    let name = match &opts.name {
+        Some(n) => n.clone(),
+        None => opts.scene_dir.file_name().and_then(|n| n.to_str()).context("scene_dir has no folder name")?.to_string(),
+    };
+    let (path, width, height) = match &opts.trajectory {
+        Some(file) => (CameraPath::Arkit { file, start: opts.start, step: opts.step, frames: opts.frames }, 480, 640),
+        None => (CameraPath::Handheld { frames: opts.frames }, 640, 480),
+    };
+    let spec = SceneSpec { name, path, width, height, backend: Default::default() };
+    let n = make_scene(&opts.scene_dir, &spec)?;
+    Ok(format!("wrote scene {} ({n} frames, {width}×{height}) to {}", spec.name, opts.scene_dir.display()))
+}
+
 /// Renders the session's frames and writes `scene.json` + `frames/*.jpg` into `dir`.
 pub fn make_scene(dir: &Path, spec: &SceneSpec) -> Result<usize> {
     let poses = match &spec.path {
         CameraPath::Handheld { frames } => handheld_path(*frames),
         CameraPath::Arkit { file, start, step, frames } => arkit_path(file, *start, *step, *frames)?,
     };
-    let frames_dir = dir.join("frames");
-    std::fs::create_dir_all(&frames_dir).with_context(|| format!("creating {}", frames_dir.display()))?;
     let (w, h) = (spec.width, spec.height);
     // A phone-like field of view (~63° across the long side), principal point a little off-centre.
     let f = 0.81 * w.max(h) as f64;
@@ -204,45 +246,7 @@ pub fn make_scene(dir: &Path, spec: &SceneSpec) -> Result<usize> {
     // The floor under the middle of the path.
     let mean_eye = poses.iter().map(|(_, m)| m.transform_point3(DVec3::ZERO)).sum::<DVec3>() / poses.len() as f64;
     let floor_centre = DVec3::new(mean_eye.x, FLOOR_Y, mean_eye.z);
-    let floor = floor_mesh(6.0, DVec3::new(floor_centre.x, 0.0, floor_centre.z));
-    let mut renderer = Renderer::new(GpuContext::new(spec.backend)?, w, h, 4, 64)?;
-    let handle = renderer.add_mesh(&floor);
-    let floor_pose = DMat4::from_translation(DVec3::new(0.0, FLOOR_Y, 0.0));
-    // Above the floor's far edge: a plain wall.
-    let wall: Vec<u8> = (0..w * h).flat_map(|i| {
-        let v = (i / w) as f32 / h as f32;
-        let g = (200.0 - 30.0 * v) as u8;
-        [g, g.saturating_sub(6), g.saturating_sub(16)]
-    }).collect();
-    let lighting_cfg = LightingConfig::default();
-    let mut records = Vec::new();
-    for (i, (t, pose)) in poses.iter().enumerate() {
-        let light = light_at(*t);
-        let out = renderer.render(&FrameRequest {
-            intrinsics: k,
-            world_from_camera: *pose,
-            // The floor is the whole scene: nothing to cast a shadow.
-            lighting: Lighting { shadows: false, ..lighting_for(&light, &lighting_cfg, None) },
-            instances: &[DrawInstance { mesh: handle, variant: None, world_from_object: floor_pose, id: 1, material: Default::default() }],
-            environment: None,
-            shadow_catcher: None,
-        })?;
-        let mut rgb = vec![0u8; (w * h * 3) as usize];
-        composite_covered(&out.color, &out.coverage, w as usize, &wall, &mut rgb);
-        let name = format!("frames/{i:06}.jpg");
-        let mut jpeg = Vec::new();
-        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 90)
-            .encode(&rgb, w, h, image::ExtendedColorType::Rgb8)
-            .context("encoding a scene frame")?;
-        crate::output::write_atomic(&dir.join(&name), &jpeg)?;
-        records.push(FrameRecord {
-            image: name,
-            timestamp: *t,
-            intrinsics: k.to_matrix(),
-            world_from_camera: mat4_to_rows(pose),
-            light: Some(light),
-        });
-    }
+    let records = render_frames(dir, spec, k, &poses, floor_centre)?;
     // ARKit reports a polygon that grows as the floor is seen; here a fixed irregular 12-gon.
     let boundary: Vec<[f64; 2]> = (0..12)
         .map(|j| {
@@ -266,8 +270,58 @@ pub fn make_scene(dir: &Path, spec: &SceneSpec) -> Result<usize> {
             file.display()
         ),
     };
-    let scene = SceneFile { format: SCENE_FORMAT.into(), name: spec.name.clone(), source, frames: records, planes: vec![plane], environment: None };
+    let scene =
+        SceneFile { format: SCENE_FORMAT.into(), name: spec.name.clone(), source, frames: records, planes: vec![plane], environment: None };
     let json = serde_json::to_vec_pretty(&scene)?;
-    crate::output::write_atomic(&dir.join(SCENE_FILE), &json)?;
+    write_atomic(&dir.join(SCENE_FILE), &json)?;
     Ok(poses.len())
+}
+
+/// Renders the floor along the camera path into `dir/frames/`; the frames' records.
+fn render_frames(dir: &Path, spec: &SceneSpec, k: Intrinsics, poses: &[(f64, DMat4)], floor_centre: DVec3) -> Result<Vec<FrameRecord>> {
+    let frames_dir = dir.join("frames");
+    std::fs::create_dir_all(&frames_dir).with_context(|| format!("creating {}", frames_dir.display()))?;
+    let (w, h) = (spec.width, spec.height);
+    let floor = floor_mesh(6.0, DVec3::new(floor_centre.x, 0.0, floor_centre.z));
+    let mut renderer = Renderer::new(GpuContext::new(spec.backend.backends())?, w, h, 4, 64)?;
+    let handle = renderer.add_mesh(&floor);
+    let floor_pose = DMat4::from_translation(DVec3::new(0.0, FLOOR_Y, 0.0));
+    // Above the floor's far edge: a plain wall.
+    let wall: Vec<u8> = (0..w * h)
+        .flat_map(|i| {
+            let v = (i / w) as f32 / h as f32;
+            let g = (200.0 - 30.0 * v) as u8;
+            [g, g.saturating_sub(6), g.saturating_sub(16)]
+        })
+        .collect();
+    let lighting_cfg = LightingConfig::default();
+    let mut records = Vec::new();
+    for (i, (t, pose)) in poses.iter().enumerate() {
+        let light = light_at(*t);
+        let out = renderer.render(&FrameRequest {
+            intrinsics: k,
+            world_from_camera: *pose,
+            // The floor is the whole scene: nothing to cast a shadow.
+            lighting: Lighting { shadows: false, ..lighting_for(&light, &lighting_cfg, None) },
+            instances: &[DrawInstance { mesh: handle, variant: None, world_from_object: floor_pose, id: 1, material: Default::default() }],
+            environment: None,
+            shadow_catcher: None,
+        })?;
+        let mut rgb = vec![0u8; (w * h * 3) as usize];
+        composite_covered(&out.color, &out.coverage, w as usize, &wall, &mut rgb);
+        let name = crate::scene::frame_image_name(i, "jpg");
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 90)
+            .encode(&rgb, w, h, image::ExtendedColorType::Rgb8)
+            .context("encoding a scene frame")?;
+        write_atomic(&dir.join(&name), &jpeg)?;
+        records.push(FrameRecord {
+            image: name,
+            timestamp: *t,
+            intrinsics: k.to_matrix(),
+            world_from_camera: mat4_to_rows(pose),
+            light: Some(light),
+        });
+    }
+    Ok(records)
 }

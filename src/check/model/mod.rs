@@ -3,7 +3,7 @@
 //! - two-stage (MediaPipe's `object_detection_3d_*.tflite`): a 224×224 crop around one
 //!   object in, 9 keypoints in crop pixels and a presence score out;
 //! - one-stage (a user's MobilePose as ONNX): the whole frame in, a heatmap and 16
-//!   displacement channels out, decoded by [`crate::mobilepose::decode`].
+//!   displacement channels out, decoded by [`crate::products::mobilepose::decode`].
 
 pub mod crop;
 mod tflite_f16;

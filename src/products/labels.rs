@@ -1,10 +1,12 @@
 //! Per-frame labels (the `labels.json` contract of DESIGN.md), computed from the placed
 //! boxes, the camera and the rendered id mask.
 
+use super::context::FrameContext;
 use crate::assets::MeshAsset;
 use crate::conventions::{mat3_to_rows, mat4_to_rows, normalized_point, Intrinsics};
-use crate::placement::PlacedObject;
-use crate::scene::Scene;
+use crate::plan::placement::PlacedObject;
+use crate::plan::FrameSpec;
+use crate::render::{RenderOutput, RenderedObject};
 use glam::{DMat3, DVec3};
 use serde::{Deserialize, Serialize};
 
@@ -100,80 +102,22 @@ fn mask_stats(ids: &[u16], width: u32, max_id: usize) -> Vec<Option<MaskStats>> 
     stats
 }
 
-pub struct LabelInput<'a> {
-    pub scene: &'a Scene,
-    pub sequence: &'a str,
-    pub index: usize,
-    pub scene_frame: usize,
-    pub image_file: String,
-    pub objects: &'a [PlacedObject],
-    pub meshes: &'a [MeshAsset],
-    pub ids: &'a [u16],
-    /// Pixels each object covers alone, in `objects` order; `None`: it cannot be hidden.
-    pub solo_pixels: &'a [Option<u32>],
-    /// Projected mesh bounds per object (`None`: partly behind the camera).
-    pub mesh_bounds: &'a [Option<[f64; 4]>],
-}
-
-pub fn frame_labels(input: &LabelInput) -> FrameLabels {
-    let scene = input.scene;
-    let frame = &scene.frames[input.scene_frame];
-    let k: Intrinsics = frame.intrinsics;
-    let camera_from_world = frame.world_from_camera.inverse();
-    let max_id = input.objects.iter().map(|o| o.id as usize).max().unwrap_or(0);
-    let stats = mask_stats(input.ids, scene.width, max_id);
-    let mut objects = Vec::new();
-    for ((obj, &solo), &bounds) in input.objects.iter().zip(input.solo_pixels).zip(input.mesh_bounds) {
-        let pixels = stats.get(obj.id as usize).copied().flatten().map(|s| s.pixels).unwrap_or(0);
-        let solo = solo.unwrap_or(pixels);
-        if solo == 0 {
-            continue; // entirely out of view
-        }
-        let mesh = &input.meshes[obj.mesh];
-        let cam_box = obj.world_box.transformed(&camera_from_world);
-        let kp3: Vec<DVec3> = cam_box.keypoints().to_vec();
-        // The projection formula of DESIGN.md, applied whatever the sign of Z; a vertex behind
-        // the camera makes the object truncated.
-        let kp2: Vec<[f64; 2]> =
-            kp3.iter().map(|p| [k.cx + k.fx * p.x / -p.z, k.cy - k.fy * p.y / -p.z]).collect();
-        let behind = kp3.iter().any(|p| p.z >= 0.0);
-        let (mut u0, mut v0, mut u1, mut v1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
-        for p in &kp2[1..] {
-            u0 = u0.min(p[0]);
-            v0 = v0.min(p[1]);
-            u1 = u1.max(p[0]);
-            v1 = v1.max(p[1]);
-        }
-        let s = stats.get(obj.id as usize).copied().flatten();
-        let bbox_mask = s
-            .map(|s| [s.min[0] as f64, s.min[1] as f64, s.max[0] as f64 + 1.0, s.max[1] as f64 + 1.0])
-            .unwrap_or([0.0; 4]);
-        objects.push(ObjectLabel {
-            id: obj.id,
-            category: mesh.category.clone(),
-            mesh: mesh.id.clone(),
-            variant: obj.variant.map(|v| mesh.variants[v].clone()),
-            rotation: mat3_to_rows(&cam_box.rotation),
-            translation: cam_box.translation.to_array(),
-            scale: cam_box.scale.to_array(),
-            world_rotation: mat3_to_rows(&obj.world_box.rotation),
-            world_translation: obj.world_box.translation.to_array(),
-            keypoints_normalized: kp3
-                .iter()
-                .zip(&kp2)
-                .map(|(p, uv)| normalized_point(glam::DVec2::from_array(*uv), -p.z, scene.width, scene.height))
-                .collect(),
-            keypoints_3d: kp3.iter().map(|p| p.to_array()).collect(),
-            keypoints_2d: kp2,
-            bbox_mask,
-            bbox_projected: [u0, v0, u1, v1],
-            pixels,
-            visibility: (pixels as f64 / solo as f64).min(1.0),
-            truncated: behind
-                || bounds.is_none_or(|[a, b, c, d]| a < 0.0 || b < 0.0 || c > scene.width as f64 || d > scene.height as f64),
-        });
-    }
-    let plane = input.objects.first().map(|o| {
+/// The frame's labels from what was rendered (`render`) for its spec, naming `image_file`.
+pub fn frame_labels(ctx: &FrameContext, spec: &FrameSpec, render: &RenderOutput, image_file: String) -> FrameLabels {
+    let scene = ctx.scene;
+    let k: Intrinsics = spec.intrinsics;
+    let camera_from_world = spec.world_from_camera.inverse();
+    let placed = &ctx.sequence.objects;
+    let max_id = placed.iter().map(|o| o.id as usize).max().unwrap_or(0);
+    let stats = mask_stats(&render.ids, render.width, max_id);
+    let objects = placed
+        .iter()
+        .filter_map(|obj| {
+            let rendered = render.objects.iter().find(|r| r.id == obj.id)?;
+            object_label(obj, rendered, &ctx.meshes[obj.mesh], &stats, &camera_from_world, &k, (render.width, render.height))
+        })
+        .collect();
+    let plane = placed.first().map(|o| {
         let p = &scene.planes[o.plane];
         let rot = DMat3::from_mat4(camera_from_world);
         PlaneInfo {
@@ -183,18 +127,74 @@ pub fn frame_labels(input: &LabelInput) -> FrameLabels {
         }
     });
     FrameLabels {
-        image: ImageInfo { width: scene.width, height: scene.height, file: input.image_file.clone() },
+        image: ImageInfo { width: render.width, height: render.height, file: image_file },
         frame: FrameInfo {
             scene: scene.name.clone(),
-            sequence: input.sequence.to_string(),
-            index: input.index,
-            scene_frame: input.scene_frame,
-            timestamp: frame.timestamp,
+            sequence: ctx.sequence.name.clone(),
+            index: spec.frame.index,
+            scene_frame: spec.frame.scene_frame,
+            timestamp: scene.frames[spec.frame.scene_frame].timestamp,
         },
-        camera: CameraInfo { intrinsics: k.to_matrix(), world_from_camera: mat4_to_rows(&frame.world_from_camera) },
+        camera: CameraInfo { intrinsics: k.to_matrix(), world_from_camera: mat4_to_rows(&spec.world_from_camera) },
         plane,
         objects,
     }
+}
+
+/// One object's label; `None` when it is entirely out of view.
+fn object_label(
+    obj: &PlacedObject,
+    rendered: &RenderedObject,
+    mesh: &MeshAsset,
+    stats: &[Option<MaskStats>],
+    camera_from_world: &glam::DMat4,
+    k: &Intrinsics,
+    (width, height): (u32, u32),
+) -> Option<ObjectLabel> {
+    let s = stats.get(obj.id as usize).copied().flatten();
+    let pixels = s.map(|s| s.pixels).unwrap_or(0);
+    let solo = rendered.solo_pixels.unwrap_or(pixels);
+    if solo == 0 {
+        return None;
+    }
+    let cam_box = obj.world_box.transformed(camera_from_world);
+    let kp3: Vec<DVec3> = cam_box.keypoints().to_vec();
+    // Every vertex projected, whatever the sign of Z; one behind the camera makes the
+    // object truncated.
+    let kp2: Vec<[f64; 2]> = kp3.iter().map(|p| k.project_any(*p).to_array()).collect();
+    let behind = kp3.iter().any(|p| p.z >= 0.0);
+    let (mut u0, mut v0, mut u1, mut v1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for p in &kp2[1..] {
+        u0 = u0.min(p[0]);
+        v0 = v0.min(p[1]);
+        u1 = u1.max(p[0]);
+        v1 = v1.max(p[1]);
+    }
+    let bbox_mask = s.map(|s| [s.min[0] as f64, s.min[1] as f64, s.max[0] as f64 + 1.0, s.max[1] as f64 + 1.0]).unwrap_or([0.0; 4]);
+    let outside = |[a, b, c, d]: [f64; 4]| a < 0.0 || b < 0.0 || c > width as f64 || d > height as f64;
+    Some(ObjectLabel {
+        id: obj.id,
+        category: mesh.category.clone(),
+        mesh: mesh.id.clone(),
+        variant: obj.variant.map(|v| mesh.variants[v].clone()),
+        rotation: mat3_to_rows(&cam_box.rotation),
+        translation: cam_box.translation.to_array(),
+        scale: cam_box.scale.to_array(),
+        world_rotation: mat3_to_rows(&obj.world_box.rotation),
+        world_translation: obj.world_box.translation.to_array(),
+        keypoints_normalized: kp3
+            .iter()
+            .zip(&kp2)
+            .map(|(p, uv)| normalized_point(glam::DVec2::from_array(*uv), -p.z, width, height))
+            .collect(),
+        keypoints_3d: kp3.iter().map(|p| p.to_array()).collect(),
+        keypoints_2d: kp2,
+        bbox_mask,
+        bbox_projected: [u0, v0, u1, v1],
+        pixels,
+        visibility: (pixels as f64 / solo as f64).min(1.0),
+        truncated: behind || rendered.mesh_bounds.is_none_or(outside),
+    })
 }
 
 #[cfg(test)]

@@ -16,10 +16,10 @@
 //! - shape (H/4 × W/4 × 4): NOCS xyz (mean over the 4×4 block's pixels of its most
 //!   frequent object) and segmentation (fraction of the block covered by objects).
 
-use crate::conventions::Intrinsics;
+use super::labels::ObjectLabel;
+use crate::config::MobilePoseTargetConfig;
+use crate::conventions::{Intrinsics, OrientedBox};
 use crate::geometry::epnp;
-use crate::conventions::OrientedBox;
-use crate::labels::ObjectLabel;
 use anyhow::{ensure, Result};
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
@@ -29,21 +29,6 @@ pub const HEATMAP_STRIDE: u32 = 16;
 /// Shape target stride in pixels.
 pub const SHAPE_STRIDE: u32 = 4;
 pub const NUM_OFFSETS: usize = 16;
-
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct TargetConfig {
-    /// σ as a fraction of the longer side of the projected box.
-    pub sigma_scale: f64,
-    /// Smallest σ, in heatmap cells.
-    pub sigma_min: f64,
-}
-
-impl Default for TargetConfig {
-    fn default() -> Self {
-        Self { sigma_scale: 0.1, sigma_min: 1.0 }
-    }
-}
 
 /// The three targets of one frame, row-major, channels last.
 #[derive(Clone, Debug, PartialEq)]
@@ -68,20 +53,13 @@ pub fn targets(
     height: u32,
     ids: &[u16],
     nocs: &[[f32; 3]],
-    cfg: &TargetConfig,
+    cfg: &MobilePoseTargetConfig,
 ) -> Result<Targets> {
     let (rows, cols) = grid_size(width, height);
     ensure!(rows > 0 && cols > 0, "image {width}×{height} is smaller than one {HEATMAP_STRIDE}-pixel heatmap cell");
     let n = (width * height) as usize;
     ensure!(ids.len() == n && nocs.len() == n, "mask or NOCS size does not match {width}×{height}");
     let to_grid = DVec2::new(cols as f64 / width as f64, rows as f64 / height as f64);
-    let offset_scale = rows.min(cols) as f64;
-
-    struct Peak {
-        centre: DVec2,
-        sigma: f64,
-        vertices: [DVec2; 8],
-    }
     // Objects hidden entirely (in view but no visible pixel) get no peak: nothing shows them.
     let peaks: Vec<Peak> = objects
         .iter()
@@ -90,14 +68,25 @@ pub fn targets(
             let kp: Vec<DVec2> = o.keypoints_2d.iter().map(|p| DVec2::from_array(*p) * to_grid).collect();
             let [u0, v0, u1, v1] = o.bbox_projected;
             let long_side = ((u1 - u0) * to_grid.x).max((v1 - v0) * to_grid.y);
-            Peak {
-                centre: kp[0],
-                sigma: (cfg.sigma_scale * long_side).max(cfg.sigma_min),
-                vertices: std::array::from_fn(|k| kp[k + 1]),
-            }
+            Peak { centre: kp[0], sigma: (cfg.sigma_scale * long_side).max(cfg.sigma_min), vertices: std::array::from_fn(|k| kp[k + 1]) }
         })
         .collect();
+    let (heatmap, offsets) = heatmap_and_offsets(&peaks, rows, cols);
+    let (shape_rows, shape_cols) = ((height / SHAPE_STRIDE) as usize, (width / SHAPE_STRIDE) as usize);
+    let shape = shape_target(ids, nocs, width as usize, shape_rows, shape_cols);
+    Ok(Targets { rows, cols, heatmap, offsets, shape_rows, shape_cols, shape })
+}
 
+/// One object's heatmap peak and box vertices, in grid units.
+struct Peak {
+    centre: DVec2,
+    sigma: f64,
+    vertices: [DVec2; 8],
+}
+
+/// The heatmap (largest Gaussian at each cell) and the displacements to that object's vertices.
+fn heatmap_and_offsets(peaks: &[Peak], rows: usize, cols: usize) -> (Vec<f32>, Vec<f32>) {
+    let offset_scale = rows.min(cols) as f64;
     let mut heatmap = vec![0f32; rows * cols];
     let mut offsets = vec![0f32; rows * cols * NUM_OFFSETS];
     for row in 0..rows {
@@ -118,8 +107,12 @@ pub fn targets(
             }
         }
     }
+    (heatmap, offsets)
+}
 
-    let (shape_rows, shape_cols) = ((height / SHAPE_STRIDE) as usize, (width / SHAPE_STRIDE) as usize);
+/// Per SHAPE_STRIDE² block: the mean NOCS of its most frequent object, and the share of it
+/// objects cover.
+fn shape_target(ids: &[u16], nocs: &[[f32; 3]], width: usize, shape_rows: usize, shape_cols: usize) -> Vec<f32> {
     let mut shape = vec![0f32; shape_rows * shape_cols * 4];
     let s = SHAPE_STRIDE as usize;
     let mut counts: Vec<(u16, u32)> = Vec::with_capacity(s * s);
@@ -129,7 +122,7 @@ pub fn targets(
             let mut covered = 0u32;
             for y in r * s..(r + 1) * s {
                 for x in c * s..(c + 1) * s {
-                    let id = ids[y * width as usize + x];
+                    let id = ids[y * width + x];
                     if id == 0 {
                         continue;
                     }
@@ -146,7 +139,7 @@ pub fn targets(
             let mut sum = [0f64; 3];
             for y in r * s..(r + 1) * s {
                 for x in c * s..(c + 1) * s {
-                    let i = y * width as usize + x;
+                    let i = y * width + x;
                     if ids[i] == major {
                         for ch in 0..3 {
                             sum[ch] += nocs[i][ch] as f64;
@@ -159,7 +152,7 @@ pub fn targets(
             }
         }
     }
-    Ok(Targets { rows, cols, heatmap, offsets, shape_rows, shape_cols, shape })
+    shape
 }
 
 /// Peak extraction settings of the decoder (MediaPipe's `local_max_distance` and
@@ -207,17 +200,20 @@ pub fn peaks(heatmap: &[f32], rows: usize, cols: usize, cfg: &DecoderConfig) -> 
     out
 }
 
-/// MediaPipe's `DecodeByPeak`, then EPnP: vertices = peak + displacement·offset_scale.
-pub fn decode(
-    heatmap: &[f32],
-    offsets: &[f32],
-    rows: usize,
-    cols: usize,
-    width: u32,
-    height: u32,
-    k: &Intrinsics,
-    cfg: &DecoderConfig,
-) -> Vec<Detection> {
+/// A one-stage model's two heads, row-major, channels last: the heatmap (rows × cols) and
+/// the displacement fields (rows × cols × 16).
+#[derive(Clone, Copy, Debug)]
+pub struct Heads<'a> {
+    pub heatmap: &'a [f32],
+    pub offsets: &'a [f32],
+    pub rows: usize,
+    pub cols: usize,
+}
+
+/// MediaPipe's `DecodeByPeak`, then EPnP: vertices = peak + displacement·offset_scale, in
+/// pixels of a `width × height` image with intrinsics `k`.
+pub fn decode(heads: &Heads, width: u32, height: u32, k: &Intrinsics, cfg: &DecoderConfig) -> Vec<Detection> {
+    let Heads { heatmap, offsets, rows, cols } = *heads;
     let offset_scale = rows.min(cols) as f64;
     let to_pixels = DVec2::new(width as f64 / cols as f64, height as f64 / rows as f64);
     peaks(heatmap, rows, cols, cfg)

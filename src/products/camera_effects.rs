@@ -1,13 +1,11 @@
-//! Camera realism: what the phone's camera does to the rendered objects so that they sit in
+//! Camera realism applied: what the phone's camera does to the rendered objects so that they sit in
 //! the recorded frame like filmed ones. Exposure and white balance, motion blur from the
 //! camera's own motion over the exposure time, defocus, sensor noise at the frame's own level,
 //! and JPEG at the frame's own quality. Only RGB changes: masks, NOCS, depth and labels are
 //! the renderer's, exact. Background pixels no object touches keep their bytes.
 
 use crate::color::{covered_neighbour, encode_fast, srgb_to_linear};
-use crate::config::CameraConfig;
-use crate::scene::Scene;
-use glam::{DVec2, DVec3};
+use crate::plan::camera::CameraDraw;
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
@@ -26,73 +24,17 @@ pub struct FrameEffects {
 
 impl FrameEffects {
     pub const NONE: FrameEffects = FrameEffects { gain: [1.0; 3], motion_px: [0.0; 2], defocus_sigma: 0.0, noise_sigma: 0.0 };
-}
 
-/// Draws one frame's effects. `light_tint`: the colour the frame's lights were tinted with
-/// (a colour temperature), which the camera's white balance partly removes; `None` when
-/// the lights came from SH or an environment, already in the camera's colours.
-pub fn draw(
-    cfg: &CameraConfig,
-    scene: &Scene,
-    scene_frame: usize,
-    object_centres: &[DVec3],
-    light_tint: Option<DVec3>,
-    frame_noise_sigma: f32,
-    rng: &mut impl Rng,
-) -> FrameEffects {
-    let ev = crate::rng::in_range(rng, cfg.exposure_ev);
-    let adapt = crate::rng::in_range(rng, cfg.white_balance);
-    let shutter = crate::rng::in_range(rng, cfg.shutter_s);
-    let defocus = crate::rng::in_range(rng, cfg.defocus_px);
-    let exposure = 2f64.powf(ev);
-    let wb = match light_tint {
-        Some(t) => {
-            let g = DVec3::new(t.x.max(1e-3).powf(-adapt), t.y.max(1e-3).powf(-adapt), t.z.max(1e-3).powf(-adapt));
-            // Keep a white surface's brightness: only the colour cast changes.
-            let lum = |c: DVec3| c.dot(crate::lighting::sh::LUMINANCE);
-            g * (lum(t) / lum(g * t)).max(1e-6)
-        }
-        None => DVec3::ONE,
-    };
-    let gain = (wb * exposure).as_vec3().to_array();
-    FrameEffects {
-        gain,
-        motion_px: motion(scene, scene_frame, object_centres, shutter).as_vec2().to_array(),
-        defocus_sigma: defocus as f32,
-        noise_sigma: frame_noise_sigma * cfg.noise as f32,
-    }
-}
-
-/// Image motion of the objects over `shutter` seconds, from the camera poses of the
-/// neighbouring scene frames (central difference), mean over the objects.
-pub fn motion(scene: &Scene, f: usize, centres: &[DVec3], shutter: f64) -> DVec2 {
-    let n = scene.frames.len();
-    if n < 2 || centres.is_empty() || shutter <= 0.0 {
-        return DVec2::ZERO;
-    }
-    let (a, b) = (f.saturating_sub(1), (f + 1).min(n - 1));
-    let dt = scene.frames[b].timestamp - scene.frames[a].timestamp;
-    if dt <= 0.0 {
-        return DVec2::ZERO;
-    }
-    let project = |i: usize, p: DVec3| {
-        let fr = &scene.frames[i];
-        fr.intrinsics.project(fr.world_from_camera.inverse().transform_point3(p))
-    };
-    let mut sum = DVec2::ZERO;
-    let mut count = 0;
-    for &c in centres {
-        if let (Some(pa), Some(pb)) = (project(a, c), project(b, c)) {
-            sum += (pb - pa) / dt * shutter;
-            count += 1;
+    /// The effects the plan drew for a frame, with the noise at `frame_noise_sigma` (the
+    /// background's own level, 8-bit σ) times the drawn multiple.
+    pub fn of(drawn: &CameraDraw, frame_noise_sigma: f32) -> FrameEffects {
+        FrameEffects {
+            gain: drawn.gain,
+            motion_px: drawn.motion_px,
+            defocus_sigma: drawn.defocus_sigma,
+            noise_sigma: frame_noise_sigma * drawn.noise,
         }
     }
-    if count == 0 {
-        return DVec2::ZERO;
-    }
-    let v = sum / count as f64;
-    // A blur longer than this is a tracking glitch, not a frame a user would keep.
-    v.clamp_length_max(40.0)
 }
 
 /// Noise level of an RGB8 frame, σ in 8-bit units (Immerkær 1996: the mean absolute

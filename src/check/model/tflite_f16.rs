@@ -100,90 +100,100 @@ pub fn fold_float16_dequantize(mut model: Vec<u8>) -> Result<(Vec<u8>, usize)> {
         let builtin = f.scalar_u32(t, OPCODE_BUILTIN)? as i32;
         is_dequantize.push(deprecated == BUILTIN_DEQUANTIZE || builtin == BUILTIN_DEQUANTIZE);
     }
-    let (buffers, nbuffers) = f.vector(root, MODEL_BUFFERS)?.context("model has no buffers")?;
+    let buffers = f.vector(root, MODEL_BUFFERS)?.context("model has no buffers")?;
     let (subgraphs, nsub) = f.vector(root, MODEL_SUBGRAPHS)?.context("model has no subgraphs")?;
     let mut folded = 0;
     for s in 0..nsub {
         let sg = f.table_in_vector(subgraphs, s)?;
-        let (tensors, ntensors) = f.vector(sg, SUBGRAPH_TENSORS)?.context("subgraph has no tensors")?;
-        let Some((ops, nops)) = f.vector(sg, SUBGRAPH_OPERATORS)? else { continue };
-        let mut redirect: HashMap<u32, u32> = HashMap::new();
-        let mut converted: HashSet<usize> = HashSet::new();
-        let mut keep = Vec::with_capacity(nops);
-        for i in 0..nops {
-            let op = f.table_in_vector(ops, i)?;
-            let code = f.scalar_u32(op, OPERATOR_OPCODE_INDEX)? as usize;
-            ensure!(code < ncodes, "operator {i} names operator code {code} of {ncodes}");
-            if !is_dequantize[code] {
-                keep.push(i);
-                continue;
-            }
-            let (ins, nin) = f.vector(op, OPERATOR_INPUTS)?.context("DEQUANTIZE without inputs")?;
-            let (outs, nout) = f.vector(op, OPERATOR_OUTPUTS)?.context("DEQUANTIZE without outputs")?;
-            ensure!(nin == 1 && nout == 1, "DEQUANTIZE op {i} has {nin} inputs and {nout} outputs");
-            let (tin, tout) = (f.u32(ins)?, f.u32(outs)?);
-            ensure!((tin as usize) < ntensors && (tout as usize) < ntensors, "DEQUANTIZE op {i} names a missing tensor");
-            let t = f.table_in_vector(tensors, tin as usize)?;
-            let type_pos = f.field(t, TENSOR_TYPE)?.context("DEQUANTIZE input has no type")?;
-            let buffer = f.scalar_u32(t, TENSOR_BUFFER)? as usize;
-            ensure!(buffer != 0 && buffer < nbuffers, "DEQUANTIZE op {i} reads tensor {tin}, which is not a constant");
-            match f.bytes::<1>(type_pos)?[0] {
-                TENSOR_FLOAT16 => {}
-                TENSOR_FLOAT32 if converted.contains(&buffer) => {}
-                other => bail!("DEQUANTIZE op {i} reads a tensor of type {other}; only float16 constants are supported"),
-            }
-            if converted.insert(buffer) {
-                let b = f.table_in_vector(buffers, buffer)?;
-                let data_field = f.field(b, BUFFER_DATA)?.context("constant buffer has no data")?;
-                let data = f.deref(data_field)?;
-                let len = f.u32(data)? as usize;
-                ensure!(data + 4 + len <= f.0.len(), "buffer {buffer} runs past the end of the model");
-                let as_f32: Vec<u8> = f.0[data + 4..data + 4 + len]
-                    .chunks_exact(2)
-                    .flat_map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32().to_le_bytes())
-                    .collect();
-                // The vector's data 16-byte aligned, its length just before.
-                while (f.0.len() + 4) % 16 != 0 {
-                    f.0.push(0);
-                }
-                let vector = f.0.len();
-                f.0.extend_from_slice(&(as_f32.len() as u32).to_le_bytes());
-                f.0.extend_from_slice(&as_f32);
-                let rel = u32::try_from(vector - data_field).context("model too large to rewrite")?;
-                f.set_u32(data_field, rel)?;
-            }
-            f.0[type_pos] = TENSOR_FLOAT32;
-            redirect.insert(tout, tin);
-            folded += 1;
-        }
-        if redirect.is_empty() {
-            continue;
-        }
-        let rewire = |f: &mut Flat, start: usize, n: usize| -> Result<()> {
-            for k in 0..n {
-                let p = start + 4 * k;
-                if let Some(&to) = redirect.get(&f.u32(p)?) {
-                    f.set_u32(p, to)?;
-                }
-            }
-            Ok(())
-        };
-        for i in 0..nops {
-            let op = f.table_in_vector(ops, i)?;
-            if let Some((ins, n)) = f.vector(op, OPERATOR_INPUTS)? {
-                rewire(&mut f, ins, n)?;
-            }
-        }
-        if let Some((outs, n)) = f.vector(sg, SUBGRAPH_OUTPUTS)? {
-            rewire(&mut f, outs, n)?;
-        }
-        // Compact the operator vector: element offsets are relative to their own slot.
-        for (new, &old) in keep.iter().enumerate() {
-            let target = f.table_in_vector(ops, old)?;
-            let slot = ops + 4 * new;
-            f.set_u32(slot, (target - slot) as u32)?;
-        }
-        f.set_u32(ops - 4, keep.len() as u32)?;
+        folded += fold_subgraph(&mut f, sg, &is_dequantize, buffers)?;
     }
     Ok((model, folded))
+}
+
+/// Folds one subgraph's DEQUANTIZE ops: their float16 inputs become float32 constants, their
+/// readers read those directly, the ops are dropped. `buffers`: (first, count) of the model's.
+fn fold_subgraph(f: &mut Flat, sg: usize, is_dequantize: &[bool], buffers: (usize, usize)) -> Result<usize> {
+    let (tensors, ntensors) = f.vector(sg, SUBGRAPH_TENSORS)?.context("subgraph has no tensors")?;
+    let Some((ops, nops)) = f.vector(sg, SUBGRAPH_OPERATORS)? else { return Ok(0) };
+    let mut redirect: HashMap<u32, u32> = HashMap::new();
+    let mut converted: HashSet<usize> = HashSet::new();
+    let mut keep = Vec::with_capacity(nops);
+    for i in 0..nops {
+        let op = f.table_in_vector(ops, i)?;
+        let code = f.scalar_u32(op, OPERATOR_OPCODE_INDEX)? as usize;
+        ensure!(code < is_dequantize.len(), "operator {i} names operator code {code} of {}", is_dequantize.len());
+        if !is_dequantize[code] {
+            keep.push(i);
+            continue;
+        }
+        let (ins, nin) = f.vector(op, OPERATOR_INPUTS)?.context("DEQUANTIZE without inputs")?;
+        let (outs, nout) = f.vector(op, OPERATOR_OUTPUTS)?.context("DEQUANTIZE without outputs")?;
+        ensure!(nin == 1 && nout == 1, "DEQUANTIZE op {i} has {nin} inputs and {nout} outputs");
+        let (tin, tout) = (f.u32(ins)?, f.u32(outs)?);
+        ensure!((tin as usize) < ntensors && (tout as usize) < ntensors, "DEQUANTIZE op {i} names a missing tensor");
+        let t = f.table_in_vector(tensors, tin as usize)?;
+        let type_pos = f.field(t, TENSOR_TYPE)?.context("DEQUANTIZE input has no type")?;
+        let buffer = f.scalar_u32(t, TENSOR_BUFFER)? as usize;
+        ensure!(buffer != 0 && buffer < buffers.1, "DEQUANTIZE op {i} reads tensor {tin}, which is not a constant");
+        match f.bytes::<1>(type_pos)?[0] {
+            TENSOR_FLOAT16 => {}
+            TENSOR_FLOAT32 if converted.contains(&buffer) => {}
+            other => bail!("DEQUANTIZE op {i} reads a tensor of type {other}; only float16 constants are supported"),
+        }
+        if converted.insert(buffer) {
+            widen_buffer(f, buffers.0, buffer)?;
+        }
+        f.0[type_pos] = TENSOR_FLOAT32;
+        redirect.insert(tout, tin);
+    }
+    if redirect.is_empty() {
+        return Ok(0);
+    }
+    let rewire = |f: &mut Flat, start: usize, n: usize| -> Result<()> {
+        for k in 0..n {
+            let p = start + 4 * k;
+            if let Some(&to) = redirect.get(&f.u32(p)?) {
+                f.set_u32(p, to)?;
+            }
+        }
+        Ok(())
+    };
+    for i in 0..nops {
+        let op = f.table_in_vector(ops, i)?;
+        if let Some((ins, n)) = f.vector(op, OPERATOR_INPUTS)? {
+            rewire(f, ins, n)?;
+        }
+    }
+    if let Some((outs, n)) = f.vector(sg, SUBGRAPH_OUTPUTS)? {
+        rewire(f, outs, n)?;
+    }
+    // Compact the operator vector: element offsets are relative to their own slot.
+    for (new, &old) in keep.iter().enumerate() {
+        let target = f.table_in_vector(ops, old)?;
+        let slot = ops + 4 * new;
+        f.set_u32(slot, (target - slot) as u32)?;
+    }
+    f.set_u32(ops - 4, keep.len() as u32)?;
+    Ok(nops - keep.len())
+}
+
+/// Rewrites constant buffer `buffer` from float16 to float32: the new data is appended to
+/// the model (16-byte aligned) and the buffer's data field pointed at it.
+fn widen_buffer(f: &mut Flat, buffers: usize, buffer: usize) -> Result<()> {
+    let b = f.table_in_vector(buffers, buffer)?;
+    let data_field = f.field(b, BUFFER_DATA)?.context("constant buffer has no data")?;
+    let data = f.deref(data_field)?;
+    let len = f.u32(data)? as usize;
+    ensure!(data + 4 + len <= f.0.len(), "buffer {buffer} runs past the end of the model");
+    let as_f32: Vec<u8> =
+        f.0[data + 4..data + 4 + len].chunks_exact(2).flat_map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32().to_le_bytes()).collect();
+    // The vector's data 16-byte aligned, its length just before.
+    while !(f.0.len() + 4).is_multiple_of(16) {
+        f.0.push(0);
+    }
+    let vector = f.0.len();
+    f.0.extend_from_slice(&(as_f32.len() as u32).to_le_bytes());
+    f.0.extend_from_slice(&as_f32);
+    let rel = u32::try_from(vector - data_field).context("model too large to rewrite")?;
+    f.set_u32(data_field, rel)
 }

@@ -72,11 +72,7 @@ impl Footprint {
 /// In plane coordinates (x, z), yaw turns the object's +z toward +x.
 fn footprint(xz: DVec2, yaw: f64, size: DVec3, margin: f64) -> Footprint {
     let (s, c) = yaw.sin_cos();
-    Footprint {
-        centre: xz,
-        axes: [DVec2::new(c, -s), DVec2::new(s, c)],
-        half: DVec2::new(size.x / 2.0 + margin, size.z / 2.0 + margin),
-    }
+    Footprint { centre: xz, axes: [DVec2::new(c, -s), DVec2::new(s, c)], half: DVec2::new(size.x / 2.0 + margin, size.z / 2.0 + margin) }
 }
 
 /// The box of an object standing on `plane` at `xz` with `yaw`.
@@ -119,22 +115,12 @@ pub fn place(req: &PlacementRequest, rng: &mut ChaCha12Rng, warnings: &mut Vec<S
     if planes.is_empty() {
         bail!("scene {:?} has no horizontal plane to place objects on", req.scene.name);
     }
-    let total_weight: f64 = req.weights.iter().sum();
     let mut placed: Vec<PlacedObject> = Vec::new();
     let mut footprints: Vec<(usize, Footprint)> = Vec::new();
-    let (w, h) = (req.scene.width as f64, req.scene.height as f64);
     let cfg = req.config;
     for k in 0..req.count {
         // Mesh by weight, variant uniformly, size from the mesh or the prior.
-        let mut pick = rng.random::<f64>() * total_weight;
-        let mut mesh = req.meshes.len() - 1;
-        for (i, wgt) in req.weights.iter().enumerate() {
-            if pick < *wgt {
-                mesh = i;
-                break;
-            }
-            pick -= wgt;
-        }
+        let mesh = pick_weighted(req.weights, rng);
         let asset = &req.meshes[mesh];
         let variant = (!asset.variants.is_empty()).then(|| rng.random_range(0..asset.variants.len()));
         let scale = match (cfg.size, category_length_prior(&asset.category)) {
@@ -142,48 +128,10 @@ pub fn place(req: &PlacementRequest, rng: &mut ChaCha12Rng, warnings: &mut Vec<S
             _ => 1.0,
         };
         let size = asset.box_size * scale;
-        let mut done = None;
-        for _ in 0..cfg.max_attempts {
-            // Aim: a random frame of the sequence, a random pixel of the central region.
-            let f = req.frames[rng.random_range(0..req.frames.len())];
-            let frame = &req.scene.frames[f];
-            let r = cfg.target_region;
-            let uv = DVec2::new(w * (0.5 + r * (rng.random::<f64>() - 0.5)), h * (0.5 + r * (rng.random::<f64>() - 0.5)));
-            let yaw = rng.random_range(0.0..std::f64::consts::TAU);
-            let origin = frame.world_from_camera.transform_point3(DVec3::ZERO);
-            let dir = frame.world_from_camera.transform_vector3(frame.intrinsics.ray(uv));
-            let hit = planes
-                .iter()
-                .filter_map(|(pi, p)| p.intersect_ray(origin, dir).map(|xz| (*pi, *p, xz)))
-                .min_by(|a, b| {
-                    let da = (a.1.world_point(a.2) - origin).length();
-                    let db = (b.1.world_point(b.2) - origin).length();
-                    da.total_cmp(&db)
-                });
-            let Some((pi, plane, xz)) = hit else { continue };
-            let fp = footprint(xz, yaw, size, cfg.margin_m);
-            if !fp.corners().iter().all(|c| plane.contains(*c)) {
-                continue;
-            }
-            if footprints.iter().any(|(p, other)| *p == pi && other.overlaps(&fp)) {
-                continue;
-            }
-            let world_box = standing_box(plane, xz, yaw, size);
-            // The camera must stay clear of the object in every frame.
-            let clear = req.frames.iter().all(|&fi| {
-                let eye = req.scene.frames[fi].world_from_camera.transform_point3(DVec3::ZERO);
-                (eye - world_box.translation).length() > size.length() * 0.5 + 0.15
-            });
-            if !clear || visible_fraction(req.scene, req.frames, &world_box) < cfg.min_visible_fraction {
-                continue;
-            }
-            done = Some((pi, xz, yaw, world_box, fp));
-            break;
-        }
-        match done {
-            Some((plane, plane_xz, yaw, world_box, fp)) => {
-                footprints.push((plane, fp));
-                placed.push(PlacedObject { id: (placed.len() + 1) as u16, mesh, variant, plane, scale, yaw, plane_xz, world_box });
+        match (0..cfg.max_attempts).find_map(|_| attempt(req, &planes, &footprints, size, rng)) {
+            Some(Spot { plane, xz, yaw, world_box, footprint }) => {
+                footprints.push((plane, footprint));
+                placed.push(PlacedObject { id: (placed.len() + 1) as u16, mesh, variant, plane, scale, yaw, plane_xz: xz, world_box });
             }
             None => warnings.push(format!(
                 "scene {:?}: object {} of {} could not be placed in {} attempts (plane full or out of view); the sequence has fewer objects",
@@ -202,6 +150,69 @@ pub fn place(req: &PlacementRequest, rng: &mut ChaCha12Rng, warnings: &mut Vec<S
         );
     }
     Ok(placed)
+}
+
+/// An index drawn with probability proportional to its weight.
+fn pick_weighted(weights: &[f64], rng: &mut ChaCha12Rng) -> usize {
+    let total: f64 = weights.iter().sum();
+    let mut pick = rng.random::<f64>() * total;
+    for (i, w) in weights.iter().enumerate() {
+        if pick < *w {
+            return i;
+        }
+        pick -= w;
+    }
+    weights.len() - 1
+}
+
+/// Where an object was placed: its plane, footprint centre and yaw, box and footprint.
+struct Spot {
+    plane: usize,
+    xz: DVec2,
+    yaw: f64,
+    world_box: OrientedBox,
+    footprint: Footprint,
+}
+
+/// One try at placing an object of `size`: aimed through a random pixel of a random frame,
+/// kept when its footprint lies inside the plane, clear of the others and of every camera,
+/// and in view often enough.
+fn attempt(
+    req: &PlacementRequest,
+    planes: &[(usize, &Plane)],
+    taken: &[(usize, Footprint)],
+    size: DVec3,
+    rng: &mut ChaCha12Rng,
+) -> Option<Spot> {
+    let cfg = req.config;
+    let (w, h) = (req.scene.width as f64, req.scene.height as f64);
+    // Aim: a random frame of the sequence, a random pixel of the central region.
+    let f = req.frames[rng.random_range(0..req.frames.len())];
+    let frame = &req.scene.frames[f];
+    let r = cfg.target_region;
+    let uv = DVec2::new(w * (0.5 + r * (rng.random::<f64>() - 0.5)), h * (0.5 + r * (rng.random::<f64>() - 0.5)));
+    let yaw = rng.random_range(0.0..std::f64::consts::TAU);
+    let origin = frame.world_from_camera.transform_point3(DVec3::ZERO);
+    let dir = frame.world_from_camera.transform_vector3(frame.intrinsics.ray(uv));
+    let (pi, plane, xz) = planes.iter().filter_map(|(pi, p)| p.intersect_ray(origin, dir).map(|xz| (*pi, *p, xz))).min_by(|a, b| {
+        let da = (a.1.world_point(a.2) - origin).length();
+        let db = (b.1.world_point(b.2) - origin).length();
+        da.total_cmp(&db)
+    })?;
+    let fp = footprint(xz, yaw, size, cfg.margin_m);
+    if !fp.corners().iter().all(|c| plane.contains(*c)) || taken.iter().any(|(p, other)| *p == pi && other.overlaps(&fp)) {
+        return None;
+    }
+    let world_box = standing_box(plane, xz, yaw, size);
+    // The camera must stay clear of the object in every frame.
+    let clear = req.frames.iter().all(|&fi| {
+        let eye = req.scene.frames[fi].world_from_camera.transform_point3(DVec3::ZERO);
+        (eye - world_box.translation).length() > size.length() * 0.5 + 0.15
+    });
+    if !clear || visible_fraction(req.scene, req.frames, &world_box) < cfg.min_visible_fraction {
+        return None;
+    }
+    Some(Spot { plane: pi, xz, yaw, world_box, footprint: fp })
 }
 
 #[cfg(test)]

@@ -1,0 +1,196 @@
+//! The streaming pipeline of `generate`: a decoder thread reads background frames ahead,
+//! the calling thread derives each frame's spec and renders it (submitting a frame, then
+//! reading back the previous one while the GPU works), a pool of encoder threads produces
+//! and writes the frames. At most `output.max_in_flight` rendered frames wait for their
+//! encoder, so memory stays bounded however long the run.
+
+use super::StageTimes;
+use crate::io::layout::{sequence_dir, FrameFiles};
+use crate::output::frame_writer::write_frame;
+use crate::plan::{FrameRef, FrameSpec, Job};
+use crate::products::background::{self, Background};
+use crate::products::{produce, FrameContext};
+use crate::render::{RenderOutput, Ticket};
+use crate::rendering::Renderers;
+use anyhow::{Context, Result};
+use crossbeam_channel::{Receiver, Sender};
+use indicatif::ProgressBar;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// What the frames gave, summed.
+pub struct Streamed {
+    pub objects: usize,
+    pub stages: StageTimes,
+}
+
+/// A frame submitted to renderer `slot`, not yet read back.
+struct Submitted {
+    slot: usize,
+    ticket: Ticket,
+    spec: FrameSpec,
+    background: Background,
+}
+
+/// A frame handed from the renderer to an encoder.
+struct Rendered {
+    spec: FrameSpec,
+    background: Background,
+    render: RenderOutput,
+}
+
+struct FrameResult {
+    objects: usize,
+    composite_labels_ms: f64,
+    encode_ms: f64,
+    write_ms: f64,
+}
+
+/// Renders, produces and writes every frame of `job` into `out`.
+pub fn stream(job: &Arc<Job>, out: &Path, renderers: &mut Renderers, bar: &ProgressBar) -> Result<Streamed> {
+    let threads = match job.config.threads {
+        0 => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        n => n,
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("arsynth-encode-{i}"))
+        .build()
+        .context("starting encoder threads")?;
+    let work = job.frames();
+    let (backgrounds, decoder) = spawn_decoder(Arc::clone(job), work.clone())?;
+    let mut tally = Tally { objects: 0, stages: StageTimes::default(), first_error: None, bar };
+    let (done_tx, done_rx) = crossbeam_channel::unbounded::<Result<FrameResult>>();
+    let (token_tx, token_rx) = crossbeam_channel::bounded::<()>(job.config.output.max_in_flight);
+    let encoders = Encoders { job, out, done: done_tx, tokens: (token_tx, token_rx) };
+    let rendered = pool.in_place_scope(|scope| -> Result<()> {
+        let mut pending: Option<Submitted> = None;
+        for &frame in &work {
+            if tally.first_error.is_some() {
+                break;
+            }
+            let (background, decode_ms) = backgrounds.recv().context("background decoder stopped")?;
+            tally.stages.decode += decode_ms;
+            let submitted = submit(job, renderers, frame, background?)?;
+            if let Some(previous) = pending.replace(submitted) {
+                encoders.dispatch(scope, collect(renderers, previous)?, &mut tally.stages);
+            }
+            while let Ok(r) = done_rx.try_recv() {
+                tally.add(r);
+            }
+        }
+        if let Some(last) = pending.take() {
+            encoders.dispatch(scope, collect(renderers, last)?, &mut tally.stages);
+        }
+        Ok(())
+    });
+    drop(encoders);
+    for r in done_rx.iter() {
+        tally.add(r);
+    }
+    drop(backgrounds);
+    let _ = decoder.join();
+    if let Err(e) = rendered {
+        tally.first_error.get_or_insert(e);
+    }
+    match tally.first_error {
+        Some(e) => Err(e),
+        None => Ok(Streamed { objects: tally.objects, stages: tally.stages }),
+    }
+}
+
+/// Background decoding runs ahead on its own thread, in frame order.
+type Decoded = (Result<Background>, f64);
+
+fn spawn_decoder(job: Arc<Job>, work: Vec<FrameRef>) -> Result<(Receiver<Decoded>, std::thread::JoinHandle<()>)> {
+    let (tx, rx) = crossbeam_channel::bounded::<Decoded>(4);
+    let handle = std::thread::Builder::new().name("arsynth-decode".into()).spawn(move || {
+        for frame in work {
+            let scene = job.scene_of(&job.sequences[frame.sequence]);
+            let t = Instant::now();
+            let img = background::decode(&scene.frames[frame.scene_frame].image, scene.width, scene.height, job.config.camera.enabled);
+            if tx.send((img, t.elapsed().as_secs_f64() * 1e3)).is_err() {
+                return;
+            }
+        }
+    })?;
+    Ok((rx, handle))
+}
+
+/// Derives the frame's spec and submits it to the renderer for its size.
+fn submit(job: &Job, renderers: &mut Renderers, frame: FrameRef, background: Background) -> Result<Submitted> {
+    let scene = job.scene_of(&job.sequences[frame.sequence]);
+    let slot = renderers.slot(job, (scene.width, scene.height))?;
+    let spec = job.frame_spec(frame);
+    let ticket = renderers.get(slot).submit(job, &spec)?;
+    Ok(Submitted { slot, ticket, spec, background })
+}
+
+fn collect(renderers: &mut Renderers, s: Submitted) -> Result<Rendered> {
+    let render = renderers.get(s.slot).renderer.collect(s.ticket)?;
+    Ok(Rendered { spec: s.spec, background: s.background, render })
+}
+
+/// Hands rendered frames to the encoder threads, at most `max_in_flight` at a time.
+struct Encoders<'a> {
+    job: &'a Arc<Job>,
+    out: &'a Path,
+    done: Sender<Result<FrameResult>>,
+    tokens: (Sender<()>, Receiver<()>),
+}
+
+impl Encoders<'_> {
+    /// Waits while `max_in_flight` frames are queued, then queues this one.
+    fn dispatch<'s>(&self, scope: &rayon::Scope<'s>, frame: Rendered, stages: &mut StageTimes) {
+        stages.render += frame.render.gpu_ms;
+        stages.readback += frame.render.readback_ms;
+        self.tokens.0.send(()).expect("token channel open");
+        let job = Arc::clone(self.job);
+        let done = self.done.clone();
+        let tokens = self.tokens.1.clone();
+        let plan = &job.sequences[frame.spec.frame.sequence];
+        let dir: PathBuf = sequence_dir(self.out, &job.scene_of(plan).name, &plan.name);
+        scope.spawn(move |_| {
+            let r = finish(&job, &dir, frame);
+            let _ = done.send(r);
+            let _ = tokens.recv();
+        });
+    }
+}
+
+/// Produces a rendered frame's RGB, labels and targets, and writes its files.
+fn finish(job: &Job, dir: &Path, f: Rendered) -> Result<FrameResult> {
+    let ctx = FrameContext::of(job, f.spec.frame);
+    let files = FrameFiles::new(f.spec.frame.index);
+    let t0 = Instant::now();
+    let products = produce(&ctx, f.spec, f.background, &f.render, files.rgb(job.config.output.rgb_format))?;
+    let composite_labels_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let times = write_frame(dir, &files, &products, &f.render, &job.config.output)?;
+    Ok(FrameResult { objects: products.labels.objects.len(), composite_labels_ms, encode_ms: times.encode_ms, write_ms: times.write_ms })
+}
+
+/// Frames done so far: counts, stage times and the first error.
+struct Tally<'a> {
+    objects: usize,
+    stages: StageTimes,
+    first_error: Option<anyhow::Error>,
+    bar: &'a ProgressBar,
+}
+
+impl Tally<'_> {
+    fn add(&mut self, r: Result<FrameResult>) {
+        match r {
+            Ok(fr) => {
+                self.objects += fr.objects;
+                self.stages.composite_labels += fr.composite_labels_ms;
+                self.stages.encode += fr.encode_ms;
+                self.stages.write += fr.write_ms;
+                self.bar.inc(1);
+            }
+            Err(e) => {
+                self.first_error.get_or_insert(e);
+            }
+        }
+    }
+}

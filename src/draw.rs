@@ -1,0 +1,78 @@
+//! Drawing on RGB images for the pictures users look at (preview sheets, check thumbnails):
+//! lines, digits, the instance palette, a depth colour map.
+
+use image::{Rgb, RgbImage};
+
+/// 3×5 glyphs for the digits 0–9, rows top to bottom, 3 bits per row.
+const DIGITS: [[u8; 5]; 10] = [
+    [7, 5, 5, 5, 7],
+    [2, 6, 2, 2, 7],
+    [7, 1, 7, 4, 7],
+    [7, 1, 7, 1, 7],
+    [5, 5, 7, 1, 1],
+    [7, 4, 7, 1, 7],
+    [7, 4, 7, 5, 7],
+    [7, 1, 1, 1, 1],
+    [7, 5, 7, 5, 7],
+    [7, 5, 7, 1, 7],
+];
+
+/// One pixel, ignored outside the image.
+pub fn put(img: &mut RgbImage, x: i64, y: i64, c: [u8; 3]) {
+    if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
+        img.put_pixel(x as u32, y as u32, Rgb(c));
+    }
+}
+
+/// A line from a to b (pixel coordinates, continuous), `thickness` pixels wide.
+pub fn draw_line(img: &mut RgbImage, a: [f64; 2], b: [f64; 2], c: [u8; 3], thickness: i64) {
+    let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+    if !len.is_finite() || len > 1e5 {
+        return;
+    }
+    let steps = (len.ceil() as usize).max(1) * 2;
+    for s in 0..=steps {
+        let t = s as f64 / steps as f64;
+        let x = a[0] + (b[0] - a[0]) * t;
+        let y = a[1] + (b[1] - a[1]) * t;
+        for dy in 0..thickness {
+            for dx in 0..thickness {
+                put(img, x.floor() as i64 + dx - thickness / 2, y.floor() as i64 + dy - thickness / 2, c);
+            }
+        }
+    }
+}
+
+/// A decimal number in 3×5 glyphs, `scale` pixels per glyph cell, top-left at (x, y).
+pub fn draw_number(img: &mut RgbImage, n: usize, x: i64, y: i64, c: [u8; 3], scale: i64) {
+    let digits: Vec<usize> = n.to_string().bytes().map(|b| (b - b'0') as usize).collect();
+    for (k, d) in digits.iter().enumerate() {
+        for (row, bits) in DIGITS[*d].iter().enumerate() {
+            for col in 0..3 {
+                if bits >> (2 - col) & 1 == 1 {
+                    for sy in 0..scale {
+                        for sx in 0..scale {
+                            put(img, x + (k as i64 * 4 + col) * scale + sx, y + row as i64 * scale + sy, c);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The colour of instance `id` (1-based) in previews.
+pub fn id_color(id: u16) -> [u8; 3] {
+    const PALETTE: [[u8; 3]; 8] =
+        [[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48], [145, 30, 180], [70, 240, 240], [240, 50, 230]];
+    PALETTE[(id as usize - 1) % PALETTE.len()]
+}
+
+pub fn turbo(t: f32) -> [u8; 3] {
+    // A compact approximation of the Turbo colour map.
+    let t = t.clamp(0.0, 1.0);
+    let r = 0.1357 + t * (4.5974 - t * (42.3277 - t * (130.5887 - t * (150.5666 - t * 58.1375))));
+    let g = 0.0914 + t * (2.1856 + t * (4.8052 - t * (14.0195 - t * (4.2109 + t * 2.7747))));
+    let b = 0.1067 + t * (12.5925 - t * (60.1097 - t * (109.0745 - t * (88.5066 - t * 26.8183))));
+    [r, g, b].map(|v| (v.clamp(0.0, 1.0) * 255.0) as u8)
+}

@@ -1,0 +1,190 @@
+//! Pixel codecs of the dataset's files: JPEG/PNG RGB, 16-bit mask PNG, half NOCS and float
+//! depth EXR, 8-bit PNG, NumPy `.npy`; and the readers that load them (and HDR maps) back.
+
+use crate::config::{ExrCompression, RgbFormat};
+use anyhow::{Context, Result};
+use exr::prelude::*;
+use npyz::WriterBuilder;
+use std::io::Cursor;
+use std::path::Path;
+
+/// RGB8 as JPEG at `jpeg_quality` (1–100) or as PNG.
+pub fn encode_rgb(rgb: &[u8], width: u32, height: u32, format: RgbFormat, jpeg_quality: u8) -> Result<Vec<u8>> {
+    let mut out = Vec::with_capacity(rgb.len() / 4);
+    match format {
+        RgbFormat::Jpeg => {
+            // jpeg-encoder (SIMD) is several times faster than image's own encoder.
+            let (w, h) = (u16::try_from(width)?, u16::try_from(height)?);
+            jpeg_encoder::Encoder::new(&mut out, jpeg_quality).encode(rgb, w, h, jpeg_encoder::ColorType::Rgb).context("encoding JPEG")?;
+        }
+        RgbFormat::Png => {
+            let enc = image::codecs::png::PngEncoder::new_with_quality(
+                &mut out,
+                image::codecs::png::CompressionType::Fast,
+                image::codecs::png::FilterType::Adaptive,
+            );
+            image::ImageEncoder::write_image(enc, rgb, width, height, image::ExtendedColorType::Rgb8)?;
+        }
+    }
+    Ok(out)
+}
+
+/// 16-bit greyscale PNG: 0 = background, k = object k.
+pub fn encode_mask(ids: &[u16], width: u32, height: u32) -> Result<Vec<u8>> {
+    let mut out = Vec::new();
+    // The encoder takes native-endian samples and writes PNG's big-endian itself.
+    let bytes: &[u8] = bytemuck::cast_slice(ids);
+    let enc = image::codecs::png::PngEncoder::new_with_quality(
+        &mut out,
+        image::codecs::png::CompressionType::Fast,
+        image::codecs::png::FilterType::Sub,
+    );
+    image::ImageEncoder::write_image(enc, bytes, width, height, image::ExtendedColorType::L16)?;
+    Ok(out)
+}
+
+fn encoding(c: ExrCompression) -> Encoding {
+    let compression = match c {
+        ExrCompression::None => Compression::Uncompressed,
+        ExrCompression::Rle => Compression::RLE,
+        ExrCompression::Zip => Compression::ZIP16,
+    };
+    Encoding { compression, blocks: Blocks::ScanLines, line_order: LineOrder::Increasing }
+}
+
+/// NOCS as half-float R, G, B; `nocs` is RGBA half from the renderer, zero where uncovered.
+pub fn encode_nocs(nocs: &[half::f16], width: u32, height: u32, c: ExrCompression) -> Result<Vec<u8>> {
+    let w = width as usize;
+    let channels = SpecificChannels::build().with_channel("R").with_channel("G").with_channel("B").with_pixel_fn(|p: Vec2<usize>| {
+        let i = (p.y() * w + p.x()) * 4;
+        (nocs[i], nocs[i + 1], nocs[i + 2])
+    });
+    let image = Image::from_encoded_channels((w, height as usize), encoding(c), channels);
+    let mut cursor = Cursor::new(Vec::new());
+    image.write().non_parallel().to_buffered(&mut cursor).context("encoding NOCS EXR")?;
+    Ok(cursor.into_inner())
+}
+
+/// Depth as float channel Z: −Z metres, 0 where nothing was rendered.
+pub fn encode_depth(depth: &[f32], width: u32, height: u32, c: ExrCompression) -> Result<Vec<u8>> {
+    let w = width as usize;
+    let channels = SpecificChannels::build().with_channel("Z").with_pixel_fn(|p: Vec2<usize>| (depth[p.y() * w + p.x()],));
+    let image = Image::from_encoded_channels((w, height as usize), encoding(c), channels);
+    let mut cursor = Cursor::new(Vec::new());
+    image.write().non_parallel().to_buffered(&mut cursor).context("encoding depth EXR")?;
+    Ok(cursor.into_inner())
+}
+
+/// 8-bit greyscale PNG (semantic masks: 0 = background, k = category k).
+pub fn encode_grey8(values: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
+    let mut out = Vec::new();
+    let enc = image::codecs::png::PngEncoder::new_with_quality(
+        &mut out,
+        image::codecs::png::CompressionType::Fast,
+        image::codecs::png::FilterType::Adaptive,
+    );
+    image::ImageEncoder::write_image(enc, values, width, height, image::ExtendedColorType::L8).context("encoding PNG")?;
+    Ok(out)
+}
+
+/// A float32 array as NumPy's `.npy` (C order), for training targets.
+pub fn encode_npy(data: &[f32], shape: &[u64]) -> Result<Vec<u8>> {
+    anyhow::ensure!(shape.iter().product::<u64>() == data.len() as u64, "npy shape {shape:?} does not hold {} values", data.len());
+    let mut out = Vec::with_capacity(data.len() * 4 + 128);
+    let mut writer =
+        npyz::WriteOptions::<f32>::new().default_dtype().shape(shape).writer(&mut out).begin_nd().context("writing npy header")?;
+    writer.extend(data.iter().copied()).context("writing npy data")?;
+    writer.finish().context("finishing npy")?;
+    Ok(out)
+}
+
+/// Reads a NOCS EXR back (for tests, checks and previews): RGB per pixel.
+pub fn read_nocs(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>)> {
+    read_exr_rgb(path).with_context(|| format!("reading NOCS {}", path.display()))
+}
+
+/// The R, G, B channels of an EXR's first valid layer, row-major.
+pub fn read_exr_rgb(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>)> {
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .rgb_channels(
+            |res, _| (res.width(), res.height(), vec![[0f32; 3]; res.width() * res.height()]),
+            |img: &mut (usize, usize, Vec<[f32; 3]>), pos, (r, g, b): (f32, f32, f32)| {
+                let w = img.0;
+                img.2[pos.y() * w + pos.x()] = [r, g, b];
+            },
+        )
+        .first_valid_layer()
+        .all_attributes()
+        // Callers read many files in parallel: one thread per file avoids contention.
+        .non_parallel()
+        .from_file(path)?;
+    Ok(image.layer_data.channel_data.pixels)
+}
+
+/// Reads a depth EXR back: Z per pixel.
+pub fn read_depth(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .specific_channels()
+        .required("Z")
+        .collect_pixels(
+            |res, _| (res.width(), res.height(), vec![0f32; res.width() * res.height()]),
+            |img: &mut (usize, usize, Vec<f32>), pos, (z,): (f32,)| {
+                let w = img.0;
+                img.2[pos.y() * w + pos.x()] = z;
+            },
+        )
+        .first_valid_layer()
+        .all_attributes()
+        // Callers read many files in parallel: one thread per file avoids contention.
+        .non_parallel()
+        .from_file(path)
+        .with_context(|| format!("reading depth {}", path.display()))?;
+    Ok(image.layer_data.channel_data.pixels)
+}
+
+/// Reads a 16-bit mask PNG back.
+pub fn read_mask(path: &Path) -> Result<(u32, u32, Vec<u16>)> {
+    let img = image::open(path).with_context(|| format!("reading mask {}", path.display()))?;
+    let luma = match img {
+        image::DynamicImage::ImageLuma16(l) => l,
+        other => anyhow::bail!("mask {} is {:?}, expected 16-bit grey", path.display(), other.color()),
+    };
+    Ok((luma.width(), luma.height(), luma.into_raw()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exr_and_mask_round_trip() {
+        let dir = tempfile::tempdir().unwrap();
+        let (w, h) = (5u32, 3u32);
+        let nocs: Vec<half::f16> = (0..w * h * 4).map(|i| half::f16::from_f32((i % 7) as f32 / 7.0)).collect();
+        let depth: Vec<f32> = (0..w * h).map(|i| i as f32 * 0.25).collect();
+        let ids: Vec<u16> = (0..w * h).map(|i| (i * 4099) as u16).collect();
+        for c in [ExrCompression::None, ExrCompression::Rle, ExrCompression::Zip] {
+            let p = dir.path().join("n.exr");
+            crate::io::fs::write_atomic(&p, &encode_nocs(&nocs, w, h, c).unwrap()).unwrap();
+            let (rw, rh, back) = read_nocs(&p).unwrap();
+            assert_eq!((rw, rh), (5, 3));
+            for (i, px) in back.iter().enumerate() {
+                for k in 0..3 {
+                    assert_eq!(px[k], nocs[i * 4 + k].to_f32());
+                }
+            }
+            let p = dir.path().join("d.exr");
+            crate::io::fs::write_atomic(&p, &encode_depth(&depth, w, h, c).unwrap()).unwrap();
+            assert_eq!(read_depth(&p).unwrap().2, depth);
+        }
+        let p = dir.path().join("m.png");
+        crate::io::fs::write_atomic(&p, &encode_mask(&ids, w, h).unwrap()).unwrap();
+        assert_eq!(read_mask(&p).unwrap().2, ids);
+        // No temporary file is left behind.
+        assert!(std::fs::read_dir(dir.path()).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".partial")));
+    }
+}

@@ -1,0 +1,160 @@
+//! The datasets' layout, the one place its names are written: where a frame's files, a
+//! sequence's folder, the manifest, the exports and the Synthetic-2D files live.
+//!
+//! ```text
+//! <dataset>/manifest.json
+//! <dataset>/<scene>/<sequence>/<frame>.rgb.jpg (or .rgb.png), .mask.png, .nocs.exr,
+//!                              .depth.exr, .labels.json [, .heatmap.npy, .offsets.npy, .shape.npy]
+//! <dataset>/objectron/annotations/<scene>/<sequence>.pbdata
+//! <dataset>/objectron/tfrecords/records-SSSSS-of-NNNNN.tfrecord
+//! <composites>/<index>.<blend>.rgb.jpg, <index>.mask.png, <index>.semantic.png, <index>.labels.json,
+//!              coco.json, rejected.json, manifest.json
+//! ```
+
+use crate::config::RgbFormat;
+use std::path::{Path, PathBuf};
+
+/// Written last: a dataset without one did not finish.
+pub const MANIFEST_FILE: &str = "manifest.json";
+
+/// Suffix of a frame's labels file; its presence means every other file of the frame is there.
+pub const LABELS_SUFFIX: &str = ".labels.json";
+pub const MASK_SUFFIX: &str = ".mask.png";
+pub const NOCS_SUFFIX: &str = ".nocs.exr";
+pub const DEPTH_SUFFIX: &str = ".depth.exr";
+
+/// Folder of the Objectron export, relative to the dataset.
+pub const OBJECTRON_DIR: &str = "objectron";
+
+/// The folder of one sequence's frames.
+pub fn sequence_dir(dataset: &Path, scene: &str, sequence: &str) -> PathBuf {
+    dataset.join(scene).join(sequence)
+}
+
+/// The stem every file of frame (or composite) `index` starts with: the index, zero-padded to 6 digits.
+pub fn frame_stem(index: usize) -> String {
+    format!("{index:06}")
+}
+
+/// The name of a sequence (`seq000`, …) from its index within its scene.
+pub fn sequence_name(index: usize) -> String {
+    format!("seq{index:03}")
+}
+
+/// The file extension of an RGB format.
+pub fn rgb_extension(format: RgbFormat) -> &'static str {
+    match format {
+        RgbFormat::Jpeg => "jpg",
+        RgbFormat::Png => "png",
+    }
+}
+
+/// The file names of one frame.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct FrameFiles {
+    stem: String,
+    pub mask: String,
+    pub nocs: String,
+    pub depth: String,
+    pub labels: String,
+    pub heatmap: String,
+    pub offsets: String,
+    pub shape: String,
+}
+
+impl FrameFiles {
+    pub fn new(index: usize) -> Self {
+        Self::with_stem(&frame_stem(index))
+    }
+
+    /// The files of the frame whose labels file is named `labels_name`; `None` when that is
+    /// not a labels file.
+    pub fn of_labels(labels_name: &str) -> Option<Self> {
+        labels_name.strip_suffix(LABELS_SUFFIX).map(Self::with_stem)
+    }
+
+    fn with_stem(stem: &str) -> Self {
+        FrameFiles {
+            stem: stem.to_string(),
+            mask: format!("{stem}{MASK_SUFFIX}"),
+            nocs: format!("{stem}{NOCS_SUFFIX}"),
+            depth: format!("{stem}{DEPTH_SUFFIX}"),
+            labels: format!("{stem}{LABELS_SUFFIX}"),
+            heatmap: format!("{stem}.heatmap.npy"),
+            offsets: format!("{stem}.offsets.npy"),
+            shape: format!("{stem}.shape.npy"),
+        }
+    }
+
+    /// The RGB image's name in `format` (the labels name the one written).
+    pub fn rgb(&self, format: RgbFormat) -> String {
+        format!("{}.rgb.{}", self.stem, rgb_extension(format))
+    }
+}
+
+/// The Objectron export's annotation file of a sequence, relative to the dataset.
+pub fn objectron_annotation(scene: &str, sequence: &str) -> String {
+    format!("{OBJECTRON_DIR}/annotations/{scene}/{sequence}.pbdata")
+}
+
+/// The folder of the Objectron export's TFRecord shards, relative to the dataset.
+pub fn objectron_records_dir() -> String {
+    format!("{OBJECTRON_DIR}/tfrecords")
+}
+
+/// TFRecord shard `shard` of `shards`, relative to the dataset.
+pub fn objectron_records(shard: usize, shards: usize) -> String {
+    format!("{}/records-{shard:05}-of-{shards:05}.tfrecord", objectron_records_dir())
+}
+
+/// Synthetic-2D: the COCO instances file and the list of rejected inputs, beside the composites.
+pub const COCO_FILE: &str = "coco.json";
+pub const REJECTED_FILE: &str = "rejected.json";
+
+/// The file names of one composite.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CompositeFiles {
+    stem: String,
+    pub mask: String,
+    /// 8-bit category index per pixel.
+    pub semantic: String,
+    pub labels: String,
+}
+
+impl CompositeFiles {
+    pub fn new(index: usize) -> Self {
+        let stem = frame_stem(index);
+        CompositeFiles {
+            mask: format!("{stem}{MASK_SUFFIX}"),
+            semantic: format!("{stem}.semantic.png"),
+            labels: format!("{stem}{LABELS_SUFFIX}"),
+            stem,
+        }
+    }
+
+    /// The composite rendered with blending mode `blend`, in `format`.
+    pub fn rgb(&self, blend: &str, format: RgbFormat) -> String {
+        format!("{}.{blend}.rgb.{}", self.stem, rgb_extension(format))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_follow_design() {
+        let f = FrameFiles::new(12);
+        assert_eq!(
+            (f.rgb(RgbFormat::Jpeg).as_str(), f.mask.as_str(), f.labels.as_str()),
+            ("000012.rgb.jpg", "000012.mask.png", "000012.labels.json")
+        );
+        assert_eq!(FrameFiles::of_labels("000012.labels.json").unwrap().rgb(RgbFormat::Png), "000012.rgb.png");
+        assert_eq!(FrameFiles::of_labels("000012.mask.png"), None);
+        assert_eq!(sequence_dir(Path::new("d"), "s", &sequence_name(3)), Path::new("d/s/seq003"));
+        assert_eq!(objectron_records(1, 3), "objectron/tfrecords/records-00001-of-00003.tfrecord");
+        assert_eq!(objectron_annotation("s", "seq000"), "objectron/annotations/s/seq000.pbdata");
+        let c = CompositeFiles::new(7);
+        assert_eq!((c.rgb("gaussian", RgbFormat::Jpeg).as_str(), c.semantic.as_str()), ("000007.gaussian.rgb.jpg", "000007.semantic.png"));
+    }
+}

@@ -1,0 +1,77 @@
+//! Loading a job's inputs: scenes, meshes and environment maps. Every input error surfaces
+//! here, before anything renders.
+
+use crate::assets::{load_mesh, MeshAsset};
+use crate::config::Config;
+use crate::lighting::environment::Environment;
+use crate::lighting::PreparedEnvironment;
+use crate::scene::Scene;
+use anyhow::{bail, Result};
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// The config's scenes and meshes, validated, with the warnings loading them gave.
+pub struct Inputs {
+    pub scenes: Vec<Scene>,
+    pub meshes: Vec<MeshAsset>,
+    pub warnings: Vec<String>,
+}
+
+/// Loads scenes and meshes.
+pub fn inputs(config: &Config) -> Result<Inputs> {
+    config.validate()?;
+    let mut warnings = Vec::new();
+    let mut scenes = Vec::new();
+    for entry in &config.scenes {
+        let scene = Scene::load(&entry.path)?;
+        if scene.horizontal_planes().next().is_none() {
+            bail!("scene {}: no horizontal plane to place objects on", entry.path.display());
+        }
+        if scenes.iter().any(|s: &Scene| s.name == scene.name) {
+            bail!("scene {}: another scene is also named {:?}", entry.path.display(), scene.name);
+        }
+        scenes.push(scene);
+    }
+    let mut meshes: Vec<MeshAsset> = Vec::new();
+    for entry in &config.meshes {
+        let mut mesh = load_mesh(&entry.path, &entry.overrides)?;
+        // Two entries may load the same file; ids stay distinct.
+        let base = mesh.id.clone();
+        let mut n = 1;
+        while meshes.iter().any(|m| m.id == mesh.id) {
+            n += 1;
+            mesh.id = format!("{base}-{n}");
+        }
+        warnings.extend(mesh.warnings.iter().cloned());
+        meshes.push(mesh);
+    }
+    Ok(Inputs { scenes, meshes, warnings })
+}
+
+/// Loads each environment map once (the config's for every scene, else each scene's own).
+pub fn environments(config: &Config, scenes: &[Scene], warnings: &mut Vec<String>) -> Result<Vec<Option<Arc<PreparedEnvironment>>>> {
+    let mut loaded: HashMap<PathBuf, Arc<PreparedEnvironment>> = HashMap::new();
+    let mut out = Vec::new();
+    for scene in scenes {
+        let path = config.lighting.environment.clone().or_else(|| scene.environment.clone()).filter(|_| config.lighting.use_environment);
+        let Some(path) = path else {
+            out.push(None);
+            continue;
+        };
+        if !loaded.contains_key(&path) {
+            let env = Environment::load(&path, config.lighting.environment_rotation_deg)?;
+            if env.clamped > 0 {
+                warnings.push(format!(
+                    "environment {}: {} of {} pixels had negative values (lossy encoding); clamped to 0",
+                    path.display(),
+                    env.clamped,
+                    env.width * env.height
+                ));
+            }
+            loaded.insert(path.clone(), Arc::new(PreparedEnvironment::new(env, &config.lighting)));
+        }
+        out.push(Some(Arc::clone(&loaded[&path])));
+    }
+    Ok(out)
+}

@@ -1,0 +1,131 @@
+//! The plan: everything decided before the first frame renders. A [`Job`] holds the
+//! validated inputs and one [`SequencePlan`] per sequence (its frames, its objects' poses
+//! and materials); [`Job::frame_spec`] derives each frame's decisions from them, once.
+//! Every random choice draws from a stream keyed by (seed, scene, sequence, frame, purpose),
+//! so no choice depends on the order frames are made in.
+
+pub mod camera;
+pub mod frame;
+pub mod load;
+pub mod placement;
+
+use crate::assets::MeshAsset;
+use crate::config::{Config, MaterialConfig};
+use crate::io::layout::sequence_name;
+use crate::lighting::PreparedEnvironment;
+use crate::render::request::MaterialJitter;
+use crate::rng;
+use crate::scene::Scene;
+use anyhow::{Context, Result};
+pub use frame::{CameraSpec, CatcherSpec, FrameSpec, InstanceSpec};
+use placement::{place, PlacedObject, PlacementRequest};
+use rand::Rng;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Everything validated and decided before the first frame renders.
+pub struct Job {
+    pub config: Config,
+    pub scenes: Vec<Scene>,
+    pub meshes: Vec<MeshAsset>,
+    pub sequences: Vec<SequencePlan>,
+    /// Per scene: its environment map (the config's wins over the scene's), if any.
+    pub environments: Vec<Option<Arc<PreparedEnvironment>>>,
+    pub warnings: Vec<String>,
+    pub placement_ms: f64,
+}
+
+pub struct SequencePlan {
+    pub scene: usize,
+    /// Index of the sequence within its scene (the rng streams' key).
+    pub sequence: usize,
+    pub name: String,
+    /// Scene frame of each of its frames.
+    pub frames: Vec<usize>,
+    pub objects: Vec<PlacedObject>,
+    /// Per object: its material variation (constant through the sequence).
+    pub materials: Vec<MaterialJitter>,
+}
+
+/// One frame of the job: its sequence (index into [`Job::sequences`]), its index within the
+/// sequence and the scene frame it is rendered over.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FrameRef {
+    pub sequence: usize,
+    pub index: usize,
+    pub scene_frame: usize,
+}
+
+impl Job {
+    /// Every frame, sequence by sequence, in order.
+    pub fn frames(&self) -> Vec<FrameRef> {
+        self.sequences
+            .iter()
+            .enumerate()
+            .flat_map(|(sequence, p)| {
+                p.frames.iter().enumerate().map(move |(index, &scene_frame)| FrameRef { sequence, index, scene_frame })
+            })
+            .collect()
+    }
+
+    pub fn frame_count(&self) -> usize {
+        self.sequences.iter().map(|p| p.frames.len()).sum()
+    }
+
+    /// The scene a sequence is rendered over.
+    pub fn scene_of(&self, sequence: &SequencePlan) -> &Scene {
+        &self.scenes[sequence.scene]
+    }
+}
+
+/// Chooses the frames and places the objects of every sequence.
+pub fn plan(config: Config, scenes: Vec<Scene>, meshes: Vec<MeshAsset>, mut warnings: Vec<String>) -> Result<Job> {
+    let t0 = Instant::now();
+    let mut sequences = Vec::new();
+    for (si, scene) in scenes.iter().enumerate() {
+        for s in 0..config.sequences.per_scene {
+            sequences.push(plan_sequence(&config, si, scene, s, &meshes, &mut warnings)?);
+        }
+    }
+    let environments = load::environments(&config, &scenes, &mut warnings)?;
+    let placement_ms = t0.elapsed().as_secs_f64() * 1e3;
+    Ok(Job { config, scenes, meshes, sequences, environments, warnings, placement_ms })
+}
+
+/// Sequence `s` of scene `si`: a run of its (strided) frames, the objects placed on its
+/// planes, their materials.
+fn plan_sequence(
+    config: &Config,
+    si: usize,
+    scene: &Scene,
+    s: usize,
+    meshes: &[MeshAsset],
+    warnings: &mut Vec<String>,
+) -> Result<SequencePlan> {
+    let strided: Vec<usize> = (0..scene.frames.len()).step_by(config.sequences.stride).collect();
+    let name = sequence_name(s);
+    let mut frame_rng = rng::stream(config.seed, &scene.name, s, None, "frames");
+    let n = config.sequences.frames;
+    let frames = if n == 0 || n >= strided.len() {
+        strided
+    } else {
+        let start = frame_rng.random_range(0..=strided.len() - n);
+        strided[start..start + n].to_vec()
+    };
+    let mut place_rng = rng::stream(config.seed, &scene.name, s, None, "placement");
+    let [lo, hi] = config.sequences.objects;
+    let count = place_rng.random_range(lo..=hi);
+    let weights: Vec<f64> = config.meshes.iter().map(|m| m.weight).collect();
+    let request = PlacementRequest { scene, frames: &frames, meshes, weights: &weights, count, config: &config.placement };
+    let objects = place(&request, &mut place_rng, warnings).with_context(|| format!("placing objects for {}/{name}", scene.name))?;
+    let mut material_rng = rng::stream(config.seed, &scene.name, s, None, "materials");
+    let materials = objects.iter().map(|_| material_jitter(&config.materials, &mut material_rng)).collect();
+    Ok(SequencePlan { scene: si, sequence: s, name, frames, objects, materials })
+}
+
+fn material_jitter(cfg: &MaterialConfig, rng: &mut impl Rng) -> MaterialJitter {
+    let mut pick = |r: [f64; 2]| rng::in_range(rng, r) as f32;
+    let t = cfg.tint;
+    let tint = [pick([1.0 - t, 1.0 + t]), pick([1.0 - t, 1.0 + t]), pick([1.0 - t, 1.0 + t])];
+    MaterialJitter { tint, roughness: pick(cfg.roughness_scale), specular: pick(cfg.specular_scale) }
+}

@@ -1,0 +1,124 @@
+//! The renderer's plain input and output types: what a frame asks for and what it gives
+//! back. No GPU types here, so the lighting and the plan can build requests without a device.
+
+use crate::conventions::Intrinsics;
+use glam::{DMat4, Vec3};
+
+/// Lighting for one frame, already in linear RGB (see `lighting`).
+#[derive(Clone, Copy, Debug)]
+pub struct Lighting {
+    /// World direction the directional light travels in.
+    pub direction: Vec3,
+    /// Its irradiance on a surface facing it.
+    pub directional: Vec3,
+    /// Ambient irradiance SH divided by π (diffuse = albedo × Σ cₖ Yₖ(n)).
+    pub irradiance_sh: [Vec3; 9],
+    /// Radiance scale of the frame's environment map (0: reflect the SH instead).
+    pub environment_scale: f32,
+    /// Render the shadow map (objects shadow each other and the planes).
+    pub shadows: bool,
+    /// 0–1: share of the directional light a shadow removes.
+    pub shadow_strength: f32,
+    /// Spacing of the shadow filter taps, texels.
+    pub shadow_softness: f32,
+    /// Environment map rotation about +y, radians.
+    pub environment_rotation: f32,
+}
+
+/// Random material variation of one object (multipliers; 1 = as authored).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MaterialJitter {
+    pub tint: [f32; 3],
+    pub roughness: f32,
+    pub specular: f32,
+}
+
+impl Default for MaterialJitter {
+    fn default() -> Self {
+        MaterialJitter { tint: [1.0; 3], roughness: 1.0, specular: 1.0 }
+    }
+}
+
+/// The plane pass's settings for one frame.
+#[derive(Clone, Debug)]
+pub struct ShadowCatcher<'a> {
+    pub planes: &'a [PlaneHandle],
+    /// 0–1: ambient taken away right at a footprint (0: no contact shadows).
+    pub contact_strength: f32,
+    /// Falloff distance as a share of each footprint's shorter side.
+    pub contact_radius: f32,
+    /// The plane every object stands on (world point and unit normal), for its footprint.
+    pub support: Vec<(glam::DVec3, glam::DVec3)>,
+    /// Luminance of the ambient irradiance on the (horizontal) planes, and of the directional
+    /// light's irradiance ÷ π there (see `lighting::plane_light`): what a shadow takes away.
+    pub ambient: f32,
+    pub sun: f32,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PlaneHandle(pub(in crate::render) usize);
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EnvironmentHandle(pub(in crate::render) usize);
+
+/// One object to draw.
+#[derive(Clone, Debug)]
+pub struct DrawInstance {
+    pub mesh: MeshHandle,
+    pub variant: Option<usize>,
+    /// world_from_object, the canonical mesh frame with the instance's uniform scale.
+    pub world_from_object: DMat4,
+    /// Mask value, 1..=65535.
+    pub id: u16,
+    pub material: MaterialJitter,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MeshHandle(pub(in crate::render) usize);
+
+pub struct FrameRequest<'a> {
+    pub intrinsics: Intrinsics,
+    pub world_from_camera: DMat4,
+    pub lighting: Lighting,
+    pub instances: &'a [DrawInstance],
+    pub environment: Option<EnvironmentHandle>,
+    /// `None`: no plane pass (the background stays as it is).
+    pub shadow_catcher: Option<ShadowCatcher<'a>>,
+}
+
+/// One drawn instance, by its mask id.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderedObject {
+    pub id: u16,
+    /// Pixels it covers in the image when drawn alone; `None` where no other object can
+    /// hide it, so that it equals its visible mask pixels.
+    pub solo_pixels: Option<u32>,
+    /// Bounds [u0, v0, u1, v1] of its projected mesh, not clipped to the image; `None` where
+    /// some of the mesh lies behind the near plane.
+    pub mesh_bounds: Option<[f64; 4]>,
+}
+
+/// Everything one frame produces, row-major, top row first.
+pub struct RenderOutput {
+    pub width: u32,
+    pub height: u32,
+    /// Shaded colour at each pixel centre an object covers (sRGB RGBA, alpha 255 there, 0 elsewhere).
+    pub color: Vec<u8>,
+    /// Share of the pixel the objects cover (MSAA samples), 0–255.
+    pub coverage: Vec<u8>,
+    pub ids: Vec<u16>,
+    /// NOCS as half floats, RGBA (A = 1 where covered).
+    pub nocs: Vec<half::f16>,
+    /// −Z in metres, 0 where nothing was rendered.
+    pub depth: Vec<f32>,
+    /// How much darker the background looks there (255 = untouched), from the plane pass;
+    /// `None` when it did not run.
+    pub shade: Option<Vec<u8>>,
+    /// What was found about each drawn instance, by its id.
+    pub objects: Vec<RenderedObject>,
+    /// Time the caller spent on this frame's GPU work: recording and submitting it, then
+    /// waiting for it (the render stage; the GPU may work on it while the caller does other things).
+    pub gpu_ms: f64,
+    /// Time to copy the mapped targets out (readback stage).
+    pub readback_ms: f64,
+}

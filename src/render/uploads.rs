@@ -1,0 +1,286 @@
+//! What lives on the GPU between frames: meshes (buffers, textures with mipmaps, material
+//! bind groups, the shadow-casting proxy), shadow-catcher planes and environment maps.
+
+use super::geometry::MeshBounds;
+use super::shared::Shared;
+use super::GpuContext;
+use crate::assets::{MeshAsset, Texture, Vertex};
+use bytemuck::{Pod, Zeroable};
+use wgpu::util::DeviceExt;
+
+/// Grid cells along a mesh's longest side for its shadow-casting proxy (~5 mm for a shoe).
+const SHADOW_PROXY_CELLS: u32 = 48;
+const ENV_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct MaterialUniform {
+    base_color: [f32; 4],
+    pbr: [f32; 4],
+    has: [u32; 4],
+}
+
+/// One primitive's index range and materials.
+pub struct DrawRange {
+    pub first: u32,
+    pub count: u32,
+    pub material: usize,
+    pub variant_materials: Vec<Option<usize>>,
+    pub double_sided: bool,
+}
+
+pub struct GpuMesh {
+    pub vertex_buffer: wgpu::Buffer,
+    pub index_buffer: wgpu::Buffer,
+    pub ranges: Vec<DrawRange>,
+    /// One bind group per material.
+    pub materials: Vec<wgpu::BindGroup>,
+    /// 1 / the box diagonal: NOCS scale.
+    pub inv_diagonal: f32,
+    pub bounds: MeshBounds,
+    /// The coarse copy the shadow pass draws.
+    pub shadow_proxy: Proxy,
+}
+
+pub struct Proxy {
+    pub vertex_buffer: wgpu::Buffer,
+    pub index_buffer: wgpu::Buffer,
+    pub count: u32,
+}
+
+pub struct GpuPlane {
+    pub vertex_buffer: wgpu::Buffer,
+    pub index_buffer: wgpu::Buffer,
+    pub count: u32,
+}
+
+/// An environment map: the camera bind group that samples it, and its mip count.
+pub struct GpuEnvironment {
+    pub camera_group: wgpu::BindGroup,
+    pub levels: u32,
+}
+
+/// 1×1 textures for materials without one: white, and a flat normal map.
+pub fn default_textures(ctx: &GpuContext) -> [wgpu::TextureView; 2] {
+    let one = |name: &str, rgba: Vec<u8>| upload_texture(ctx, &Texture { name: name.into(), width: 1, height: 1, rgba, srgb: false });
+    [one("white", vec![255; 4]), one("flat normal", vec![128, 128, 255, 255])]
+}
+
+fn buffer(device: &wgpu::Device, label: &str, contents: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
+}
+
+/// Uploads a mesh once: vertices, indices, textures (with mipmaps), material bind groups.
+pub fn upload_mesh(ctx: &GpuContext, shared: &Shared, defaults: &[wgpu::TextureView; 2], mesh: &MeshAsset) -> GpuMesh {
+    let device = &ctx.device;
+    let mut vertices = Vec::new();
+    let mut indices: Vec<u32> = Vec::new();
+    let mut ranges = Vec::new();
+    for p in &mesh.primitives {
+        let base = vertices.len() as u32;
+        let first = indices.len() as u32;
+        vertices.extend_from_slice(&p.vertices);
+        indices.extend(p.indices.iter().map(|i| i + base));
+        ranges.push(DrawRange {
+            first,
+            count: p.indices.len() as u32,
+            material: p.material,
+            variant_materials: p.variant_materials.clone(),
+            double_sided: p.double_sided,
+        });
+    }
+    let textures: Vec<wgpu::TextureView> = mesh.textures.iter().map(|t| upload_texture(ctx, t)).collect();
+    let materials = mesh.materials.iter().map(|m| material_bind_group(device, shared, defaults, &textures, m)).collect();
+    let (proxy_positions, proxy_indices) = mesh.shadow_proxy(SHADOW_PROXY_CELLS);
+    let proxy_vertices: Vec<Vertex> =
+        proxy_positions.iter().map(|p| Vertex { position: p.to_array(), normal: [0.0, 1.0, 0.0], uv: [0.0; 2] }).collect();
+    GpuMesh {
+        vertex_buffer: buffer(device, &mesh.id, bytemuck::cast_slice(&vertices), wgpu::BufferUsages::VERTEX),
+        index_buffer: buffer(device, &mesh.id, bytemuck::cast_slice(&indices), wgpu::BufferUsages::INDEX),
+        ranges,
+        materials,
+        inv_diagonal: (1.0 / mesh.box_size.length()) as f32,
+        bounds: MeshBounds::of(mesh.positions().collect()),
+        shadow_proxy: Proxy {
+            vertex_buffer: buffer(device, "shadow proxy", bytemuck::cast_slice(&proxy_vertices), wgpu::BufferUsages::VERTEX),
+            index_buffer: buffer(device, "shadow proxy", bytemuck::cast_slice(&proxy_indices), wgpu::BufferUsages::INDEX),
+            count: proxy_indices.len() as u32,
+        },
+    }
+}
+
+fn material_bind_group(
+    device: &wgpu::Device,
+    shared: &Shared,
+    defaults: &[wgpu::TextureView; 2],
+    textures: &[wgpu::TextureView],
+    m: &crate::assets::Material,
+) -> wgpu::BindGroup {
+    let params = MaterialUniform {
+        base_color: m.base_color_factor,
+        pbr: [m.metallic_factor, m.roughness_factor, m.normal_scale, m.occlusion_strength],
+        has: [
+            u32::from(m.metallic_roughness_texture.is_some()),
+            u32::from(m.normal_texture.is_some()),
+            u32::from(m.occlusion_texture.is_some()),
+            0,
+        ],
+    };
+    let uniform = buffer(device, &m.name, bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
+    let [white, flat_normal] = defaults;
+    let pick = |t: Option<usize>, fallback: &wgpu::TextureView| -> wgpu::TextureView {
+        t.map(|i| textures[i].clone()).unwrap_or_else(|| fallback.clone())
+    };
+    let views = [
+        pick(m.base_color_texture, white),
+        pick(m.metallic_roughness_texture, white),
+        pick(m.normal_texture, flat_normal),
+        pick(m.occlusion_texture, white),
+    ];
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some(&m.name),
+        layout: &shared.material_layout,
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&views[0]) },
+            wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(&views[1]) },
+            wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&views[2]) },
+            wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(&views[3]) },
+            wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::Sampler(&shared.material_sampler) },
+        ],
+    })
+}
+
+/// Uploads a shadow-catcher plane: a triangulated polygon in world coordinates with its unit normal.
+pub fn upload_plane(ctx: &GpuContext, positions: &[glam::DVec3], normal: glam::DVec3, triangles: &[[u32; 3]]) -> GpuPlane {
+    let n = normal.as_vec3().to_array();
+    let vertices: Vec<Vertex> = positions.iter().map(|p| Vertex { position: p.as_vec3().to_array(), normal: n, uv: [0.0; 2] }).collect();
+    let indices: Vec<u32> = triangles.iter().flatten().copied().collect();
+    GpuPlane {
+        vertex_buffer: buffer(&ctx.device, "plane", bytemuck::cast_slice(&vertices), wgpu::BufferUsages::VERTEX),
+        index_buffer: buffer(&ctx.device, "plane", bytemuck::cast_slice(&indices), wgpu::BufferUsages::INDEX),
+        count: indices.len() as u32,
+    }
+}
+
+/// Uploads an environment map (RGBA half mip chain, level 0 first) with the camera bind
+/// group that samples it.
+pub fn upload_environment(ctx: &GpuContext, shared: &Shared, levels: &[(u32, u32, Vec<half::f16>)]) -> GpuEnvironment {
+    let (w, h, _) = levels[0];
+    let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("environment"),
+        size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
+        mip_level_count: levels.len() as u32,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: ENV_FORMAT,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    });
+    for (mip, (lw, lh, data)) in levels.iter().enumerate() {
+        ctx.queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: &texture,
+                mip_level: mip as u32,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            bytemuck::cast_slice(data),
+            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(8 * lw), rows_per_image: Some(*lh) },
+            wgpu::Extent3d { width: *lw, height: *lh, depth_or_array_layers: 1 },
+        );
+    }
+    let view = texture.create_view(&Default::default());
+    let camera_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("camera"),
+        layout: &shared.camera_layout,
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: shared.camera_buffer.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&shared.shadow_view) },
+            wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&shared.shadow_sampler) },
+            wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&view) },
+            wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::Sampler(&shared.env_sampler) },
+        ],
+    });
+    GpuEnvironment { camera_group, levels: levels.len() as u32 }
+}
+
+/// The black 1×1 map of frames without an environment.
+pub fn no_environment() -> Vec<(u32, u32, Vec<half::f16>)> {
+    let black = half::f16::from_f32(0.0);
+    vec![(1, 1, vec![black, black, black, half::f16::ONE])]
+}
+
+/// Uploads a texture with a full CPU-built mip chain (2×2 box filter, in linear light for sRGB).
+fn upload_texture(ctx: &GpuContext, tex: &Texture) -> wgpu::TextureView {
+    let levels = 32 - tex.width.max(tex.height).leading_zeros();
+    let format = if tex.srgb { wgpu::TextureFormat::Rgba8UnormSrgb } else { wgpu::TextureFormat::Rgba8Unorm };
+    let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(&tex.name),
+        size: wgpu::Extent3d { width: tex.width, height: tex.height, depth_or_array_layers: 1 },
+        mip_level_count: levels,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    });
+    let mut level = (tex.width, tex.height, tex.rgba.clone());
+    for mip in 0..levels {
+        let (w, h, data) = &level;
+        ctx.queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: &texture,
+                mip_level: mip,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            data,
+            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * w), rows_per_image: Some(*h) },
+            wgpu::Extent3d { width: *w, height: *h, depth_or_array_layers: 1 },
+        );
+        if mip + 1 < levels {
+            level = downsample(*w, *h, data, tex.srgb);
+        }
+    }
+    texture.create_view(&Default::default())
+}
+
+/// The next mip level: a 2×2 box filter, averaged in linear light for sRGB colour channels.
+fn downsample(w: u32, h: u32, data: &[u8], srgb: bool) -> (u32, u32, Vec<u8>) {
+    let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+    let mut out = vec![0u8; (nw * nh * 4) as usize];
+    let at = |x: u32, y: u32, c: usize| data[((y.min(h - 1) * w + x.min(w - 1)) * 4) as usize + c];
+    for y in 0..nh {
+        for x in 0..nw {
+            for c in 0..4 {
+                let samples = [at(2 * x, 2 * y, c), at(2 * x + 1, 2 * y, c), at(2 * x, 2 * y + 1, c), at(2 * x + 1, 2 * y + 1, c)];
+                let v = if srgb && c < 3 {
+                    let lin: f32 = samples.iter().map(|&s| crate::color::srgb_to_linear(s)).sum::<f32>() / 4.0;
+                    crate::color::linear_to_srgb(lin)
+                } else {
+                    ((samples.iter().map(|&s| s as u32).sum::<u32>() + 2) / 4) as u8
+                };
+                out[((y * nw + x) * 4) as usize + c] = v;
+            }
+        }
+    }
+    (nw, nh, out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mips_average_in_linear_light() {
+        // Black and white sRGB average to mid-grey in linear light (188 in sRGB), not 128.
+        let data = [0u8, 0, 0, 255, 255, 255, 255, 255];
+        let (w, h, out) = downsample(2, 1, &data, true);
+        assert_eq!((w, h), (1, 1));
+        assert_eq!(out[0], crate::color::linear_to_srgb(0.5));
+        assert_eq!(out[3], 255, "alpha averages linearly");
+        let (_, _, plain) = downsample(2, 1, &data, false);
+        assert_eq!(plain[0], 128);
+    }
+}
