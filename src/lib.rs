@@ -35,3 +35,5 @@ pub mod render;
 pub mod rendering;
 pub mod rng;
 pub mod scene;
+pub mod shard;
+pub mod signals;

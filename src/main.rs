@@ -3,7 +3,7 @@
 #![warn(clippy::too_many_lines)]
 
 use anyhow::Result;
-use arsynth::commands::{bench, generate, make_assets, objectron, preview};
+use arsynth::commands::{bench, generate, make_assets, merge, objectron, preview};
 use arsynth::config::TargetsKind;
 use arsynth::{check, composite, scene};
 use clap::{Parser, Subcommand};
@@ -41,6 +41,8 @@ enum Command {
         /// Also export Objectron annotations and TFRecords (sets `output.objectron.export`).
         #[arg(long)]
         objectron: bool,
+        #[command(flatten)]
+        batch: BatchArgs,
     },
     /// Import an Objectron AR session (geometry.pbdata + extracted video frames) as a scene.
     ImportObjectron {
@@ -128,6 +130,17 @@ enum Command {
         threads: usize,
         #[arg(long)]
         quiet: bool,
+        #[command(flatten)]
+        batch: BatchArgs,
+    },
+    /// Once every shard has finished: check that each unit is there exactly once, from one
+    /// config and tool version, then write the manifest (and exports, or COCO for composites).
+    Merge {
+        /// The dataset folder the shards wrote into.
+        dataset: PathBuf,
+        /// Also check every file's contents against the BLAKE3 hash its journal recorded.
+        #[arg(long)]
+        verify_hashes: bool,
     },
     /// Render a few frames of one scene into a contact sheet (no dataset written).
     Preview {
@@ -194,13 +207,34 @@ enum Command {
     },
 }
 
+/// Running one shard of a dataset, resuming, overwriting (see README: Running at scale).
+#[derive(clap::Args)]
+struct BatchArgs {
+    /// This process's shard, INDEX/COUNT (e.g. 3/8). Without it the shard comes from the
+    /// array job's environment (Slurm, Kubernetes, AWS Batch, Google Batch), else the whole dataset.
+    #[arg(long)]
+    shard: Option<arsynth::shard::Shard>,
+    /// The shard count when the engine gives only an index (a Kubernetes Indexed Job's
+    /// JOB_COMPLETION_INDEX); or set ARSYNTH_SHARDS.
+    #[arg(long)]
+    shards: Option<usize>,
+    /// Only print how many units and frames the dataset and this shard have.
+    #[arg(long)]
+    dry_run: bool,
+    /// Replace a dataset made with another config or tool version in the folder.
+    #[arg(long)]
+    overwrite: bool,
+}
+
 fn main() {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     match run(Cli::parse()) {
         Ok(report) => println!("{report}"),
         Err(e) => {
             eprintln!("error: {e:#}");
-            std::process::exit(1);
+            // Stopped by SIGTERM/SIGINT: the shell's status for it, so a batch system requeues.
+            let code = e.chain().find_map(|c| c.downcast_ref::<arsynth::signals::Stopped>()).map_or(1, |s| s.exit_code());
+            std::process::exit(code);
         }
     }
 }
@@ -208,8 +242,22 @@ fn main() {
 /// Dispatches to the command; what it returns is printed on stdout.
 fn run(cli: Cli) -> Result<String> {
     Ok(match cli.command {
-        Command::Generate { config, out, seed, threads, quiet, targets, objectron } => {
-            generate::command(&generate::GenerateOptions { config, out, seed, threads, targets, objectron, progress: !quiet })?
+        Command::Generate { config, out, seed, threads, quiet, targets, objectron, batch } => {
+            let BatchArgs { shard, shards, dry_run, overwrite } = batch;
+            let progress = !quiet;
+            generate::command(&generate::GenerateOptions {
+                config,
+                out,
+                seed,
+                threads,
+                targets,
+                objectron,
+                progress,
+                shard,
+                shards,
+                dry_run,
+                overwrite,
+            })?
         }
         Command::ImportObjectron { geometry, frames, out, name, every, rotate } => {
             objectron::import_command(&scene::objectron::ImportOptions { geometry, frames, out, name, every, rotation: rotate })?
@@ -230,11 +278,28 @@ fn run(cli: Cli) -> Result<String> {
             };
             check::command(&opts)?
         }
-        Command::Composite { cutouts, backgrounds, distractors, count, out, config, seed, blend, threads, quiet } => {
-            let opts =
-                composite::CommandOptions { cutouts, backgrounds, distractors, count, out, config, seed, blend, threads, progress: !quiet };
+        Command::Composite { cutouts, backgrounds, distractors, count, out, config, seed, blend, threads, quiet, batch } => {
+            let BatchArgs { shard, shards, dry_run, overwrite } = batch;
+            let progress = !quiet;
+            let opts = composite::CommandOptions {
+                cutouts,
+                backgrounds,
+                distractors,
+                count,
+                out,
+                config,
+                seed,
+                blend,
+                threads,
+                progress,
+                shard,
+                shards,
+                dry_run,
+                overwrite,
+            };
             composite::command(&opts)?
         }
+        Command::Merge { dataset, verify_hashes } => merge::command(&merge::MergeOptions { dataset, verify_hashes })?,
         Command::Preview { scene, config, out, frames, seed, compare_realism, environment } => {
             preview::command(&preview::PreviewOptions { scene, config, out, frames, seed, compare_realism, environment })?
         }

@@ -192,7 +192,8 @@ fn bad_datasets_and_models_fail_clearly() {
     let empty = dir.path().join("empty");
     std::fs::create_dir(&empty).unwrap();
     let o = arsynth(&["check", empty.to_str().unwrap()]);
-    assert!(!o.status.success() && stderr(&o).contains("no <frame>.labels.json"), "{}", stderr(&o));
+    assert!(!o.status.success() && stderr(&o).contains("no arsynth dataset in"), "{}", stderr(&o));
+    assert!(!empty.join("check").exists(), "nothing is written into a folder that is not a dataset");
 
     let (_, clean) = dataset();
     let bogus = dir.path().join("model.tflite");
@@ -274,4 +275,43 @@ fn check_with_the_reference_model_reports_ap_and_2d_error() {
     }
     let html = std::fs::read_to_string(report_dir.join("report.html")).unwrap();
     assert!(html.contains("<svg") && html.contains("AP@0.5"));
+}
+
+#[test]
+fn a_folder_that_is_not_a_dataset_is_said_so_and_left_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    // A home directory: stray files, even a labels file from somewhere.
+    let home = dir.path().join("home");
+    write(&home.join("notes.txt"), "hello");
+    write(&home.join("old/000000.labels.json"), "{}");
+    let o = arsynth(&["check", home.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("no arsynth dataset in"), "{}", stderr(&o));
+    assert!(!home.join("check").exists());
+    // A Synthetic-2D dataset is named as one.
+    write(&home.join("manifest.json"), r#"{"tool": "arsynth 0.1.0", "cutouts": "c"}"#);
+    let o = arsynth(&["check", home.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("Synthetic-2D"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_dataset_that_cannot_hold_the_report_gets_it_elsewhere() {
+    let (_, clean) = dataset();
+    let dir = tempfile::tempdir().unwrap();
+    let copy = dir.path().join("ds");
+    copy_tree(clean, &copy);
+    // DATASET/check cannot be made (as on read-only storage): a file is in its way.
+    write(&copy.join("check"), "not a folder");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_arsynth"))
+        .args(["check", copy.to_str().unwrap(), "--quiet"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert_ok(&o);
+    assert!(stderr(&o).contains("cannot go into the dataset"), "{}", stderr(&o));
+    assert!(dir.path().join("arsynth-check-ds/report.json").exists(), "the report is in the current folder instead");
+    // A dataset still being made (journals, no manifest yet) is checked from its journals.
+    std::fs::remove_file(copy.join("manifest.json")).unwrap();
+    let o = arsynth(&["check", copy.to_str().unwrap(), "--quiet", "--report", dir.path().join("r2").to_str().unwrap()]);
+    assert_ok(&o);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("checked 10 frames"), "{}", String::from_utf8_lossy(&o.stdout));
 }

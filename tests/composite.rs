@@ -6,44 +6,12 @@ mod common;
 use common::*;
 use image::{Rgba, RgbaImage};
 use serde_json::Value;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 /// A soft-edged elliptical "shoe" cut-out with some texture.
-fn write_cutout(path: &Path, w: u32, h: u32, tint: [u8; 3]) {
-    let img = RgbaImage::from_fn(w, h, |x, y| {
-        let (dx, dy) = ((x as f64 + 0.5) / w as f64 - 0.5, (y as f64 + 0.5) / h as f64 - 0.5);
-        let r = (dx * dx / 0.16 + dy * dy / 0.12).sqrt();
-        let a = ((1.0 - r) * 12.0).clamp(0.0, 1.0);
-        let stripe = if (x / 6 + y / 9) % 2 == 0 { 40 } else { 0 };
-        Rgba([tint[0].saturating_add(stripe), tint[1], tint[2].saturating_sub(stripe), (a * 255.0).round() as u8])
-    });
-    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-    img.save(path).unwrap();
-}
-
-fn write_background(path: &Path, w: u32, h: u32) {
-    let img = image::RgbImage::from_fn(w, h, |x, y| image::Rgb([(x % 256) as u8, (y % 256) as u8, ((x + y) % 200) as u8]));
-    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-    img.save(path).unwrap();
-}
-
-/// Inputs the project makes itself: two categories of cut-outs, distractors, backgrounds.
-fn inputs(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
-    let cut = dir.join("cutouts");
-    write_cutout(&cut.join("sneakers/a.png"), 160, 90, [30, 60, 200]);
-    write_cutout(&cut.join("sneakers/b.png"), 120, 110, [200, 60, 30]);
-    write_cutout(&cut.join("boots/c.png"), 90, 140, [90, 160, 40]);
-    let dis = dir.join("distractors");
-    write_cutout(&dis.join("mug.png"), 80, 80, [230, 230, 230]);
-    let bg = dir.join("backgrounds");
-    write_background(&bg.join("one.png"), 800, 600);
-    write_background(&bg.join("nested/two.png"), 500, 700);
-    (cut, dis, bg)
-}
-
 fn composite(dir: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
-    let (cut, dis, bg) = inputs(dir);
+    let (cut, dis, bg) = composite_inputs(dir);
     let cfg = dir.join("composite.toml");
     write(&cfg, "objects = [2, 4]\ndistractors = [1, 1]\nmin_visibility = 0.3\n[categories]\nsneakers = \"shoe\"\n");
     let mut args = vec![
@@ -239,7 +207,7 @@ print("ok", len(coco.getAnnIds()))
 #[test]
 fn bad_cutouts_are_rejected_with_their_reasons() {
     let dir = tempfile::tempdir().unwrap();
-    let (cut, _, bg) = inputs(dir.path());
+    let (cut, _, bg) = composite_inputs(dir.path());
     // An opaque JPEG renamed .png, a 3×3 image, a fully transparent image, an unreadable file.
     let jpg = image::RgbImage::from_pixel(64, 64, image::Rgb([120, 30, 30]));
     jpg.save_with_format(cut.join("sneakers/opaque.png"), image::ImageFormat::Jpeg).unwrap();
@@ -287,7 +255,7 @@ fn same_seed_same_bytes_whatever_the_threads() {
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     assert_ok(&composite(dir.path(), &a, &["--count", "8", "--threads", "1", "--blend", "all"]));
     assert_ok(&composite(dir.path(), &b, &["--count", "8", "--blend", "all"]));
-    let (fa, fb) = (files_under(&a), files_under(&b));
+    let (fa, fb) = (dataset_files(&a), dataset_files(&b));
     assert_eq!(fa.len(), fb.len());
     for (x, y) in fa.iter().zip(&fb) {
         assert_eq!(x.strip_prefix(&a).unwrap(), y.strip_prefix(&b).unwrap());
@@ -301,7 +269,7 @@ fn same_seed_same_bytes_whatever_the_threads() {
 #[test]
 fn bad_inputs_fail_clearly_and_write_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let (cut, _, bg) = inputs(dir.path());
+    let (cut, _, bg) = composite_inputs(dir.path());
     let out = dir.path().join("out");
     let run = |cut: &Path, bg: &Path, extra: &[&str]| {
         let mut args = vec![
@@ -367,4 +335,73 @@ fn runs_on_the_shared_cutouts_and_backgrounds() {
     assert!(manifest["attributions"].to_string().contains("CC BY"), "the cut-outs' licence reaches the manifest");
     let coco = json(&out.join("coco.json"));
     assert!(coco["annotations"].as_array().unwrap().len() >= 10 * 5);
+}
+
+/// A PNG whose header says 40000×40000 (a decompression bomb): header, one IDAT, IEND.
+fn bomb_png(path: &Path) {
+    let chunk = |kind: &[u8], data: &[u8]| -> Vec<u8> {
+        let mut c = (data.len() as u32).to_be_bytes().to_vec();
+        c.extend_from_slice(kind);
+        c.extend_from_slice(data);
+        let mut h = crc32fast_png(kind, data).to_be_bytes().to_vec();
+        c.append(&mut h);
+        c
+    };
+    let mut ihdr = 40000u32.to_be_bytes().to_vec();
+    ihdr.extend(40000u32.to_be_bytes());
+    ihdr.extend([8, 2, 0, 0, 0]);
+    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+    png.extend(chunk(b"IHDR", &ihdr));
+    png.extend(chunk(b"IDAT", &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]));
+    png.extend(chunk(b"IEND", &[]));
+    std::fs::write(path, png).unwrap();
+}
+
+/// PNG's CRC-32 (ISO-HDLC) over the chunk type and data.
+fn crc32fast_png(kind: &[u8], data: &[u8]) -> u32 {
+    let mut crc = 0xFFFF_FFFFu32;
+    for &b in kind.iter().chain(data) {
+        crc ^= b as u32;
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 { (crc >> 1) ^ 0xEDB8_8320 } else { crc >> 1 };
+        }
+    }
+    !crc
+}
+
+#[test]
+fn bad_backgrounds_are_rejected_and_listed_never_drawn() {
+    let dir = tempfile::tempdir().unwrap();
+    let (cut, _, bg) = composite_inputs(dir.path());
+    bomb_png(&bg.join("bomb.png"));
+    let good = std::fs::read(bg.join("one.png")).unwrap();
+    std::fs::write(bg.join("cut-short.png"), &good[..good.len() / 2]).unwrap();
+    std::fs::write(bg.join("garbage.jpg"), b"not a jpeg").unwrap();
+    let out = dir.path().join("out");
+    let o = arsynth(&[
+        "composite",
+        "--quiet",
+        "--cutouts",
+        cut.to_str().unwrap(),
+        "--backgrounds",
+        bg.to_str().unwrap(),
+        "--count",
+        "12",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_ok(&o);
+    let rejected = json(&out.join("rejected.json"));
+    let reason =
+        |name: &str| rejected.as_array().unwrap().iter().find(|r| r["file"].as_str().unwrap().ends_with(name)).map(|r| r["reason"].clone());
+    assert_eq!(reason("bomb.png"), Some("too_large".into()));
+    assert_eq!(reason("cut-short.png"), Some("truncated".into()));
+    assert_eq!(reason("garbage.jpg"), Some("unreadable".into()));
+    let manifest = json(&out.join("manifest.json"));
+    assert_eq!(manifest["counts"]["backgrounds_rejected"], 3);
+    for i in 0..12 {
+        let labels = json(&out.join(format!("{i:06}.labels.json")));
+        let used = labels["frame"]["background"].as_str().unwrap().to_string();
+        assert!(used.ends_with("one.png") || used.ends_with("two.png"), "composite {i} drew {used}");
+    }
 }

@@ -192,3 +192,15 @@ fn no_gpu_adapter_is_a_clear_error_with_the_install_hint() {
     assert!(err.contains("no GPU adapter") && err.contains("mesa-vulkan-drivers"), "{err}");
     assert!(!out.join("manifest.json").exists());
 }
+
+#[test]
+fn a_truncated_frame_image_is_an_error_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scene_copy(dir.path(), |_| {});
+    let frame = scene.join("frames/000001.jpg");
+    let bytes = std::fs::read(&frame).unwrap();
+    std::fs::write(&frame, &bytes[..bytes.len() / 2]).unwrap();
+    let (ok, err) = run(dir.path(), &config_for(&scene, &bundled_mesh()));
+    assert!(!ok);
+    assert!(err.contains("000001.jpg") && err.contains("truncated") && err.contains("frame 1"), "{err}");
+}

@@ -152,7 +152,7 @@ fn realism_changes_rgb_only() {
     let (on, _) = run(dir.path(), "on", "");
     let off = "[lighting]\nuse_environment = false\nuse_estimate_sh = false\n[lighting.shadows]\nenabled = false\n[lighting.contact_shadow]\nenabled = false\n[camera]\nenabled = false\n[materials]\ntint = 0.0\nroughness_scale = [1.0, 1.0]\nspecular_scale = [1.0, 1.0]";
     let (plain, _) = run(dir.path(), "plain", off);
-    let list = |d: &Path| -> Vec<PathBuf> { files_under(d).into_iter().map(|p| p.strip_prefix(d).unwrap().to_path_buf()).collect() };
+    let list = |d: &Path| -> Vec<PathBuf> { dataset_files(d).into_iter().map(|p| p.strip_prefix(d).unwrap().to_path_buf()).collect() };
     let files = list(&on);
     assert_eq!(files, list(&plain));
     let (mut same, mut differ) = (0, 0);

@@ -206,9 +206,13 @@ fn a_one_stage_onnx_model_is_decoded_and_scored_by_check() {
     let stem = fr.labels["image"]["file"].as_str().unwrap().trim_end_matches(".rgb.jpg").to_string();
     let single = dir.path().join("single/scene/seq");
     std::fs::create_dir_all(&single).unwrap();
-    for kind in ["rgb.jpg", "mask.png", "nocs.exr", "depth.exr", "labels.json"] {
-        std::fs::copy(fr.dir.join(format!("{stem}.{kind}")), single.join(format!("{stem}.{kind}"))).unwrap();
+    // Frame 0 of the one sequence its manifest lists; the labels name their RGB.
+    for kind in ["mask.png", "nocs.exr", "depth.exr", "labels.json"] {
+        std::fs::copy(fr.dir.join(format!("{stem}.{kind}")), single.join(format!("000000.{kind}"))).unwrap();
     }
+    std::fs::copy(fr.dir.join(format!("{stem}.rgb.jpg")), single.join(format!("{stem}.rgb.jpg"))).unwrap();
+    let manifest = serde_json::json!({"tool": "arsynth", "sequences": [{"scene": "scene", "sequence": "seq", "frames": 1}]});
+    std::fs::write(dir.path().join("single/manifest.json"), manifest.to_string()).unwrap();
     let (_, heat) = npy(&fr.dir.join(format!("{stem}.heatmap.npy")));
     let (_, offsets) = npy(&fr.dir.join(format!("{stem}.offsets.npy")));
     let model = dir.path().join("mobilepose.onnx");

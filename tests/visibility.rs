@@ -44,7 +44,8 @@ fn an_occluded_object_has_visibility_below_one() {
     };
     let objects = vec![object(1, near_xz, &stand), object(2, far_xz, plane)];
     let materials = vec![Default::default(); objects.len()];
-    let plan = SequencePlan { scene: 0, sequence: 0, name: "occlusion".into(), frames: vec![0], objects, materials };
+    let plan =
+        SequencePlan { unit: 0, scene: 0, sequence: 0, name: "occlusion".into(), frames: vec![0], objects, materials, warnings: vec![] };
     let job = Job {
         config: config.clone(),
         scenes: scenes.clone(),
@@ -52,6 +53,7 @@ fn an_occluded_object_has_visibility_below_one() {
         sequences: vec![plan],
         environments: vec![None],
         warnings: vec![],
+        environment_warnings: vec![],
         placement_ms: 0.0,
     };
     let ctx = GpuContext::new(config.render.backend.backends()).unwrap();

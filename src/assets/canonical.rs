@@ -12,7 +12,7 @@ use crate::config::MeshOverrides;
 use crate::conventions::Axis;
 use anyhow::{bail, Context, Result};
 use glam::{DMat3, DVec3, Vec3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// The sidecar file of a mesh: `<stem>.arsynth.toml` beside it.
@@ -33,7 +33,7 @@ pub fn find_sidecar(mesh: &Path) -> Result<Option<MeshOverrides>> {
 }
 
 /// How the mesh was put into the canonical frame (written into the manifest).
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct CanonicalFrame {
     pub up: Axis,
     pub front: Axis,

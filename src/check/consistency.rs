@@ -4,7 +4,7 @@
 use super::{Flag, Reason};
 use crate::conventions::{mat3_from_rows, mat4_from_rows, object_from_nocs, Intrinsics, OrientedBox};
 use crate::geometry::{epnp, iou};
-use crate::io::{codec, fs, layout};
+use crate::io::{codec, layout};
 use crate::products::labels::{FrameLabels, ObjectLabel};
 use glam::{DVec2, DVec3};
 use serde::Serialize;
@@ -146,6 +146,10 @@ struct FrameFacts<'a> {
 /// Reads and checks one frame.
 pub fn check_frame(files: &FramePaths) -> FrameCheck {
     let mut flags = Flags { frame: files.labels.display().to_string(), list: Vec::new() };
+    if !files.labels.exists() {
+        flags.add(None, Reason::MissingFile, format!("{} is missing (the dataset lists the frame)", files.labels.display()));
+        return FrameCheck { labels: None, objects: vec![], flags: flags.list };
+    }
     let labels: FrameLabels = match std::fs::read(&files.labels)
         .map_err(anyhow::Error::from)
         .and_then(|b| serde_json::from_slice(&b).map_err(anyhow::Error::from))
@@ -395,10 +399,67 @@ fn check_mask(
     }
 }
 
-/// Every labels file under `root`, sorted.
-pub fn find_frames(root: &Path) -> anyhow::Result<Vec<FramePaths>> {
-    let labels = fs::files_below(root, |p| p.to_string_lossy().ends_with(layout::LABELS_SUFFIX))?;
+/// The frames of the Synthetic-3D dataset in `dataset`, in order: those its manifest lists,
+/// or, for a dataset still being made (no manifest yet), those its journals record. Anything
+/// else is an error saying what was found: `check` never walks an arbitrary folder.
+pub fn dataset_frames(dataset: &Path) -> anyhow::Result<Vec<FramePaths>> {
+    use anyhow::{bail, Context};
+    if !dataset.is_dir() {
+        bail!("dataset {} is not a directory", dataset.display());
+    }
+    let manifest = dataset.join(layout::MANIFEST_FILE);
+    if manifest.exists() {
+        let text = std::fs::read_to_string(&manifest).with_context(|| format!("reading {}", manifest.display()))?;
+        let m: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", manifest.display()))?;
+        if m.get("cutouts").is_some() {
+            bail!(
+                "{} is a Synthetic-2D dataset (arsynth composite); check reads Synthetic-3D datasets (arsynth generate)",
+                dataset.display()
+            );
+        }
+        let sequences: Vec<ManifestSequence> = m
+            .get("sequences")
+            .cloned()
+            .map(serde_json::from_value)
+            .transpose()
+            .with_context(|| format!("reading the sequences of {}", manifest.display()))?
+            .with_context(|| format!("{} is not the manifest of an arsynth dataset (it lists no sequences)", manifest.display()))?;
+        let mut frames = Vec::new();
+        for s in &sequences {
+            let dir = layout::sequence_dir(dataset, &s.scene, &s.sequence);
+            frames.extend((0..s.frames).filter_map(|i| FramePaths::from_labels(dir.join(layout::FrameFiles::new(i).labels))));
+        }
+        return Ok(frames);
+    }
+    let journals = crate::io::journal::read_all(dataset)?;
+    match journals.first().map(|j| j.header.kind.as_str()) {
+        Some("generate") => {}
+        Some(kind) => bail!("{} holds a {kind} dataset; check reads Synthetic-3D datasets (arsynth generate)", dataset.display()),
+        None => bail!(
+            "no arsynth dataset in {}: it has no {} and no journal ({}); check reads the folder `arsynth generate` wrote",
+            dataset.display(),
+            layout::MANIFEST_FILE,
+            crate::io::journal::journal_dir(dataset).display()
+        ),
+    }
+    let mut labels: Vec<PathBuf> = journals
+        .iter()
+        .flat_map(|j| &j.units)
+        .flat_map(|u| &u.files)
+        .filter(|f| f.path.ends_with(layout::LABELS_SUFFIX))
+        .map(|f| dataset.join(&f.path))
+        .collect();
+    labels.sort();
+    labels.dedup();
     Ok(labels.into_iter().filter_map(FramePaths::from_labels).collect())
+}
+
+/// What `check` reads of a manifest's sequences.
+#[derive(serde::Deserialize)]
+struct ManifestSequence {
+    scene: String,
+    sequence: String,
+    frames: usize,
 }
 
 #[cfg(test)]

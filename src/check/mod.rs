@@ -128,7 +128,12 @@ pub fn command(c: &CommandOptions) -> Result<String> {
     if c.threads > 0 {
         rayon::ThreadPoolBuilder::new().num_threads(c.threads).build_global().context("starting the thread pool")?;
     }
-    let report_dir = c.report.clone().unwrap_or_else(|| c.dataset.join("check"));
+    // Not a dataset: say so before anything is written.
+    consistency::dataset_frames(&c.dataset)?;
+    let report_dir = match &c.report {
+        Some(r) => r.clone(),
+        None => default_report_dir(&c.dataset),
+    };
     let opts = CheckOptions {
         model: c.model.clone(),
         report_dir: report_dir.clone(),
@@ -167,6 +172,23 @@ pub fn command(c: &CommandOptions) -> Result<String> {
     Ok(text + "\nno self-consistency violations")
 }
 
+/// The report's folder when none is given: `DATASET/check`, or where the dataset is read-only,
+/// `./arsynth-check-<dataset>` (then the system's temporary folder); said on stderr.
+fn default_report_dir(dataset: &Path) -> PathBuf {
+    let inside = dataset.join("check");
+    let Err(e) = crate::io::fs::ensure_writable_dir(&inside) else { return inside };
+    let name = dataset
+        .canonicalize()
+        .ok()
+        .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .unwrap_or_else(|| "dataset".into());
+    let here = PathBuf::from(format!("arsynth-check-{name}"));
+    let fallback =
+        if crate::io::fs::ensure_writable_dir(&here).is_ok() { here } else { std::env::temp_dir().join(format!("arsynth-check-{name}")) };
+    eprintln!("note: the report cannot go into the dataset ({e:#}); writing it to {} instead", fallback.display());
+    fallback
+}
+
 /// Frames checked at once: bounds memory (decoded masks, NOCS, depth) on long datasets.
 const CHUNK: usize = 64;
 
@@ -174,9 +196,9 @@ pub fn run(dataset: &Path, opts: &CheckOptions, progress: bool) -> Result<Report
     if !dataset.is_dir() {
         bail!("dataset {} is not a directory", dataset.display());
     }
-    let frames = consistency::find_frames(dataset)?;
+    let frames = consistency::dataset_frames(dataset)?;
     if frames.is_empty() {
-        bail!("no <frame>.labels.json under {}: is this a dataset written by `arsynth generate`?", dataset.display());
+        bail!("the dataset in {} lists no frames", dataset.display());
     }
     let model = match &opts.model {
         Some(p) => Some(ReferenceModel::load(p)?),

@@ -7,5 +7,6 @@
 pub mod bench;
 pub mod generate;
 pub mod make_assets;
+pub mod merge;
 pub mod objectron;
 pub mod preview;

@@ -78,7 +78,7 @@ pub fn rle_from_string(s: &str) -> Vec<u32> {
     counts
 }
 
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
 pub struct Rle {
     pub size: [usize; 2],
     pub counts: String,

@@ -60,6 +60,8 @@ pub struct FilterConfig {
     pub min_main_component: f64,
     /// Share of visible pixels that may be partly transparent.
     pub max_partial_fraction: f64,
+    /// Backgrounds larger than this (million pixels) are rejected unread (decompression bombs).
+    pub max_background_megapixels: f64,
 }
 
 impl Default for FilterConfig {
@@ -71,6 +73,7 @@ impl Default for FilterConfig {
             max_border_fraction: 0.5,
             min_main_component: 0.6,
             max_partial_fraction: 0.5,
+            max_background_megapixels: 100.0,
         }
     }
 }
@@ -116,6 +119,8 @@ pub struct CompositeConfig {
     pub rgb_format: RgbFormat,
     pub jpeg_quality: u8,
     pub filter: FilterConfig,
+    /// Composites per work unit: the grain of shards, journals and resuming.
+    pub unit_composites: usize,
 }
 
 impl Default for CompositeConfig {
@@ -144,6 +149,7 @@ impl Default for CompositeConfig {
             rgb_format: RgbFormat::Jpeg,
             jpeg_quality: 92,
             filter: FilterConfig::default(),
+            unit_composites: 64,
         }
     }
 }
@@ -190,6 +196,12 @@ impl CompositeConfig {
         }
         if !(1..=100).contains(&self.jpeg_quality) {
             bail!("jpeg_quality = {} must be within 1–100", self.jpeg_quality);
+        }
+        if self.unit_composites == 0 {
+            bail!("unit_composites must be at least 1");
+        }
+        if !(self.filter.max_background_megapixels.is_finite() && self.filter.max_background_megapixels > 0.0) {
+            bail!("filter.max_background_megapixels must be positive");
         }
         Ok(())
     }

@@ -1,10 +1,13 @@
-//! Cut-outs and backgrounds: found recursively, decoded by content (not extension), and the
-//! cut-outs filtered for the trivial errors the paper removes before use.
+//! Cut-outs and backgrounds: found recursively, decoded by content (not extension), the
+//! cut-outs filtered for the trivial errors the paper removes before use, the backgrounds
+//! checked (readable header, plausible size, not truncated) without decoding them all.
+//! Verdicts are cached in the dataset folder (`cache`).
 
+use super::cache::judge_all;
 use super::config::FilterConfig;
 use anyhow::{bail, Context, Result};
 use image::{DynamicImage, RgbImage, RgbaImage};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -35,8 +38,8 @@ pub fn decode(path: &Path) -> Result<DynamicImage> {
     Ok(img)
 }
 
-/// Why a cut-out was not used. Codes are stable (they appear in `rejected.json`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+/// Why a cut-out or background was not used. Codes are stable (they appear in `rejected.json`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Rejection {
     Unreadable,
@@ -50,9 +53,27 @@ pub enum Rejection {
     TouchesBorder,
     /// Alpha is noise: no dominant connected object, or mostly partial values.
     NoisyAlpha,
+    /// A background larger than `filter.max_background_megapixels` (a decompression bomb?).
+    TooLarge,
+    /// The file ends before its image does (a JPEG without its end marker, a PNG without IEND).
+    Truncated,
 }
 
-#[derive(Clone, Debug, Serialize)]
+/// What judging an input found (cached per file in the dataset, `cache`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Verdict {
+    /// Usable; its size.
+    Accepted {
+        width: u32,
+        height: u32,
+    },
+    Rejected {
+        reason: Rejection,
+        detail: String,
+    },
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Rejected {
     pub file: String,
     pub reason: Rejection,
@@ -164,59 +185,85 @@ pub fn category(root: &Path, file: &Path, categories: &BTreeMap<String, String>,
     }
 }
 
-/// Every cut-out under `root`, judged in parallel (in path order).
+/// Every cut-out under `root`, judged in parallel (in path order), through the cache in
+/// `dataset`; also how many verdicts came from the cache.
 pub fn load_cutouts(
+    dataset: &Path,
     root: &Path,
     f: &FilterConfig,
     categories: &BTreeMap<String, String>,
     default_category: &str,
-) -> Result<(Vec<Cutout>, Vec<Rejected>)> {
-    use rayon::prelude::*;
+) -> Result<(Vec<Cutout>, Vec<Rejected>, usize)> {
     let files = find_images(root, &CUTOUT_EXTENSIONS)?;
     if files.is_empty() {
         bail!("no cut-outs (.png or .webp) under {}", root.display());
     }
-    // Per file: its size when accepted, else why not.
-    type Judged = std::result::Result<(u32, u32), (Rejection, String)>;
-    let judged: Vec<(PathBuf, Judged)> = files
-        .into_par_iter()
-        .map(|p| {
-            let r = match decode(&p) {
-                Ok(img) => judge(img, f).map(|rgba| (rgba.width(), rgba.height())),
-                Err(e) => Err((Rejection::Unreadable, format!("{e:#}"))),
-            };
-            (p, r)
-        })
-        .collect();
+    let settings = serde_json::to_value(f).expect("filters serialize");
+    let judged = judge_all(dataset, "cutouts", root, &settings, files, |p| match decode(p) {
+        Ok(img) => match judge(img, f) {
+            Ok(rgba) => Verdict::Accepted { width: rgba.width(), height: rgba.height() },
+            Err((reason, detail)) => Verdict::Rejected { reason, detail },
+        },
+        Err(e) => Verdict::Rejected { reason: Rejection::Unreadable, detail: format!("{e:#}") },
+    })?;
     let mut ok = vec![];
     let mut rejected = vec![];
-    for (p, r) in judged {
-        match r {
-            Ok((width, height)) => ok.push(Cutout { category: category(root, &p, categories, default_category), file: p, width, height }),
-            Err((reason, detail)) => rejected.push(Rejected { file: p.display().to_string(), reason, detail }),
+    for (p, v) in judged.verdicts {
+        match v {
+            Verdict::Accepted { width, height } => {
+                ok.push(Cutout { category: category(root, &p, categories, default_category), file: p, width, height })
+            }
+            Verdict::Rejected { reason, detail } => rejected.push(Rejected { file: p.display().to_string(), reason, detail }),
         }
     }
-    Ok((ok, rejected))
+    Ok((ok, rejected, judged.cached))
 }
 
-/// Every background under `root`, each checked to be a readable, non-empty image (header only).
-pub fn find_backgrounds(root: &Path) -> Result<Vec<PathBuf>> {
+/// Every background under `root`, checked without decoding: a readable header, a non-zero
+/// size no larger than `filter.max_background_megapixels`, a complete file. Through the cache
+/// in `dataset`; the usable ones, the rejected ones, how many verdicts came from the cache.
+pub fn load_backgrounds(dataset: &Path, root: &Path, f: &FilterConfig) -> Result<(Vec<PathBuf>, Vec<Rejected>, usize)> {
     let files = find_images(root, &BACKGROUND_EXTENSIONS)?;
     if files.is_empty() {
         bail!("no background photos (.jpg, .png, .webp) under {}", root.display());
     }
-    for p in &files {
-        let dims = image::ImageReader::open(p)
-            .with_context(|| format!("opening background {}", p.display()))?
-            .with_guessed_format()
-            .with_context(|| format!("reading background {}", p.display()))?
-            .into_dimensions()
-            .with_context(|| format!("background {} is not a readable image", p.display()))?;
-        if dims.0 == 0 || dims.1 == 0 {
-            bail!("background {} is an empty (zero-size) image", p.display());
+    let settings = serde_json::json!({ "max_background_megapixels": f.max_background_megapixels });
+    let judged = judge_all(dataset, "backgrounds", root, &settings, files, |p| judge_background(p, f.max_background_megapixels))?;
+    let (mut ok, mut rejected) = (vec![], vec![]);
+    for (p, v) in judged.verdicts {
+        match v {
+            Verdict::Accepted { .. } => ok.push(p),
+            Verdict::Rejected { reason, detail } => rejected.push(Rejected { file: p.display().to_string(), reason, detail }),
         }
     }
-    Ok(files)
+    Ok((ok, rejected, judged.cached))
+}
+
+fn judge_background(p: &Path, max_megapixels: f64) -> Verdict {
+    let reject = |reason, detail: String| Verdict::Rejected { reason, detail };
+    let dims = image::ImageReader::open(p)
+        .map_err(anyhow::Error::from)
+        .and_then(|r| r.with_guessed_format().map_err(anyhow::Error::from))
+        .and_then(|r| r.into_dimensions().map_err(anyhow::Error::from));
+    let (w, h) = match dims {
+        Ok(d) => d,
+        Err(e) => return reject(Rejection::Unreadable, format!("not a readable image: {e:#}")),
+    };
+    if w == 0 || h == 0 {
+        return reject(Rejection::Unreadable, format!("an empty ({w}×{h}) image"));
+    }
+    let megapixels = w as f64 * h as f64 / 1e6;
+    if megapixels > max_megapixels {
+        return reject(
+            Rejection::TooLarge,
+            format!("{w}×{h} is {megapixels:.0} MP, above filter.max_background_megapixels = {max_megapixels}"),
+        );
+    }
+    match crate::io::codec::truncation(p) {
+        Ok(None) => Verdict::Accepted { width: w, height: h },
+        Ok(Some(why)) => reject(Rejection::Truncated, why),
+        Err(e) => reject(Rejection::Unreadable, format!("{e:#}")),
+    }
 }
 
 /// A background decoded to RGB.

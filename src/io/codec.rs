@@ -156,6 +156,41 @@ pub fn read_mask(path: &Path) -> Result<(u32, u32, Vec<u16>)> {
     Ok((luma.width(), luma.height(), luma.into_raw()))
 }
 
+/// Why an image file is cut short, if it is: a JPEG without its end-of-image marker, a PNG
+/// without its IEND chunk, a WebP shorter than its RIFF header says. Decoders fill what is
+/// missing of such files with grey without a word, so they are caught here, by the bytes.
+/// Other formats: `None`.
+pub fn truncation(path: &Path) -> Result<Option<String>> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let len = f.metadata().with_context(|| format!("reading {}", path.display()))?.len();
+    let mut head = [0u8; 12];
+    let n = f.read(&mut head).with_context(|| format!("reading {}", path.display()))?;
+    let head = &head[..n];
+    let tail_len = len.min(64);
+    let mut tail = vec![0u8; tail_len as usize];
+    f.seek(SeekFrom::End(-(tail_len as i64)))
+        .and_then(|_| f.read_exact(&mut tail))
+        .with_context(|| format!("reading {}", path.display()))?;
+    let what = |s: &str| Ok(Some(format!("{} is truncated: {s}", path.display())));
+    if head.starts_with(&[0xFF, 0xD8]) {
+        // Encoders may pad after the marker; it must be among the last bytes.
+        if !tail.windows(2).any(|w| w == [0xFF, 0xD9]) {
+            return what("the JPEG has no end-of-image marker (FFD9)");
+        }
+    } else if head.starts_with(b"\x89PNG\r\n\x1a\n") {
+        if !tail.ends_with(&[0x49, 0x45, 0x4E, 0x44, 0xAE, 0x42, 0x60, 0x82]) {
+            return what("the PNG does not end with its IEND chunk");
+        }
+    } else if head.len() == 12 && head.starts_with(b"RIFF") && &head[8..12] == b"WEBP" {
+        let riff = u32::from_le_bytes([head[4], head[5], head[6], head[7]]) as u64 + 8;
+        if len < riff {
+            return what(&format!("the WebP's RIFF header says {riff} bytes, the file has {len}"));
+        }
+    }
+    Ok(None)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -186,5 +221,22 @@ mod tests {
         assert_eq!(read_mask(&p).unwrap().2, ids);
         // No temporary file is left behind.
         assert!(std::fs::read_dir(dir.path()).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".partial")));
+    }
+
+    #[test]
+    fn truncated_jpegs_and_pngs_are_caught() {
+        let dir = tempfile::tempdir().unwrap();
+        let rgb: Vec<u8> = (0..32 * 24 * 3).map(|i| (i % 251) as u8).collect();
+        for (name, bytes) in [
+            ("a.jpg", encode_rgb(&rgb, 32, 24, RgbFormat::Jpeg, 90).unwrap()),
+            ("a.png", encode_rgb(&rgb, 32, 24, RgbFormat::Png, 90).unwrap()),
+        ] {
+            let p = dir.path().join(name);
+            std::fs::write(&p, &bytes).unwrap();
+            assert_eq!(truncation(&p).unwrap(), None, "{name} whole");
+            std::fs::write(&p, &bytes[..bytes.len() * 2 / 3]).unwrap();
+            let why = truncation(&p).unwrap().expect("cut short");
+            assert!(why.contains(name) && why.contains("truncated"), "{why}");
+        }
     }
 }

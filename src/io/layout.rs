@@ -26,9 +26,15 @@ pub const DEPTH_SUFFIX: &str = ".depth.exr";
 /// Folder of the Objectron export, relative to the dataset.
 pub const OBJECTRON_DIR: &str = "objectron";
 
+/// The folder of one sequence's frames, relative to the dataset (`/`-separated, as journals
+/// and labels record paths).
+pub fn sequence_path(scene: &str, sequence: &str) -> String {
+    format!("{scene}/{sequence}")
+}
+
 /// The folder of one sequence's frames.
 pub fn sequence_dir(dataset: &Path, scene: &str, sequence: &str) -> PathBuf {
-    dataset.join(scene).join(sequence)
+    dataset.join(sequence_path(scene, sequence))
 }
 
 /// The stem every file of frame (or composite) `index` starts with: the index, zero-padded to 6 digits.

@@ -5,6 +5,7 @@
 use crate::config::OutputConfig;
 use crate::io::codec::{encode_depth, encode_mask, encode_nocs, encode_npy, encode_rgb};
 use crate::io::fs::write_atomic;
+use crate::io::journal::FileRecord;
 use crate::io::layout::FrameFiles;
 use crate::products::{mobilepose::NUM_OFFSETS, FrameProducts};
 use crate::render::RenderOutput;
@@ -19,41 +20,37 @@ pub struct WriteTimes {
     pub write_ms: f64,
 }
 
-/// Encodes and writes the frame into its sequence folder `dir`.
+/// Encodes and writes the frame into its sequence folder `dataset/rel_dir`; the records of
+/// the files written (paths relative to the dataset), for the journal.
 pub fn write_frame(
-    dir: &Path,
+    dataset: &Path,
+    rel_dir: &str,
     files: &FrameFiles,
     products: &FrameProducts,
     render: &RenderOutput,
     cfg: &OutputConfig,
-) -> Result<WriteTimes> {
+) -> Result<(WriteTimes, Vec<FileRecord>)> {
     let (w, h) = (render.width, render.height);
     let t0 = Instant::now();
-    let rgb = encode_rgb(&products.rgb, w, h, cfg.rgb_format, products.jpeg_quality.unwrap_or(cfg.jpeg_quality))?;
-    let mask = encode_mask(&render.ids, w, h)?;
-    let nocs = encode_nocs(&render.nocs, w, h, cfg.exr_compression)?;
-    let depth = encode_depth(&render.depth, w, h, cfg.exr_compression)?;
-    let json = serde_json::to_vec_pretty(&products.labels).context("serializing labels")?;
-    let targets = match &products.targets {
-        None => None,
-        Some(t) => Some([
-            encode_npy(&t.heatmap, &[t.rows as u64, t.cols as u64])?,
-            encode_npy(&t.offsets, &[t.rows as u64, t.cols as u64, NUM_OFFSETS as u64])?,
-            encode_npy(&t.shape, &[t.shape_rows as u64, t.shape_cols as u64, 4])?,
-        ]),
-    };
-    let t1 = Instant::now();
-    write_atomic(&dir.join(files.rgb(cfg.rgb_format)), &rgb)?;
-    write_atomic(&dir.join(&files.mask), &mask)?;
-    write_atomic(&dir.join(&files.nocs), &nocs)?;
-    write_atomic(&dir.join(&files.depth), &depth)?;
-    if let Some([heatmap, offsets, shape]) = targets {
-        write_atomic(&dir.join(&files.heatmap), &heatmap)?;
-        write_atomic(&dir.join(&files.offsets), &offsets)?;
-        write_atomic(&dir.join(&files.shape), &shape)?;
+    let mut out: Vec<(String, Vec<u8>)> = vec![
+        (files.rgb(cfg.rgb_format), encode_rgb(&products.rgb, w, h, cfg.rgb_format, products.jpeg_quality.unwrap_or(cfg.jpeg_quality))?),
+        (files.mask.clone(), encode_mask(&render.ids, w, h)?),
+        (files.nocs.clone(), encode_nocs(&render.nocs, w, h, cfg.exr_compression)?),
+        (files.depth.clone(), encode_depth(&render.depth, w, h, cfg.exr_compression)?),
+    ];
+    if let Some(t) = &products.targets {
+        out.push((files.heatmap.clone(), encode_npy(&t.heatmap, &[t.rows as u64, t.cols as u64])?));
+        out.push((files.offsets.clone(), encode_npy(&t.offsets, &[t.rows as u64, t.cols as u64, NUM_OFFSETS as u64])?));
+        out.push((files.shape.clone(), encode_npy(&t.shape, &[t.shape_rows as u64, t.shape_cols as u64, 4])?));
     }
     // Labels last: a frame with labels has all its files.
-    write_atomic(&dir.join(&files.labels), &json)?;
+    out.push((files.labels.clone(), serde_json::to_vec_pretty(&products.labels).context("serializing labels")?));
+    let records: Vec<FileRecord> = out.iter().map(|(name, bytes)| FileRecord::of(format!("{rel_dir}/{name}"), bytes)).collect();
+    let t1 = Instant::now();
+    let dir = dataset.join(rel_dir);
+    for (name, bytes) in &out {
+        write_atomic(&dir.join(name), bytes)?;
+    }
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
-    Ok(WriteTimes { encode_ms: ms(t0, t1), write_ms: ms(t1, Instant::now()) })
+    Ok((WriteTimes { encode_ms: ms(t0, t1), write_ms: ms(t1, Instant::now()) }, records))
 }

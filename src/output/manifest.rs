@@ -1,6 +1,8 @@
 //! `manifest.json`: what made the dataset (resolved config, seed, tool version, adapter),
-//! what it holds (counts, scenes, meshes) and whose data it derives from (attributions).
-//! It is written last: a dataset without one did not finish.
+//! what it holds (counts, scenes, meshes, sequences) and whose data it derives from
+//! (attributions). It is assembled from the journals once every unit is done (by `merge`, or
+//! at the end of a one-process run), and written last: a dataset without one did not finish.
+//! The journals carry what it needs: [`RunInputs`] in each header, a [`SequenceUnit`] per line.
 
 use crate::assets::{CanonicalFrame, MeshAsset};
 use crate::config::Config;
@@ -10,10 +12,10 @@ use crate::render::AdapterReport;
 use crate::scene::Scene;
 use serde::{Deserialize, Serialize};
 
-#[derive(Serialize)]
+#[derive(Serialize, Deserialize)]
 pub struct Manifest {
-    pub tool: &'static str,
-    pub version: &'static str,
+    pub tool: String,
+    pub version: String,
     pub seed: u64,
     pub config: Config,
     pub adapter: AdapterReport,
@@ -38,7 +40,7 @@ pub struct ObjectronSummary {
     pub tfrecords: Vec<String>,
 }
 
-#[derive(Serialize, Default, Clone, Copy)]
+#[derive(Serialize, Deserialize, Default, Clone, Copy)]
 pub struct Counts {
     pub sequences: usize,
     pub frames: usize,
@@ -48,7 +50,7 @@ pub struct Counts {
     pub placed_objects: usize,
 }
 
-#[derive(Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SceneInfo {
     pub name: String,
     pub path: String,
@@ -60,7 +62,7 @@ pub struct SceneInfo {
     pub environment: Option<String>,
 }
 
-#[derive(Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct MeshInfo {
     pub id: String,
     pub path: String,
@@ -73,7 +75,7 @@ pub struct MeshInfo {
     pub warnings: Vec<String>,
 }
 
-#[derive(Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SequenceInfo {
     pub scene: String,
     pub sequence: String,
@@ -83,7 +85,7 @@ pub struct SequenceInfo {
     pub objects: Vec<PlacedInfo>,
 }
 
-#[derive(Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PlacedInfo {
     pub id: u16,
     pub mesh: String,
@@ -96,21 +98,23 @@ pub struct PlacedInfo {
     pub material: crate::render::MaterialJitter,
 }
 
-impl Manifest {
-    /// The manifest of a finished job whose frames labelled `objects` object instances.
-    pub fn of_job(job: &Job, adapter: AdapterReport, objects: usize) -> Manifest {
-        Manifest {
-            tool: "arsynth",
-            version: env!("CARGO_PKG_VERSION"),
-            seed: job.config.seed,
-            config: job.config.clone(),
+/// What every shard knows of a run's inputs (each loads them all), in its journal's header.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunInputs {
+    pub adapter: AdapterReport,
+    pub scenes: Vec<SceneInfo>,
+    pub meshes: Vec<MeshInfo>,
+    pub attributions: Vec<String>,
+    /// Warnings of loading the inputs …
+    pub warnings: Vec<String>,
+    /// … and of loading the environment maps.
+    pub environment_warnings: Vec<String>,
+}
+
+impl RunInputs {
+    pub fn of(job: &Job, adapter: AdapterReport) -> RunInputs {
+        RunInputs {
             adapter,
-            counts: Counts {
-                sequences: job.sequences.len(),
-                frames: job.frame_count(),
-                objects,
-                placed_objects: job.sequences.iter().map(|p| p.objects.len()).sum(),
-            },
             scenes: job
                 .scenes
                 .iter()
@@ -118,16 +122,70 @@ impl Manifest {
                 .map(|(s, e)| SceneInfo::of(s, e.as_ref().map(|e| e.env.path.as_path())))
                 .collect(),
             meshes: job.meshes.iter().map(MeshInfo::of).collect(),
-            sequences: job.sequences.iter().map(|p| SequenceInfo::of(job, p)).collect(),
             attributions: attributions(&job.scenes, &job.meshes),
             warnings: job.warnings.clone(),
+            environment_warnings: job.environment_warnings.clone(),
+        }
+    }
+}
+
+/// What a journal line holds of a finished sequence.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SequenceUnit {
+    pub sequence: SequenceInfo,
+    /// Labelled object instances over its frames.
+    pub objects: usize,
+    /// Its placement warnings.
+    pub warnings: Vec<String>,
+}
+
+impl SequenceUnit {
+    pub fn of(job: &Job, plan: &SequencePlan, objects: usize) -> SequenceUnit {
+        SequenceUnit { sequence: SequenceInfo::of(job, plan), objects, warnings: plan.warnings.clone() }
+    }
+}
+
+impl Manifest {
+    /// The manifest of a finished dataset: its config, the inputs as `shards[0]` saw them
+    /// (`shards`: every shard's, in journal order), its units in order.
+    pub fn assemble(config: Config, shards: &[RunInputs], units: &[SequenceUnit]) -> Manifest {
+        let inputs = &shards[0];
+        let mut warnings = inputs.warnings.clone();
+        warnings.extend(units.iter().flat_map(|u| u.warnings.iter().cloned()));
+        warnings.extend(inputs.environment_warnings.iter().cloned());
+        if shards.iter().any(|s| s.adapter != inputs.adapter) {
+            let all: Vec<String> = shards.iter().map(|s| format!("{} ({})", s.adapter.name, s.adapter.backend)).collect();
+            warnings.push(format!(
+                "shards rendered with different adapters ({}); frames from different adapters may differ in their last bits",
+                all.join(", ")
+            ));
+        }
+        // The dataset is where the manifest is: its `out` is itself.
+        let config = Config { out: ".".into(), ..config };
+        Manifest {
+            tool: "arsynth".into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            seed: config.seed,
+            config,
+            adapter: inputs.adapter.clone(),
+            counts: Counts {
+                sequences: units.len(),
+                frames: units.iter().map(|u| u.sequence.frames).sum(),
+                objects: units.iter().map(|u| u.objects).sum(),
+                placed_objects: units.iter().map(|u| u.sequence.objects.len()).sum(),
+            },
+            scenes: inputs.scenes.clone(),
+            meshes: inputs.meshes.clone(),
+            sequences: units.iter().map(|u| u.sequence.clone()).collect(),
+            attributions: inputs.attributions.clone(),
+            warnings,
             objectron: None,
         }
     }
 }
 
 impl SequenceInfo {
-    fn of(job: &Job, p: &SequencePlan) -> SequenceInfo {
+    pub fn of(job: &Job, p: &SequencePlan) -> SequenceInfo {
         SequenceInfo {
             scene: job.scene_of(p).name.clone(),
             sequence: p.name.clone(),

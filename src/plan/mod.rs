@@ -28,14 +28,33 @@ pub struct Job {
     pub config: Config,
     pub scenes: Vec<Scene>,
     pub meshes: Vec<MeshAsset>,
+    /// The planned sequences (all of the dataset's, or one shard's), in unit order.
     pub sequences: Vec<SequencePlan>,
     /// Per scene: its environment map (the config's wins over the scene's), if any.
     pub environments: Vec<Option<Arc<PreparedEnvironment>>>,
+    /// Warnings of loading the inputs; each sequence has its own placement warnings.
     pub warnings: Vec<String>,
+    /// Warnings of loading the environment maps.
+    pub environment_warnings: Vec<String>,
     pub placement_ms: f64,
 }
 
+/// One unit of work, a sequence: scene `scene`'s sequence number `sequence`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct UnitRef {
+    pub scene: usize,
+    pub sequence: usize,
+}
+
+/// The dataset's units in order: every scene's sequences, scene by scene. A unit's files
+/// depend only on the config, the seed and the unit.
+pub fn units(config: &Config, scenes: &[Scene]) -> Vec<UnitRef> {
+    (0..scenes.len()).flat_map(|scene| (0..config.sequences.per_scene).map(move |sequence| UnitRef { scene, sequence })).collect()
+}
+
 pub struct SequencePlan {
+    /// Its unit index in the dataset.
+    pub unit: usize,
     pub scene: usize,
     /// Index of the sequence within its scene (the rng streams' key).
     pub sequence: usize,
@@ -45,6 +64,8 @@ pub struct SequencePlan {
     pub objects: Vec<PlacedObject>,
     /// Per object: its material variation (constant through the sequence).
     pub materials: Vec<MaterialJitter>,
+    /// What placing its objects had to say (objects that did not fit).
+    pub warnings: Vec<String>,
 }
 
 /// One frame of the job: its sequence (index into [`Job::sequences`]), its index within the
@@ -79,48 +100,56 @@ impl Job {
 }
 
 /// Chooses the frames and places the objects of every sequence.
-pub fn plan(config: Config, scenes: Vec<Scene>, meshes: Vec<MeshAsset>, mut warnings: Vec<String>) -> Result<Job> {
-    let t0 = Instant::now();
-    let mut sequences = Vec::new();
-    for (si, scene) in scenes.iter().enumerate() {
-        for s in 0..config.sequences.per_scene {
-            sequences.push(plan_sequence(&config, si, scene, s, &meshes, &mut warnings)?);
-        }
-    }
-    let environments = load::environments(&config, &scenes, &mut warnings)?;
-    let placement_ms = t0.elapsed().as_secs_f64() * 1e3;
-    Ok(Job { config, scenes, meshes, sequences, environments, warnings, placement_ms })
+pub fn plan(config: Config, scenes: Vec<Scene>, meshes: Vec<MeshAsset>, warnings: Vec<String>) -> Result<Job> {
+    let all: Vec<usize> = (0..units(&config, &scenes).len()).collect();
+    plan_units(config, scenes, meshes, warnings, &all)
 }
 
-/// Sequence `s` of scene `si`: a run of its (strided) frames, the objects placed on its
-/// planes, their materials.
-fn plan_sequence(
-    config: &Config,
-    si: usize,
-    scene: &Scene,
-    s: usize,
-    meshes: &[MeshAsset],
-    warnings: &mut Vec<String>,
-) -> Result<SequencePlan> {
+/// Chooses the frames and places the objects of the sequences `selected` (unit indices, in
+/// order), as [`plan`] would have for them.
+pub fn plan_units(config: Config, scenes: Vec<Scene>, meshes: Vec<MeshAsset>, warnings: Vec<String>, selected: &[usize]) -> Result<Job> {
+    let t0 = Instant::now();
+    let all = units(&config, &scenes);
+    let mut sequences = Vec::new();
+    for &unit in selected {
+        let u = all[unit];
+        sequences.push(plan_sequence(&config, (u, unit), &scenes[u.scene], &meshes)?);
+    }
+    let mut environment_warnings = Vec::new();
+    let environments = load::environments(&config, &scenes, &mut environment_warnings)?;
+    let placement_ms = t0.elapsed().as_secs_f64() * 1e3;
+    Ok(Job { config, scenes, meshes, sequences, environments, warnings, environment_warnings, placement_ms })
+}
+
+/// The scene frames sequence `s` of `scene` renders: a run of its (strided) frames.
+pub fn sequence_frames(config: &Config, scene: &Scene, s: usize) -> Vec<usize> {
     let strided: Vec<usize> = (0..scene.frames.len()).step_by(config.sequences.stride).collect();
-    let name = sequence_name(s);
     let mut frame_rng = rng::stream(config.seed, &scene.name, s, None, "frames");
     let n = config.sequences.frames;
-    let frames = if n == 0 || n >= strided.len() {
+    if n == 0 || n >= strided.len() {
         strided
     } else {
         let start = frame_rng.random_range(0..=strided.len() - n);
         strided[start..start + n].to_vec()
-    };
+    }
+}
+
+/// A sequence (`u`, unit `unit`): its frames, the objects placed on its scene's planes,
+/// their materials.
+fn plan_sequence(config: &Config, (u, unit): (UnitRef, usize), scene: &Scene, meshes: &[MeshAsset]) -> Result<SequencePlan> {
+    let (si, s) = (u.scene, u.sequence);
+    let name = sequence_name(s);
+    let frames = sequence_frames(config, scene, s);
+    let mut warnings = Vec::new();
     let mut place_rng = rng::stream(config.seed, &scene.name, s, None, "placement");
     let [lo, hi] = config.sequences.objects;
     let count = place_rng.random_range(lo..=hi);
     let weights: Vec<f64> = config.meshes.iter().map(|m| m.weight).collect();
     let request = PlacementRequest { scene, frames: &frames, meshes, weights: &weights, count, config: &config.placement };
-    let objects = place(&request, &mut place_rng, warnings).with_context(|| format!("placing objects for {}/{name}", scene.name))?;
+    let objects = place(&request, &mut place_rng, &mut warnings).with_context(|| format!("placing objects for {}/{name}", scene.name))?;
     let mut material_rng = rng::stream(config.seed, &scene.name, s, None, "materials");
     let materials = objects.iter().map(|_| material_jitter(&config.materials, &mut material_rng)).collect();
-    Ok(SequencePlan { scene: si, sequence: s, name, frames, objects, materials })
+    Ok(SequencePlan { unit, scene: si, sequence: s, name, frames, objects, materials, warnings })
 }
 
 fn material_jitter(cfg: &MaterialConfig, rng: &mut impl Rng) -> MaterialJitter {

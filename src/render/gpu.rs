@@ -1,10 +1,10 @@
 //! The wgpu device: every backend requested, Vulkan preferred, a clear error when none exists.
 
 use anyhow::{anyhow, bail, Context, Result};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// What the manifest and logs say about the adapter.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AdapterReport {
     pub name: String,
     pub backend: String,

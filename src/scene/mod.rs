@@ -216,10 +216,7 @@ impl Scene {
         let mut frames = Vec::with_capacity(file.frames.len());
         for (i, f) in file.frames.iter().enumerate() {
             let image = dir.join(&f.image);
-            let (w, h) = image::image_dimensions(&image).with_context(|| format!("frame {i}: cannot read image {}", image.display()))?;
-            if w == 0 || h == 0 {
-                bail!("frame {i}: image {} has zero size", image.display());
-            }
+            let (w, h) = frame_image_size(&image).with_context(|| format!("frame {i}"))?;
             match &size {
                 None => size = Some((w, h, image.clone())),
                 Some((w0, h0, first)) if (*w0, *h0) != (w, h) => bail!(
@@ -267,6 +264,19 @@ impl Scene {
     pub fn horizontal_planes(&self) -> impl Iterator<Item = &Plane> {
         self.planes.iter().filter(|p| p.alignment == Alignment::Horizontal)
     }
+}
+
+/// A frame image's size, checked: readable, not empty, not cut short (decoders would fill the
+/// missing part with grey and shoes would be composited onto it).
+fn frame_image_size(image: &Path) -> Result<(u32, u32)> {
+    let (w, h) = image::image_dimensions(image).with_context(|| format!("cannot read image {}", image.display()))?;
+    if w == 0 || h == 0 {
+        bail!("image {} has zero size", image.display());
+    }
+    if let Some(why) = crate::io::codec::truncation(image)? {
+        bail!("{why}; re-extract the frame (e.g. with ffmpeg) or drop it from scene.json");
+    }
+    Ok((w, h))
 }
 
 fn validate_light(l: &LightEstimate) -> Result<()> {

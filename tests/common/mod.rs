@@ -89,6 +89,24 @@ pub fn files_under(dir: &Path) -> Vec<PathBuf> {
     files
 }
 
+/// Every file of a dataset but its bookkeeping (`.arsynth/`: journals naming their shard and
+/// folder, caches holding input file times), in path order: what two runs of one config must
+/// write byte for byte.
+pub fn dataset_files(dir: &Path) -> Vec<PathBuf> {
+    files_under(dir).into_iter().filter(|p| !p.strip_prefix(dir).unwrap().starts_with(".arsynth")).collect()
+}
+
+/// Every dataset file (not the bookkeeping) of `a` and `b` is byte-identical.
+pub fn assert_same_dataset(a: &Path, b: &Path) {
+    let (fa, fb) = (dataset_files(a), dataset_files(b));
+    let names = |f: &[PathBuf], root: &Path| f.iter().map(|p| p.strip_prefix(root).unwrap().to_path_buf()).collect::<Vec<_>>();
+    assert_eq!(names(&fa, a), names(&fb, b), "{} and {} hold different files", a.display(), b.display());
+    assert!(fa.len() > 5, "{} holds only {} files", a.display(), fa.len());
+    for (x, y) in fa.iter().zip(&fb) {
+        assert!(std::fs::read(x).unwrap() == std::fs::read(y).unwrap(), "{} differs from {}", x.display(), y.display());
+    }
+}
+
 /// Every frame of a dataset, in path order.
 pub fn frames(out: &Path) -> Vec<FrameData> {
     let label_files: Vec<PathBuf> = files_under(out).into_iter().filter(|p| p.to_string_lossy().ends_with(".labels.json")).collect();
@@ -209,6 +227,41 @@ pub fn check_nocs_and_depth(out: &Path) {
 pub fn require_python(modules: &str, install: &str) {
     let ok = Command::new("python3").args(["-c", &format!("import {modules}")]).output().map(|o| o.status.success()).unwrap_or(false);
     assert!(ok, "this test needs python3 with {modules} ({install})");
+}
+
+/// Synthetic-2D inputs the project makes itself: two categories of cut-outs, a distractor,
+/// two backgrounds (cut-outs, distractors, backgrounds folders).
+pub fn composite_inputs(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    let cut = dir.join("cutouts");
+    write_cutout(&cut.join("sneakers/a.png"), 160, 90, [30, 60, 200]);
+    write_cutout(&cut.join("sneakers/b.png"), 120, 110, [200, 60, 30]);
+    write_cutout(&cut.join("boots/c.png"), 90, 140, [90, 160, 40]);
+    let dis = dir.join("distractors");
+    write_cutout(&dis.join("mug.png"), 80, 80, [230, 230, 230]);
+    let bg = dir.join("backgrounds");
+    write_background(&bg.join("one.png"), 800, 600);
+    write_background(&bg.join("nested/two.png"), 500, 700);
+    (cut, dis, bg)
+}
+
+/// A soft-edged elliptical cut-out with a striped texture, as PNG with alpha.
+pub fn write_cutout(path: &Path, w: u32, h: u32, tint: [u8; 3]) {
+    let img = image::RgbaImage::from_fn(w, h, |x, y| {
+        let (dx, dy) = ((x as f64 + 0.5) / w as f64 - 0.5, (y as f64 + 0.5) / h as f64 - 0.5);
+        let r = (dx * dx / 0.16 + dy * dy / 0.12).sqrt();
+        let a = ((1.0 - r) * 12.0).clamp(0.0, 1.0);
+        let stripe = if (x / 6 + y / 9) % 2 == 0 { 40 } else { 0 };
+        image::Rgba([tint[0].saturating_add(stripe), tint[1], tint[2].saturating_sub(stripe), (a * 255.0).round() as u8])
+    });
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    img.save(path).unwrap();
+}
+
+/// A smooth synthetic background photo.
+pub fn write_background(path: &Path, w: u32, h: u32) {
+    let img = image::RgbImage::from_fn(w, h, |x, y| image::Rgb([(x % 256) as u8, (y % 256) as u8, ((x + y) % 200) as u8]));
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    img.save(path).unwrap();
 }
 
 /// Runs `python3 script args…`, panicking with its output on failure.

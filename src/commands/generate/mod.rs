@@ -1,21 +1,30 @@
-//! `arsynth generate`, the Synthetic-3D job: load and validate every input, plan the
-//! sequences, stream the frames (`scheduler`) through the renderers (`renderers`), then write
-//! the Objectron export if asked for and the manifest last.
+//! `arsynth generate`, the Synthetic-3D job. A dataset is an ordered list of units, one per
+//! sequence; this process makes the units of its shard (`--shard I/N` or the array job's
+//! environment) that no journal records as finished (`dataset`), streaming their frames
+//! (`scheduler`) through the renderers and journaling each finished sequence. A one-process
+//! run then merges (the manifest, the Objectron export); shards are merged by `arsynth merge`.
 
+mod dataset;
 mod scheduler;
 
 use crate::config::{Config, TargetsKind};
-use crate::io::fs::{ensure_writable_dir, folder_size, write_atomic};
+use crate::io::fs::{ensure_writable_dir, folder_size};
+use crate::io::journal::{Header, Journal, UnitRecord};
 use crate::io::layout::{sequence_dir, MANIFEST_FILE};
-use crate::output::manifest::Manifest;
-use crate::output::objectron;
-use crate::plan::{self, load, Job};
+use crate::output::manifest::RunInputs;
+use crate::plan::{self, load, Job, UnitRef};
 use crate::render::GpuContext;
 use crate::rendering::Renderers;
+use crate::scene::Scene;
+use crate::shard::{self, Shard};
+use crate::signals::StopFlag;
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
+
+/// The journal kind of a Synthetic-3D dataset.
+pub const KIND: &str = crate::io::journal::GENERATE_KIND;
 
 /// The command line's choices; each `Some` overrides the config.
 #[derive(Clone, Debug, Default)]
@@ -29,6 +38,14 @@ pub struct GenerateOptions {
     /// Also write the Objectron export.
     pub objectron: bool,
     pub progress: bool,
+    /// This process's shard; `None`: from the environment, else the whole dataset.
+    pub shard: Option<Shard>,
+    /// The shard count for engines that give only an index (Kubernetes Indexed Jobs).
+    pub shards: Option<usize>,
+    /// Only say how many units and frames the dataset and this shard have.
+    pub dry_run: bool,
+    /// Replace a dataset made with another config (or tool version) in the folder.
+    pub overwrite: bool,
 }
 
 impl GenerateOptions {
@@ -65,19 +82,45 @@ pub struct StageTimes {
     pub write: f64,
 }
 
+/// What a run did.
 #[derive(Clone, Debug)]
 pub struct Summary {
     pub out: PathBuf,
+    pub shard: Shard,
+    /// Frames and sequences written by this run.
     pub frames: usize,
+    pub sequences: usize,
+    /// Sequences of this shard an earlier run had finished.
+    pub skipped: usize,
     pub objects: usize,
     pub seconds: f64,
     pub bytes: u64,
     pub adapter: String,
     pub placement_ms: f64,
     pub stages: StageTimes,
+    /// What the merge said, when this run merged.
+    pub merged: Option<String>,
 }
 
 impl Summary {
+    /// A run that found nothing left to do.
+    fn nothing(out: &Path, shard: Shard) -> Summary {
+        Summary {
+            out: out.to_path_buf(),
+            shard,
+            frames: 0,
+            sequences: 0,
+            skipped: 0,
+            objects: 0,
+            seconds: 0.0,
+            bytes: folder_size(out),
+            adapter: "none (nothing to render)".into(),
+            placement_ms: 0.0,
+            stages: StageTimes::default(),
+            merged: None,
+        }
+    }
+
     pub fn fps(&self) -> f64 {
         self.frames as f64 / self.seconds.max(1e-9)
     }
@@ -89,76 +132,140 @@ impl std::fmt::Display for Summary {
         let size = if mb >= 1024.0 { format!("{:.2} GiB", mb / 1024.0) } else { format!("{mb:.1} MiB") };
         write!(
             f,
-            "wrote {} frames, {} labelled objects to {} in {:.1} s ({:.1} frames/s), {size}; adapter {}",
+            "wrote {} frames ({} sequence{}), {} labelled objects to {} in {:.1} s ({:.1} frames/s), {size}; adapter {}",
             self.frames,
+            self.sequences,
+            if self.sequences == 1 { "" } else { "s" },
             self.objects,
             self.out.display(),
             self.seconds,
             self.fps(),
             self.adapter
-        )
+        )?;
+        if self.skipped > 0 {
+            write!(f, "; {} sequences were already finished and checked, so skipped", self.skipped)?;
+        }
+        match &self.merged {
+            Some(m) => write!(f, "\n{m}"),
+            None => write!(f, "\nshard {} done; run `arsynth merge {}` once every shard has finished", self.shard, self.out.display()),
+        }
     }
 }
 
-/// The whole command: config, inputs (warnings on stderr), plan, run; the summary.
+/// The whole command: config, shard, inputs (warnings on stderr), what earlier runs
+/// finished, plan, run, and for a one-process run the merge; the summary.
 pub fn command(opts: &GenerateOptions) -> Result<String> {
     let config = opts.config()?;
-    let out = config.out.clone();
-    ensure_writable_dir(&out)?;
+    let resolved = shard::resolve(opts.shard, opts.shards, |k| std::env::var(k).ok())?;
+    eprintln!("shard {} ({})", resolved.shard, resolved.source);
     let inputs = load::inputs(&config)?;
     for w in &inputs.warnings {
         eprintln!("warning: {w}");
     }
-    let job = plan::plan(config, inputs.scenes, inputs.meshes, inputs.warnings)?;
-    Ok(run(job, &out, opts.progress)?.to_string())
+    let units = plan::units(&config, &inputs.scenes);
+    if opts.dry_run {
+        return Ok(dry_run(&config, &inputs.scenes, &units, resolved.shard));
+    }
+    let out = config.out.clone();
+    ensure_writable_dir(&out)?;
+    let stop = StopFlag::on_signals().context("installing the SIGTERM handler")?;
+    let prior = dataset::prepare(&out, &config, opts.overwrite, resolved.shard)?;
+    for note in &prior.notes {
+        eprintln!("note: {note}");
+    }
+    let todo: Vec<usize> = (0..units.len()).filter(|&u| resolved.shard.owns(u) && !prior.done.contains(&u)).collect();
+    if todo.is_empty() && !(0..units.len()).any(|u| resolved.shard.owns(u)) {
+        eprintln!("note: shard {} has no units (the dataset has {}); nothing to do", resolved.shard, units.len());
+    }
+    let skipped = (0..units.len()).filter(|&u| resolved.shard.owns(u)).count() - todo.len();
+    if !todo.is_empty() {
+        dataset::invalidate_manifest(&out)?;
+    }
+    let mut summary = if todo.is_empty() {
+        Summary::nothing(&out, resolved.shard)
+    } else {
+        let job = plan::plan_units(config, inputs.scenes, inputs.meshes, inputs.warnings, &todo)?;
+        run_shard(job, &out, ShardRun { shard: resolved.shard, units: units.len(), kept: prior.kept, progress: opts.progress }, &stop)?
+    };
+    summary.skipped = skipped;
+    if resolved.shard.count == 1 {
+        summary.merged = Some(super::merge::merge_generate(&out, false)?);
+    }
+    Ok(summary.to_string())
 }
 
-/// Runs the job into `out`, a writable folder. `progress` shows a bar on stderr.
+/// `--dry-run`: the dataset's and this shard's units and frames.
+fn dry_run(config: &Config, scenes: &[Scene], units: &[UnitRef], shard: Shard) -> String {
+    let frames = |u: &UnitRef| plan::sequence_frames(config, &scenes[u.scene], u.sequence).len();
+    let total: usize = units.iter().map(frames).sum();
+    let mine: Vec<&UnitRef> = units.iter().enumerate().filter(|(i, _)| shard.owns(*i)).map(|(_, u)| u).collect();
+    let my_frames: usize = mine.iter().map(|u| frames(u)).sum();
+    format!(
+        "{} units (one per sequence: {} scenes × {} sequences), {total} frames; shard {shard}: {} units, {my_frames} frames",
+        units.len(),
+        scenes.len(),
+        config.sequences.per_scene,
+        mine.len()
+    )
+}
+
+/// Runs the whole dataset into `out` (a writable folder) in this process, then merges.
+/// `progress` shows a bar on stderr.
 pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
+    let run = ShardRun { shard: Shard::WHOLE, units: job.sequences.len(), kept: Vec::new(), progress };
+    let mut summary = run_shard(job, out, run, &StopFlag::default())?;
+    summary.merged = Some(super::merge::merge_generate(out, false)?);
+    Ok(summary)
+}
+
+/// One shard's run: which shard, how many units the dataset has, the units of this shard an
+/// earlier run finished (kept in its journal).
+struct ShardRun {
+    shard: Shard,
+    units: usize,
+    kept: Vec<UnitRecord>,
+    progress: bool,
+}
+
+/// Renders the job's sequences into `out`, journaling each finished one.
+fn run_shard(job: Job, out: &Path, run: ShardRun, stop: &StopFlag) -> Result<Summary> {
+    let start = Instant::now();
     let job = Arc::new(job);
     let backends = job.config.render.backend.backends();
     let mut renderers = Renderers::new(GpuContext::new(backends)?, backends);
     let adapter = renderers.adapter.clone();
-    // A dataset already here is incomplete from now until this run writes its manifest.
-    let old_manifest = out.join(MANIFEST_FILE);
-    if old_manifest.exists() {
-        std::fs::remove_file(&old_manifest).with_context(|| format!("removing the old {}", old_manifest.display()))?;
-        log::warn!("{} held a dataset; its files are overwritten where they coincide", out.display());
-    }
-    let start = Instant::now();
+    let inputs = serde_json::to_value(RunInputs::of(&job, adapter.clone())).context("serializing the run's inputs")?;
+    let header = Header::new(KIND, run.shard, run.units, dataset::config_value(&job.config), inputs);
+    let mut journal = Journal::start(out, header, run.kept)?;
     for plan in &job.sequences {
         let dir = sequence_dir(out, &job.scene_of(plan).name, &plan.name);
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        dataset::remove_partial_files(&dir)?;
     }
-    let bar = progress_bar(job.frame_count(), progress);
+    let bar = progress_bar(job.frame_count(), run.progress);
     bar.println(format!("adapter: {} ({}, {})", adapter.name, adapter.backend, adapter.device_type));
-    let streamed = scheduler::stream(&job, out, &mut renderers, &bar);
+    let streamed = scheduler::stream(&job, out, &mut renderers, &bar, &mut journal, stop);
     bar.finish_and_clear();
     let streamed = streamed.map_err(|e| {
-        e.context(format!("generation into {} stopped; {MANIFEST_FILE} was not written, so the dataset is incomplete", out.display()))
+        e.context(format!(
+            "generation into {} stopped; the dataset is incomplete (no {MANIFEST_FILE}); the journal records every finished sequence, so the same command resumes",
+            out.display()
+        ))
     })?;
-
-    let mut manifest = Manifest::of_job(&job, adapter.clone(), streamed.objects);
-    let export = &job.config.output.objectron;
-    if export.export {
-        let categories = job.meshes.iter().map(|m| (m.id.clone(), m.category.clone())).collect();
-        let t = Instant::now();
-        let s = objectron::export(out, &manifest.sequences, &categories, export.shard_frames)
-            .with_context(|| format!("Objectron export into {}; {MANIFEST_FILE} was not written", out.display()))?;
-        log::info!("Objectron export: {} frames in {:.1} s", s.frames, t.elapsed().as_secs_f64());
-        manifest.objectron = Some(s);
-    }
-    let json = serde_json::to_vec_pretty(&manifest).context("serializing the manifest")?;
-    write_atomic(&out.join(MANIFEST_FILE), &json)?;
+    journal.finish()?;
     Ok(Summary {
         out: out.to_path_buf(),
-        frames: job.frame_count(),
+        shard: run.shard,
+        frames: streamed.frames,
+        sequences: job.sequences.len(),
+        skipped: 0,
         objects: streamed.objects,
         seconds: start.elapsed().as_secs_f64(),
         bytes: folder_size(out),
         adapter: format!("{} ({}, {})", adapter.name, adapter.backend, adapter.device_type),
         placement_ms: job.placement_ms,
         stages: streamed.stages,
+        merged: None,
     })
 }
 

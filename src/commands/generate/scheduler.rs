@@ -2,16 +2,21 @@
 //! the calling thread derives each frame's spec and renders it (submitting a frame, then
 //! reading back the previous one while the GPU works), a pool of encoder threads produces
 //! and writes the frames. At most `output.max_in_flight` rendered frames wait for their
-//! encoder, so memory stays bounded however long the run.
+//! encoder, so memory stays bounded however long the run. When a sequence's last frame is
+//! written, the sequence (a unit) goes into the journal; a stop signal ends the run between
+//! frames, after the frames in flight.
 
 use super::StageTimes;
-use crate::io::layout::{sequence_dir, FrameFiles};
+use crate::io::journal::{FileRecord, Journal, UnitRecord};
+use crate::io::layout::{sequence_path, FrameFiles};
 use crate::output::frame_writer::write_frame;
+use crate::output::manifest::SequenceUnit;
 use crate::plan::{FrameRef, FrameSpec, Job};
 use crate::products::background::{self, Background};
 use crate::products::{produce, FrameContext};
 use crate::render::{RenderOutput, Ticket};
 use crate::rendering::Renderers;
+use crate::signals::{StopFlag, Stopped};
 use anyhow::{Context, Result};
 use crossbeam_channel::{Receiver, Sender};
 use indicatif::ProgressBar;
@@ -21,6 +26,7 @@ use std::time::Instant;
 
 /// What the frames gave, summed.
 pub struct Streamed {
+    pub frames: usize,
     pub objects: usize,
     pub stages: StageTimes,
 }
@@ -41,14 +47,25 @@ struct Rendered {
 }
 
 struct FrameResult {
+    /// Index into the job's sequences.
+    sequence: usize,
     objects: usize,
+    files: Vec<FileRecord>,
     composite_labels_ms: f64,
     encode_ms: f64,
     write_ms: f64,
 }
 
-/// Renders, produces and writes every frame of `job` into `out`.
-pub fn stream(job: &Arc<Job>, out: &Path, renderers: &mut Renderers, bar: &ProgressBar) -> Result<Streamed> {
+/// Renders, produces and writes every frame of `job` into `out`, journaling each finished
+/// sequence; stops between frames when `stop` is raised.
+pub fn stream(
+    job: &Arc<Job>,
+    out: &Path,
+    renderers: &mut Renderers,
+    bar: &ProgressBar,
+    journal: &mut Journal,
+    stop: &StopFlag,
+) -> Result<Streamed> {
     let threads = match job.config.threads {
         0 => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         n => n,
@@ -60,14 +77,14 @@ pub fn stream(job: &Arc<Job>, out: &Path, renderers: &mut Renderers, bar: &Progr
         .context("starting encoder threads")?;
     let work = job.frames();
     let (backgrounds, decoder) = spawn_decoder(Arc::clone(job), work.clone())?;
-    let mut tally = Tally { objects: 0, stages: StageTimes::default(), first_error: None, bar };
+    let mut tally = Tally::new(job, bar, journal);
     let (done_tx, done_rx) = crossbeam_channel::unbounded::<Result<FrameResult>>();
     let (token_tx, token_rx) = crossbeam_channel::bounded::<()>(job.config.output.max_in_flight);
     let encoders = Encoders { job, out, done: done_tx, tokens: (token_tx, token_rx) };
     let rendered = pool.in_place_scope(|scope| -> Result<()> {
         let mut pending: Option<Submitted> = None;
         for &frame in &work {
-            if tally.first_error.is_some() {
+            if tally.first_error.is_some() || stop.signal().is_some() {
                 break;
             }
             let (background, decode_ms) = backgrounds.recv().context("background decoder stopped")?;
@@ -94,10 +111,14 @@ pub fn stream(job: &Arc<Job>, out: &Path, renderers: &mut Renderers, bar: &Progr
     if let Err(e) = rendered {
         tally.first_error.get_or_insert(e);
     }
-    match tally.first_error {
-        Some(e) => Err(e),
-        None => Ok(Streamed { objects: tally.objects, stages: tally.stages }),
+    if let Some(e) = tally.first_error {
+        return Err(e);
     }
+    if let Some(signal) = stop.signal() {
+        let detail = format!("{} of {} frames written", tally.frames, work.len());
+        return Err(Stopped { signal, detail }.into());
+    }
+    Ok(Streamed { frames: tally.frames, objects: tally.objects, stages: tally.stages })
 }
 
 /// Background decoding runs ahead on its own thread, in frame order.
@@ -149,10 +170,9 @@ impl Encoders<'_> {
         let job = Arc::clone(self.job);
         let done = self.done.clone();
         let tokens = self.tokens.1.clone();
-        let plan = &job.sequences[frame.spec.frame.sequence];
-        let dir: PathBuf = sequence_dir(self.out, &job.scene_of(plan).name, &plan.name);
+        let out: PathBuf = self.out.to_path_buf();
         scope.spawn(move |_| {
-            let r = finish(&job, &dir, frame);
+            let r = finish(&job, &out, frame);
             let _ = done.send(r);
             let _ = tokens.recv();
         });
@@ -160,35 +180,67 @@ impl Encoders<'_> {
 }
 
 /// Produces a rendered frame's RGB, labels and targets, and writes its files.
-fn finish(job: &Job, dir: &Path, f: Rendered) -> Result<FrameResult> {
+fn finish(job: &Job, out: &Path, f: Rendered) -> Result<FrameResult> {
     let ctx = FrameContext::of(job, f.spec.frame);
+    let sequence = f.spec.frame.sequence;
+    let rel_dir = sequence_path(&ctx.scene.name, &ctx.sequence.name);
     let files = FrameFiles::new(f.spec.frame.index);
     let t0 = Instant::now();
     let products = produce(&ctx, f.spec, f.background, &f.render, files.rgb(job.config.output.rgb_format))?;
     let composite_labels_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let times = write_frame(dir, &files, &products, &f.render, &job.config.output)?;
-    Ok(FrameResult { objects: products.labels.objects.len(), composite_labels_ms, encode_ms: times.encode_ms, write_ms: times.write_ms })
+    let (times, files) = write_frame(out, &rel_dir, &files, &products, &f.render, &job.config.output)?;
+    Ok(FrameResult {
+        sequence,
+        objects: products.labels.objects.len(),
+        files,
+        composite_labels_ms,
+        encode_ms: times.encode_ms,
+        write_ms: times.write_ms,
+    })
 }
 
-/// Frames done so far: counts, stage times and the first error.
+/// Frames done so far: counts, stage times, the first error; each sequence's files until
+/// its last frame is written and it goes into the journal.
 struct Tally<'a> {
+    job: &'a Job,
+    frames: usize,
     objects: usize,
     stages: StageTimes,
     first_error: Option<anyhow::Error>,
     bar: &'a ProgressBar,
+    journal: &'a mut Journal,
+    /// Per sequence: frames still to come, files written, objects labelled.
+    open: Vec<(usize, Vec<FileRecord>, usize)>,
 }
 
-impl Tally<'_> {
+impl<'a> Tally<'a> {
+    fn new(job: &'a Job, bar: &'a ProgressBar, journal: &'a mut Journal) -> Tally<'a> {
+        let open = job.sequences.iter().map(|p| (p.frames.len(), Vec::new(), 0)).collect();
+        Tally { job, frames: 0, objects: 0, stages: StageTimes::default(), first_error: None, bar, journal, open }
+    }
+
     fn add(&mut self, r: Result<FrameResult>) {
-        match r {
-            Ok(fr) => {
-                self.objects += fr.objects;
-                self.stages.composite_labels += fr.composite_labels_ms;
-                self.stages.encode += fr.encode_ms;
-                self.stages.write += fr.write_ms;
-                self.bar.inc(1);
-            }
+        let fr = match r {
+            Ok(fr) => fr,
             Err(e) => {
+                self.first_error.get_or_insert(e);
+                return;
+            }
+        };
+        self.frames += 1;
+        self.objects += fr.objects;
+        self.stages.composite_labels += fr.composite_labels_ms;
+        self.stages.encode += fr.encode_ms;
+        self.stages.write += fr.write_ms;
+        self.bar.inc(1);
+        let open = &mut self.open[fr.sequence];
+        open.0 -= 1;
+        open.1.extend(fr.files);
+        open.2 += fr.objects;
+        if open.0 == 0 {
+            let plan = &self.job.sequences[fr.sequence];
+            let data = serde_json::to_value(SequenceUnit::of(self.job, plan, open.2)).expect("a sequence serializes");
+            if let Err(e) = self.journal.append(UnitRecord { unit: plan.unit, files: std::mem::take(&mut open.1), data }) {
                 self.first_error.get_or_insert(e);
             }
         }

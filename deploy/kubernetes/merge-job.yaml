@@ -1,0 +1,24 @@
+# The merge of the dataset that shards-job.yaml wrote, once that Job is complete:
+#   kubectl wait --for=condition=complete --timeout=24h job/arsynth-shards
+#   kubectl apply -f deploy/kubernetes/merge-job.yaml
+# It checks that every unit is present exactly once and that all shards ran the same config
+# and version, then writes manifest.json (and the merged COCO file for a composite run).
+# Missing units are listed with the shard index to re-run. Running it twice changes nothing.
+apiVersion: batch/v1
+kind: Job
+metadata:
+  name: arsynth-merge
+spec:
+  backoffLimit: 0
+  template:
+    spec:
+      restartPolicy: Never
+      containers:
+        - name: merge
+          image: arsynth:latest
+          args: ["merge", "/data/shoes"]
+          volumeMounts:
+            - { name: dataset, mountPath: /data }
+      volumes:
+        - name: dataset
+          persistentVolumeClaim: { claimName: arsynth-dataset }

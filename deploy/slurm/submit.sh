@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Submits a sharded arsynth run to Slurm: a job array of SHARDS tasks, then its merge as a
+# job that starts only when every task has succeeded (--dependency=afterok).
+#
+#   deploy/slurm/submit.sh [--wait] SHARDS DATASET -- generate --config shoes.toml
+#   deploy/slurm/submit.sh 64 /shared/comp -- composite --cutouts /shared/cut --backgrounds /shared/bg
+#
+# DATASET is passed to the job as --out. ARSYNTH names the binary (default: arsynth on PATH);
+# SBATCH_FLAGS adds sbatch options to both jobs (partition, account, --output, --chdir …).
+# With --wait it returns when the merge has finished, with the merge's status.
+# Prints the two job ids. A failed task: resubmit its index (sbatch --array=I shard.sbatch …)
+# and then the merge; finished sequences are skipped.
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+wait_flag=()
+if [[ "${1:-}" == "--wait" ]]; then wait_flag=(--wait); shift; fi
+if [[ $# -lt 4 || "$3" != "--" ]]; then
+  echo "usage: $0 [--wait] SHARDS DATASET -- generate|composite ARGS..." >&2
+  exit 2
+fi
+shards="$1" dataset="$2"; shift 3
+if ! [[ "$shards" =~ ^[1-9][0-9]*$ ]]; then echo "SHARDS must be a positive number, not '$shards'" >&2; exit 2; fi
+# shellcheck disable=SC2206
+extra=(${SBATCH_FLAGS:-})
+array=$(sbatch --parsable "${extra[@]}" --array="0-$((shards - 1))" "$here/shard.sbatch" "$@" --out "$dataset")
+merge=$(sbatch --parsable "${extra[@]}" "${wait_flag[@]}" --dependency="afterok:${array%%;*}" --kill-on-invalid-dep=yes \
+  "$here/merge.sbatch" "$dataset")
+echo "array job ${array%%;*}, merge job ${merge%%;*}"
