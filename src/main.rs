@@ -214,14 +214,16 @@ struct BatchArgs {
     /// array job's environment (Slurm, Kubernetes, AWS Batch, Google Batch), else the whole dataset.
     #[arg(long)]
     shard: Option<arsynth::shard::Shard>,
-    /// The shard count when the engine gives only an index (a Kubernetes Indexed Job's
-    /// JOB_COMPLETION_INDEX); or set ARSYNTH_SHARDS.
+    /// The shard count, where the engine gives only an index (a Kubernetes Indexed Job's
+    /// JOB_COMPLETION_INDEX, a Slurm task resubmitted alone); or set ARSYNTH_SHARDS. It wins
+    /// over the engine's count, and the array task's index is then the shard index.
     #[arg(long)]
     shards: Option<usize>,
     /// Only print how many units and frames the dataset and this shard have.
     #[arg(long)]
     dry_run: bool,
-    /// Replace a dataset made with another config or tool version in the folder.
+    /// Replace a dataset made with another config, other inputs or another tool version in
+    /// the folder (only in a run without shards).
     #[arg(long)]
     overwrite: bool,
 }

@@ -63,13 +63,15 @@ pub struct Resolved {
     pub source: String,
 }
 
-/// The environment variable that gives a Kubernetes Indexed Job's shard count (Kubernetes sets
-/// only the index, `JOB_COMPLETION_INDEX`); `--shards N` wins over it.
+/// The environment variable that gives the shard count where the engine does not (a Kubernetes
+/// Indexed Job sets only `JOB_COMPLETION_INDEX`; a resubmitted Slurm task is an array of one);
+/// `--shards N` wins over it.
 pub const SHARDS_VARIABLE: &str = "ARSYNTH_SHARDS";
 
 /// The shard from `--shard` (`flag`), else from the environment (`env` looks a variable up),
-/// else the whole dataset. `shards`: the count given by `--shards` for engines that do not
-/// say it themselves.
+/// else the whole dataset. The count given by `--shards` (`shards`), else by `ARSYNTH_SHARDS`,
+/// wins over the engine's own: Kubernetes gives none, and a resubmitted Slurm task is an
+/// array of one.
 pub fn resolve(flag: Option<Shard>, shards: Option<usize>, env: impl Fn(&str) -> Option<String>) -> Result<Resolved> {
     if let Some(shard) = flag {
         return Ok(Resolved { shard, source: "--shard".into() });
@@ -80,43 +82,70 @@ pub fn resolve(flag: Option<Shard>, shards: Option<usize>, env: impl Fn(&str) ->
             Some(v) => v.trim().parse().map(Some).with_context(|| format!("environment variable {name}={v:?} is not a number")),
         }
     };
+    let explicit = match shards {
+        Some(n) => Some((n, "--shards".to_string())),
+        None => number(SHARDS_VARIABLE)?.map(|n| (n, format!("{SHARDS_VARIABLE}={n}"))),
+    };
     if let Some(id) = number("SLURM_ARRAY_TASK_ID")? {
-        // Arrays need not start at 0 (--array=10-13): the index is relative to the minimum.
-        let (min, max, count) = (number("SLURM_ARRAY_TASK_MIN")?, number("SLURM_ARRAY_TASK_MAX")?, number("SLURM_ARRAY_TASK_COUNT")?);
-        let first = min.unwrap_or(0);
-        let Some(index) = id.checked_sub(first) else {
-            bail!("SLURM_ARRAY_TASK_ID={id} is below SLURM_ARRAY_TASK_MIN={first}");
-        };
-        let count = match (count, max) {
-            (Some(c), _) => c,
-            (None, Some(max)) if max >= first => max - first + 1,
-            _ => bail!("SLURM_ARRAY_TASK_ID={id} is set but neither SLURM_ARRAY_TASK_COUNT nor SLURM_ARRAY_TASK_MIN/MAX: cannot tell the shard count"),
-        };
-        return found(index, shards.unwrap_or(count), &format!("Slurm array task {id} of {first}–{}", first + count - 1));
+        return from_slurm(id, explicit, &number);
     }
     if let Some(index) = number("JOB_COMPLETION_INDEX")? {
-        let count = match shards {
-            Some(n) => n,
-            None => number(SHARDS_VARIABLE)?.with_context(|| {
-                format!("JOB_COMPLETION_INDEX={index} (a Kubernetes Indexed Job) gives no shard count: pass --shards N or set {SHARDS_VARIABLE}")
-            })?,
+        let Some((count, how)) = explicit else {
+            bail!("JOB_COMPLETION_INDEX={index} (a Kubernetes Indexed Job) gives no shard count: pass --shards N or set {SHARDS_VARIABLE}");
         };
-        return found(index, count, "JOB_COMPLETION_INDEX (Kubernetes Indexed Job)");
+        return found(index, count, &format!("JOB_COMPLETION_INDEX (Kubernetes Indexed Job), the count from {how}"));
     }
     if let Some(index) = number("AWS_BATCH_JOB_ARRAY_INDEX")? {
-        let count = shards
-            .or(number("AWS_BATCH_JOB_ARRAY_SIZE")?)
-            .context("AWS_BATCH_JOB_ARRAY_INDEX is set but AWS_BATCH_JOB_ARRAY_SIZE is not")?;
+        let count = match explicit {
+            Some((n, _)) => n,
+            None => number("AWS_BATCH_JOB_ARRAY_SIZE")?.context("AWS_BATCH_JOB_ARRAY_INDEX is set but AWS_BATCH_JOB_ARRAY_SIZE is not")?,
+        };
         return found(index, count, "AWS_BATCH_JOB_ARRAY_INDEX of AWS_BATCH_JOB_ARRAY_SIZE");
     }
     if let Some(index) = number("BATCH_TASK_INDEX")? {
-        let count = shards.or(number("BATCH_TASK_COUNT")?).context("BATCH_TASK_INDEX is set but BATCH_TASK_COUNT is not")?;
+        let count = match explicit {
+            Some((n, _)) => n,
+            None => number("BATCH_TASK_COUNT")?.context("BATCH_TASK_INDEX is set but BATCH_TASK_COUNT is not")?,
+        };
         return found(index, count, "BATCH_TASK_INDEX of BATCH_TASK_COUNT (Google Cloud Batch)");
     }
     match shards {
         Some(n) if n != 1 => bail!("--shards {n} without a shard index: pass --shard I/{n}, or run under an array job"),
         _ => Ok(Resolved { shard: Shard::WHOLE, source: "one process (no --shard, no array job in the environment)".into() }),
     }
+}
+
+/// A Slurm array task. With an explicit count the task ID is the shard index itself, so a
+/// task resubmitted alone (`sbatch --array=5`) stays shard 5; without one, the index is the
+/// task's place in its array (`--array=10-13`, `--array=0-15:4`) and the count the array's.
+fn from_slurm(id: usize, explicit: Option<(usize, String)>, number: &dyn Fn(&str) -> Result<Option<usize>>) -> Result<Resolved> {
+    if let Some((count, how)) = explicit {
+        return found(id, count, &format!("Slurm array task {id}, the count from {how}"));
+    }
+    let (min, max, count) = (number("SLURM_ARRAY_TASK_MIN")?, number("SLURM_ARRAY_TASK_MAX")?, number("SLURM_ARRAY_TASK_COUNT")?);
+    let (first, step) = (min.unwrap_or(0), number("SLURM_ARRAY_TASK_STEP")?.unwrap_or(1).max(1));
+    let Some(offset) = id.checked_sub(first) else {
+        bail!("SLURM_ARRAY_TASK_ID={id} is below SLURM_ARRAY_TASK_MIN={first}");
+    };
+    if offset % step != 0 {
+        bail!(
+            "SLURM_ARRAY_TASK_ID={id} is not on its array's steps ({first}, {}, …): set {SHARDS_VARIABLE} to the shard count",
+            first + step
+        );
+    }
+    let count = match (count, max) {
+        (Some(c), _) => c,
+        (None, Some(max)) if max >= first => (max - first) / step + 1,
+        _ => bail!(
+            "SLURM_ARRAY_TASK_ID={id} is set but neither SLURM_ARRAY_TASK_COUNT nor SLURM_ARRAY_TASK_MIN/MAX: cannot tell the shard count"
+        ),
+    };
+    if count == 1 {
+        bail!(
+            "Slurm array task {id} is an array of one task (a task resubmitted alone?), which gives no shard count: set {SHARDS_VARIABLE} (or --shards) to the dataset's shard count, so that it runs shard {id} and not the whole dataset (deploy/slurm/submit.sh sets it; {SHARDS_VARIABLE}=1 runs the whole dataset)"
+        );
+    }
+    found(offset / step, count, &format!("Slurm array task {id} of {first}–{}", first + (count - 1) * step))
 }
 
 fn found(index: usize, count: usize, how: &str) -> Result<Resolved> {
@@ -166,6 +195,21 @@ mod tests {
         assert_eq!(r.shard, Shard { index: 0, count: 2 });
         let r = resolve(None, None, env(&[("BATCH_TASK_INDEX", "6"), ("BATCH_TASK_COUNT", "7")])).unwrap();
         assert_eq!(r.shard, Shard { index: 6, count: 7 });
+        // A stepped array: the task's place in it.
+        let r = resolve(None, None, env(&[("SLURM_ARRAY_TASK_ID", "8"), ("SLURM_ARRAY_TASK_COUNT", "4"), ("SLURM_ARRAY_TASK_STEP", "4")]))
+            .unwrap();
+        assert_eq!(r.shard, Shard { index: 2, count: 4 });
+        // A task resubmitted alone (sbatch --array=1) with the count set stays shard 1 of 4;
+        // without it, it is refused rather than run as the whole dataset.
+        let alone =
+            [("SLURM_ARRAY_TASK_ID", "1"), ("SLURM_ARRAY_TASK_MIN", "1"), ("SLURM_ARRAY_TASK_MAX", "1"), ("SLURM_ARRAY_TASK_COUNT", "1")];
+        let with_count: Vec<(&str, &str)> = alone.iter().copied().chain([(SHARDS_VARIABLE, "4")]).collect();
+        let r = resolve(None, None, env(&with_count)).unwrap();
+        assert_eq!(r.shard, Shard { index: 1, count: 4 });
+        assert!(r.source.contains("ARSYNTH_SHARDS=4"), "{}", r.source);
+        assert_eq!(resolve(None, Some(4), env(&alone)).unwrap().shard, Shard { index: 1, count: 4 });
+        let e = format!("{:#}", resolve(None, None, env(&alone)).unwrap_err());
+        assert!(e.contains("array of one task") && e.contains(SHARDS_VARIABLE), "{e}");
         // The flag wins; nothing set is one process.
         let r = resolve(Some(Shard { index: 1, count: 2 }), None, env(&[("SLURM_ARRAY_TASK_ID", "0"), ("SLURM_ARRAY_TASK_COUNT", "4")]))
             .unwrap();

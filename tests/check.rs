@@ -20,9 +20,13 @@ fn dataset() -> &'static (tempfile::TempDir, PathBuf) {
     })
 }
 
+/// Copies the dataset `from`, but for the reports other tests are writing into it meanwhile.
 fn copy_tree(from: &Path, to: &Path) {
     for f in files_under(from) {
         let rel = f.strip_prefix(from).unwrap();
+        if rel.starts_with("check") {
+            continue;
+        }
         let dst = to.join(rel);
         std::fs::create_dir_all(dst.parent().unwrap()).unwrap();
         std::fs::copy(&f, &dst).unwrap();

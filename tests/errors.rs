@@ -34,11 +34,15 @@ fn bundled_mesh() -> PathBuf {
     root().join("meshes/procedural-shoe/shoe.obj")
 }
 
-/// Runs generate and returns (success, stderr); checks nothing was written on failure.
+/// Runs generate into a fresh folder and returns (success, stderr); checks nothing was
+/// written on failure.
 fn run(dir: &Path, config: &str) -> (bool, String) {
     let cfg = dir.join("config.toml");
     write(&cfg, config);
     let out_dir = dir.join("out");
+    if out_dir.exists() {
+        std::fs::remove_dir_all(&out_dir).unwrap();
+    }
     let out = arsynth(&["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
     let ok = out.status.success();
     if !ok {

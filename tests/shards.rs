@@ -70,14 +70,43 @@ fn generate_shards_merged_are_one_process_byte_for_byte() {
         let m = arsynth(&["merge", out.to_str().unwrap()]);
         assert_ok(&m);
         assert_same_dataset(&single, &out);
-        // Merging again changes nothing.
-        let before = std::fs::read(out.join("manifest.json")).unwrap();
+        // Merging again changes nothing, bookkeeping included.
+        let before: Vec<(PathBuf, Vec<u8>)> = files_under(&out).into_iter().map(|p| (p.clone(), std::fs::read(&p).unwrap())).collect();
         assert_ok(&arsynth(&["merge", out.to_str().unwrap(), "--verify-hashes"]));
-        assert_eq!(before, std::fs::read(out.join("manifest.json")).unwrap());
+        let after: Vec<(PathBuf, Vec<u8>)> = files_under(&out).into_iter().map(|p| (p.clone(), std::fs::read(&p).unwrap())).collect();
+        assert!(before == after, "a second merge changed the dataset");
     }
     let manifest: Value = serde_json::from_slice(&std::fs::read(single.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(manifest["counts"]["sequences"], 4);
     assert_eq!(manifest["config"]["out"], ".", "the manifest names the dataset by itself, so it can move");
+}
+
+#[test]
+fn shards_started_together_into_one_folder_match_one_process() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = small_config(dir.path());
+    let single = dir.path().join("single");
+    assert_ok(&arsynth(&generate_args(&cfg, &single, &[])));
+    let out = dir.path().join("together");
+    let shards: Vec<String> = (0..3).map(|i| format!("{i}/3")).collect();
+    let children: Vec<Child> = shards
+        .iter()
+        .map(|s| {
+            Command::new(env!("CARGO_BIN_EXE_arsynth"))
+                .args(generate_args(&cfg, &out, &["--shard", s]))
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for c in children {
+        let o = c.wait_with_output().unwrap();
+        assert!(o.status.success(), "a shard failed beside the others: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    assert_ok(&arsynth(&["merge", out.to_str().unwrap()]));
+    assert_same_dataset(&single, &out);
+    assert!(files_under(&out).iter().all(|p| !p.to_string_lossy().contains(".arsynth-write-test")), "a probe was left");
 }
 
 #[test]
@@ -217,6 +246,17 @@ fn composite_shards_and_resume_match_one_process() {
     assert_ok(&dry);
     let said = String::from_utf8_lossy(&dry.stdout);
     assert!(said.contains("5 units of up to 4 composites") && said.contains("6 verdicts from the cache"), "{said}");
+    // Another cut-out among the inputs: the composites' picks would change, so the folder's
+    // dataset is another run's, refused by name; with --overwrite, a fresh run's bytes.
+    write_cutout(&cut.join("sneakers/d.png"), 100, 100, [120, 20, 220]);
+    let r = run(args(&resumed, &[]));
+    assert!(!r.status.success(), "a run on changed inputs resumed");
+    let err = stderr(&r);
+    assert!(err.contains("other inputs") && err.contains("cutouts: 3 → 4") && err.contains("listing"), "{err}");
+    assert_ok(&run(args(&resumed, &["--overwrite"])));
+    let fresh = dir.path().join("fresh");
+    assert_ok(&run(args(&fresh, &[])));
+    assert_same_dataset(&fresh, &resumed);
 }
 
 #[test]
@@ -234,10 +274,18 @@ fn another_config_is_refused_by_name_unless_overwrite() {
     let fresh = dir.path().join("fresh");
     assert_ok(&arsynth(&generate_args(&cfg, &fresh, &["--seed", "99"])));
     assert_same_dataset(&fresh, &out);
-    // The same command again: nothing to do, nothing changed.
+    // The same command again: nothing to do, nothing changed; --overwrite of the same run
+    // keeps it.
     let before = std::fs::read(out.join("manifest.json")).unwrap();
     assert_ok(&arsynth(&generate_args(&cfg, &out, &["--seed", "99"])));
+    let r = arsynth(&generate_args(&cfg, &out, &["--seed", "99", "--overwrite"]));
+    assert_ok(&r);
+    assert!(stderr(&r).contains("this same run") && String::from_utf8_lossy(&r.stdout).contains("4 sequences were already finished"));
     assert_eq!(before, std::fs::read(out.join("manifest.json")).unwrap());
+    // --overwrite with shards would let each delete the others' work: refused, nothing lost.
+    let r = arsynth(&generate_args(&cfg, &out, &["--seed", "5", "--overwrite", "--shard", "0/2"]));
+    assert!(!r.status.success() && stderr(&r).contains("without shards") && stderr(&r).contains("seed: 99 → 5"), "{}", stderr(&r));
+    assert_same_dataset(&fresh, &out);
 }
 
 /// Edits the first line (the header) of a journal.

@@ -73,6 +73,14 @@ fn units_journaled(out: &Path, index: usize) -> usize {
         .unwrap_or(0)
 }
 
+/// What the one task of an array job submitted with `--parsable` wrote
+/// (`--output=DIR/slurm-%j.out`: a one-task array's task has the array's job id).
+fn task_output(dir: &Path, submitted: &Output) -> String {
+    let job = String::from_utf8_lossy(&submitted.stdout).trim().split(';').next().unwrap().to_string();
+    let path = dir.join(format!("slurm-{job}.out"));
+    std::fs::read_to_string(&path).unwrap_or_else(|e| format!("(no {}: {e})", path.display()))
+}
+
 fn job_gone(job: &str) -> bool {
     Command::new("squeue").args(["-h", "-j", job]).output().map(|o| o.stdout.is_empty()).unwrap_or(true)
 }
@@ -88,8 +96,13 @@ fn a_task_killed_mid_run_and_resubmitted_gives_the_same_bytes() {
     let out = dir.path().join("sharded");
     let shard_args = ["generate", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()];
     let flags: Vec<String> = sbatch_flags(dir.path()).split(' ').map(String::from).collect();
-    let o =
-        run(Command::new("sbatch").arg("--parsable").args(&flags).arg("--array=0-3").arg(slurm_script("shard.sbatch")).args(shard_args));
+    let o = run(Command::new("sbatch")
+        .env("ARSYNTH_SHARDS", "4")
+        .arg("--parsable")
+        .args(&flags)
+        .arg("--array=0-3")
+        .arg(slurm_script("shard.sbatch"))
+        .args(shard_args));
     let job = String::from_utf8_lossy(&o.stdout).trim().split(';').next().unwrap().to_string();
     // Task 1 has written a sequence and is on the next: kill its process outright.
     let t = Instant::now();
@@ -107,8 +120,33 @@ fn a_task_killed_mid_run_and_resubmitted_gives_the_same_bytes() {
     assert!(before < 3, "task 1 was killed before its last sequence ({before} journaled)");
     let merge = Command::new(env!("CARGO_BIN_EXE_arsynth")).args(["merge", out.to_str().unwrap()]).output().unwrap();
     assert!(!merge.status.success() && stderr(&merge).contains("re-run shard 1 of 4"), "{}", stderr(&merge));
-    // Resubmit that index; it resumes, then the merge.
-    run(Command::new("sbatch").arg("--wait").args(&flags).arg("--array=1").arg(slurm_script("shard.sbatch")).args(shard_args));
+    // Resubmitted alone without the shard count, the task is an array of one: refused, not
+    // run as the whole dataset.
+    let alone = Command::new("sbatch")
+        .env_remove("ARSYNTH_SHARDS")
+        .env("ARSYNTH", env!("CARGO_BIN_EXE_arsynth"))
+        .args(["--wait", "--parsable"])
+        .args(&flags)
+        .arg("--array=1")
+        .arg(slurm_script("shard.sbatch"))
+        .args(shard_args)
+        .output()
+        .unwrap();
+    assert!(!alone.status.success(), "a lone task without ARSYNTH_SHARDS must fail");
+    let said = task_output(dir.path(), &alone);
+    assert!(said.contains("array of one task") && said.contains("ARSYNTH_SHARDS"), "{said}");
+    assert_eq!(units_journaled(&out, 1), before, "the refused task wrote nothing");
+    // With the count (as submit.sh passes it), it is shard 1 of 4 again: it resumes; then the merge.
+    let again = run(Command::new("sbatch")
+        .env("ARSYNTH_SHARDS", "4")
+        .args(["--wait", "--parsable"])
+        .args(&flags)
+        .arg("--array=1")
+        .arg(slurm_script("shard.sbatch"))
+        .args(shard_args));
+    let said = task_output(dir.path(), &again);
+    assert!(said.contains("shard 1/4 (Slurm array task 1, the count from ARSYNTH_SHARDS=4)"), "{said}");
+    assert_eq!(units_journaled(&out, 1), 3, "shard 1 finished its three sequences");
     run(Command::new("sbatch").arg("--wait").args(&flags).arg(slurm_script("merge.sbatch")).arg(&out));
     assert_same_dataset(&single, &out);
 }

@@ -8,8 +8,11 @@
 # DATASET is passed to the job as --out. ARSYNTH names the binary (default: arsynth on PATH);
 # SBATCH_FLAGS adds sbatch options to both jobs (partition, account, --output, --chdir …).
 # With --wait it returns when the merge has finished, with the merge's status.
-# Prints the two job ids. A failed task: resubmit its index (sbatch --array=I shard.sbatch …)
-# and then the merge; finished sequences are skipped.
+# The tasks get ARSYNTH_SHARDS=SHARDS, so each task's ID is its shard index, also when one is
+# resubmitted alone. Prints the two job ids. A failed task I: resubmit it and then the merge,
+#   ARSYNTH_SHARDS=SHARDS sbatch --array=I deploy/slurm/shard.sbatch ARGS --out DATASET
+#   sbatch deploy/slurm/merge.sbatch DATASET
+# finished units are checked and skipped.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 wait_flag=()
@@ -20,6 +23,7 @@ if [[ $# -lt 4 || "$3" != "--" ]]; then
 fi
 shards="$1" dataset="$2"; shift 3
 if ! [[ "$shards" =~ ^[1-9][0-9]*$ ]]; then echo "SHARDS must be a positive number, not '$shards'" >&2; exit 2; fi
+export ARSYNTH_SHARDS="$shards"
 # shellcheck disable=SC2206
 extra=(${SBATCH_FLAGS:-})
 array=$(sbatch --parsable "${extra[@]}" --array="0-$((shards - 1))" "$here/shard.sbatch" "$@" --out "$dataset")

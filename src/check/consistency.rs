@@ -431,7 +431,7 @@ pub fn dataset_frames(dataset: &Path) -> anyhow::Result<Vec<FramePaths>> {
         }
         return Ok(frames);
     }
-    let journals = crate::io::journal::read_all(dataset)?;
+    let journals = crate::io::journal::read_all(dataset)?.read;
     match journals.first().map(|j| j.header.kind.as_str()) {
         Some("generate") => {}
         Some(kind) => bail!("{} holds a {kind} dataset; check reads Synthetic-3D datasets (arsynth generate)", dataset.display()),

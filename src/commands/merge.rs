@@ -25,7 +25,10 @@ pub struct MergeOptions {
 /// The whole command: merges the dataset whatever job made it; what it wrote.
 pub fn command(opts: &MergeOptions) -> Result<String> {
     let journals = read_all(&opts.dataset)?;
-    match journals.first().map(|j| j.header.kind.as_str()) {
+    for note in journals.notes() {
+        eprintln!("note: {note}");
+    }
+    match journals.read.first().map(|j| j.header.kind.as_str()) {
         None => bail!(
             "{} has no journal: it is not a dataset made by arsynth generate or composite (or none of its shards has finished a unit yet)",
             opts.dataset.display()

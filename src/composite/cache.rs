@@ -4,7 +4,7 @@
 //! once: with 75K cut-outs the first judging decodes them all, later ones only look at their
 //! metadata. A cache that cannot be read is judged anew.
 
-use crate::io::fs::write_atomic;
+use crate::io::fs::write_atomic_shared;
 use crate::io::journal::STATE_DIR;
 use anyhow::Result;
 use rayon::prelude::*;
@@ -45,8 +45,10 @@ fn cache_path(dataset: &Path, kind: &str, root: &Path) -> PathBuf {
 }
 
 /// Judges `files` (with `judge`, in parallel), reusing the verdicts the dataset's cache holds
-/// for unchanged files judged with the same `settings`, and saves the cache. A verdict `V`
-/// is whatever the caller's judge returns (serialized into the cache as it is).
+/// for unchanged files judged with the same `settings`, and saves the cache when it changed.
+/// A verdict `V` is whatever the caller's judge returns (serialized into the cache as it is);
+/// only those `lasting` accepts are kept (not a read error that may pass), and only for
+/// files whose size and time could be read.
 pub fn judge_all<V: Clone + Send + Sync + Serialize + DeserializeOwned>(
     dataset: &Path,
     kind: &str,
@@ -54,6 +56,7 @@ pub fn judge_all<V: Clone + Send + Sync + Serialize + DeserializeOwned>(
     settings: &Value,
     files: Vec<PathBuf>,
     judge: impl Fn(&Path) -> V + Sync,
+    lasting: impl Fn(&V) -> bool,
 ) -> Result<Judged<V>> {
     let path = cache_path(dataset, kind, root);
     let old: BTreeMap<String, Entry<V>> = std::fs::read(&path)
@@ -77,14 +80,23 @@ pub fn judge_all<V: Clone + Send + Sync + Serialize + DeserializeOwned>(
         })
         .collect();
     let cached = results.iter().filter(|r| r.2).count();
-    let entries = results.iter().map(|(p, e, _)| (p.display().to_string(), e.clone())).collect();
-    let file = CacheFile { format: CACHE_FORMAT.into(), settings: settings.clone(), entries };
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).ok();
-    }
-    // A cache that cannot be saved costs time, not correctness.
-    if let Err(e) = serde_json::to_vec(&file).map_err(anyhow::Error::from).and_then(|b| write_atomic(&path, &b)) {
-        log::warn!("could not save the judging cache {}: {e:#}", path.display());
+    let entries: BTreeMap<String, Entry<V>> = results
+        .iter()
+        .filter(|(_, e, _)| (e.size, e.modified_ns) != (0, 0) && lasting(&e.verdict))
+        .map(|(p, e, _)| (p.display().to_string(), e.clone()))
+        .collect();
+    // Every verdict from the cache and nothing dropped: the file on disk says it already
+    // (later shards and resumed runs do not rewrite it).
+    let unchanged = cached == results.len() && entries.len() == old.len();
+    if !unchanged {
+        let file = CacheFile { format: CACHE_FORMAT.into(), settings: settings.clone(), entries };
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).ok();
+        }
+        // A cache that cannot be saved costs time, not correctness.
+        if let Err(e) = serde_json::to_vec(&file).map_err(anyhow::Error::from).and_then(|b| write_atomic_shared(&path, &b)) {
+            log::warn!("could not save the judging cache {}: {e:#}", path.display());
+        }
     }
     Ok(Judged { verdicts: results.into_iter().map(|(p, e, _)| (p, e.verdict)).collect(), cached })
 }
@@ -118,14 +130,21 @@ mod tests {
         };
         let settings = serde_json::json!({"min_size": 16});
         let out = dir.path().join("out");
-        let first = judge_all(&out, "cutouts", &inputs, &settings, files.clone(), judge).unwrap();
+        let first = judge_all(&out, "cutouts", &inputs, &settings, files.clone(), judge, |_| true).unwrap();
         assert_eq!((first.cached, calls.load(Ordering::SeqCst)), (0, 3));
-        let again = judge_all(&out, "cutouts", &inputs, &settings, files.clone(), judge).unwrap();
+        let again = judge_all(&out, "cutouts", &inputs, &settings, files.clone(), judge, |_| true).unwrap();
         assert_eq!((again.cached, calls.load(Ordering::SeqCst)), (3, 3));
         assert_eq!(again.verdicts, first.verdicts);
         // A changed file is judged again; other settings judge everything again.
         std::fs::write(&files[1], b"longer").unwrap();
-        assert_eq!(judge_all(&out, "cutouts", &inputs, &settings, files.clone(), judge).unwrap().cached, 2);
-        assert_eq!(judge_all(&out, "cutouts", &inputs, &serde_json::json!({"min_size": 8}), files, judge).unwrap().cached, 0);
+        assert_eq!(judge_all(&out, "cutouts", &inputs, &settings, files.clone(), judge, |_| true).unwrap().cached, 2);
+        assert_eq!(
+            judge_all(&out, "cutouts", &inputs, &serde_json::json!({"min_size": 8}), files.clone(), judge, |_| true).unwrap().cached,
+            0
+        );
+        // Verdicts that may not last (a read error) are judged again every time.
+        let other = dir.path().join("other");
+        assert_eq!(judge_all(&other, "cutouts", &inputs, &settings, files.clone(), judge, |_| false).unwrap().cached, 0);
+        assert_eq!(judge_all(&other, "cutouts", &inputs, &settings, files, judge, |_| false).unwrap().cached, 0);
     }
 }

@@ -73,6 +73,14 @@ pub enum Verdict {
     },
 }
 
+impl Verdict {
+    /// Whether the verdict holds until the file changes: not a file that could not be read
+    /// (it may be a passing I/O error; judging it again is cheap).
+    fn lasts(&self) -> bool {
+        !matches!(self, Verdict::Rejected { reason: Rejection::Unreadable, .. })
+    }
+}
+
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Rejected {
     pub file: String,
@@ -199,13 +207,21 @@ pub fn load_cutouts(
         bail!("no cut-outs (.png or .webp) under {}", root.display());
     }
     let settings = serde_json::to_value(f).expect("filters serialize");
-    let judged = judge_all(dataset, "cutouts", root, &settings, files, |p| match decode(p) {
-        Ok(img) => match judge(img, f) {
-            Ok(rgba) => Verdict::Accepted { width: rgba.width(), height: rgba.height() },
-            Err((reason, detail)) => Verdict::Rejected { reason, detail },
+    let judged = judge_all(
+        dataset,
+        "cutouts",
+        root,
+        &settings,
+        files,
+        |p| match decode(p) {
+            Ok(img) => match judge(img, f) {
+                Ok(rgba) => Verdict::Accepted { width: rgba.width(), height: rgba.height() },
+                Err((reason, detail)) => Verdict::Rejected { reason, detail },
+            },
+            Err(e) => Verdict::Rejected { reason: Rejection::Unreadable, detail: format!("{e:#}") },
         },
-        Err(e) => Verdict::Rejected { reason: Rejection::Unreadable, detail: format!("{e:#}") },
-    })?;
+        Verdict::lasts,
+    )?;
     let mut ok = vec![];
     let mut rejected = vec![];
     for (p, v) in judged.verdicts {
@@ -228,7 +244,8 @@ pub fn load_backgrounds(dataset: &Path, root: &Path, f: &FilterConfig) -> Result
         bail!("no background photos (.jpg, .png, .webp) under {}", root.display());
     }
     let settings = serde_json::json!({ "max_background_megapixels": f.max_background_megapixels });
-    let judged = judge_all(dataset, "backgrounds", root, &settings, files, |p| judge_background(p, f.max_background_megapixels))?;
+    let judged =
+        judge_all(dataset, "backgrounds", root, &settings, files, |p| judge_background(p, f.max_background_megapixels), Verdict::lasts)?;
     let (mut ok, mut rejected) = (vec![], vec![]);
     for (p, v) in judged.verdicts {
         match v {

@@ -28,6 +28,9 @@ pub struct CompositeInputs {
     /// Sorted; a category's COCO id and semantic value is its index + 1.
     pub categories: Vec<String>,
     pub attributions: Vec<String>,
+    /// BLAKE3 of every usable input's path, size and category in order: the composites'
+    /// indices into the lists depend on them, so shards and resumed runs must agree on it.
+    pub listing: String,
 }
 
 /// A journal header's config: the composite config and the input roots it ran on.

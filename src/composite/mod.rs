@@ -20,8 +20,9 @@ mod merge;
 mod run;
 
 use crate::io::fs::ensure_writable_dir;
-use crate::io::journal::{Header, Ledger};
+use crate::io::journal::Header;
 use crate::io::layout::{MANIFEST_FILE, REJECTED_FILE};
+use crate::io::prior::{self, ThisRun};
 use crate::shard::{self, Shard};
 use crate::signals::StopFlag;
 use anyhow::{bail, Context, Result};
@@ -103,17 +104,26 @@ pub fn command(c: &CommandOptions) -> Result<String> {
         ));
     }
     let stop = StopFlag::on_signals().context("installing the SIGTERM handler")?;
-    let run_config = serde_json::to_value(job.run_config()).expect("a run config serializes");
-    let (done, kept) = prior_units(&c.out, &run_config, c.overwrite, resolved.shard)?;
-    let todo: Vec<usize> = mine.iter().copied().filter(|u| !done.contains(u)).collect();
+    let run_config = serde_json::to_value(job.run_config()).context("recording the config in the journal (are the paths valid UTF-8?)")?;
+    let inputs = serde_json::to_value(job.inputs()).context("recording the inputs in the journal")?;
+    let this_run =
+        ThisRun { kind: KIND, config: &run_config, inputs: &inputs, shard: resolved.shard, overwrite: c.overwrite, merged: &MERGED };
+    let prior = prior::read(&c.out, &this_run)?;
+    for n in &prior.notes {
+        eprintln!("note: {n}");
+    }
+    let todo: Vec<usize> = mine.iter().copied().filter(|u| !prior.done.contains(u)).collect();
     if mine.is_empty() {
         eprintln!("note: shard {} has no units (the dataset has {}); nothing to do", resolved.shard, units.len());
     }
     if !todo.is_empty() {
-        invalidate(&c.out)?;
+        prior::invalidate_merged(&c.out, &MERGED)?;
+        let stems: std::collections::BTreeSet<String> =
+            todo.iter().flat_map(|&u| units[u].clone()).map(crate::io::layout::frame_stem).collect();
+        prior::remove_partial_files(&c.out, |file| file.split('.').next().is_some_and(|stem| stems.contains(stem)))?;
     }
-    let header = Header::new(KIND, resolved.shard, units.len(), run_config, serde_json::to_value(job.inputs()).expect("inputs serialize"));
-    let s = run::run_shard(&job, &c.out, header, &todo, kept, c.progress, &stop)?;
+    let header = Header::new(KIND, resolved.shard, units.len(), run_config, inputs);
+    let s = run::run_shard(&job, &c.out, header, &todo, prior.kept, c.progress, &stop)?;
     let mut text = format!(
         "wrote {} composites ({} images, {} objects, {} dropped as covered) to {} in {:.1} s ({:.1} images/s); {} of {} inputs rejected (see {REJECTED_FILE})",
         s.composites,
@@ -136,54 +146,8 @@ pub fn command(c: &CommandOptions) -> Result<String> {
     Ok(text)
 }
 
-/// The units earlier runs finished (checked on disk), and those this shard's journal keeps;
-/// refuses another config unless `overwrite` (which starts afresh).
-fn prior_units(
-    out: &Path,
-    run_config: &serde_json::Value,
-    overwrite: bool,
-    shard: Shard,
-) -> Result<(std::collections::BTreeSet<usize>, Vec<crate::io::journal::UnitRecord>)> {
-    let ledger = Ledger::read(out, KIND)?;
-    if overwrite {
-        for j in &ledger.journals {
-            for f in j.units.iter().flat_map(|u| &u.files) {
-                let p = out.join(&f.path);
-                if p.exists() {
-                    std::fs::remove_file(&p).with_context(|| format!("removing {} (--overwrite)", p.display()))?;
-                }
-            }
-            std::fs::remove_file(&j.path).with_context(|| format!("removing {} (--overwrite)", j.path.display()))?;
-        }
-        return Ok(Default::default());
-    }
-    ledger.check_same_run(out, run_config)?;
-    let (done, notes) = ledger.done(out, false);
-    for n in &notes {
-        eprintln!("note: {n}");
-    }
-    let own = crate::io::journal::journal_path(out, shard);
-    let kept = ledger
-        .journals
-        .iter()
-        .filter(|j| j.path == own)
-        .flat_map(|j| j.units.iter())
-        .filter(|u| done.get(&u.unit) == Some(*u))
-        .cloned()
-        .collect();
-    Ok((done.into_keys().collect(), kept))
-}
-
-/// The merged files are stale once units are (re)made.
-fn invalidate(out: &Path) -> Result<()> {
-    for stale in [MANIFEST_FILE, crate::io::layout::COCO_FILE, REJECTED_FILE] {
-        let p = out.join(stale);
-        if p.exists() {
-            std::fs::remove_file(&p).with_context(|| format!("removing the old {}", p.display()))?;
-        }
-    }
-    Ok(())
-}
+/// The dataset-wide files of a Synthetic-2D dataset: written by the merge only.
+const MERGED: [&str; 3] = [MANIFEST_FILE, crate::io::layout::COCO_FILE, REJECTED_FILE];
 
 /// Everything validated before the first composite is made.
 pub struct CompositeJob {
@@ -215,6 +179,21 @@ impl CompositeJob {
         }
     }
 
+    /// The fingerprint of the usable inputs ([`CompositeInputs::listing`]).
+    fn listing(&self) -> String {
+        let mut h = blake3::Hasher::new();
+        let size = |p: &Path| std::fs::metadata(p).map_or(0, |m| m.len());
+        for (kind, list) in [("cutout", &self.cutouts), ("distractor", &self.distractors)] {
+            for c in list.iter() {
+                h.update(format!("{kind}\t{}\t{}\t{}\n", c.file.display(), size(&c.file), c.category).as_bytes());
+            }
+        }
+        for b in &self.backgrounds {
+            h.update(format!("background\t{}\t{}\n", b.display(), size(b)).as_bytes());
+        }
+        h.finalize().to_hex().to_string()
+    }
+
     /// What a journal records of the inputs, for the merge.
     fn inputs(&self) -> CompositeInputs {
         CompositeInputs {
@@ -228,6 +207,7 @@ impl CompositeJob {
             rejected_backgrounds: self.rejected_backgrounds,
             categories: self.categories.clone(),
             attributions: self.attributions.clone(),
+            listing: self.listing(),
         }
     }
 }

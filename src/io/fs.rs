@@ -6,30 +6,81 @@ use anyhow::{Context, Result};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// Writes `data` to `path` atomically (temp file in the same folder, fsync-free rename).
+/// Writes `data` to `path` atomically (temp file in the same folder, renamed; not synced, see
+/// [`sync_filesystem`]). Each dataset file has one writer, so its temp name is fixed, and a
+/// redone unit overwrites what a killed writer left.
 pub fn write_atomic(path: &Path, data: &[u8]) -> Result<()> {
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
-    let tmp = path.with_file_name(format!(".{name}.partial"));
+    write_via(path, &path.with_file_name(format!(".{name}.partial")), data, false)
+}
+
+/// [`write_atomic`] for a file that several processes may write at once (a cache shared by
+/// the shards): a temp name of this process's own, and synced before the rename.
+pub fn write_atomic_shared(path: &Path, data: &[u8]) -> Result<()> {
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
+    write_via(path, &path.with_file_name(format!(".{name}.{}.partial", std::process::id())), data, true)
+}
+
+/// [`write_atomic`] that also syncs the file before the rename (and the folder after), so a
+/// machine that loses power keeps the old file or the new one: for the journals.
+pub fn write_atomic_durable(path: &Path, data: &[u8]) -> Result<()> {
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
+    write_via(path, &path.with_file_name(format!(".{name}.partial")), data, true)?;
+    if let Some(dir) = path.parent() {
+        std::fs::File::open(dir).and_then(|d| d.sync_all()).with_context(|| format!("syncing folder {}", dir.display()))?;
+    }
+    Ok(())
+}
+
+fn write_via(path: &Path, tmp: &Path, data: &[u8], sync: bool) -> Result<()> {
     let result = (|| -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
+        let mut f = std::fs::File::create(tmp)?;
         f.write_all(data)?;
         f.flush()?;
+        if sync {
+            f.sync_all()?;
+        }
         drop(f);
-        std::fs::rename(&tmp, path)
+        std::fs::rename(tmp, path)
     })();
     if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
+        let _ = std::fs::remove_file(tmp);
         return Err(e).with_context(|| format!("writing {}", path.display()));
     }
     Ok(())
 }
 
-/// Creates `dir` and proves it is writable, before any long work starts.
+/// Flushes everything written so far to the filesystem holding `dir` to its disk: called once
+/// per unit before its journal line, so a journal never records a unit that a power loss
+/// could take back (one call per unit, not one fsync per file).
+pub fn sync_filesystem(dir: &Path) -> Result<()> {
+    let d = std::fs::File::open(dir).with_context(|| format!("opening {} to sync it", dir.display()))?;
+    #[cfg(target_os = "linux")]
+    let synced = rustix::fs::syncfs(&d).map_err(std::io::Error::from);
+    #[cfg(not(target_os = "linux"))]
+    let synced = {
+        rustix::fs::sync();
+        Ok::<(), std::io::Error>(())
+    };
+    drop(d);
+    synced.with_context(|| format!("syncing the filesystem of {} to disk", dir.display()))
+}
+
+/// Removes `path` if it is there: another process removing it first is no error.
+pub fn remove_if_present(path: &Path) -> Result<()> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e).with_context(|| format!("removing {}", path.display())),
+        _ => Ok(()),
+    }
+}
+
+/// Creates `dir` and proves it is writable, before any long work starts. The probe's name is
+/// this process's, so shards starting together into one folder do not trip over each other.
 pub fn ensure_writable_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating output folder {}", dir.display()))?;
-    let probe = dir.join(".arsynth-write-test");
+    let probe = dir.join(format!(".arsynth-write-test-{}", std::process::id()));
     std::fs::write(&probe, b"ok").with_context(|| format!("output folder {} is not writable", dir.display()))?;
-    std::fs::remove_file(&probe).with_context(|| format!("cleaning up {}", probe.display()))?;
+    remove_if_present(&probe).with_context(|| format!("cleaning up {}", probe.display()))?;
     Ok(())
 }
 

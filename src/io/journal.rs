@@ -100,12 +100,33 @@ pub struct ReadJournal {
     pub dropped: Vec<String>,
 }
 
-/// Every journal in the dataset, in path order. A journal whose header cannot be read is an
-/// error naming it; unreadable unit lines are dropped (listed in `dropped`).
-pub fn read_all(dataset: &Path) -> Result<Vec<ReadJournal>> {
+/// The journals of a dataset, in path order, and those that could not be read at all.
+#[derive(Clone, Debug, Default)]
+pub struct Journals {
+    pub read: Vec<ReadJournal>,
+    /// Journals whose header is missing or unreadable (a machine that lost power mid-write, a
+    /// hand edit): path and why. Their units count as not done.
+    pub unreadable: Vec<(PathBuf, String)>,
+}
+
+impl Journals {
+    /// Notes for the user on what was found wanting: unreadable journals, dropped lines.
+    pub fn notes(&self) -> Vec<String> {
+        let mut notes: Vec<String> =
+            self.unreadable.iter().map(|(p, why)| format!("journal {}: {why}; its units count as not done", p.display())).collect();
+        for j in &self.read {
+            notes.extend(j.dropped.iter().map(|d| format!("journal {}: {d}; that unit is redone", j.path.display())));
+        }
+        notes
+    }
+}
+
+/// Every journal in the dataset. Only an unlistable journal folder is an error: a journal that
+/// cannot be read is listed in `unreadable`, unreadable unit lines in its `dropped`.
+pub fn read_all(dataset: &Path) -> Result<Journals> {
     let dir = journal_dir(dataset);
     if !dir.is_dir() {
-        return Ok(Vec::new());
+        return Ok(Journals::default());
     }
     let mut paths: Vec<PathBuf> = std::fs::read_dir(&dir)
         .with_context(|| format!("listing {}", dir.display()))?
@@ -113,19 +134,25 @@ pub fn read_all(dataset: &Path) -> Result<Vec<ReadJournal>> {
         .filter(|p| p.extension().is_some_and(|x| x == "jsonl"))
         .collect();
     paths.sort();
-    paths.iter().map(|p| read(p)).collect()
+    let mut all = Journals::default();
+    for p in paths {
+        match read(&p) {
+            Ok(j) => all.read.push(j),
+            Err(e) => all.unreadable.push((p, format!("{e:#}"))),
+        }
+    }
+    Ok(all)
 }
 
-/// Reads one journal.
+/// Reads one journal: an error when its header cannot be read.
 pub fn read(path: &Path) -> Result<ReadJournal> {
     let text = std::fs::read(path).with_context(|| format!("reading journal {}", path.display()))?;
     let text = String::from_utf8_lossy(&text);
     let mut lines = text.split('\n');
     let first = lines.next().unwrap_or("");
-    let header: Header =
-        serde_json::from_str(first).with_context(|| format!("journal {}: its header (first line) is not readable", path.display()))?;
+    let header: Header = serde_json::from_str(first).context("its header (first line) is not readable")?;
     if header.format != JOURNAL_FORMAT {
-        bail!("journal {}: format {:?}, this arsynth reads {JOURNAL_FORMAT:?}", path.display(), header.format);
+        bail!("format {:?}, this arsynth reads {JOURNAL_FORMAT:?}", header.format);
     }
     let (mut units, mut dropped) = (Vec::new(), Vec::new());
     let rest: Vec<&str> = lines.collect();
@@ -140,19 +167,27 @@ pub fn read(path: &Path) -> Result<ReadJournal> {
             continue;
         }
         match serde_json::from_str::<UnitRecord>(line) {
-            Ok(u) => units.push(u),
+            Ok(u) if u.files.iter().all(|f| is_inside(&f.path)) => units.push(u),
+            Ok(u) => dropped.push(format!("line {}: unit {} names a file outside the dataset", i + 2, u.unit)),
             Err(e) => dropped.push(format!("line {}: {e}", i + 2)),
         }
     }
     Ok(ReadJournal { path: path.to_path_buf(), header, units, dropped })
 }
 
+/// A path relative to the dataset that stays inside it (no root, no `..`).
+fn is_inside(path: &str) -> bool {
+    let p = Path::new(path);
+    !path.is_empty() && p.components().all(|c| matches!(c, std::path::Component::Normal(_)))
+}
+
 /// The writer of this process's journal.
+/// It holds no unit in memory (a shard may journal thousands); `finish` reads them back.
 pub struct Journal {
+    dataset: PathBuf,
     path: PathBuf,
     file: std::fs::File,
     header: Header,
-    units: Vec<UnitRecord>,
 }
 
 impl Journal {
@@ -164,25 +199,31 @@ impl Journal {
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         write_whole(&path, &header, &kept)?;
         let file = std::fs::OpenOptions::new().append(true).open(&path).with_context(|| format!("opening journal {}", path.display()))?;
-        Ok(Journal { path, file, header, units: kept })
+        Ok(Journal { dataset: dataset.to_path_buf(), path, file, header })
     }
 
-    /// Records a finished unit (after all its files are in place).
+    /// Records a finished unit (after all its files are in place): its files are flushed to
+    /// disk first, then the line is appended and synced.
     pub fn append(&mut self, mut unit: UnitRecord) -> Result<()> {
+        super::fs::sync_filesystem(&self.dataset)?;
         unit.files.sort_by(|a, b| a.path.cmp(&b.path));
         let mut line = serde_json::to_vec(&unit).context("serializing a journal line")?;
         line.push(b'\n');
         self.file.write_all(&line).and_then(|_| self.file.sync_data()).with_context(|| {
             format!("appending to journal {} (unit {} is not recorded; it is redone on resume)", self.path.display(), unit.unit)
         })?;
-        self.units.push(unit);
         Ok(())
     }
 
     /// Rewrites the journal sorted by unit: the same bytes however the run was interrupted.
-    pub fn finish(mut self) -> Result<()> {
-        self.units.sort_by_key(|u| u.unit);
-        write_whole(&self.path, &self.header, &self.units)
+    pub fn finish(self) -> Result<()> {
+        drop(self.file);
+        let mut read = read(&self.path).with_context(|| format!("reading back journal {}", self.path.display()))?;
+        if let Some(d) = read.dropped.first() {
+            bail!("journal {}: {d}, although this process wrote it", self.path.display());
+        }
+        read.units.sort_by_key(|u| u.unit);
+        write_whole(&self.path, &self.header, &read.units)
     }
 }
 
@@ -193,13 +234,15 @@ fn write_whole(path: &Path, header: &Header, units: &[UnitRecord]) -> Result<()>
         text.extend(serde_json::to_vec(u).context("serializing a journal line")?);
         text.push(b'\n');
     }
-    super::fs::write_atomic(path, &text)
+    super::fs::write_atomic_durable(path, &text)
 }
 
 /// Every journal of a dataset, read together: what has been done, and by which shard.
 #[derive(Clone, Debug)]
 pub struct Ledger {
     pub journals: Vec<ReadJournal>,
+    /// Journals that could not be read (path, why): their units count as not done.
+    pub unreadable: Vec<(PathBuf, String)>,
 }
 
 /// The units of a dataset, each exactly once, as the merge needs them.
@@ -216,46 +259,51 @@ pub struct Assembled {
 impl Ledger {
     /// Reads the dataset's journals; an error when one of them is not of job `kind`.
     pub fn read(dataset: &Path, kind: &str) -> Result<Ledger> {
-        let journals = read_all(dataset)?;
-        if let Some(j) = journals.iter().find(|j| j.header.kind != kind) {
+        let ledger = Ledger::read_any(dataset)?;
+        if let Some(j) = ledger.journals.iter().find(|j| j.header.kind != kind) {
             bail!("{} holds a {} dataset (journal {}), not a {kind} one", dataset.display(), j.header.kind, j.path.display());
         }
-        Ok(Ledger { journals })
+        Ok(ledger)
     }
 
-    /// Refuses to go on when a journal was written by another tool version or another config
-    /// (`config`: this run's, as the journal header holds it), naming what differs.
-    pub fn check_same_run(&self, dataset: &Path, config: &Value) -> Result<()> {
-        for j in &self.journals {
-            let version = env!("CARGO_PKG_VERSION");
+    /// Reads the dataset's journals, whatever job wrote them.
+    pub fn read_any(dataset: &Path) -> Result<Ledger> {
+        let all = read_all(dataset)?;
+        Ok(Ledger { journals: all.read, unreadable: all.unreadable })
+    }
+
+    /// Notes on unreadable journals and dropped lines.
+    pub fn notes(&self) -> Vec<String> {
+        Journals { read: self.journals.clone(), unreadable: self.unreadable.clone() }.notes()
+    }
+
+    /// Why the folder's journals are not of this run (`kind`, this tool version, `config` and
+    /// `inputs` as the header holds them), naming what differs; `None` when they all are.
+    pub fn differs(&self, dataset: &Path, kind: &str, config: &Value, inputs: &Value) -> Option<String> {
+        let version = env!("CARGO_PKG_VERSION");
+        self.journals.iter().find_map(|j| {
+            let at = format!("{} holds a dataset ({})", dataset.display(), j.path.display());
+            if j.header.kind != kind {
+                return Some(format!("{at} made by arsynth {}, not by arsynth {kind}", j.header.kind));
+            }
             if j.header.version != version {
-                bail!(
-                    "{} holds a dataset made by arsynth {} ({}); this is arsynth {version}: pass --overwrite to replace it, or choose another folder",
-                    dataset.display(),
-                    j.header.version,
-                    j.path.display()
-                );
+                return Some(format!("{at} made by arsynth {}; this is arsynth {version}", j.header.version));
             }
             let d = config_differences(&j.header.config, config);
             if !d.is_empty() {
-                bail!(
-                    "{} holds a dataset made with another config ({}); these fields differ (there → here): {}. Pass --overwrite to replace it, or choose another folder",
-                    dataset.display(),
-                    j.path.display(),
-                    d.join("; ")
-                );
+                return Some(format!("{at} made with another config; these fields differ (there → here): {}", shorten(&d)));
             }
-        }
-        Ok(())
+            let d = input_differences(&j.header.inputs, inputs);
+            (!d.is_empty()).then(|| format!("{at} made from other inputs (a changed file?); these differ (there → here): {}", shorten(&d)))
+        })
     }
 
     /// The units some journal records as finished whose files are on disk as recorded
     /// (sizes; with `hashes`, contents too); notes on what was found wanting.
     pub fn done(&self, dataset: &Path, hashes: bool) -> (std::collections::BTreeMap<usize, UnitRecord>, Vec<String>) {
         let mut done = std::collections::BTreeMap::new();
-        let mut notes = Vec::new();
+        let mut notes = self.notes();
         for j in &self.journals {
-            notes.extend(j.dropped.iter().map(|d| format!("journal {}: {d}; that unit is redone", j.path.display())));
             for u in &j.units {
                 if done.contains_key(&u.unit) {
                     continue;
@@ -295,7 +343,16 @@ impl Ledger {
             }
             let d = config_differences(&j.header.config, &first.header.config);
             if !d.is_empty() {
-                bail!("the shards ran different configs: {} and {} differ in {}", j.path.display(), first.path.display(), d.join("; "));
+                bail!("the shards ran different configs: {} and {} differ in {}", j.path.display(), first.path.display(), shorten(&d));
+            }
+            let d = input_differences(&j.header.inputs, &first.header.inputs);
+            if !d.is_empty() {
+                bail!(
+                    "the shards read different inputs (a file changed between them?): {} and {} differ in {}",
+                    j.path.display(),
+                    first.path.display(),
+                    shorten(&d)
+                );
             }
         }
         if first.header.version != env!("CARGO_PKG_VERSION") {
@@ -366,7 +423,7 @@ fn missing_report(missing: &[usize], total: usize, journals: &[ReadJournal]) -> 
             shards.sort();
             shards.dedup();
             format!(
-                "re-run shard{} {} of {n} (the same command with --shard I/{n}, or that array index)",
+                "re-run shard{} {} of {n} (the same command with --shard I/{n}, or that shard's array task)",
                 if shards.len() > 1 { "s" } else { "" },
                 list(&shards)
             )
@@ -405,6 +462,46 @@ pub fn config_differences(old: &Value, new: &Value) -> Vec<String> {
     out
 }
 
+/// What a run finds while it runs rather than reads: left out when two runs' inputs are
+/// compared (shards on different machines may render on different adapters; a unit made
+/// differently shows in its hashes; environment maps' warnings are known once they load).
+pub const FOUND_WHILE_RUNNING: [&str; 2] = ["adapter", "environment_warnings"];
+
+/// The fields in which two runs' inputs differ, but for [`FOUND_WHILE_RUNNING`].
+pub fn input_differences(old: &Value, new: &Value) -> Vec<String> {
+    let without_adapter = |v: &Value| {
+        let mut v = v.clone();
+        if let Some(o) = v.as_object_mut() {
+            for key in FOUND_WHILE_RUNNING {
+                o.remove(key);
+            }
+        }
+        v
+    };
+    let mut out = Vec::new();
+    diff("", &without_adapter(old), &without_adapter(new), &mut out);
+    out
+}
+
+/// A value as JSON, or for a long one its kind and size (a list of 75K cut-outs).
+fn brief(v: &Value) -> String {
+    let text = v.to_string();
+    match v {
+        _ if text.chars().count() <= 120 => text,
+        Value::Array(a) => format!("[{} items]", a.len()),
+        Value::Object(o) => format!("{{{} fields}}", o.len()),
+        _ => format!("{}…", text.chars().take(117).collect::<String>()),
+    }
+}
+
+/// At most ten differences, then how many there are.
+fn shorten(d: &[String]) -> String {
+    match d.len() {
+        0..=10 => d.join("; "),
+        n => format!("{}; … ({n} in all)", d[..10].join("; ")),
+    }
+}
+
 fn diff(at: &str, a: &Value, b: &Value, out: &mut Vec<String>) {
     let join = |k: &str| if at.is_empty() { k.to_string() } else { format!("{at}.{k}") };
     match (a, b) {
@@ -421,7 +518,7 @@ fn diff(at: &str, a: &Value, b: &Value, out: &mut Vec<String>) {
                 diff(&format!("{at}[{i}]"), p, q, out);
             }
         }
-        _ if a != b => out.push(format!("{at}: {a} → {b}")),
+        _ if a != b => out.push(format!("{at}: {} → {}", brief(a), brief(b))),
         _ => {}
     }
 }
@@ -446,7 +543,7 @@ mod tests {
         let mut j = Journal::start(dir.path(), header(shard), vec![unit(3, b"x")]).unwrap();
         j.append(unit(1, b"yy")).unwrap();
         drop(j);
-        let all = read_all(dir.path()).unwrap();
+        let all = read_all(dir.path()).unwrap().read;
         assert_eq!(all.len(), 1);
         assert_eq!(all[0].header, header(shard));
         assert_eq!(all[0].units.iter().map(|u| u.unit).collect::<Vec<_>>(), [3, 1]);
@@ -458,11 +555,21 @@ mod tests {
         let r = read(&path).unwrap();
         assert_eq!(r.units.len(), 2);
         assert_eq!(r.dropped.len(), 1, "{:?}", r.dropped);
-        // Garbage in the middle is dropped too; a bad header is an error naming the file.
+        // Garbage in the middle is dropped too, and so is a line naming a file outside the
+        // dataset (which --overwrite would otherwise delete).
         std::fs::write(&path, [&bytes[..bytes.len() - 16], b"garbage\n"].concat()).unwrap();
         assert_eq!(read(&path).unwrap().units.len(), 2);
+        let mut outside = unit(7, b"z");
+        outside.files[0].path = "../../etc/passwd".into();
+        let line = serde_json::to_string(&outside).unwrap();
+        std::fs::write(&path, [&bytes[..bytes.len() - 16], line.as_bytes(), b"\n"].concat()).unwrap();
+        let r = read(&path).unwrap();
+        assert!(r.units.iter().all(|u| u.unit != 7) && r.dropped.iter().any(|d| d.contains("outside the dataset")), "{:?}", r.dropped);
+        // A bad header: the journal is listed as unreadable, its units as not done.
         std::fs::write(&path, b"not json\n").unwrap();
-        assert!(format!("{:#}", read(&path).unwrap_err()).contains(&path.display().to_string()));
+        let all = read_all(dir.path()).unwrap();
+        assert!(all.read.is_empty() && all.unreadable.len() == 1);
+        assert!(all.notes()[0].contains(&path.display().to_string()) && all.notes()[0].contains("not done"), "{:?}", all.notes());
     }
 
     #[test]

@@ -6,3 +6,4 @@ pub mod codec;
 pub mod fs;
 pub mod journal;
 pub mod layout;
+pub mod prior;

@@ -115,16 +115,22 @@ impl RunInputs {
     pub fn of(job: &Job, adapter: AdapterReport) -> RunInputs {
         RunInputs {
             adapter,
-            scenes: job
-                .scenes
-                .iter()
-                .zip(&job.environments)
-                .map(|(s, e)| SceneInfo::of(s, e.as_ref().map(|e| e.env.path.as_path())))
-                .collect(),
-            meshes: job.meshes.iter().map(MeshInfo::of).collect(),
-            attributions: attributions(&job.scenes, &job.meshes),
-            warnings: job.warnings.clone(),
             environment_warnings: job.environment_warnings.clone(),
+            ..RunInputs::read(&job.config, &job.scenes, &job.meshes, &job.warnings)
+        }
+    }
+
+    /// What a run reads (known before planning or rendering): every field but the adapter and
+    /// the environment maps' warnings, which [`crate::io::journal::input_differences`] leaves
+    /// out when it compares two runs.
+    pub fn read(config: &Config, scenes: &[Scene], meshes: &[MeshAsset], warnings: &[String]) -> RunInputs {
+        RunInputs {
+            adapter: AdapterReport::default(),
+            scenes: scenes.iter().map(|s| SceneInfo::of(s, crate::plan::load::environment_path(config, s).as_deref())).collect(),
+            meshes: meshes.iter().map(MeshInfo::of).collect(),
+            attributions: attributions(scenes, meshes),
+            warnings: warnings.to_vec(),
+            environment_warnings: Vec::new(),
         }
     }
 }

@@ -49,13 +49,18 @@ pub fn inputs(config: &Config) -> Result<Inputs> {
     Ok(Inputs { scenes, meshes, warnings })
 }
 
+/// The environment map that lights `scene`: the config's for every scene, else the scene's own
+/// (none when `lighting.use_environment` is off).
+pub fn environment_path(config: &Config, scene: &Scene) -> Option<PathBuf> {
+    config.lighting.environment.clone().or_else(|| scene.environment.clone()).filter(|_| config.lighting.use_environment)
+}
+
 /// Loads each environment map once (the config's for every scene, else each scene's own).
 pub fn environments(config: &Config, scenes: &[Scene], warnings: &mut Vec<String>) -> Result<Vec<Option<Arc<PreparedEnvironment>>>> {
     let mut loaded: HashMap<PathBuf, Arc<PreparedEnvironment>> = HashMap::new();
     let mut out = Vec::new();
     for scene in scenes {
-        let path = config.lighting.environment.clone().or_else(|| scene.environment.clone()).filter(|_| config.lighting.use_environment);
-        let Some(path) = path else {
+        let Some(path) = environment_path(config, scene) else {
             out.push(None);
             continue;
         };

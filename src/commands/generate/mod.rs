@@ -11,6 +11,7 @@ use crate::config::{Config, TargetsKind};
 use crate::io::fs::{ensure_writable_dir, folder_size};
 use crate::io::journal::{Header, Journal, UnitRecord};
 use crate::io::layout::{sequence_dir, MANIFEST_FILE};
+use crate::io::prior::{self, ThisRun};
 use crate::output::manifest::RunInputs;
 use crate::plan::{self, load, Job, UnitRef};
 use crate::render::GpuContext;
@@ -169,7 +170,16 @@ pub fn command(opts: &GenerateOptions) -> Result<String> {
     let out = config.out.clone();
     ensure_writable_dir(&out)?;
     let stop = StopFlag::on_signals().context("installing the SIGTERM handler")?;
-    let prior = dataset::prepare(&out, &config, opts.overwrite, resolved.shard)?;
+    let (config_value, read_inputs) = (dataset::config_value(&config)?, dataset::read_inputs(&config, &inputs)?);
+    let this_run = ThisRun {
+        kind: KIND,
+        config: &config_value,
+        inputs: &read_inputs,
+        shard: resolved.shard,
+        overwrite: opts.overwrite,
+        merged: &dataset::MERGED,
+    };
+    let prior = prior::read(&out, &this_run)?;
     for note in &prior.notes {
         eprintln!("note: {note}");
     }
@@ -179,7 +189,7 @@ pub fn command(opts: &GenerateOptions) -> Result<String> {
     }
     let skipped = (0..units.len()).filter(|&u| resolved.shard.owns(u)).count() - todo.len();
     if !todo.is_empty() {
-        dataset::invalidate_manifest(&out)?;
+        prior::invalidate_merged(&out, &dataset::MERGED)?;
     }
     let mut summary = if todo.is_empty() {
         Summary::nothing(&out, resolved.shard)
@@ -235,12 +245,12 @@ fn run_shard(job: Job, out: &Path, run: ShardRun, stop: &StopFlag) -> Result<Sum
     let mut renderers = Renderers::new(GpuContext::new(backends)?, backends);
     let adapter = renderers.adapter.clone();
     let inputs = serde_json::to_value(RunInputs::of(&job, adapter.clone())).context("serializing the run's inputs")?;
-    let header = Header::new(KIND, run.shard, run.units, dataset::config_value(&job.config), inputs);
+    let header = Header::new(KIND, run.shard, run.units, dataset::config_value(&job.config)?, inputs);
     let mut journal = Journal::start(out, header, run.kept)?;
     for plan in &job.sequences {
         let dir = sequence_dir(out, &job.scene_of(plan).name, &plan.name);
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        dataset::remove_partial_files(&dir)?;
+        prior::remove_partial_files(&dir, |_| true)?;
     }
     let bar = progress_bar(job.frame_count(), run.progress);
     bar.println(format!("adapter: {} ({}, {})", adapter.name, adapter.backend, adapter.device_type));
