@@ -40,21 +40,24 @@ TOML
   echo "$cfg"
 }
 
-# Runs a command, sampling its resident memory every 5 s (with the frames journaled so far
-# when OUT is given); prints the samples, then wall seconds and peak RSS.
+# Runs a command under /usr/bin/time, sampling the resident memory of its process every 5 s
+# (now and peak so far, with the frames journaled so far in OUT); prints the samples, then
+# time's summary.
 sampled() { # OUT CMD...
   local out=$1; shift
-  local t0 pid rss units
-  t0=$(date +%s.%N)
-  "$@" & pid=$!
+  local t0 pid child rss hwm lines
+  t0=$(date +%s)
+  /usr/bin/time -f 'peak RSS %M KiB, %e s wall, %U s user, %S s system' "$@" & pid=$!
   while kill -0 "$pid" 2>/dev/null; do
-    rss=$(awk '/VmRSS/ {print int($2/1024)}' "/proc/$pid/status" 2>/dev/null || echo 0)
-    units=$(cat "$out"/.arsynth/journal/*.jsonl 2>/dev/null | wc -l)
-    printf '  t=%6.0f s  frames journaled %6d  RSS %4d MiB\n' "$(echo "$(date +%s.%N) - $t0" | bc)" $(( (units > 0 ? units - 1 : 0) * 40 )) "$rss"
     sleep 5
+    child=$(pgrep -P "$pid" | head -n1 || true)
+    [[ -n "$child" ]] || continue
+    rss=$(awk '/VmRSS/ {print int($2/1024)}' "/proc/$child/status" 2>/dev/null || echo 0)
+    hwm=$(awk '/VmHWM/ {print int($2/1024)}' "/proc/$child/status" 2>/dev/null || echo 0)
+    lines=$( (cat "$out"/.arsynth/journal/*.jsonl 2>/dev/null || true) | wc -l)
+    printf '  t=%5d s  frames journaled %6d  RSS %4s MiB (peak so far %4s MiB)\n' $(( $(date +%s) - t0 )) $(( lines > 0 ? (lines - 1) * 40 : 0 )) "$rss" "$hwm"
   done
   wait "$pid"
-  printf 'wall %.1f s\n' "$(echo "$(date +%s.%N) - $t0" | bc)"
 }
 
 case "${1:-}" in
@@ -62,7 +65,7 @@ rss)
   frames=${2:?frames}; cfg=$(config "$frames"); out="$work/rss-$frames"
   rm -rf "$out"
   echo "generate $frames frames into $out"
-  sampled "$out" /usr/bin/time -f 'peak RSS %M KiB, %e s wall, %U s user, %S s system' "$bin" generate --quiet --config "$cfg" --out "$out"
+  sampled "$out" "$bin" generate --quiet --config "$cfg" --out "$out"
   ;;
 resume)
   frames=${2:?frames}; cfg=$(config "$frames"); out="$work/rss-$frames"
