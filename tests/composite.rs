@@ -377,6 +377,13 @@ fn bad_backgrounds_are_rejected_and_listed_never_drawn() {
     let good = std::fs::read(bg.join("one.png")).unwrap();
     std::fs::write(bg.join("cut-short.png"), &good[..good.len() / 2]).unwrap();
     std::fs::write(bg.join("garbage.jpg"), b"not a jpeg").unwrap();
+    // Whole header and end marker, damaged image data between them.
+    let mut damaged = good.clone();
+    let idat = damaged.windows(4).position(|w| w == b"IDAT").unwrap();
+    for b in &mut damaged[idat + 40..idat + 80] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(bg.join("damaged.png"), &damaged).unwrap();
     let out = dir.path().join("out");
     let o = arsynth(&[
         "composite",
@@ -397,8 +404,9 @@ fn bad_backgrounds_are_rejected_and_listed_never_drawn() {
     assert_eq!(reason("bomb.png"), Some("too_large".into()));
     assert_eq!(reason("cut-short.png"), Some("truncated".into()));
     assert_eq!(reason("garbage.jpg"), Some("unreadable".into()));
+    assert_eq!(reason("damaged.png"), Some("unreadable".into()));
     let manifest = json(&out.join("manifest.json"));
-    assert_eq!(manifest["counts"]["backgrounds_rejected"], 3);
+    assert_eq!(manifest["counts"]["backgrounds_rejected"], 4);
     for i in 0..12 {
         let labels = json(&out.join(format!("{i:06}.labels.json")));
         let used = labels["frame"]["background"].as_str().unwrap().to_string();

@@ -277,9 +277,15 @@ fn judge_background(p: &Path, max_megapixels: f64) -> Verdict {
         );
     }
     match crate::io::codec::truncation(p) {
-        Ok(None) => Verdict::Accepted { width: w, height: h },
-        Ok(Some(why)) => reject(Rejection::Truncated, why),
-        Err(e) => reject(Rejection::Unreadable, format!("{e:#}")),
+        Ok(None) => {}
+        Ok(Some(why)) => return reject(Rejection::Truncated, why),
+        Err(e) => return reject(Rejection::Unreadable, format!("{e:#}")),
+    }
+    // Whole at both ends but perhaps not between: decoded once here (the verdict is cached),
+    // so that a background which would fail mid-run is rejected instead.
+    match decode(p) {
+        Ok(_) => Verdict::Accepted { width: w, height: h },
+        Err(e) => reject(Rejection::Unreadable, format!("does not decode: {e:#}")),
     }
 }
 
