@@ -37,9 +37,11 @@ pub struct SceneEntry {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MeshEntry {
-    /// .gltf, .glb or .obj file.
+    /// A .gltf, .glb or .obj file; or a folder (every mesh file below it); or a glob
+    /// (`gso/*/meshes/model.obj`). Each mesh a folder or glob matches gets this entry's
+    /// settings and weight.
     pub path: PathBuf,
-    /// Relative frequency among the meshes.
+    /// Relative frequency of each mesh it names among all the meshes.
     #[serde(default = "one")]
     pub weight: f64,
     /// Canonical-frame settings (up, front, length_m, scale, category) that win over a sidecar.
@@ -49,6 +51,43 @@ pub struct MeshEntry {
 
 fn one() -> f64 {
     1.0
+}
+
+/// The file extensions a mesh may have.
+pub const MESH_EXTENSIONS: [&str; 3] = ["obj", "gltf", "glb"];
+
+fn is_mesh_file(path: &std::path::Path) -> bool {
+    path.is_file() && path.extension().and_then(|e| e.to_str()).is_some_and(|e| MESH_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+}
+
+impl MeshEntry {
+    /// The mesh files this entry names, in sorted order: the file itself, every mesh file
+    /// below a folder, or every mesh file a glob matches. An entry that names none is an error.
+    pub fn files(&self) -> Result<Vec<PathBuf>> {
+        let text = self.path.to_string_lossy();
+        let found: Vec<PathBuf> = if text.contains(['*', '?', '[']) {
+            let paths = glob::glob(&text).with_context(|| format!("[[meshes]] path {text:?} is not a valid glob"))?;
+            let mut found = Vec::new();
+            for p in paths {
+                let p = p.with_context(|| format!("[[meshes]] glob {text:?}"))?;
+                if is_mesh_file(&p) {
+                    found.push(p);
+                }
+            }
+            found
+        } else if self.path.is_dir() {
+            crate::io::fs::files_below(&self.path, is_mesh_file)?
+        } else {
+            return Ok(vec![self.path.clone()]);
+        };
+        let mut found = found;
+        found.sort();
+        if found.is_empty() {
+            let what = if self.path.is_dir() { "folder" } else { "glob" };
+            bail!("[[meshes]] {what} {text:?} names no mesh file (.obj, .gltf or .glb)");
+        }
+        Ok(found)
+    }
 }
 
 /// Per-mesh canonical-frame settings; every field optional. The same fields make a mesh's
@@ -65,6 +104,9 @@ pub struct MeshOverrides {
     /// Multiplier from source units to metres (ignored when `length_m` is set).
     pub scale: Option<f64>,
     pub category: Option<String>,
+    /// `up` wins even where it contradicts the source's convention (glTF's +y, GSO's +z).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub override_source: Option<bool>,
 }
 
 impl MeshOverrides {
@@ -77,6 +119,7 @@ impl MeshOverrides {
             length_m: self.length_m.or(o.length_m),
             scale: self.scale.or(o.scale),
             category: self.category.clone().or(o.category),
+            override_source: self.override_source.or(o.override_source),
         }
     }
 }
@@ -115,6 +158,25 @@ pub struct PlacementConfig {
     pub size: SizeSource,
     /// Placement targets are cast through this central share of the image.
     pub target_region: f64,
+    /// How objects lie on their plane: shares of upright and resting poses.
+    pub poses: PoseShares,
+}
+
+/// Relative shares of the two ways an object is put on its plane (e.g. 0.8 and 0.2).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PoseShares {
+    /// Standing on its sole (the canonical −y down) with a random yaw.
+    pub upright: f64,
+    /// Lying as a dropped object comes to rest: a stable face of its convex hull, drawn by its
+    /// quasi-static probability, then a random yaw (on its side, upside down, leaning).
+    pub resting: f64,
+}
+
+impl Default for PoseShares {
+    fn default() -> Self {
+        PoseShares { upright: 1.0, resting: 0.0 }
+    }
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -363,7 +425,14 @@ impl Default for SequenceConfig {
 
 impl Default for PlacementConfig {
     fn default() -> Self {
-        PlacementConfig { min_visible_fraction: 0.5, margin_m: 0.01, max_attempts: 300, size: SizeSource::Mesh, target_region: 0.9 }
+        PlacementConfig {
+            min_visible_fraction: 0.5,
+            margin_m: 0.01,
+            max_attempts: 300,
+            size: SizeSource::Mesh,
+            target_region: 0.9,
+            poses: PoseShares::default(),
+        }
     }
 }
 
@@ -471,6 +540,15 @@ impl Config {
         c
     }
 
+    /// Every `[[meshes]]` entry with its folder or glob expanded: one entry per mesh file.
+    pub fn mesh_files(&self) -> Result<Vec<MeshEntry>> {
+        let mut out = Vec::new();
+        for entry in &self.meshes {
+            out.extend(entry.files()?.into_iter().map(|path| MeshEntry { path, ..entry.clone() }));
+        }
+        Ok(out)
+    }
+
     pub fn validate(&self) -> Result<()> {
         if self.scenes.is_empty() {
             bail!("no scenes: add at least one [[scenes]] entry");
@@ -496,6 +574,10 @@ impl Config {
         }
         if !(p.margin_m.is_finite() && p.margin_m >= 0.0) || p.max_attempts == 0 {
             bail!("placement.margin_m must be ≥ 0 and placement.max_attempts ≥ 1");
+        }
+        let PoseShares { upright, resting } = p.poses;
+        if !(upright.is_finite() && resting.is_finite() && upright >= 0.0 && resting >= 0.0 && upright + resting > 0.0) {
+            bail!("placement.poses = {{ upright = {upright}, resting = {resting} }}: shares must be ≥ 0 and not both 0");
         }
         if !matches!(self.render.msaa, 1 | 4) {
             bail!("render.msaa must be 1 or 4, got {}", self.render.msaa);

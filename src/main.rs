@@ -3,7 +3,7 @@
 #![warn(clippy::too_many_lines)]
 
 use anyhow::Result;
-use arsynth::commands::{bench, generate, make_assets, merge, objectron, preview};
+use arsynth::commands::{bench, generate, inspect, make_assets, merge, objectron, preview};
 use arsynth::config::TargetsKind;
 use arsynth::{check, composite, scene};
 use clap::{Parser, Subcommand};
@@ -142,6 +142,19 @@ enum Command {
         #[arg(long)]
         verify_hashes: bool,
     },
+    /// Show what arsynth makes of meshes before a long run: canonical frame with the source of
+    /// each choice, metric size, triangles, closedness, resting poses, warnings; and a picture
+    /// per mesh (front, side and top views in the canonical frame, axes and 3D box)
+    Inspect {
+        /// Mesh files (.obj, .gltf, .glb); their sidecars apply.
+        meshes: Vec<PathBuf>,
+        /// Also every mesh a config names (folders and globs expanded), with its settings.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Folder for the pictures (MESH_ID.inspect.png).
+        #[arg(long, default_value = "inspect")]
+        out: PathBuf,
+    },
     /// Render a few frames of one scene into a contact sheet (no dataset written).
     Preview {
         /// A scene name from the config, or a scene folder.
@@ -246,7 +259,6 @@ fn run(cli: Cli) -> Result<String> {
     Ok(match cli.command {
         Command::Generate { config, out, seed, threads, quiet, targets, objectron, batch } => {
             let BatchArgs { shard, shards, dry_run, overwrite } = batch;
-            let progress = !quiet;
             generate::command(&generate::GenerateOptions {
                 config,
                 out,
@@ -254,7 +266,7 @@ fn run(cli: Cli) -> Result<String> {
                 threads,
                 targets,
                 objectron,
-                progress,
+                progress: !quiet,
                 shard,
                 shards,
                 dry_run,
@@ -268,7 +280,8 @@ fn run(cli: Cli) -> Result<String> {
             objectron::export_command(&objectron::ExportOptions { dataset, shard_frames })?
         }
         Command::Check { dataset, model, report, min_pixels, heatmap_threshold, local_max_distance, threads, quiet } => {
-            let opts = check::CommandOptions {
+            let progress = !quiet;
+            check::command(&check::CommandOptions {
                 dataset,
                 model,
                 report,
@@ -276,13 +289,11 @@ fn run(cli: Cli) -> Result<String> {
                 heatmap_threshold,
                 local_max_distance,
                 threads,
-                progress: !quiet,
-            };
-            check::command(&opts)?
+                progress,
+            })?
         }
         Command::Composite { cutouts, backgrounds, distractors, count, out, config, seed, blend, threads, quiet, batch } => {
             let BatchArgs { shard, shards, dry_run, overwrite } = batch;
-            let progress = !quiet;
             let opts = composite::CommandOptions {
                 cutouts,
                 backgrounds,
@@ -293,7 +304,7 @@ fn run(cli: Cli) -> Result<String> {
                 seed,
                 blend,
                 threads,
-                progress,
+                progress: !quiet,
                 shard,
                 shards,
                 dry_run,
@@ -302,6 +313,7 @@ fn run(cli: Cli) -> Result<String> {
             composite::command(&opts)?
         }
         Command::Merge { dataset, verify_hashes } => merge::command(&merge::MergeOptions { dataset, verify_hashes })?,
+        Command::Inspect { meshes, config, out } => inspect::command(&inspect::InspectOptions { meshes, config, out })?,
         Command::Preview { scene, config, out, frames, seed, compare_realism, environment } => {
             preview::command(&preview::PreviewOptions { scene, config, out, frames, seed, compare_realism, environment })?
         }

@@ -2,7 +2,7 @@
 //! camera's view must leave the far one partly hidden (visibility < 1) and the near one whole.
 
 use arsynth::config::Config;
-use arsynth::plan::placement::{standing_box, PlacedObject};
+use arsynth::plan::placement::{lying_box, Lying, PlacedObject};
 use arsynth::plan::{load, FrameRef, Job, SequencePlan};
 use arsynth::products::labels::frame_labels;
 use arsynth::products::FrameContext;
@@ -38,9 +38,10 @@ fn an_occluded_object_has_visibility_below_one() {
         variant: None,
         plane: 0,
         scale: 1.0,
+        lying: Lying::Upright,
         yaw,
         plane_xz: xz,
-        world_box: standing_box(on, xz, yaw, size),
+        world_box: lying_box(on, xz, yaw, size, &Lying::Upright),
     };
     let objects = vec![object(1, near_xz, &stand), object(2, far_xz, plane)];
     let materials = vec![Default::default(); objects.len()];

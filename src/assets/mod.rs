@@ -5,10 +5,12 @@ mod canonical;
 mod gltf_loader;
 mod obj_loader;
 pub mod procedural_shoe;
+pub mod resting;
+pub mod shoe_kinds;
 
 use crate::config::MeshOverrides;
 use crate::conventions::Axis;
-pub use canonical::{category_length_prior, find_sidecar, sidecar_path, CanonicalFrame};
+pub use canonical::{category_length_prior, find_sidecar, is_gso_model, sidecar_path, CanonicalFrame};
 
 use anyhow::{bail, Context, Result};
 use glam::{DVec3, Vec3};
@@ -100,6 +102,12 @@ pub struct MeshAsset {
     pub warnings: Vec<String>,
     /// How front faces were decided (for the manifest).
     pub winding: String,
+    /// Of the solid (or of the surface, when open), canonical frame.
+    pub centre_of_mass: DVec3,
+    /// The stable ways it can lie on a plane, most likely first (empty for the floor).
+    pub resting: Vec<resting::RestingPose>,
+    /// How often it is drawn relative to the job's other meshes (its `[[meshes]]` weight).
+    pub weight: f64,
 }
 
 impl MeshAsset {
@@ -207,6 +215,8 @@ pub fn load_mesh(path: &Path, overrides: &MeshOverrides) -> Result<MeshAsset> {
     let mut asset = canonical::canonicalize(raw, path, overrides, sidecar.as_ref())?;
     asset.winding = winding;
     asset.attribution = read_attribution(path);
+    asset.resting = resting::resting_poses(asset.positions(), asset.centre_of_mass)
+        .with_context(|| format!("mesh {}: finding its resting poses", path.display()))?;
     Ok(asset)
 }
 

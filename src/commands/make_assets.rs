@@ -123,6 +123,9 @@ fn floor_mesh(half: f64, centre: DVec3) -> MeshAsset {
         attribution: None,
         warnings: vec![],
         winding: "procedural (double-sided)".into(),
+        centre_of_mass: centre,
+        resting: vec![],
+        weight: 1.0,
     }
 }
 

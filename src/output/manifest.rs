@@ -48,6 +48,9 @@ pub struct Counts {
     pub objects: usize,
     /// Distinct placed objects over all sequences.
     pub placed_objects: usize,
+    /// Meshes the config names (folders and globs expanded); `meshes` lists those used.
+    #[serde(default)]
+    pub catalog_meshes: usize,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -168,6 +171,8 @@ impl Manifest {
         }
         // The dataset is where the manifest is: its `out` is itself.
         let config = Config { out: ".".into(), ..config };
+        let used: std::collections::BTreeSet<&str> =
+            units.iter().flat_map(|u| u.sequence.objects.iter().map(|o| o.mesh.as_str())).collect();
         Manifest {
             tool: "arsynth".into(),
             version: env!("CARGO_PKG_VERSION").into(),
@@ -179,9 +184,10 @@ impl Manifest {
                 frames: units.iter().map(|u| u.sequence.frames).sum(),
                 objects: units.iter().map(|u| u.objects).sum(),
                 placed_objects: units.iter().map(|u| u.sequence.objects.len()).sum(),
+                catalog_meshes: inputs.meshes.len(),
             },
             scenes: inputs.scenes.clone(),
-            meshes: inputs.meshes.clone(),
+            meshes: inputs.meshes.iter().filter(|m| used.contains(m.id.as_str())).cloned().collect(),
             sequences: units.iter().map(|u| u.sequence.clone()).collect(),
             attributions: inputs.attributions.clone(),
             warnings,

@@ -7,6 +7,7 @@ use crate::lighting::environment::Environment;
 use crate::lighting::PreparedEnvironment;
 use crate::scene::Scene;
 use anyhow::{bail, Result};
+use rayon::prelude::*;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -33,9 +34,13 @@ pub fn inputs(config: &Config) -> Result<Inputs> {
         }
         scenes.push(scene);
     }
+    // Loaded side by side (a catalog may hold hundreds), kept in the config's order.
+    let entries = config.mesh_files()?;
+    let loaded: Vec<Result<MeshAsset>> = entries.par_iter().map(|e| load_mesh(&e.path, &e.overrides)).collect();
     let mut meshes: Vec<MeshAsset> = Vec::new();
-    for entry in &config.meshes {
-        let mut mesh = load_mesh(&entry.path, &entry.overrides)?;
+    for (entry, mesh) in entries.iter().zip(loaded) {
+        let mut mesh = mesh?;
+        mesh.weight = entry.weight;
         // Two entries may load the same file; ids stay distinct.
         let base = mesh.id.clone();
         let mut n = 1;

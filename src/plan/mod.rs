@@ -144,7 +144,7 @@ fn plan_sequence(config: &Config, (u, unit): (UnitRef, usize), scene: &Scene, me
     let mut place_rng = rng::stream(config.seed, &scene.name, s, None, "placement");
     let [lo, hi] = config.sequences.objects;
     let count = place_rng.random_range(lo..=hi);
-    let weights: Vec<f64> = config.meshes.iter().map(|m| m.weight).collect();
+    let weights: Vec<f64> = meshes.iter().map(|m| m.weight).collect();
     let request = PlacementRequest { scene, frames: &frames, meshes, weights: &weights, count, config: &config.placement };
     let objects = place(&request, &mut place_rng, &mut warnings).with_context(|| format!("placing objects for {}/{name}", scene.name))?;
     let mut material_rng = rng::stream(config.seed, &scene.name, s, None, "materials");

@@ -1,10 +1,11 @@
 //! Object poses for one sequence: upright on a horizontal plane (the box's bottom face, which
-//! is the mesh's lowest point, on the plane), random yaw about the plane normal, footprint
-//! inside the plane's polygon, footprints apart, and in view in enough of the frames.
-//! Objects are static in the world for the whole sequence.
+//! is the mesh's lowest point, on the plane) or resting on a stable face of its convex hull
+//! (on its side, upside down, leaning: the hull face on the plane), random yaw about the plane
+//! normal, footprint inside the plane's polygon, footprints apart, and in view in enough of
+//! the frames. Objects are static in the world for the whole sequence.
 
 use crate::assets::{category_length_prior, MeshAsset};
-use crate::config::{PlacementConfig, SizeSource};
+use crate::config::{PlacementConfig, PoseShares, SizeSource};
 use crate::conventions::OrientedBox;
 use crate::scene::{Plane, Scene};
 use anyhow::{bail, Result};
@@ -21,6 +22,8 @@ pub struct PlacedObject {
     pub plane: usize,
     /// Uniform scale applied to the canonical mesh (1 unless sizes come from the prior).
     pub scale: f64,
+    /// How it lies before the yaw.
+    pub lying: Lying,
     /// Yaw about the plane normal, radians.
     pub yaw: f64,
     /// Footprint centre in plane (x, z).
@@ -33,6 +36,44 @@ impl PlacedObject {
     /// world_from_object for rendering: the canonical mesh frame with the instance scale.
     pub fn world_from_object_scaled(&self) -> DMat4 {
         DMat4::from_translation(self.world_box.translation) * DMat4::from_mat3(self.world_box.rotation * self.scale)
+    }
+}
+
+/// How an object lies on its plane before its yaw: which way its canonical frame is turned and
+/// how high that puts its box centre.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Lying {
+    /// On its sole: canonical −y down, box centre half its height up.
+    Upright,
+    /// On the mesh's resting pose `index` (`MeshAsset::resting`).
+    Resting { index: usize, tilt: DMat3, lift: f64 },
+}
+
+impl Lying {
+    /// Draws upright or resting by the configured shares, and the resting pose by its
+    /// probability. No draw is made when only one kind is configured.
+    pub fn draw(shares: PoseShares, mesh: &MeshAsset, scale: f64, rng: &mut ChaCha12Rng) -> Lying {
+        if shares.resting <= 0.0 || mesh.resting.is_empty() {
+            return Lying::Upright;
+        }
+        if shares.upright > 0.0 && rng.random::<f64>() * (shares.upright + shares.resting) < shares.upright {
+            return Lying::Upright;
+        }
+        let weights: Vec<f64> = mesh.resting.iter().map(|p| p.probability).collect();
+        let index = pick_weighted(&weights, rng);
+        let pose = &mesh.resting[index];
+        Lying::Resting { index, tilt: pose.rotation(), lift: pose.depth * scale }
+    }
+
+    /// Half extents, along the plane's frame before yaw, of the turned box of `size`.
+    fn half_extents(&self, size: DVec3) -> DVec3 {
+        match self {
+            Lying::Upright => size / 2.0,
+            Lying::Resting { tilt, .. } => {
+                let rows = tilt.transpose();
+                DVec3::new(rows.x_axis.abs().dot(size), rows.y_axis.abs().dot(size), rows.z_axis.abs().dot(size)) / 2.0
+            }
+        }
     }
 }
 
@@ -69,17 +110,22 @@ impl Footprint {
     }
 }
 
-/// In plane coordinates (x, z), yaw turns the object's +z toward +x.
-fn footprint(xz: DVec2, yaw: f64, size: DVec3, margin: f64) -> Footprint {
+/// In plane coordinates (x, z), yaw turns the object's +z toward +x; `half`: the lying box's
+/// half extents before the yaw.
+fn footprint(xz: DVec2, yaw: f64, half: DVec3, margin: f64) -> Footprint {
     let (s, c) = yaw.sin_cos();
-    Footprint { centre: xz, axes: [DVec2::new(c, -s), DVec2::new(s, c)], half: DVec2::new(size.x / 2.0 + margin, size.z / 2.0 + margin) }
+    Footprint { centre: xz, axes: [DVec2::new(c, -s), DVec2::new(s, c)], half: DVec2::new(half.x + margin, half.z + margin) }
 }
 
-/// The box of an object standing on `plane` at `xz` with `yaw`.
-pub fn standing_box(plane: &Plane, xz: DVec2, yaw: f64, size: DVec3) -> OrientedBox {
+/// The box of an object of `size` lying on `plane` at `xz` with `yaw`.
+pub fn lying_box(plane: &Plane, xz: DVec2, yaw: f64, size: DVec3, lying: &Lying) -> OrientedBox {
     let plane_rot = DMat3::from_mat4(plane.world_from_plane);
-    let rotation = plane_rot * DMat3::from_rotation_y(yaw);
-    let translation = plane.world_point(xz) + plane.normal() * (size.y / 2.0);
+    let turned = plane_rot * DMat3::from_rotation_y(yaw);
+    let (rotation, lift) = match lying {
+        Lying::Upright => (turned, size.y / 2.0),
+        Lying::Resting { tilt, lift, .. } => (turned * *tilt, *lift),
+    };
+    let translation = plane.world_point(xz) + plane.normal() * lift;
     OrientedBox { rotation, translation, scale: size }
 }
 
@@ -128,10 +174,12 @@ pub fn place(req: &PlacementRequest, rng: &mut ChaCha12Rng, warnings: &mut Vec<S
             _ => 1.0,
         };
         let size = asset.box_size * scale;
-        match (0..cfg.max_attempts).find_map(|_| attempt(req, &planes, &footprints, size, rng)) {
+        let lying = Lying::draw(cfg.poses, asset, scale, rng);
+        match (0..cfg.max_attempts).find_map(|_| attempt(req, &planes, &footprints, size, &lying, rng)) {
             Some(Spot { plane, xz, yaw, world_box, footprint }) => {
                 footprints.push((plane, footprint));
-                placed.push(PlacedObject { id: (placed.len() + 1) as u16, mesh, variant, plane, scale, yaw, plane_xz: xz, world_box });
+                let id = (placed.len() + 1) as u16;
+                placed.push(PlacedObject { id, mesh, variant, plane, scale, lying, yaw, plane_xz: xz, world_box });
             }
             None => warnings.push(format!(
                 "scene {:?}: object {} of {} could not be placed in {} attempts (plane full or out of view); the sequence has fewer objects",
@@ -182,6 +230,7 @@ fn attempt(
     planes: &[(usize, &Plane)],
     taken: &[(usize, Footprint)],
     size: DVec3,
+    lying: &Lying,
     rng: &mut ChaCha12Rng,
 ) -> Option<Spot> {
     let cfg = req.config;
@@ -199,11 +248,11 @@ fn attempt(
         let db = (b.1.world_point(b.2) - origin).length();
         da.total_cmp(&db)
     })?;
-    let fp = footprint(xz, yaw, size, cfg.margin_m);
+    let fp = footprint(xz, yaw, lying.half_extents(size), cfg.margin_m);
     if !fp.corners().iter().all(|c| plane.contains(*c)) || taken.iter().any(|(p, other)| *p == pi && other.overlaps(&fp)) {
         return None;
     }
-    let world_box = standing_box(plane, xz, yaw, size);
+    let world_box = lying_box(plane, xz, yaw, size, lying);
     // The camera must stay clear of the object in every frame.
     let clear = req.frames.iter().all(|&fi| {
         let eye = req.scene.frames[fi].world_from_camera.transform_point3(DVec3::ZERO);
@@ -221,13 +270,14 @@ mod tests {
 
     #[test]
     fn footprint_overlap() {
-        let a = footprint(DVec2::ZERO, 0.0, DVec3::new(0.1, 0.1, 0.3), 0.0);
-        let b = footprint(DVec2::new(0.12, 0.0), 0.0, DVec3::new(0.1, 0.1, 0.3), 0.0);
-        let c = footprint(DVec2::new(0.09, 0.0), 0.0, DVec3::new(0.1, 0.1, 0.3), 0.0);
+        let half = DVec3::new(0.05, 0.05, 0.15);
+        let a = footprint(DVec2::ZERO, 0.0, half, 0.0);
+        let b = footprint(DVec2::new(0.12, 0.0), 0.0, half, 0.0);
+        let c = footprint(DVec2::new(0.09, 0.0), 0.0, half, 0.0);
         assert!(!a.overlaps(&b));
         assert!(a.overlaps(&c));
         // Rotated 90°: its long side now lies along x and reaches the other.
-        let d = footprint(DVec2::new(0.19, 0.0), std::f64::consts::FRAC_PI_2, DVec3::new(0.1, 0.1, 0.3), 0.0);
+        let d = footprint(DVec2::new(0.19, 0.0), std::f64::consts::FRAC_PI_2, half, 0.0);
         assert!(a.overlaps(&d));
     }
 
@@ -239,14 +289,93 @@ mod tests {
             world_from_plane: DMat4::from_translation(DVec3::new(0.0, -1.2, 0.0)),
             polygon: vec![],
         };
-        let b = standing_box(&plane, DVec2::new(0.3, -0.4), 0.7, DVec3::new(0.1, 0.12, 0.28));
+        let b = lying_box(&plane, DVec2::new(0.3, -0.4), 0.7, DVec3::new(0.1, 0.12, 0.28), &Lying::Upright);
         let lowest = b.keypoints()[1..].iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
         assert!((lowest + 1.2).abs() < 1e-12);
         // Its up axis is the plane normal; yaw turns +z toward +x.
         assert!((b.rotation * DVec3::Y - DVec3::Y).length() < 1e-12);
         let front = b.rotation * DVec3::Z;
         assert!((front - DVec3::new(0.7f64.sin(), 0.0, 0.7f64.cos())).length() < 1e-12);
-        let fp = footprint(DVec2::new(0.3, -0.4), 0.7, DVec3::new(0.1, 0.12, 0.28), 0.0);
+        let fp = footprint(DVec2::new(0.3, -0.4), 0.7, DVec3::new(0.05, 0.06, 0.14), 0.0);
         assert!((fp.axes[1] - DVec2::new(front.x, front.z)).length() < 1e-12);
+    }
+
+    /// Every shoe kind, loaded from an OBJ the way a user's mesh is.
+    fn shoe_kinds() -> Vec<MeshAsset> {
+        use crate::assets::shoe_kinds::{obj_text, ShoeKind};
+        let dir = tempfile::tempdir().unwrap();
+        ShoeKind::ALL
+            .iter()
+            .map(|&kind| {
+                let path = dir.path().join(format!("{kind:?}.obj"));
+                std::fs::write(&path, obj_text(kind, |p| p)).unwrap();
+                crate::assets::load_mesh(&path, &crate::config::MeshOverrides::default()).unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn resting_placements_touch_the_plane_and_stand_over_their_support() {
+        use crate::geometry::polygon::{convex_polygon, inside_convex};
+        use rand::SeedableRng;
+        let meshes = shoe_kinds();
+        let mut rng = ChaCha12Rng::seed_from_u64(7);
+        let shares = PoseShares { upright: 0.5, resting: 0.5 };
+        let mut resting = 0;
+        for n in 0..1000 {
+            let mesh = &meshes[n % meshes.len()];
+            // A plane turned and moved at random, like an AR anchor.
+            let turn = glam::DQuat::from_euler(
+                glam::EulerRot::YXZ,
+                rng.random::<f64>() * 6.0,
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+            );
+            let plane = Plane {
+                id: "p".into(),
+                alignment: crate::scene::Alignment::Horizontal,
+                world_from_plane: DMat4::from_rotation_translation(turn, DVec3::new(0.3, -1.1, 0.4)),
+                polygon: vec![],
+            };
+            let scale = rng.random_range(0.8..1.2);
+            let lying = Lying::draw(shares, mesh, scale, &mut rng);
+            resting += usize::from(lying != Lying::Upright);
+            let xz = DVec2::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+            let b = lying_box(&plane, xz, rng.random_range(0.0..std::f64::consts::TAU), mesh.box_size * scale, &lying);
+            let world_from_object = DMat4::from_translation(b.translation) * DMat4::from_mat3(b.rotation * scale);
+            let (origin, normal) = (plane.world_point(DVec2::ZERO), plane.normal());
+            let height = |p: DVec3| (p - origin).dot(normal);
+            let world: Vec<DVec3> = mesh.positions().map(|p| world_from_object.transform_point3(p.as_dvec3())).collect();
+            let lowest = world.iter().map(|p| height(*p)).fold(f64::INFINITY, f64::min);
+            assert!(lowest.abs() < 1e-6, "placement {n} ({lying:?}): lowest vertex {lowest} m from the plane");
+            // The support polygon: the vertices within 1 mm of the plane, in plane coordinates.
+            let u = DMat3::from_quat(turn) * DVec3::X;
+            let v = normal.cross(u);
+            let flat = |p: DVec3| DVec2::new((p - origin).dot(u), (p - origin).dot(v));
+            let contact: Vec<DVec2> = world.iter().filter(|p| height(**p) < 1e-3).map(|p| flat(*p)).collect();
+            let com = world_from_object.transform_point3(mesh.centre_of_mass);
+            assert!(
+                inside_convex(&convex_polygon(&contact), flat(com)),
+                "placement {n} ({lying:?}) of {}: centre of mass {:?} outside the support polygon {:?}",
+                mesh.path.display(),
+                flat(com),
+                convex_polygon(&contact)
+            );
+        }
+        assert!((400..600).contains(&resting), "{resting} of 1000 resting with a 50 % share");
+    }
+
+    #[test]
+    fn upright_only_draws_nothing_so_old_datasets_keep_their_bytes() {
+        use rand::SeedableRng;
+        let meshes = shoe_kinds();
+        let mut a = ChaCha12Rng::seed_from_u64(3);
+        let b = a.clone();
+        assert_eq!(Lying::draw(PoseShares::default(), &meshes[0], 1.0, &mut a), Lying::Upright);
+        assert_eq!(a, b);
+        // Every kind has more than one way to rest, its sole among them.
+        for m in &meshes {
+            assert!(m.resting.len() > 1 && m.resting.iter().any(|p| p.down.y < -0.99), "{}: {:?}", m.path.display(), m.resting);
+        }
     }
 }

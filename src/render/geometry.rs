@@ -184,16 +184,16 @@ fn shade_discs(object: &Placed, p0: DVec3, n: DVec3, contact_radius: f32, shadow
     discs
 }
 
-/// An object's footprint on its plane for contact shadows (the shaders' layout): its box's
-/// lowest face projected into the plane, with the contact falloff radius.
+/// An object's footprint on its plane for contact shadows (the shaders' layout): its box
+/// projected into the plane, with the contact falloff radius.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
 pub struct Footprint {
     /// World centre on the plane; w: falloff radius, metres.
     pub centre_radius: [f32; 4],
-    /// Unit axis along the object's x in the plane; w: half length.
+    /// Unit axis in the plane (along the object's x when it stands); w: half length.
     pub axis_a: [f32; 4],
-    /// Unit axis along the object's z in the plane; w: half length.
+    /// Unit axis in the plane, square to `axis_a`; w: half length.
     pub axis_b: [f32; 4],
 }
 
@@ -207,18 +207,35 @@ pub fn footprints(objects: &[Placed], support: &[(DVec3, DVec3)], contact_radius
             let m = o.world_from_object;
             let centre = m.transform_point3(o.mesh.centre.as_dvec3());
             let on_plane = centre - *normal * (centre - *point).dot(*normal);
-            let flat = |v: DVec3| v - *normal * v.dot(*normal);
-            let ax = flat(m.transform_vector3(DVec3::X * o.mesh.half_extent.x as f64));
-            let az = flat(m.transform_vector3(DVec3::Z * o.mesh.half_extent.z as f64));
-            let (ha, hb) = (ax.length(), az.length());
+            let (a, ha, b, hb) = footprint_axes(&m, o.mesh.half_extent.as_dvec3(), *normal);
             let radius = contact_radius as f64 * 2.0 * ha.min(hb);
             Footprint {
                 centre_radius: on_plane.as_vec3().extend(radius.max(1e-3) as f32).to_array(),
-                axis_a: ax.normalize_or_zero().as_vec3().extend(ha as f32).to_array(),
-                axis_b: az.normalize_or_zero().as_vec3().extend(hb as f32).to_array(),
+                axis_a: a.as_vec3().extend(ha as f32).to_array(),
+                axis_b: b.as_vec3().extend(hb as f32).to_array(),
             }
         })
         .collect()
+}
+
+/// The footprint's two unit axes in the plane and its half lengths along them. Standing
+/// (the object's y the most vertical of its axes): its x and z laid flat. Lying on a side:
+/// the rectangle in the plane, square to its most horizontal axis, that holds the whole
+/// projected box.
+fn footprint_axes(m: &DMat4, half: DVec3, normal: DVec3) -> (DVec3, f64, DVec3, f64) {
+    let flat = |v: DVec3| v - normal * v.dot(normal);
+    let half_axes = [DVec3::X, DVec3::Y, DVec3::Z].map(|e| m.transform_vector3(e * half.dot(e)));
+    let upness = |k: usize| half_axes[k].normalize_or_zero().dot(normal).abs();
+    let vertical = (0..3).max_by(|&a, &b| upness(a).total_cmp(&upness(b))).unwrap();
+    if vertical == 1 {
+        let (ax, az) = (flat(half_axes[0]), flat(half_axes[2]));
+        return (ax.normalize_or_zero(), ax.length(), az.normalize_or_zero(), az.length());
+    }
+    let lying = (0..3).filter(|&k| k != vertical).max_by(|&a, &b| upness(b).total_cmp(&upness(a))).unwrap();
+    let a = flat(half_axes[lying]).normalize_or_zero();
+    let b = normal.cross(a);
+    let reach = |dir: DVec3| half_axes.iter().map(|h| h.dot(dir).abs()).sum::<f64>();
+    (a, reach(a), b, reach(b))
 }
 
 /// Which objects another object's screen rectangle reaches: only those can be occluded, so
@@ -342,6 +359,20 @@ mod tests {
         assert!(f.centre_radius[1].abs() < 1e-7, "on the plane");
         let a = turn.transform_vector3(DVec3::X).as_vec3();
         assert!((Vec3::new(f.axis_a[0], f.axis_a[1], f.axis_a[2]) - a).length() < 1e-6);
+    }
+
+    #[test]
+    fn a_box_on_its_side_has_the_projected_box_as_footprint() {
+        let b = cube(); // half extents 0.1, 0.1, 0.05
+                        // On its side (its x vertical), then leaning 0.2 rad about the world x.
+        let turn = DMat4::from_rotation_x(0.2) * DMat4::from_rotation_z(std::f64::consts::FRAC_PI_2);
+        let f = footprints(&[Placed { mesh: &b, world_from_object: turn }], &[(DVec3::ZERO, DVec3::Y)], 0.35)[0];
+        let (a, bb) = (Vec3::from_slice(&f.axis_a[..3]), Vec3::from_slice(&f.axis_b[..3]));
+        assert!(a.y.abs() < 1e-6 && bb.y.abs() < 1e-6 && a.dot(bb).abs() < 1e-6, "in the plane and square: {a} {bb}");
+        // Along world x: the object's y (0.1); along z: its z (0.05) and x (0.1) leaning by 0.2 rad.
+        assert!((f.axis_a[3] - 0.1).abs() < 1e-6, "{f:?}");
+        let expected_b = 0.05 * 0.2f64.cos() + 0.1 * 0.2f64.sin();
+        assert!((f.axis_b[3] as f64 - expected_b).abs() < 1e-6, "{f:?}");
     }
 
     #[test]

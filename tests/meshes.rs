@@ -1,0 +1,155 @@
+//! Meshes as a user brings them: `inspect` on procedural shoes of every kind stored z-up
+//! (the frame comes back from the support and the profiles), a Google Scanned Objects
+//! folder, catalogs by glob, resting poses through `generate` and `check`, and bad input.
+
+mod common;
+use arsynth::assets::shoe_kinds::{obj_text, ShoeKind};
+use common::*;
+use glam::DVec3;
+use serde_json::Value;
+use std::path::Path;
+
+/// Stores a kind the way GSO scans are: z up, toe toward −y.
+fn z_up(kind: ShoeKind) -> String {
+    obj_text(kind, |p| DVec3::new(p.x, -p.z, p.y))
+}
+
+fn stdout(out: &std::process::Output) -> String {
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The `up` and `front` lines `inspect` printed for `mesh`.
+fn frame_lines(text: &str, mesh: &Path) -> (String, String) {
+    let block = text.split(&format!("{} (id", mesh.display())).nth(1).unwrap_or_else(|| panic!("{} not reported:\n{text}", mesh.display()));
+    let line = |key: &str| block.lines().find(|l| l.trim_start().starts_with(key)).unwrap().trim().to_string();
+    (line("up "), line("front "))
+}
+
+#[test]
+fn inspect_finds_every_kinds_frame_and_draws_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut args = vec!["inspect".to_string(), "--out".into(), dir.path().join("pictures").display().to_string()];
+    for kind in ShoeKind::ALL {
+        let path = dir.path().join(format!("{kind:?}.obj"));
+        write(&path, &z_up(kind));
+        args.push(path.display().to_string());
+    }
+    // The same boot in a GSO model folder: up comes from the layout.
+    let gso = dir.path().join("gso/Tall_Boot/meshes/model.obj");
+    write(&gso, &z_up(ShoeKind::TallBoot));
+    write(&dir.path().join("gso/Tall_Boot/metadata.pbtxt"), "name: \"Tall_Boot\"\n");
+    args.push(gso.display().to_string());
+    let out = arsynth(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_ok(&out);
+    let text = stdout(&out);
+    for kind in ShoeKind::ALL {
+        let (up, front) = frame_lines(&text, &dir.path().join(format!("{kind:?}.obj")));
+        assert!(up.starts_with("up     +z  from guess (support"), "{kind:?}: {up}");
+        assert!(front.starts_with("front  -y  from guess"), "{kind:?}: {front}");
+        let picture = image::open(dir.path().join(format!("pictures/{kind:?}.inspect.png"))).unwrap();
+        assert_eq!((picture.width(), picture.height()), (1080, 360));
+    }
+    let (up, _) = frame_lines(&text, &gso);
+    assert!(up.contains("+z  from Google Scanned Objects model"), "{up}");
+    assert!(dir.path().join("pictures/Tall_Boot.inspect.png").is_file(), "the GSO folder names the mesh");
+}
+
+#[test]
+fn a_catalog_glob_loads_every_match_and_the_manifest_lists_those_used() {
+    let dir = tempfile::tempdir().unwrap();
+    for kind in ShoeKind::ALL {
+        write(&dir.path().join(format!("gso/{kind:?}/meshes/model.obj")), &z_up(kind));
+        write(&dir.path().join(format!("gso/{kind:?}/model.config")), "<model/>\n");
+    }
+    let config = config_text(&format!(
+        "seed = 3\n[sequences]\nper_scene = 2\nframes = 2\nobjects = [1, 1]\n[[meshes]]\npath = \"{}/gso/*/meshes/model.obj\"\ncategory = \"shoe\"\nweight = 2.0\n",
+        dir.path().display()
+    ));
+    let out = dir.path().join("out");
+    generate(dir.path(), &config, &out, &[]);
+    let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["counts"]["catalog_meshes"], 6);
+    let listed: Vec<&str> = manifest["meshes"].as_array().unwrap().iter().map(|m| m["id"].as_str().unwrap()).collect();
+    let placed: std::collections::BTreeSet<&str> = manifest["sequences"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|s| s["objects"].as_array().unwrap().iter().map(|o| o["mesh"].as_str().unwrap()))
+        .collect();
+    assert_eq!(listed.iter().copied().collect::<std::collections::BTreeSet<_>>(), placed, "the manifest lists exactly the meshes used");
+    for m in manifest["meshes"].as_array().unwrap() {
+        assert_eq!(m["canonical_frame"]["up_from"], "Google Scanned Objects model (z-up, sole on z = 0)");
+    }
+}
+
+#[test]
+fn half_the_shoes_resting_pass_check_and_lie_off_their_soles() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = config_text(
+        "seed = 11\n[sequences]\nper_scene = 4\nframes = 3\nobjects = [2, 3]\n[placement]\nposes = { upright = 0.5, resting = 0.5 }\n",
+    );
+    let out = dir.path().join("out");
+    generate(dir.path(), &config, &out, &[]);
+    let check = arsynth(&["check", out.to_str().unwrap()]);
+    assert_ok(&check);
+    assert!(stdout(&check).contains("no self-consistency violations"), "{}", stdout(&check));
+    // Tilted: the box's up (its rotation's y column, camera frame) leaves the plane normal.
+    let (mut tilted, mut all) = (0, 0);
+    for frame in frames(&out) {
+        let normal = vec3(&frame.labels["plane"]["normal"]);
+        for o in frame.labels["objects"].as_array().unwrap() {
+            let r = mat3(&o["rotation"]);
+            let up = [r[0][1], r[1][1], r[2][1]];
+            all += 1;
+            tilted += usize::from(up.iter().zip(normal).map(|(a, b)| a * b).sum::<f64>() < 0.95);
+        }
+    }
+    assert!(tilted > 0 && tilted < all, "{tilted} of {all} labelled objects tilted off the plane normal");
+}
+
+#[test]
+fn bad_catalogs_and_meshes_are_refused_naming_the_file_before_anything_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |meshes: &str| {
+        let cfg = dir.path().join("bad.toml");
+        write(&cfg, &config_text(meshes));
+        let out = dir.path().join("out");
+        let result = arsynth(&["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        assert!(!result.status.success(), "{meshes}");
+        assert!(!out.exists(), "nothing written for {meshes}");
+        stderr(&result)
+    };
+    let nothing = format!("[[meshes]]\npath = \"{}/none/*.obj\"\n", dir.path().display());
+    assert!(run(&nothing).contains("names no mesh file"), "{}", run(&nothing));
+    std::fs::create_dir_all(dir.path().join("empty")).unwrap();
+    let empty = format!("[[meshes]]\npath = \"{}/empty\"\n", dir.path().display());
+    let e = run(&empty);
+    assert!(e.contains("folder") && e.contains("empty") && e.contains("names no mesh file"), "{e}");
+    // A ball: no side to rest on.
+    let ball = dir.path().join("ball.obj");
+    let mut text = String::new();
+    let (rings, segments) = (16, 32);
+    for i in 0..=rings {
+        let t = std::f64::consts::PI * i as f64 / rings as f64;
+        for j in 0..segments {
+            let p = std::f64::consts::TAU * j as f64 / segments as f64;
+            text += &format!("v {} {} {}\n", 0.1 * t.sin() * p.cos(), 0.1 * t.cos(), 0.1 * t.sin() * p.sin());
+        }
+    }
+    for i in 0..rings {
+        for j in 0..segments {
+            let (a, b) = (i * segments + j + 1, i * segments + (j + 1) % segments + 1);
+            text += &format!("f {a} {} {b}\nf {a} {} {}\n", b + segments, a + segments, b + segments);
+        }
+    }
+    write(&ball, &text);
+    let e = run(&format!("[[meshes]]\npath = \"{}\"\n", ball.display()));
+    assert!(e.contains("ball.obj") && e.contains("no side it can rest on"), "{e}");
+    // A sidecar that says the GSO scan is y-up.
+    let gso = dir.path().join("Boot/meshes/model.obj");
+    write(&gso, &z_up(ShoeKind::TallBoot));
+    write(&dir.path().join("Boot/model.config"), "<model/>\n");
+    write(&dir.path().join("Boot/meshes/model.arsynth.toml"), "up = \"+y\"\n");
+    let e = run(&format!("[[meshes]]\npath = \"{}\"\n", gso.display()));
+    assert!(e.contains("model.arsynth.toml") && e.contains("Google Scanned Objects") && e.contains("override_source"), "{e}");
+}
