@@ -12,7 +12,7 @@ use serde::Serialize;
 use std::collections::HashMap;
 
 /// Poses less likely than this are left out (slivers of the hull).
-const MIN_PROBABILITY: f64 = 0.002;
+const MIN_PROBABILITY: f64 = 0.005;
 
 /// One stable way to rest, in the canonical frame.
 #[derive(Clone, Debug, Serialize)]

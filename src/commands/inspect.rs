@@ -59,7 +59,7 @@ fn report(mesh: &MeshAsset, out: &Path) -> Result<String> {
     let mut text = format!("{} (id {}, category {})\n", mesh.path.display(), mesh.id, mesh.category);
     let _ = writeln!(text, "  up     {}  from {}", f.up.name(), f.up_from);
     let _ = writeln!(text, "  front  {}  from {}", f.front.name(), f.front_from);
-    let _ = writeln!(text, "  scale  {}  from {}", f.scale, f.scale_from);
+    let _ = writeln!(text, "  scale  {} ({})", f.scale, f.scale_from);
     let _ = writeln!(
         text,
         "  size   {:.3} × {:.3} × {:.3} m (width x, height y, length z); {} triangles; {}",
@@ -80,11 +80,12 @@ fn report(mesh: &MeshAsset, out: &Path) -> Result<String> {
 
 /// A resting pose named by the canonical side it lies on.
 fn pose_name(down: DVec3) -> String {
+    // +x = up × front points to the wearer's left.
     let names = [
         ("sole", -DVec3::Y),
         ("top", DVec3::Y),
-        ("right side", DVec3::X),
-        ("left side", -DVec3::X),
+        ("left (+x) side", DVec3::X),
+        ("right (−x) side", -DVec3::X),
         ("toe", DVec3::Z),
         ("heel", -DVec3::Z),
     ];
