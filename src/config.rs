@@ -301,6 +301,10 @@ pub struct RenderConfig {
     /// Colour samples per pixel (1 or 4); labels are always one sample at the pixel centre.
     pub msaa: u32,
     pub backend: BackendChoice,
+    /// GPU memory (MiB) the uploaded meshes may hold; the least recently drawn are freed past
+    /// it. Outputs do not depend on it, so the manifest leaves it out.
+    #[serde(skip_serializing)]
+    pub mesh_memory_mb: u64,
 }
 
 /// Which wgpu backend to open.
@@ -456,7 +460,7 @@ impl Default for LightingConfig {
 
 impl Default for RenderConfig {
     fn default() -> Self {
-        RenderConfig { msaa: 4, backend: BackendChoice::Auto }
+        RenderConfig { msaa: 4, backend: BackendChoice::Auto, mesh_memory_mb: 1024 }
     }
 }
 

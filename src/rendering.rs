@@ -1,7 +1,10 @@
-//! A job on the GPU, the step between the plan and the renderer: one renderer per frame size
-//! with the job's meshes uploaded, each scene's planes and environment map uploaded the first
-//! time a frame needs them, and a frame's spec turned into the renderer's request.
+//! A job on the GPU, the step between the plan and the renderer: one renderer per frame size;
+//! meshes uploaded when a frame first draws them and freed, least recently used first, when
+//! the uploaded ones would pass `render.mesh_memory_mb` (a catalog of hundreds of scans
+//! starts at once and stays within it); each scene's planes and environment map uploaded the
+//! first time a frame needs them; a frame's spec turned into the renderer's request.
 
+use crate::assets::MeshAsset;
 use crate::plan::{FrameSpec, Job};
 use crate::render::{AdapterReport, DrawInstance};
 use crate::render::{EnvironmentHandle, FrameRequest, GpuContext, MeshHandle, PlaneHandle, RenderOutput, Renderer, ShadowCatcher, Ticket};
@@ -9,21 +12,99 @@ use anyhow::Result;
 use std::collections::HashMap;
 use std::path::PathBuf;
 
-/// A renderer with the job's meshes uploaded, for frames of one size.
+/// A renderer for frames of one size, with the meshes, planes and maps frames have needed.
 pub struct PreparedRenderer {
     pub renderer: Renderer,
-    meshes: Vec<MeshHandle>,
+    meshes: ResidentMeshes,
     /// By scene.
     planes: HashMap<usize, Vec<PlaneHandle>>,
     /// By map file: scenes lit by the same map share one upload.
     environments: HashMap<PathBuf, EnvironmentHandle>,
 }
 
+/// The job's meshes that are on the GPU now, by job mesh index, within a memory budget.
+struct ResidentMeshes {
+    uploaded: HashMap<usize, Resident>,
+    budget: u64,
+    /// Counts frames, for least recently used.
+    clock: u64,
+    /// Meshes whose upload warnings were printed.
+    warned: std::collections::HashSet<usize>,
+    pub stats: UploadStats,
+}
+
+struct Resident {
+    handle: MeshHandle,
+    bytes: u64,
+    last_used: u64,
+}
+
+/// How the mesh budget was used over a run.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct UploadStats {
+    pub uploads: usize,
+    pub evictions: usize,
+    pub peak_bytes: u64,
+}
+
+/// What a mesh will hold on the GPU: its vertices and indices, its textures with mips.
+fn gpu_bytes(mesh: &MeshAsset) -> u64 {
+    let geometry: u64 = mesh.primitives.iter().map(|p| (p.vertices.len() * 32 + p.indices.len() * 4) as u64).sum();
+    geometry + mesh.textures.iter().map(|t| u64::from(t.width) * u64::from(t.height) * 4 * 4 / 3).sum::<u64>()
+}
+
+impl ResidentMeshes {
+    fn used(&self) -> u64 {
+        self.uploaded.values().map(|r| r.bytes).sum()
+    }
+
+    /// The handles of `wanted` (job mesh indices), uploading those that are not on the GPU
+    /// and first freeing the least recently used others while the budget would be passed.
+    fn handles(&mut self, renderer: &mut Renderer, job: &Job, wanted: &[usize]) -> HashMap<usize, MeshHandle> {
+        self.clock += 1;
+        for &m in wanted {
+            if let Some(r) = self.uploaded.get_mut(&m) {
+                r.last_used = self.clock;
+                continue;
+            }
+            let needed = gpu_bytes(&job.meshes[m]);
+            while self.used() + needed > self.budget {
+                let Some((&lru, _)) = self.uploaded.iter().filter(|(k, _)| !wanted.contains(k)).min_by_key(|(k, r)| (r.last_used, **k))
+                else {
+                    break; // this frame's own meshes stay, even past the budget
+                };
+                let gone = self.uploaded.remove(&lru).expect("present");
+                renderer.remove_mesh(gone.handle);
+                self.stats.evictions += 1;
+            }
+            let up = renderer.add_mesh(&job.meshes[m]);
+            if self.warned.insert(m) {
+                up.warnings.iter().for_each(|w| eprintln!("warning: {w}"));
+            }
+            self.stats.uploads += 1;
+            self.uploaded.insert(m, Resident { handle: up.handle, bytes: up.bytes, last_used: self.clock });
+            self.stats.peak_bytes = self.stats.peak_bytes.max(self.used());
+        }
+        wanted.iter().map(|&m| (m, self.uploaded[&m].handle)).collect()
+    }
+}
+
 impl PreparedRenderer {
     pub fn new(ctx: GpuContext, job: &Job, width: u32, height: u32) -> Result<Self> {
-        let mut renderer = Renderer::new(ctx, width, height, job.config.render.msaa, job.config.lighting.shadows.map_size)?;
-        let meshes = job.meshes.iter().map(|m| renderer.add_mesh(m)).collect();
+        let renderer = Renderer::new(ctx, width, height, job.config.render.msaa, job.config.lighting.shadows.map_size)?;
+        let meshes = ResidentMeshes {
+            uploaded: HashMap::new(),
+            budget: job.config.render.mesh_memory_mb.saturating_mul(1 << 20),
+            clock: 0,
+            warned: Default::default(),
+            stats: UploadStats::default(),
+        };
         Ok(PreparedRenderer { renderer, meshes, planes: HashMap::new(), environments: HashMap::new() })
+    }
+
+    /// Mesh uploads, evictions and the most GPU memory meshes held at once, so far.
+    pub fn upload_stats(&self) -> UploadStats {
+        self.meshes.stats
     }
 
     pub fn render(&mut self, job: &Job, spec: &FrameSpec) -> Result<RenderOutput> {
@@ -32,11 +113,15 @@ impl PreparedRenderer {
     }
 
     pub fn submit(&mut self, job: &Job, spec: &FrameSpec) -> Result<Ticket> {
+        let mut wanted: Vec<usize> = spec.instances.iter().map(|i| i.mesh).collect();
+        wanted.sort_unstable();
+        wanted.dedup();
+        let handles = self.meshes.handles(&mut self.renderer, job, &wanted);
         let instances: Vec<DrawInstance> = spec
             .instances
             .iter()
             .map(|i| DrawInstance {
-                mesh: self.meshes[i.mesh],
+                mesh: handles[&i.mesh],
                 variant: i.variant,
                 world_from_object: i.world_from_object,
                 id: i.id,
@@ -105,6 +190,15 @@ impl Renderers {
         };
         self.by_size.push((size, PreparedRenderer::new(ctx, job, size.0, size.1)?));
         Ok(self.by_size.len() - 1)
+    }
+
+    /// Mesh uploads over every renderer (the peak: the largest of any one).
+    pub fn upload_stats(&self) -> UploadStats {
+        self.by_size.iter().map(|(_, r)| r.upload_stats()).fold(UploadStats::default(), |a, b| UploadStats {
+            uploads: a.uploads + b.uploads,
+            evictions: a.evictions + b.evictions,
+            peak_bytes: a.peak_bytes.max(b.peak_bytes),
+        })
     }
 
     pub fn get(&mut self, slot: usize) -> &mut PreparedRenderer {

@@ -153,3 +153,47 @@ fn bad_catalogs_and_meshes_are_refused_naming_the_file_before_anything_is_writte
     let e = run(&format!("[[meshes]]\npath = \"{}\"\n", gso.display()));
     assert!(e.contains("model.arsynth.toml") && e.contains("Google Scanned Objects") && e.contains("override_source"), "{e}");
 }
+
+#[test]
+fn a_mesh_budget_too_small_for_the_catalog_changes_no_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    for kind in ShoeKind::ALL {
+        write(&dir.path().join(format!("kinds/{kind:?}.obj")), &obj_text(kind, |p| p));
+    }
+    let meshes = format!(
+        "[[meshes]]\npath = \"{}/kinds\"\nup = \"+y\"\nfront = \"+z\"\n[[meshes]]\npath = \"{}\"\n",
+        dir.path().display(),
+        root().join("meshes/procedural-shoe/shoe.obj").display()
+    );
+    let run = |budget: &str, name: &str| {
+        let out = dir.path().join(name);
+        let config = config_text(&format!("seed = 4\n{budget}\n[sequences]\nper_scene = 3\nframes = 2\nobjects = [2, 3]\n{meshes}"));
+        generate(&dir.path().join(format!("cfg-{name}")), &config, &out, &[]);
+        out
+    };
+    // 0 MiB: every frame frees every mesh it does not draw, and uploads again what it does.
+    let tight = run("[render]\nmesh_memory_mb = 0", "tight");
+    let roomy = run("", "roomy");
+    assert_same_dataset(&tight, &roomy);
+}
+
+#[test]
+fn a_texture_damaged_past_its_header_is_found_when_drawn_and_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = root().join("meshes/procedural-shoe");
+    for f in ["shoe.obj", "shoe.mtl", "shoe.arsynth.toml"] {
+        std::fs::copy(src.join(f), dir.path().join(f)).unwrap();
+    }
+    let png = std::fs::read(src.join("texture.png")).unwrap();
+    std::fs::write(dir.path().join("texture.png"), &png[..png.len() / 2]).unwrap();
+    let config =
+        config_text(&format!("[sequences]\nper_scene = 1\nframes = 2\n[[meshes]]\npath = \"{}\"\n", dir.path().join("shoe.obj").display()));
+    let cfg = dir.path().join("c.toml");
+    write(&cfg, &config);
+    let out = dir.path().join("out");
+    let result = arsynth(&["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_ok(&result);
+    let err = stderr(&result);
+    assert!(err.contains("texture.png") && err.contains("base colour"), "{err}");
+    assert!(out.join("manifest.json").is_file());
+}

@@ -1,7 +1,7 @@
 //! glTF 2.0 (.gltf, .glb): node transforms, metallic-roughness materials with base colour,
 //! normal, metallic-roughness and occlusion textures, KHR_materials_variants.
 
-use super::{compute_normals, decode_texture, keep_texture, Material, Primitive, RawMesh, Texture, Vertex};
+use super::{compute_normals, keep_texture, probe_texture, Material, Primitive, RawMesh, Texture, TextureSource, Vertex};
 use crate::conventions::Axis;
 use anyhow::{Context, Result};
 use glam::{Mat3, Mat4, Vec3};
@@ -53,7 +53,7 @@ pub(super) fn load(path: &Path) -> Result<RawMesh> {
     Ok(RawMesh { primitives, materials, textures, variants, warnings, up_known: Some(Axis::PosY), winding_from_geometry: false })
 }
 
-/// The file's images, decoded once per (image, colour space) on first use.
+/// The file's images, probed once per (image, colour space) on first use.
 struct Images<'a> {
     path: &'a Path,
     base: &'a Path,
@@ -75,11 +75,11 @@ impl Images<'_> {
     }
 
     fn decode(&mut self, image: &gltf::Image, srgb: bool, warnings: &mut Vec<String>) -> Option<usize> {
-        let (name, bytes) = match image.source() {
+        let (name, bytes, source) = match image.source() {
             gltf::image::Source::Uri { uri, .. } => {
                 let file = self.base.join(percent_decode(uri));
                 match std::fs::read(&file) {
-                    Ok(b) => (file.display().to_string(), b),
+                    Ok(b) => (file.display().to_string(), b, TextureSource::File(file.clone())),
                     Err(e) => {
                         warnings.push(format!(
                             "mesh {}: texture {} cannot be read ({e}); rendering with the base colour",
@@ -93,10 +93,11 @@ impl Images<'_> {
             gltf::image::Source::View { view, .. } => {
                 let data = &self.buffers[view.buffer().index()];
                 let bytes = data[view.offset()..view.offset() + view.length()].to_vec();
-                (format!("{} (embedded image {})", self.path.display(), image.index()), bytes)
+                let shared = std::sync::Arc::new(bytes.clone());
+                (format!("{} (embedded image {})", self.path.display(), image.index()), bytes, TextureSource::Encoded(shared))
             }
         };
-        keep_texture(decode_texture(&name, &bytes, srgb), &mut self.textures, warnings, self.path)
+        keep_texture(probe_texture(&name, &bytes, srgb, source), &mut self.textures, warnings, self.path)
     }
 }
 

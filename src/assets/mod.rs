@@ -25,14 +25,59 @@ pub struct Vertex {
     pub uv: [f32; 2],
 }
 
-/// A decoded RGBA8 texture; `srgb` says how the renderer must sample it.
+/// A texture of a mesh, `width` × `height` (read from its header when the mesh is loaded);
+/// `srgb` says how the renderer must sample it. Files are decoded only when the mesh is
+/// uploaded, so a catalog of hundreds of scans holds no pixels until it draws them.
 #[derive(Clone, Debug)]
 pub struct Texture {
     pub name: String,
     pub width: u32,
     pub height: u32,
-    pub rgba: Vec<u8>,
     pub srgb: bool,
+    pub source: TextureSource,
+}
+
+/// Where a texture's pixels are.
+#[derive(Clone, Debug)]
+pub enum TextureSource {
+    /// Decoded RGBA8 (procedural textures).
+    Pixels(std::sync::Arc<Vec<u8>>),
+    /// An image file beside the mesh.
+    File(PathBuf),
+    /// Encoded image bytes embedded in the mesh file (a .glb's buffer view).
+    Encoded(std::sync::Arc<Vec<u8>>),
+}
+
+impl Texture {
+    pub fn from_pixels(name: &str, width: u32, height: u32, rgba: Vec<u8>, srgb: bool) -> Texture {
+        Texture { name: name.to_string(), width, height, srgb, source: TextureSource::Pixels(std::sync::Arc::new(rgba)) }
+    }
+
+    /// Its RGBA8 pixels, decoded now; `Err` names the texture and why (a file damaged past
+    /// its header, or changed since the mesh was loaded).
+    pub fn rgba(&self) -> Result<Vec<u8>> {
+        let decoded = match &self.source {
+            TextureSource::Pixels(p) => return Ok(p.as_ref().clone()),
+            TextureSource::File(path) => {
+                let bytes = std::fs::read(path).with_context(|| format!("reading texture {}", self.name))?;
+                image::load_from_memory(&bytes)
+            }
+            TextureSource::Encoded(bytes) => image::load_from_memory(bytes),
+        }
+        .with_context(|| format!("decoding texture {}", self.name))?
+        .to_rgba8();
+        if (decoded.width(), decoded.height()) != (self.width, self.height) {
+            bail!(
+                "texture {} is {}×{} now, {}×{} when its mesh was loaded",
+                self.name,
+                decoded.width(),
+                decoded.height(),
+                self.width,
+                self.height
+            );
+        }
+        Ok(decoded.into_raw())
+    }
 }
 
 /// glTF metallic-roughness material; OBJ materials map onto it.
@@ -231,14 +276,19 @@ fn read_attribution(path: &Path) -> Option<String> {
     None
 }
 
-/// Decodes an image file into a texture; `Err` carries the reason for the caller's warning.
-pub(crate) fn decode_texture(name: &str, bytes: &[u8], srgb: bool) -> Result<Texture> {
-    let img = image::load_from_memory(bytes).with_context(|| format!("decoding texture {name}"))?;
-    let rgba = img.to_rgba8();
-    if rgba.width() == 0 || rgba.height() == 0 {
+/// A texture from its encoded bytes, checked as far as its header (format, size) without
+/// decoding the pixels; `Err` carries the reason for the caller's warning.
+pub(crate) fn probe_texture(name: &str, bytes: &[u8], srgb: bool, source: TextureSource) -> Result<Texture> {
+    let reader =
+        image::ImageReader::new(std::io::Cursor::new(bytes)).with_guessed_format().with_context(|| format!("reading texture {name}"))?;
+    if reader.format().is_none() {
+        bail!("texture {name} is not an image this build reads (PNG, JPEG, WebP)");
+    }
+    let (width, height) = reader.into_dimensions().with_context(|| format!("decoding texture {name}"))?;
+    if width == 0 || height == 0 {
         bail!("texture {name} has zero size");
     }
-    Ok(Texture { name: name.to_string(), width: rgba.width(), height: rgba.height(), rgba: rgba.into_raw(), srgb })
+    Ok(Texture { name: name.to_string(), width, height, srgb, source })
 }
 
 /// How a mesh's triangles are wound, found from its welded edges.

@@ -1,7 +1,7 @@
 //! Wavefront OBJ + MTL through tobj. MTL diffuse maps a base colour (sRGB) texture,
 //! `norm`/`map_Bump` a normal map; shininess becomes roughness.
 
-use super::{compute_normals, decode_texture, keep_texture, Material, Primitive, RawMesh, Texture, Vertex};
+use super::{compute_normals, keep_texture, probe_texture, Material, Primitive, RawMesh, Texture, TextureSource, Vertex};
 use anyhow::{Context, Result};
 use std::collections::HashMap;
 use std::path::Path;
@@ -27,7 +27,7 @@ pub(super) fn load(path: &Path) -> Result<RawMesh> {
             let file = base.join(file_name);
             let loaded = std::fs::read(&file)
                 .with_context(|| format!("texture {} cannot be read", file.display()))
-                .and_then(|bytes| decode_texture(&file.display().to_string(), &bytes, srgb));
+                .and_then(|bytes| probe_texture(&file.display().to_string(), &bytes, srgb, TextureSource::File(file.clone())));
             keep_texture(loaded, &mut textures, warnings, path)
         })
     };

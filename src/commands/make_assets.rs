@@ -78,7 +78,7 @@ pub fn floor_texture() -> Texture {
             rgba.push(255);
         }
     }
-    Texture { name: "floor (procedural oak)".into(), width: n, height: n, rgba, srgb: true }
+    Texture::from_pixels("floor (procedural oak)", n, n, rgba, true)
 }
 
 fn floor_mesh(half: f64, centre: DVec3) -> MeshAsset {
@@ -287,7 +287,7 @@ fn render_frames(dir: &Path, spec: &SceneSpec, k: Intrinsics, poses: &[(f64, DMa
     let (w, h) = (spec.width, spec.height);
     let floor = floor_mesh(6.0, DVec3::new(floor_centre.x, 0.0, floor_centre.z));
     let mut renderer = Renderer::new(GpuContext::new(spec.backend.backends())?, w, h, 4, 64)?;
-    let handle = renderer.add_mesh(&floor);
+    let handle = renderer.add_mesh(&floor).handle;
     let floor_pose = DMat4::from_translation(DVec3::new(0.0, FLOOR_Y, 0.0));
     // Above the floor's far edge: a plain wall.
     let wall: Vec<u8> = (0..w * h)

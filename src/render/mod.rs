@@ -34,13 +34,13 @@ use passes::{
 };
 use readback::{Copies, InFlight, Readback};
 pub use request::{
-    DrawInstance, EnvironmentHandle, FrameRequest, Lighting, MaterialJitter, MeshHandle, PlaneHandle, RenderOutput, RenderedObject,
-    ShadowCatcher,
+    DrawInstance, EnvironmentHandle, FrameRequest, Lighting, MaterialJitter, MeshHandle, MeshUpload, PlaneHandle, RenderOutput,
+    RenderedObject, ShadowCatcher,
 };
 use shared::{EnvironmentBinding, Shared};
 use std::time::Instant;
 use targets::Targets;
-use uploads::{GpuEnvironment, GpuMesh, GpuPlane};
+use uploads::{GpuEnvironment, GpuMeshes, GpuPlane};
 
 pub struct Renderer {
     ctx: GpuContext,
@@ -55,7 +55,7 @@ pub struct Renderer {
     visibility: VisibilityPass,
     targets: Targets,
     readback: Readback,
-    meshes: Vec<GpuMesh>,
+    meshes: GpuMeshes,
     planes: Vec<GpuPlane>,
     /// Index 0: none (a black 1×1 map), so every frame binds the same layout.
     environments: Vec<GpuEnvironment>,
@@ -98,7 +98,7 @@ impl Renderer {
         if let Some(e) = pollster::block_on(scope.pop()) {
             bail!("GPU adapter {} ({}) cannot build arsynth's pipelines: {e}", ctx.adapter.name, ctx.adapter.backend);
         }
-        let (meshes, planes, environments) = (Vec::new(), Vec::new(), vec![none]);
+        let (meshes, planes, environments) = (GpuMeshes::default(), Vec::new(), vec![none]);
         Ok(Renderer {
             ctx,
             width,
@@ -118,10 +118,17 @@ impl Renderer {
         })
     }
 
-    /// Uploads a mesh once: vertices, indices, textures (with mipmaps), material bind groups.
-    pub fn add_mesh(&mut self, mesh: &MeshAsset) -> MeshHandle {
-        self.meshes.push(uploads::upload_mesh(&self.ctx, &self.shared, &self.default_textures, mesh));
-        MeshHandle(self.meshes.len() - 1)
+    /// Uploads a mesh: vertices, indices, textures (decoded now, with mipmaps), material bind
+    /// groups.
+    pub fn add_mesh(&mut self, mesh: &MeshAsset) -> MeshUpload {
+        let (gpu, warnings) = uploads::upload_mesh(&self.ctx, &self.shared, &self.default_textures, mesh);
+        let bytes = gpu.bytes;
+        MeshUpload { handle: MeshHandle(self.meshes.insert(gpu)), bytes, warnings }
+    }
+
+    /// Frees an uploaded mesh; its handle is invalid afterwards.
+    pub fn remove_mesh(&mut self, handle: MeshHandle) {
+        self.meshes.remove(handle.0);
     }
 
     /// Uploads a plane for the shadow-catcher pass: a triangulated polygon in world
@@ -152,8 +159,11 @@ impl Renderer {
         let view =
             View { intrinsics: req.intrinsics, camera_from_world: req.world_from_camera.inverse(), width: self.width, height: self.height };
         let light_dir = req.lighting.direction.normalize_or(Vec3::NEG_Y);
-        let placed: Vec<Placed> =
-            req.instances.iter().map(|i| Placed { mesh: &self.meshes[i.mesh.0].bounds, world_from_object: i.world_from_object }).collect();
+        let placed: Vec<Placed> = req
+            .instances
+            .iter()
+            .map(|i| Placed { mesh: &self.meshes.get(i.mesh.0).bounds, world_from_object: i.world_from_object })
+            .collect();
         let shadow_fit =
             if req.lighting.shadows { geometry::fit_shadow_map(&placed, light_dir, self.shared.shadow_map_size) } else { None };
         let env = req.environment.map_or(0, |e| e.0);
@@ -166,7 +176,7 @@ impl Renderer {
             shadow_fit,
             &EnvironmentBinding { index: env, levels: self.environments[env].levels },
         );
-        let nocs_scales: Vec<f32> = req.instances.iter().map(|i| self.meshes[i.mesh.0].inv_diagonal).collect();
+        let nocs_scales: Vec<f32> = req.instances.iter().map(|i| self.meshes.get(i.mesh.0).inv_diagonal).collect();
         self.shared.write_instances(queue, req.instances, &nocs_scales);
 
         let list = DrawList { camera_group: &self.environments[env].camera_group, meshes: &self.meshes, instances: req.instances };
@@ -226,8 +236,8 @@ impl Renderer {
         if env >= self.environments.len() {
             bail!("environment handle {env} was never uploaded");
         }
-        if let Some(inst) = req.instances.iter().find(|i| i.mesh.0 >= self.meshes.len()) {
-            bail!("mesh handle {} was never uploaded", inst.mesh.0);
+        if let Some(inst) = req.instances.iter().find(|i| !self.meshes.contains(i.mesh.0)) {
+            bail!("mesh handle {} was never uploaded, or was removed", inst.mesh.0);
         }
         Ok(())
     }

@@ -76,6 +76,15 @@ pub struct DrawInstance {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct MeshHandle(pub(in crate::render) usize);
 
+/// A mesh just uploaded: its handle, the GPU memory it holds, and the textures that could
+/// not be decoded (their materials draw the base colour).
+#[derive(Debug)]
+pub struct MeshUpload {
+    pub handle: MeshHandle,
+    pub bytes: u64,
+    pub warnings: Vec<String>,
+}
+
 pub struct FrameRequest<'a> {
     pub intrinsics: Intrinsics,
     pub world_from_camera: DMat4,

@@ -40,6 +40,35 @@ pub struct GpuMesh {
     pub bounds: MeshBounds,
     /// The coarse copy the shadow pass draws.
     pub shadow_proxy: Proxy,
+    /// What its buffers and textures (with mips) hold, for the renderer's memory budget.
+    pub bytes: u64,
+}
+
+/// The uploaded meshes by handle; a removed mesh leaves its slot empty so handles stay valid.
+#[derive(Default)]
+pub struct GpuMeshes(Vec<Option<GpuMesh>>);
+
+impl GpuMeshes {
+    pub fn insert(&mut self, mesh: GpuMesh) -> usize {
+        self.0.push(Some(mesh));
+        self.0.len() - 1
+    }
+
+    /// Frees a mesh's buffers and textures (wgpu keeps them until frames in flight are done).
+    pub fn remove(&mut self, handle: usize) {
+        if let Some(slot) = self.0.get_mut(handle) {
+            *slot = None;
+        }
+    }
+
+    pub fn contains(&self, handle: usize) -> bool {
+        self.0.get(handle).is_some_and(Option::is_some)
+    }
+
+    /// A mesh the request's validation found uploaded.
+    pub fn get(&self, handle: usize) -> &GpuMesh {
+        self.0[handle].as_ref().expect("a mesh handle checked by validate()")
+    }
 }
 
 pub struct Proxy {
@@ -62,7 +91,7 @@ pub struct GpuEnvironment {
 
 /// 1×1 textures for materials without one: white, and a flat normal map.
 pub fn default_textures(ctx: &GpuContext) -> [wgpu::TextureView; 2] {
-    let one = |name: &str, rgba: Vec<u8>| upload_texture(ctx, &Texture { name: name.into(), width: 1, height: 1, rgba, srgb: false });
+    let one = |name: &str, rgba: Vec<u8>| upload_texture(ctx, &Texture::from_pixels(name, 1, 1, vec![], false), &[(1, 1, rgba)]);
     [one("white", vec![255; 4]), one("flat normal", vec![128, 128, 255, 255])]
 }
 
@@ -70,8 +99,10 @@ fn buffer(device: &wgpu::Device, label: &str, contents: &[u8], usage: wgpu::Buff
     device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
 }
 
-/// Uploads a mesh once: vertices, indices, textures (with mipmaps), material bind groups.
-pub fn upload_mesh(ctx: &GpuContext, shared: &Shared, defaults: &[wgpu::TextureView; 2], mesh: &MeshAsset) -> GpuMesh {
+/// Uploads a mesh: vertices, indices, textures (decoded now, side by side, with mipmaps),
+/// material bind groups. A texture that fails to decode is left out (the material draws its
+/// base colour) and named in the returned warnings.
+pub fn upload_mesh(ctx: &GpuContext, shared: &Shared, defaults: &[wgpu::TextureView; 2], mesh: &MeshAsset) -> (GpuMesh, Vec<String>) {
     let device = &ctx.device;
     let mut vertices = Vec::new();
     let mut indices: Vec<u32> = Vec::new();
@@ -89,12 +120,33 @@ pub fn upload_mesh(ctx: &GpuContext, shared: &Shared, defaults: &[wgpu::TextureV
             double_sided: p.double_sided,
         });
     }
-    let textures: Vec<wgpu::TextureView> = mesh.textures.iter().map(|t| upload_texture(ctx, t)).collect();
+    use rayon::prelude::*;
+    // Decoding and the mip chains are most of an upload: side by side, one texture each.
+    let decoded: Vec<Result<MipChain, anyhow::Error>> =
+        mesh.textures.par_iter().map(|t| Ok(mip_chain(t.width, t.height, t.rgba()?, t.srgb))).collect();
+    let mut warnings = Vec::new();
+    let mut bytes = 0u64;
+    let textures: Vec<Option<wgpu::TextureView>> = mesh
+        .textures
+        .iter()
+        .zip(decoded)
+        .map(|(t, chain)| match chain {
+            Ok(chain) => {
+                bytes += chain.iter().map(|(_, _, level)| level.len() as u64).sum::<u64>();
+                Some(upload_texture(ctx, t, &chain))
+            }
+            Err(e) => {
+                warnings.push(format!("mesh {}: {e:#}; drawing that material with its base colour", mesh.path.display()));
+                None
+            }
+        })
+        .collect();
     let materials = mesh.materials.iter().map(|m| material_bind_group(device, shared, defaults, &textures, m)).collect();
     let (proxy_positions, proxy_indices) = mesh.shadow_proxy(SHADOW_PROXY_CELLS);
     let proxy_vertices: Vec<Vertex> =
         proxy_positions.iter().map(|p| Vertex { position: p.to_array(), normal: [0.0, 1.0, 0.0], uv: [0.0; 2] }).collect();
-    GpuMesh {
+    bytes += (std::mem::size_of_val(vertices.as_slice()) + std::mem::size_of_val(indices.as_slice())) as u64;
+    let gpu = GpuMesh {
         vertex_buffer: buffer(device, &mesh.id, bytemuck::cast_slice(&vertices), wgpu::BufferUsages::VERTEX),
         index_buffer: buffer(device, &mesh.id, bytemuck::cast_slice(&indices), wgpu::BufferUsages::INDEX),
         ranges,
@@ -106,31 +158,33 @@ pub fn upload_mesh(ctx: &GpuContext, shared: &Shared, defaults: &[wgpu::TextureV
             index_buffer: buffer(device, "shadow proxy", bytemuck::cast_slice(&proxy_indices), wgpu::BufferUsages::INDEX),
             count: proxy_indices.len() as u32,
         },
-    }
+        bytes,
+    };
+    (gpu, warnings)
 }
 
 fn material_bind_group(
     device: &wgpu::Device,
     shared: &Shared,
     defaults: &[wgpu::TextureView; 2],
-    textures: &[wgpu::TextureView],
+    textures: &[Option<wgpu::TextureView>],
     m: &crate::assets::Material,
 ) -> wgpu::BindGroup {
+    let present = |t: Option<usize>| t.and_then(|i| textures[i].as_ref());
     let params = MaterialUniform {
         base_color: m.base_color_factor,
         pbr: [m.metallic_factor, m.roughness_factor, m.normal_scale, m.occlusion_strength],
         has: [
-            u32::from(m.metallic_roughness_texture.is_some()),
-            u32::from(m.normal_texture.is_some()),
-            u32::from(m.occlusion_texture.is_some()),
+            u32::from(present(m.metallic_roughness_texture).is_some()),
+            u32::from(present(m.normal_texture).is_some()),
+            u32::from(present(m.occlusion_texture).is_some()),
             0,
         ],
     };
     let uniform = buffer(device, &m.name, bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
     let [white, flat_normal] = defaults;
-    let pick = |t: Option<usize>, fallback: &wgpu::TextureView| -> wgpu::TextureView {
-        t.map(|i| textures[i].clone()).unwrap_or_else(|| fallback.clone())
-    };
+    let pick =
+        |t: Option<usize>, fallback: &wgpu::TextureView| -> wgpu::TextureView { present(t).cloned().unwrap_or_else(|| fallback.clone()) };
     let views = [
         pick(m.base_color_texture, white),
         pick(m.metallic_roughness_texture, white),
@@ -211,27 +265,38 @@ pub fn no_environment() -> Vec<(u32, u32, Vec<half::f16>)> {
     vec![(1, 1, vec![black, black, black, half::f16::ONE])]
 }
 
-/// Uploads a texture with a full CPU-built mip chain (2×2 box filter, in linear light for sRGB).
-fn upload_texture(ctx: &GpuContext, tex: &Texture) -> wgpu::TextureView {
-    let levels = 32 - tex.width.max(tex.height).leading_zeros();
+/// A texture's levels, full size first: (width, height, RGBA8).
+type MipChain = Vec<(u32, u32, Vec<u8>)>;
+
+/// The full mip chain of an image, built on the CPU (2×2 box filter, in linear light for sRGB).
+fn mip_chain(width: u32, height: u32, rgba: Vec<u8>, srgb: bool) -> MipChain {
+    let levels = 32 - width.max(height).leading_zeros();
+    let mut chain = vec![(width, height, rgba)];
+    while chain.len() < levels as usize {
+        let (w, h, data) = chain.last().expect("one level");
+        chain.push(downsample(*w, *h, data, srgb));
+    }
+    chain
+}
+
+/// Uploads a texture with its mip chain.
+fn upload_texture(ctx: &GpuContext, tex: &Texture, chain: &[(u32, u32, Vec<u8>)]) -> wgpu::TextureView {
     let format = if tex.srgb { wgpu::TextureFormat::Rgba8UnormSrgb } else { wgpu::TextureFormat::Rgba8Unorm };
     let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
         label: Some(&tex.name),
-        size: wgpu::Extent3d { width: tex.width, height: tex.height, depth_or_array_layers: 1 },
-        mip_level_count: levels,
+        size: wgpu::Extent3d { width: chain[0].0, height: chain[0].1, depth_or_array_layers: 1 },
+        mip_level_count: chain.len() as u32,
         sample_count: 1,
         dimension: wgpu::TextureDimension::D2,
         format,
         usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
         view_formats: &[],
     });
-    let mut level = (tex.width, tex.height, tex.rgba.clone());
-    for mip in 0..levels {
-        let (w, h, data) = &level;
+    for (mip, (w, h, data)) in chain.iter().enumerate() {
         ctx.queue.write_texture(
             wgpu::TexelCopyTextureInfo {
                 texture: &texture,
-                mip_level: mip,
+                mip_level: mip as u32,
                 origin: wgpu::Origin3d::ZERO,
                 aspect: wgpu::TextureAspect::All,
             },
@@ -239,9 +304,6 @@ fn upload_texture(ctx: &GpuContext, tex: &Texture) -> wgpu::TextureView {
             wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * w), rows_per_image: Some(*h) },
             wgpu::Extent3d { width: *w, height: *h, depth_or_array_layers: 1 },
         );
-        if mip + 1 < levels {
-            level = downsample(*w, *h, data, tex.srgb);
-        }
     }
     texture.create_view(&Default::default())
 }

@@ -15,7 +15,7 @@ use crate::io::prior::{self, ThisRun};
 use crate::output::manifest::RunInputs;
 use crate::plan::{self, load, Job, UnitRef};
 use crate::render::GpuContext;
-use crate::rendering::Renderers;
+use crate::rendering::{Renderers, UploadStats};
 use crate::scene::Scene;
 use crate::shard::{self, Shard};
 use crate::signals::StopFlag;
@@ -99,6 +99,8 @@ pub struct Summary {
     pub adapter: String,
     pub placement_ms: f64,
     pub stages: StageTimes,
+    /// Mesh uploads and frees within `render.mesh_memory_mb`.
+    pub uploads: UploadStats,
     /// What the merge said, when this run merged.
     pub merged: Option<String>,
 }
@@ -118,6 +120,7 @@ impl Summary {
             adapter: "none (nothing to render)".into(),
             placement_ms: 0.0,
             stages: StageTimes::default(),
+            uploads: UploadStats::default(),
             merged: None,
         }
     }
@@ -145,6 +148,11 @@ impl std::fmt::Display for Summary {
         )?;
         if self.skipped > 0 {
             write!(f, "; {} sequences were already finished and checked, so skipped", self.skipped)?;
+        }
+        if self.uploads.evictions > 0 {
+            let u = &self.uploads;
+            let peak = u.peak_bytes as f64 / (1024.0 * 1024.0);
+            write!(f, "; meshes uploaded {} times, {} freed for the memory budget (peak {peak:.0} MiB)", u.uploads, u.evictions)?;
         }
         match &self.merged {
             Some(m) => write!(f, "\n{m}"),
@@ -275,6 +283,7 @@ fn run_shard(job: Job, out: &Path, run: ShardRun, stop: &StopFlag) -> Result<Sum
         adapter: format!("{} ({}, {})", adapter.name, adapter.backend, adapter.device_type),
         placement_ms: job.placement_ms,
         stages: streamed.stages,
+        uploads: renderers.upload_stats(),
         merged: None,
     })
 }

@@ -10,12 +10,12 @@ pub mod visibility;
 
 use super::request::DrawInstance;
 use super::shared::Shared;
-use super::uploads::GpuMesh;
+use super::uploads::GpuMeshes;
 
 /// What a pass draws: the frame's objects, with the camera bind group of its environment.
 pub struct DrawList<'a> {
     pub camera_group: &'a wgpu::BindGroup,
-    pub meshes: &'a [GpuMesh],
+    pub meshes: &'a GpuMeshes,
     pub instances: &'a [DrawInstance],
 }
 
@@ -33,7 +33,7 @@ pub fn draw_meshes(
         if only.is_some_and(|o| o != i) {
             continue;
         }
-        let mesh = &list.meshes[inst.mesh.0];
+        let mesh = list.meshes.get(inst.mesh.0);
         pass.set_bind_group(1, &shared.instance_bind_group, &[Shared::instance_offset(i)]);
         pass.set_vertex_buffer(0, mesh.vertex_buffer.slice(..));
         pass.set_index_buffer(mesh.index_buffer.slice(..), wgpu::IndexFormat::Uint32);

@@ -4,7 +4,7 @@
 
 use crate::render::request::DrawInstance;
 use crate::render::shared::{uniform_entry, vertex_layout, Shared, SHADOW_FORMAT};
-use crate::render::uploads::GpuMesh;
+use crate::render::uploads::GpuMeshes;
 
 pub struct ShadowPass {
     pipeline: wgpu::RenderPipeline,
@@ -53,7 +53,7 @@ impl ShadowPass {
         ShadowPass { pipeline, camera_group }
     }
 
-    pub fn record(&self, encoder: &mut wgpu::CommandEncoder, shared: &Shared, meshes: &[GpuMesh], instances: &[DrawInstance]) {
+    pub fn record(&self, encoder: &mut wgpu::CommandEncoder, shared: &Shared, meshes: &GpuMeshes, instances: &[DrawInstance]) {
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("shadow"),
             color_attachments: &[],
@@ -69,7 +69,7 @@ impl ShadowPass {
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, &self.camera_group, &[]);
         for (i, inst) in instances.iter().enumerate() {
-            let proxy = &meshes[inst.mesh.0].shadow_proxy;
+            let proxy = &meshes.get(inst.mesh.0).shadow_proxy;
             pass.set_bind_group(1, &shared.instance_bind_group, &[Shared::instance_offset(i)]);
             pass.set_vertex_buffer(0, proxy.vertex_buffer.slice(..));
             pass.set_index_buffer(proxy.index_buffer.slice(..), wgpu::IndexFormat::Uint32);
