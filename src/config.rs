@@ -65,7 +65,8 @@ impl MeshEntry {
     /// below a folder, or every mesh file a glob matches. An entry that names none is an error.
     pub fn files(&self) -> Result<Vec<PathBuf>> {
         let text = self.path.to_string_lossy();
-        let found: Vec<PathBuf> = if text.contains(['*', '?', '[']) {
+        // A path that exists is taken as it is, even with glob characters in its name.
+        let found: Vec<PathBuf> = if !self.path.exists() && text.contains(['*', '?', '[']) {
             let paths = glob::glob(&text).with_context(|| format!("[[meshes]] path {text:?} is not a valid glob"))?;
             let mut found = Vec::new();
             for p in paths {

@@ -101,7 +101,11 @@ fn half_the_shoes_resting_pass_check_and_lie_off_their_soles() {
             let r = mat3(&o["rotation"]);
             let up = [r[0][1], r[1][1], r[2][1]];
             all += 1;
-            tilted += usize::from(up.iter().zip(normal).map(|(a, b)| a * b).sum::<f64>() < 0.95);
+            let off = up.iter().zip(normal).map(|(a, b)| a * b).sum::<f64>() < 0.95;
+            tilted += usize::from(off);
+            // A tilted box is flagged, so the plane is not taken for its bottom face.
+            assert!(!off || o["resting"] == true, "tilted but not flagged resting: {o}");
+            assert!(o["resting"] == true || o.get("resting").is_none(), "written only when true: {o}");
         }
     }
     assert!(tilted > 0 && tilted < all, "{tilted} of {all} labelled objects tilted off the plane normal");
@@ -152,6 +156,10 @@ fn bad_catalogs_and_meshes_are_refused_naming_the_file_before_anything_is_writte
     write(&dir.path().join("Boot/meshes/model.arsynth.toml"), "up = \"+y\"\n");
     let e = run(&format!("[[meshes]]\npath = \"{}\"\n", gso.display()));
     assert!(e.contains("model.arsynth.toml") && e.contains("Google Scanned Objects") && e.contains("override_source"), "{e}");
+    // A front along the convention's up: the error names the mesh.
+    std::fs::remove_file(dir.path().join("Boot/meshes/model.arsynth.toml")).unwrap();
+    let e = run(&format!("[[meshes]]\npath = \"{}/*/meshes/model.obj\"\nfront = \"+z\"\n", dir.path().display()));
+    assert!(e.contains("Boot/meshes/model.obj") && e.contains("different axes"), "{e}");
 }
 
 #[test]
@@ -167,13 +175,17 @@ fn a_mesh_budget_too_small_for_the_catalog_changes_no_byte() {
     );
     let run = |budget: &str, name: &str| {
         let out = dir.path().join(name);
-        let config = config_text(&format!("seed = 4\n{budget}\n[sequences]\nper_scene = 3\nframes = 2\nobjects = [2, 3]\n{meshes}"));
-        generate(&dir.path().join(format!("cfg-{name}")), &config, &out, &[]);
-        out
+        let cfg = dir.path().join(format!("{name}.toml"));
+        write(&cfg, &config_text(&format!("seed = 4\n{budget}\n[sequences]\nper_scene = 3\nframes = 2\nobjects = [2, 3]\n{meshes}")));
+        let result = arsynth(&["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        assert_ok(&result);
+        (out, String::from_utf8_lossy(&result.stdout).into_owned())
     };
     // 0 MiB: every frame frees every mesh it does not draw, and uploads again what it does.
-    let tight = run("[render]\nmesh_memory_mb = 0", "tight");
-    let roomy = run("", "roomy");
+    let (tight, said) = run("[render]\nmesh_memory_mb = 0", "tight");
+    assert!(said.contains("freed for the memory budget"), "{said}");
+    let (roomy, said) = run("", "roomy");
+    assert!(!said.contains("freed"), "{said}");
     assert_same_dataset(&tight, &roomy);
 }
 

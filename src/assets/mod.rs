@@ -257,11 +257,19 @@ pub fn load_mesh(path: &Path, overrides: &MeshOverrides) -> Result<MeshAsset> {
         "glTF doubleSided flags".to_string()
     };
     let sidecar = find_sidecar(path)?;
-    let mut asset = canonical::canonicalize(raw, path, overrides, sidecar.as_ref())?;
+    let mut asset = canonical::canonicalize(raw, path, overrides, sidecar.as_ref())
+        .with_context(|| format!("mesh {}: its canonical frame", path.display()))?;
     asset.winding = winding;
     asset.attribution = read_attribution(path);
-    asset.resting = resting::resting_poses(asset.positions(), asset.centre_of_mass)
-        .with_context(|| format!("mesh {}: finding its resting poses", path.display()))?;
+    // From the vertices the triangles use (stray ones would lift the mesh off the plane).
+    let used = asset.primitives.iter().flat_map(|p| p.indices.iter().map(|&i| Vec3::from_array(p.vertices[i as usize].position)));
+    match resting::resting_poses(used, asset.centre_of_mass) {
+        Ok(poses) if !poses.is_empty() => asset.resting = poses,
+        Ok(_) => asset.warnings.push(format!("mesh {}: no resting pose found; it is only placed upright", path.display())),
+        Err(e) => {
+            asset.warnings.push(format!("mesh {}: its resting poses cannot be found ({e:#}); it is only placed upright", path.display()))
+        }
+    }
     Ok(asset)
 }
 

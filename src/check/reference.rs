@@ -48,7 +48,8 @@ fn evaluate(keypoints: [DVec2; 9], score: f64, o: &ObjectLabel, labels: &FrameLa
     let estimate = epnp::solve_box(&keypoints, &k);
     let with_scale = |s: Option<f64>, e: &OrientedBox| s.map(|s| epnp::scaled(e, s));
     let oracle = estimate.as_ref().and_then(|e| with_scale(epnp::scale_from_oracle(e, truth.translation), e));
-    let plane = estimate.as_ref().and_then(|e| {
+    // The plane fixes the scale only for objects whose box bottom stands on it.
+    let plane = estimate.as_ref().filter(|_| !o.resting).and_then(|e| {
         let p = labels.plane.as_ref()?;
         with_scale(epnp::scale_from_plane(e, DVec3::from_array(p.center), DVec3::from_array(p.normal)), e)
     });

@@ -35,8 +35,19 @@ pub fn command(opts: &InspectOptions) -> Result<String> {
     }
     crate::io::fs::ensure_writable_dir(&opts.out)?;
     let mut failed = 0;
+    let mut ids = std::collections::HashSet::new();
     for (path, overrides) in &entries {
-        match load_mesh(path, overrides).and_then(|mesh| report(&mesh, &opts.out)) {
+        let named = load_mesh(path, overrides).map(|mut mesh| {
+            // Two meshes with one id (`*/scene.gltf`) get distinct pictures, as in a run.
+            let base = mesh.id.clone();
+            let mut n = 1;
+            while !ids.insert(mesh.id.clone()) {
+                n += 1;
+                mesh.id = format!("{base}-{n}");
+            }
+            mesh
+        });
+        match named.and_then(|mesh| report(&mesh, &opts.out)) {
             Ok(text) => println!("{text}"),
             Err(e) => {
                 failed += 1;

@@ -1,5 +1,6 @@
 //! Loading a job's inputs: scenes, meshes and environment maps. Every input error surfaces
-//! here, before anything renders.
+//! here, before anything renders (textures as far as their headers: one damaged past its
+//! header is found when first drawn, and warned about then).
 
 use crate::assets::{load_mesh, MeshAsset};
 use crate::config::Config;

@@ -75,6 +75,10 @@ pub struct ObjectLabel {
     pub visibility: f64,
     /// Part of the object lies outside the image (or behind the camera).
     pub truncated: bool,
+    /// It lies on a resting pose (on a side, upside down, leaning), so its box's bottom face
+    /// is not on the plane. Written only when true.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub resting: bool,
 }
 
 /// Per-id mask statistics: pixel count and pixel bounds.
@@ -194,6 +198,7 @@ fn object_label(
         pixels,
         visibility: (pixels as f64 / solo as f64).min(1.0),
         truncated: behind || rendered.mesh_bounds.is_none_or(outside),
+        resting: obj.lying != crate::plan::placement::Lying::Upright,
     })
 }
 

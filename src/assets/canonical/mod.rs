@@ -1,11 +1,8 @@
 //! Bringing a mesh into the canonical object frame: which source axis is up, which is
-//! front, what the metric scale is. Decided by, in order: the config's per-mesh
-//! overrides, a sidecar `<stem>.arsynth.toml` beside the mesh, a documented guess.
-//!
-//! The guess: glTF is +y up by its specification; for OBJ the up axis is the opposite
-//! of the axis direction that the most surface area faces (a shoe's flat sole faces
-//! down). Front is the longer horizontal axis, signed toward the end whose top is
-//! lower (a shoe's toe is lower than its heel collar). Units are taken as metres.
+//! front, what the metric scale is. Decided by, in order: the config's per-mesh settings, a
+//! sidecar `<stem>.arsynth.toml` beside the mesh, the source's convention (glTF +y up, Google
+//! Scanned Objects +z up), a guess: up from the support (`support.rs`), front from the
+//! height and width profiles (`front.rs`). Units are taken as metres.
 
 mod front;
 mod support;
@@ -42,7 +39,8 @@ pub struct CanonicalFrame {
     pub up: Axis,
     pub front: Axis,
     pub scale: f64,
-    /// Where each choice came from: "config", "sidecar", "glTF", "guess".
+    /// Where each choice came from: "config", "sidecar", the source's convention, or
+    /// "guess (…)" with the guess's reason.
     pub up_from: String,
     pub front_from: String,
     pub scale_from: String,
