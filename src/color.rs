@@ -52,7 +52,36 @@ pub fn linear_to_srgb(l: f32) -> u8 {
     (srgb_encode(l.clamp(0.0, 1.0)) * 255.0 + 0.5) as u8
 }
 
-fn lut_to_linear() -> &'static [f32; 256] {
+/// `linear_to_srgb(l)`, exactly, without `powf`: the number of its steps at or below `l`,
+/// found by binary search (for mip chains, where millions of pixels are encoded per texture).
+pub fn linear_to_srgb_exact(l: f32) -> u8 {
+    let steps = srgb_steps();
+    steps.partition_point(|&t| t <= l) as u8
+}
+
+/// `steps[v - 1]` = the least linear value that `linear_to_srgb` takes to v or more (v ≥ 1),
+/// by bisection over the bit patterns of non-negative floats (which order as integers).
+fn srgb_steps() -> &'static [f32; 255] {
+    static STEPS: OnceLock<[f32; 255]> = OnceLock::new();
+    STEPS.get_or_init(|| {
+        std::array::from_fn(|i| {
+            let v = i as u8 + 1;
+            let (mut lo, mut hi) = (0u32, 1.0f32.to_bits());
+            while lo < hi {
+                let mid = lo + (hi - lo) / 2;
+                if linear_to_srgb(f32::from_bits(mid)) >= v {
+                    hi = mid;
+                } else {
+                    lo = mid + 1;
+                }
+            }
+            f32::from_bits(lo)
+        })
+    })
+}
+
+/// sRGB byte → linear light, all 256 values.
+pub(crate) fn lut_to_linear() -> &'static [f32; 256] {
     static LUT: OnceLock<[f32; 256]> = OnceLock::new();
     LUT.get_or_init(|| std::array::from_fn(|i| srgb_decode(i as f32 / 255.0)))
 }
@@ -142,6 +171,31 @@ fn planckian_xy(t: f64) -> (f64, f64) {
 
 #[cfg(test)]
 mod tests {
+    /// Encodes every `step`-th float in [-0.1, 1.1] both ways (all of [0, 1] with step 1,
+    /// which the `exhaustive` variant does when asked for).
+    fn exact_matches_powf(step: usize) {
+        let (lo, hi) = (0.0f32.to_bits(), 1.1f32.to_bits());
+        for bits in (lo..=hi).step_by(step) {
+            let l = f32::from_bits(bits);
+            assert_eq!(super::linear_to_srgb_exact(l), super::linear_to_srgb(l), "at {l:e}");
+        }
+        for l in [-0.1f32, -0.0, f32::NAN, f32::INFINITY, 2.0] {
+            assert_eq!(super::linear_to_srgb_exact(l), super::linear_to_srgb(l), "at {l}");
+        }
+    }
+
+    #[test]
+    fn exact_encode_matches_powf() {
+        exact_matches_powf(997);
+    }
+
+    /// About a minute in release: `cargo test --release -- --ignored exhaustive`.
+    #[test]
+    #[ignore]
+    fn exact_encode_matches_powf_exhaustive() {
+        exact_matches_powf(1);
+    }
+
     use super::*;
 
     #[test]

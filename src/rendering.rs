@@ -4,7 +4,6 @@
 //! starts at once and stays within it); each scene's planes and environment map uploaded the
 //! first time a frame needs them; a frame's spec turned into the renderer's request.
 
-use crate::assets::MeshAsset;
 use crate::plan::{FrameSpec, Job};
 use crate::render::{AdapterReport, DrawInstance};
 use crate::render::{EnvironmentHandle, FrameRequest, GpuContext, MeshHandle, PlaneHandle, RenderOutput, Renderer, ShadowCatcher, Ticket};
@@ -35,6 +34,8 @@ struct ResidentMeshes {
 
 struct Resident {
     handle: MeshHandle,
+    /// The materials uploaded with it (sorted): those of the variants drawn so far.
+    materials: Vec<usize>,
     bytes: u64,
     last_used: u64,
 }
@@ -44,13 +45,9 @@ struct Resident {
 pub struct UploadStats {
     pub uploads: usize,
     pub evictions: usize,
+    /// Materials added to a resident mesh for a variant not drawn before.
+    pub for_variants: usize,
     pub peak_bytes: u64,
-}
-
-/// What a mesh will hold on the GPU: its vertices and indices, its textures with mips.
-fn gpu_bytes(mesh: &MeshAsset) -> u64 {
-    let geometry: u64 = mesh.primitives.iter().map(|p| (p.vertices.len() * 32 + p.indices.len() * 4) as u64).sum();
-    geometry + mesh.textures.iter().map(|t| u64::from(t.width) * u64::from(t.height) * 4 * 4 / 3).sum::<u64>()
 }
 
 impl ResidentMeshes {
@@ -58,18 +55,28 @@ impl ResidentMeshes {
         self.uploaded.values().map(|r| r.bytes).sum()
     }
 
-    /// The handles of `wanted` (job mesh indices), uploading those that are not on the GPU
-    /// and first freeing the least recently used others while the budget would be passed.
-    fn handles(&mut self, renderer: &mut Renderer, job: &Job, wanted: &[usize]) -> HashMap<usize, MeshHandle> {
+    /// The handles of `wanted` (job mesh index, the materials its instances draw), uploading
+    /// those that are not on the GPU and adding the materials those that are lack, after
+    /// freeing the least recently used others while the budget would be passed.
+    fn handles(&mut self, renderer: &mut Renderer, job: &Job, wanted: &[(usize, Vec<usize>)]) -> HashMap<usize, MeshHandle> {
         self.clock += 1;
-        for &m in wanted {
+        for (m, materials) in wanted {
+            let m = *m;
+            let mesh = &job.meshes[m];
+            let have = self.uploaded.get(&m).map(|r| r.materials.clone());
             if let Some(r) = self.uploaded.get_mut(&m) {
                 r.last_used = self.clock;
-                continue;
+                if materials.iter().all(|x| r.materials.contains(x)) {
+                    continue;
+                }
             }
-            let needed = gpu_bytes(&job.meshes[m]);
-            while self.used() + needed > self.budget {
-                let Some((&lru, _)) = self.uploaded.iter().filter(|(k, _)| !wanted.contains(k)).min_by_key(|(k, r)| (r.last_used, **k))
+            let mut union: Vec<usize> = materials.iter().chain(have.iter().flatten()).copied().collect();
+            union.sort_unstable();
+            union.dedup();
+            let extra = mesh.gpu_bytes(&union) - have.as_ref().map_or(0, |h| mesh.gpu_bytes(h));
+            while self.used() + extra > self.budget {
+                let Some((&lru, _)) =
+                    self.uploaded.iter().filter(|(k, _)| !wanted.iter().any(|(w, _)| w == *k)).min_by_key(|(k, r)| (r.last_used, **k))
                 else {
                     break; // this frame's own meshes stay, even past the budget
                 };
@@ -77,15 +84,28 @@ impl ResidentMeshes {
                 renderer.remove_mesh(gone.handle);
                 self.stats.evictions += 1;
             }
-            let up = renderer.add_mesh(&job.meshes[m]);
+            let up = match self.uploaded.get_mut(&m) {
+                // A variant not drawn before: its materials join the upload.
+                Some(r) => {
+                    let up = renderer.add_materials(r.handle, mesh, &union);
+                    (r.materials, r.bytes) = (union, r.bytes + up.bytes);
+                    self.stats.for_variants += 1;
+                    up
+                }
+                None => {
+                    let up = renderer.add_mesh(mesh, &union);
+                    let resident = Resident { handle: up.handle, materials: union, bytes: up.bytes, last_used: self.clock };
+                    self.uploaded.insert(m, resident);
+                    self.stats.uploads += 1;
+                    up
+                }
+            };
             if self.warned.insert(m) {
                 up.warnings.iter().for_each(|w| eprintln!("warning: {w}"));
             }
-            self.stats.uploads += 1;
-            self.uploaded.insert(m, Resident { handle: up.handle, bytes: up.bytes, last_used: self.clock });
             self.stats.peak_bytes = self.stats.peak_bytes.max(self.used());
         }
-        wanted.iter().map(|&m| (m, self.uploaded[&m].handle)).collect()
+        wanted.iter().map(|(m, _)| (*m, self.uploaded[m].handle)).collect()
     }
 }
 
@@ -113,9 +133,16 @@ impl PreparedRenderer {
     }
 
     pub fn submit(&mut self, job: &Job, spec: &FrameSpec) -> Result<Ticket> {
-        let mut wanted: Vec<usize> = spec.instances.iter().map(|i| i.mesh).collect();
-        wanted.sort_unstable();
-        wanted.dedup();
+        let mut meshes: Vec<usize> = spec.instances.iter().map(|i| i.mesh).collect();
+        meshes.sort_unstable();
+        meshes.dedup();
+        let wanted: Vec<(usize, Vec<usize>)> = meshes
+            .into_iter()
+            .map(|m| {
+                let variants = spec.instances.iter().filter(|i| i.mesh == m).map(|i| i.variant);
+                (m, job.meshes[m].materials_drawn(variants))
+            })
+            .collect();
         let handles = self.meshes.handles(&mut self.renderer, job, &wanted);
         let instances: Vec<DrawInstance> = spec
             .instances
@@ -197,6 +224,7 @@ impl Renderers {
         self.by_size.iter().map(|(_, r)| r.upload_stats()).fold(UploadStats::default(), |a, b| UploadStats {
             uploads: a.uploads + b.uploads,
             evictions: a.evictions + b.evictions,
+            for_variants: a.for_variants + b.for_variants,
             peak_bytes: a.peak_bytes.max(b.peak_bytes),
         })
     }

@@ -31,6 +31,31 @@ fn gltf_variants_shoe_gets_different_variants_and_exact_labels() {
     assert!(attributions.contains("CC BY 4.0") && attributions.contains("Shopify"), "{attributions}");
 }
 
+/// Only the drawn variant's textures are decoded and uploaded; a sequence that draws the same
+/// (still resident) shoe with another variant adds that variant's materials to it.
+/// Neither changes a byte against uploading everything for every frame (a 0 MiB budget).
+#[test]
+#[ignore = "needs ../shared"]
+fn variants_uploaded_when_first_drawn_change_no_byte() {
+    let mesh = shared().join("assets/meshes/materials-variants-shoe/MaterialsVariantsShoe.gltf");
+    let dir = tempfile::tempdir().unwrap();
+    let run = |budget: &str, name: &str| {
+        let out = dir.path().join(name);
+        let cfg = config_text(&format!(
+            "seed = 5\n{budget}\n[sequences]\nper_scene = 8\nframes = 1\nobjects = [1, 1]\n\n[[meshes]]\npath = \"{}\"\nweight = 3\n[[meshes]]\npath = \"{}\"\n",
+            mesh.display(),
+            root().join("meshes/procedural-shoe/shoe.obj").display()
+        ));
+        let said = generate(dir.path(), &cfg, &out, &[]);
+        (out, said)
+    };
+    let (roomy, said) = run("", "roomy");
+    assert!(said.contains("variants' materials added to meshes on the GPU"), "{said}");
+    let (tight, said) = run("[render]\nmesh_memory_mb = 0", "tight");
+    assert!(said.contains("freed for the memory budget"), "{said}");
+    assert_same_dataset(&tight, &roomy);
+}
+
 #[test]
 #[ignore = "needs ../shared"]
 fn gso_objs_warn_about_their_missing_texture_and_stand_upright() {

@@ -53,6 +53,17 @@ impl Texture {
         Texture { name: name.to_string(), width, height, srgb, source: TextureSource::Pixels(std::sync::Arc::new(rgba)) }
     }
 
+    /// The sizes of its mip levels, full size first, down to 1×1 (halving, at least 1).
+    pub fn mip_sizes(&self) -> impl Iterator<Item = (u32, u32)> {
+        let levels = 32 - self.width.max(self.height).leading_zeros();
+        std::iter::successors(Some((self.width, self.height)), |&(w, h)| Some(((w / 2).max(1), (h / 2).max(1)))).take(levels as usize)
+    }
+
+    /// RGBA8 bytes of its full mip chain.
+    pub fn mip_chain_bytes(&self) -> u64 {
+        self.mip_sizes().map(|(w, h)| u64::from(w) * u64::from(h) * 4).sum()
+    }
+
     /// Its RGBA8 pixels, decoded now; `Err` names the texture and why (a file damaged past
     /// its header, or changed since the mesh was loaded).
     pub fn rgba(&self) -> Result<Vec<u8>> {
@@ -65,7 +76,7 @@ impl Texture {
             TextureSource::Encoded(bytes) => image::load_from_memory(bytes),
         }
         .with_context(|| format!("decoding texture {}", self.name))?
-        .to_rgba8();
+        .into_rgba8();
         if (decoded.width(), decoded.height()) != (self.width, self.height) {
             bail!(
                 "texture {} is {}×{} now, {}×{} when its mesh was loaded",
@@ -98,6 +109,11 @@ pub struct Material {
 }
 
 impl Material {
+    /// The textures it samples.
+    pub fn textures(&self) -> impl Iterator<Item = usize> {
+        [self.base_color_texture, self.metallic_roughness_texture, self.normal_texture, self.occlusion_texture].into_iter().flatten()
+    }
+
     pub fn plain(name: &str, base_color: [f32; 4], roughness: f32) -> Self {
         Material {
             name: name.to_string(),
@@ -125,6 +141,19 @@ pub struct Primitive {
     /// Back faces must be drawn (open or inconsistently wound surface, or glTF `doubleSided`).
     /// Otherwise triangles are counter-clockwise seen from outside and back faces are culled.
     pub double_sided: bool,
+}
+
+impl Primitive {
+    /// The material drawn for `variant` (its own, where the variant does not map one).
+    pub fn material_for(&self, variant: Option<usize>) -> usize {
+        material_for(self.material, &self.variant_materials, variant)
+    }
+}
+
+/// The one rule for which material a primitive draws with under a KHR_materials_variants
+/// variant, shared by the renderer's draw ranges and the upload that decodes only what is drawn.
+pub fn material_for(material: usize, variant_materials: &[Option<usize>], variant: Option<usize>) -> usize {
+    variant.and_then(|v| variant_materials.get(v).copied().flatten()).unwrap_or(material)
 }
 
 /// A mesh in its canonical object frame with its tight box.
@@ -156,6 +185,29 @@ pub struct MeshAsset {
 }
 
 impl MeshAsset {
+    /// The materials instances drawn with `variants` use (sorted, no repeats).
+    pub fn materials_drawn(&self, variants: impl IntoIterator<Item = Option<usize>> + Clone) -> Vec<usize> {
+        let mut used: Vec<usize> = self.primitives.iter().flat_map(|p| variants.clone().into_iter().map(|v| p.material_for(v))).collect();
+        used.sort_unstable();
+        used.dedup();
+        used
+    }
+
+    /// The textures `materials` sample (sorted, no repeats).
+    pub fn textures_of(&self, materials: &[usize]) -> Vec<usize> {
+        let mut used: Vec<usize> = materials.iter().flat_map(|&m| self.materials[m].textures()).collect();
+        used.sort_unstable();
+        used.dedup();
+        used
+    }
+
+    /// What uploading `materials` puts on the GPU: vertices and indices (32 and 4 bytes
+    /// each, as uploaded), and the textures those materials sample with their full mip chains.
+    pub fn gpu_bytes(&self, materials: &[usize]) -> u64 {
+        let geometry: u64 = self.primitives.iter().map(|p| (p.vertices.len() * 32 + p.indices.len() * 4) as u64).sum();
+        geometry + self.textures_of(materials).iter().map(|&t| self.textures[t].mip_chain_bytes()).sum::<u64>()
+    }
+
     pub fn triangle_count(&self) -> usize {
         self.primitives.iter().map(|p| p.indices.len() / 3).sum()
     }
@@ -214,9 +266,15 @@ pub(crate) struct RawMesh {
     pub winding_from_geometry: bool,
 }
 
-/// Loads a glTF (.gltf/.glb) or OBJ mesh and moves it into the canonical frame.
-/// `overrides` (from the config) win over a sidecar, which wins over the guess.
+/// Loads a glTF (.gltf/.glb) or OBJ mesh and moves it into the canonical frame, with its
+/// resting poses. `overrides` (from the config) win over a sidecar, which wins over the guess.
 pub fn load_mesh(path: &Path, overrides: &MeshOverrides) -> Result<MeshAsset> {
+    load_mesh_with(path, overrides, true)
+}
+
+/// `load_mesh`, finding the resting poses only when `find_resting` (a convex hull per mesh:
+/// a job that places everything upright leaves it out, so a large catalog loads sooner).
+pub fn load_mesh_with(path: &Path, overrides: &MeshOverrides, find_resting: bool) -> Result<MeshAsset> {
     let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
     let raw = match ext.as_str() {
         "gltf" | "glb" => gltf_loader::load(path),
@@ -261,6 +319,9 @@ pub fn load_mesh(path: &Path, overrides: &MeshOverrides) -> Result<MeshAsset> {
         .with_context(|| format!("mesh {}: its canonical frame", path.display()))?;
     asset.winding = winding;
     asset.attribution = read_attribution(path);
+    if !find_resting {
+        return Ok(asset);
+    }
     // From the vertices the triangles use (stray ones would lift the mesh off the plane).
     let used = asset.primitives.iter().flat_map(|p| p.indices.iter().map(|&i| Vec3::from_array(p.vertices[i as usize].position)));
     match resting::resting_poses(used, asset.centre_of_mass) {
@@ -384,5 +445,42 @@ pub(crate) fn compute_normals(vertices: &mut [Vertex], indices: &[u32]) {
     }
     for (v, n) in vertices.iter_mut().zip(acc) {
         v.normal = n.normalize_or(Vec3::Y).to_array();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uploads_cover_the_materials_and_textures_of_the_drawn_variants_only() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("meshes/procedural-shoe/shoe.obj");
+        let mut mesh = load_mesh_with(&path, &MeshOverrides::default(), false).unwrap();
+        mesh.textures = vec![
+            Texture::from_pixels("a", 64, 32, vec![0; 64 * 32 * 4], true),
+            Texture::from_pixels("b", 16, 16, vec![0; 16 * 16 * 4], false),
+        ];
+        let mut second = Material::plain("second", [1.0; 4], 0.5);
+        (second.base_color_texture, second.normal_texture) = (Some(1), Some(0));
+        let mut first = Material::plain("first", [1.0; 4], 0.5);
+        first.base_color_texture = Some(0);
+        mesh.materials = vec![first, second];
+        for p in &mut mesh.primitives {
+            p.material = 0;
+            p.variant_materials = vec![None, Some(1)];
+        }
+        assert_eq!(mesh.materials_drawn([None]), vec![0]);
+        assert_eq!(mesh.materials_drawn([Some(0)]), vec![0], "variant 0 maps nothing: the primitive's own");
+        assert_eq!(mesh.materials_drawn([Some(1)]), vec![1]);
+        assert_eq!(mesh.materials_drawn([Some(1), None, Some(1)]), vec![0, 1]);
+        assert_eq!(mesh.textures_of(&[1]), vec![0, 1]);
+        assert_eq!(mesh.textures_of(&[0]), vec![0]);
+        // 64×32 down to 1×1: 2048 + 512 + 128 + 32 + 8 + 2 + 1 texels; 16×16: 256 + 64 + 16 + 4 + 1.
+        assert_eq!(mesh.textures[0].mip_sizes().last(), Some((1, 1)));
+        let geometry = mesh.gpu_bytes(&[]);
+        assert_eq!(mesh.gpu_bytes(&[0]) - geometry, 4 * 2731);
+        assert_eq!(mesh.gpu_bytes(&[1]) - geometry, 4 * (2731 + 341));
+        let vertices: usize = mesh.primitives.iter().map(|p| p.vertices.len()).sum();
+        assert_eq!(geometry as usize, vertices * std::mem::size_of::<Vertex>() + mesh.triangle_count() * 12);
     }
 }

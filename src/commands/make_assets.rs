@@ -287,7 +287,7 @@ fn render_frames(dir: &Path, spec: &SceneSpec, k: Intrinsics, poses: &[(f64, DMa
     let (w, h) = (spec.width, spec.height);
     let floor = floor_mesh(6.0, DVec3::new(floor_centre.x, 0.0, floor_centre.z));
     let mut renderer = Renderer::new(GpuContext::new(spec.backend.backends())?, w, h, 4, 64)?;
-    let handle = renderer.add_mesh(&floor).handle;
+    let handle = renderer.add_mesh(&floor, &floor.materials_drawn([None])).handle;
     let floor_pose = DMat4::from_translation(DVec3::new(0.0, FLOOR_Y, 0.0));
     // Above the floor's far edge: a plain wall.
     let wall: Vec<u8> = (0..w * h)

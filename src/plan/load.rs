@@ -2,7 +2,7 @@
 //! here, before anything renders (textures as far as their headers: one damaged past its
 //! header is found when first drawn, and warned about then).
 
-use crate::assets::{load_mesh, MeshAsset};
+use crate::assets::{load_mesh_with, MeshAsset};
 use crate::config::Config;
 use crate::lighting::environment::Environment;
 use crate::lighting::PreparedEnvironment;
@@ -37,7 +37,8 @@ pub fn inputs(config: &Config) -> Result<Inputs> {
     }
     // Loaded side by side (a catalog may hold hundreds), kept in the config's order.
     let entries = config.mesh_files()?;
-    let loaded: Vec<Result<MeshAsset>> = entries.par_iter().map(|e| load_mesh(&e.path, &e.overrides)).collect();
+    let resting = config.placement.poses.resting > 0.0;
+    let loaded: Vec<Result<MeshAsset>> = entries.par_iter().map(|e| load_mesh_with(&e.path, &e.overrides, resting)).collect();
     let mut meshes: Vec<MeshAsset> = Vec::new();
     for (entry, mesh) in entries.iter().zip(loaded) {
         let mut mesh = mesh?;

@@ -118,12 +118,21 @@ impl Renderer {
         })
     }
 
-    /// Uploads a mesh: vertices, indices, textures (decoded now, with mipmaps), material bind
-    /// groups.
-    pub fn add_mesh(&mut self, mesh: &MeshAsset) -> MeshUpload {
-        let (gpu, warnings) = uploads::upload_mesh(&self.ctx, &self.shared, &self.default_textures, mesh);
+    /// Uploads a mesh: vertices, indices, and `materials` (`MeshAsset::materials_drawn` of the
+    /// variants it will be drawn with) with their textures, decoded now, with mipmaps.
+    pub fn add_mesh(&mut self, mesh: &MeshAsset, materials: &[usize]) -> MeshUpload {
+        let (gpu, warnings) = uploads::upload_mesh(&self.ctx, &self.shared, &self.default_textures, mesh, materials);
         let bytes = gpu.bytes;
         MeshUpload { handle: MeshHandle(self.meshes.insert(gpu)), bytes, warnings }
+    }
+
+    /// Adds `materials` (with the textures they sample) to an uploaded mesh that lacks them:
+    /// a variant drawn for the first time. `bytes` is what they added.
+    pub fn add_materials(&mut self, handle: MeshHandle, mesh: &MeshAsset, materials: &[usize]) -> MeshUpload {
+        let gpu = self.meshes.get_mut(handle.0);
+        let before = gpu.bytes;
+        let warnings = uploads::add_materials(&self.ctx, &self.shared, &self.default_textures, gpu, mesh, materials);
+        MeshUpload { handle, bytes: gpu.bytes - before, warnings }
     }
 
     /// Frees an uploaded mesh; its handle is invalid afterwards.

@@ -33,8 +33,11 @@ pub struct GpuMesh {
     pub vertex_buffer: wgpu::Buffer,
     pub index_buffer: wgpu::Buffer,
     pub ranges: Vec<DrawRange>,
-    /// One bind group per material.
-    pub materials: Vec<wgpu::BindGroup>,
+    /// One bind group per material, for the materials uploaded (see `add_materials`).
+    pub materials: Vec<Option<wgpu::BindGroup>>,
+    /// Per texture: `None` until a material that samples it is uploaded, then the texture,
+    /// or `Some(None)` when it failed to decode.
+    pub textures: Vec<Option<Option<wgpu::TextureView>>>,
     /// 1 / the box diagonal: NOCS scale.
     pub inv_diagonal: f32,
     pub bounds: MeshBounds,
@@ -69,6 +72,11 @@ impl GpuMeshes {
     pub fn get(&self, handle: usize) -> &GpuMesh {
         self.0[handle].as_ref().expect("a mesh handle checked by validate()")
     }
+
+    /// A mesh the caller uploaded and has not removed.
+    pub fn get_mut(&mut self, handle: usize) -> &mut GpuMesh {
+        self.0[handle].as_mut().expect("a mesh handle not removed")
+    }
 }
 
 pub struct Proxy {
@@ -99,10 +107,16 @@ fn buffer(device: &wgpu::Device, label: &str, contents: &[u8], usage: wgpu::Buff
     device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
 }
 
-/// Uploads a mesh: vertices, indices, textures (decoded now, side by side, with mipmaps),
-/// material bind groups. A texture that fails to decode is left out (the material draws its
-/// base colour) and named in the returned warnings.
-pub fn upload_mesh(ctx: &GpuContext, shared: &Shared, defaults: &[wgpu::TextureView; 2], mesh: &MeshAsset) -> (GpuMesh, Vec<String>) {
+/// Uploads a mesh: vertices, indices, and of its materials only `materials` (those the drawn
+/// variants use) with the textures they sample (see `add_materials`): a scan with several
+/// variants pays for the ones drawn.
+pub fn upload_mesh(
+    ctx: &GpuContext,
+    shared: &Shared,
+    defaults: &[wgpu::TextureView; 2],
+    mesh: &MeshAsset,
+    materials: &[usize],
+) -> (GpuMesh, Vec<String>) {
     let device = &ctx.device;
     let mut vertices = Vec::new();
     let mut indices: Vec<u32> = Vec::new();
@@ -120,37 +134,16 @@ pub fn upload_mesh(ctx: &GpuContext, shared: &Shared, defaults: &[wgpu::TextureV
             double_sided: p.double_sided,
         });
     }
-    use rayon::prelude::*;
-    // Decoding and the mip chains are most of an upload: side by side, one texture each.
-    let decoded: Vec<Result<MipChain, anyhow::Error>> =
-        mesh.textures.par_iter().map(|t| Ok(mip_chain(t.width, t.height, t.rgba()?, t.srgb))).collect();
-    let mut warnings = Vec::new();
-    let mut bytes = 0u64;
-    let textures: Vec<Option<wgpu::TextureView>> = mesh
-        .textures
-        .iter()
-        .zip(decoded)
-        .map(|(t, chain)| match chain {
-            Ok(chain) => {
-                bytes += chain.iter().map(|(_, _, level)| level.len() as u64).sum::<u64>();
-                Some(upload_texture(ctx, t, &chain))
-            }
-            Err(e) => {
-                warnings.push(format!("mesh {}: {e:#}; drawing that material with its base colour", mesh.path.display()));
-                None
-            }
-        })
-        .collect();
-    let materials = mesh.materials.iter().map(|m| material_bind_group(device, shared, defaults, &textures, m)).collect();
     let (proxy_positions, proxy_indices) = mesh.shadow_proxy(SHADOW_PROXY_CELLS);
     let proxy_vertices: Vec<Vertex> =
         proxy_positions.iter().map(|p| Vertex { position: p.to_array(), normal: [0.0, 1.0, 0.0], uv: [0.0; 2] }).collect();
-    bytes += (std::mem::size_of_val(vertices.as_slice()) + std::mem::size_of_val(indices.as_slice())) as u64;
-    let gpu = GpuMesh {
+    let bytes = (std::mem::size_of_val(vertices.as_slice()) + std::mem::size_of_val(indices.as_slice())) as u64;
+    let mut gpu = GpuMesh {
         vertex_buffer: buffer(device, &mesh.id, bytemuck::cast_slice(&vertices), wgpu::BufferUsages::VERTEX),
         index_buffer: buffer(device, &mesh.id, bytemuck::cast_slice(&indices), wgpu::BufferUsages::INDEX),
         ranges,
-        materials,
+        materials: (0..mesh.materials.len()).map(|_| None).collect(),
+        textures: vec![None; mesh.textures.len()],
         inv_diagonal: (1.0 / mesh.box_size.length()) as f32,
         bounds: MeshBounds::of(mesh.positions().collect()),
         shadow_proxy: Proxy {
@@ -160,7 +153,45 @@ pub fn upload_mesh(ctx: &GpuContext, shared: &Shared, defaults: &[wgpu::TextureV
         },
         bytes,
     };
+    let warnings = add_materials(ctx, shared, defaults, &mut gpu, mesh, materials);
     (gpu, warnings)
+}
+
+/// Adds `materials` that `gpu` (an upload of `mesh`) lacks, decoding the textures they sample
+/// that it lacks (side by side: decoding and the mip chains are most of an upload); counts
+/// them in `gpu.bytes`. A texture that fails to decode is left out (its material draws the
+/// base colour, and it is not tried again) and named in the returned warnings.
+pub fn add_materials(
+    ctx: &GpuContext,
+    shared: &Shared,
+    defaults: &[wgpu::TextureView; 2],
+    gpu: &mut GpuMesh,
+    mesh: &MeshAsset,
+    materials: &[usize],
+) -> Vec<String> {
+    use rayon::prelude::*;
+    let missing: Vec<usize> = materials.iter().copied().filter(|&m| gpu.materials[m].is_none()).collect();
+    let wanted: Vec<usize> = mesh.textures_of(&missing).into_iter().filter(|&t| gpu.textures[t].is_none()).collect();
+    let decoded: Vec<(usize, Result<MipChain, anyhow::Error>)> =
+        wanted.par_iter().map(|&t| (t, mesh.textures[t].rgba().map(|rgba| mip_chain(&mesh.textures[t], rgba)))).collect();
+    let mut warnings = Vec::new();
+    for (t, chain) in decoded {
+        gpu.textures[t] = Some(match chain {
+            Ok(chain) => {
+                gpu.bytes += chain.iter().map(|(_, _, level)| level.len() as u64).sum::<u64>();
+                Some(upload_texture(ctx, &mesh.textures[t], &chain))
+            }
+            Err(e) => {
+                warnings.push(format!("mesh {}: {e:#}; drawing that material with its base colour", mesh.path.display()));
+                None
+            }
+        });
+    }
+    let textures: Vec<Option<wgpu::TextureView>> = gpu.textures.iter().map(|t| t.clone().flatten()).collect();
+    for m in missing {
+        gpu.materials[m] = Some(material_bind_group(&ctx.device, shared, defaults, &textures, &mesh.materials[m]));
+    }
+    warnings
 }
 
 fn material_bind_group(
@@ -268,13 +299,13 @@ pub fn no_environment() -> Vec<(u32, u32, Vec<half::f16>)> {
 /// A texture's levels, full size first: (width, height, RGBA8).
 type MipChain = Vec<(u32, u32, Vec<u8>)>;
 
-/// The full mip chain of an image, built on the CPU (2×2 box filter, in linear light for sRGB).
-fn mip_chain(width: u32, height: u32, rgba: Vec<u8>, srgb: bool) -> MipChain {
-    let levels = 32 - width.max(height).leading_zeros();
-    let mut chain = vec![(width, height, rgba)];
-    while chain.len() < levels as usize {
+/// The full mip chain of a texture's pixels, built on the CPU (2×2 box filter, in linear
+/// light for sRGB), at the sizes `Texture::mip_sizes` gives.
+fn mip_chain(texture: &Texture, rgba: Vec<u8>) -> MipChain {
+    let mut chain = vec![(texture.width, texture.height, rgba)];
+    for _ in texture.mip_sizes().skip(1) {
         let (w, h, data) = chain.last().expect("one level");
-        chain.push(downsample(*w, *h, data, srgb));
+        chain.push(downsample(*w, *h, data, texture.srgb));
     }
     chain
 }
@@ -308,26 +339,33 @@ fn upload_texture(ctx: &GpuContext, tex: &Texture, chain: &[(u32, u32, Vec<u8>)]
     texture.create_view(&Default::default())
 }
 
-/// The next mip level: a 2×2 box filter, averaged in linear light for sRGB colour channels.
+/// The next mip level: a 2×2 box filter, averaged in linear light for sRGB colour channels
+/// (an odd last row or column is repeated). Rows side by side.
 fn downsample(w: u32, h: u32, data: &[u8], srgb: bool) -> (u32, u32, Vec<u8>) {
+    use rayon::prelude::*;
     let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
-    let mut out = vec![0u8; (nw * nh * 4) as usize];
-    let at = |x: u32, y: u32, c: usize| data[((y.min(h - 1) * w + x.min(w - 1)) * 4) as usize + c];
-    for y in 0..nh {
-        for x in 0..nw {
-            for c in 0..4 {
-                let samples = [at(2 * x, 2 * y, c), at(2 * x + 1, 2 * y, c), at(2 * x, 2 * y + 1, c), at(2 * x + 1, 2 * y + 1, c)];
-                let v = if srgb && c < 3 {
-                    let lin: f32 = samples.iter().map(|&s| crate::color::srgb_to_linear(s)).sum::<f32>() / 4.0;
-                    crate::color::linear_to_srgb(lin)
+    let (w, h, nw) = (w as usize, h as usize, nw as usize);
+    let mut out = vec![0u8; nw * nh as usize * 4];
+    let lut = crate::color::lut_to_linear();
+    out.par_chunks_mut(nw * 4).enumerate().for_each(|(y, row)| {
+        let rows = [(2 * y).min(h - 1) * w, (2 * y + 1).min(h - 1) * w];
+        let to_linear = |v: u8| lut[v as usize];
+        for (x, px) in row.chunks_exact_mut(4).enumerate() {
+            let cols = [(2 * x).min(w - 1), (2 * x + 1).min(w - 1)];
+            let (a, b, c, d) = ((rows[0] + cols[0]) * 4, (rows[0] + cols[1]) * 4, (rows[1] + cols[0]) * 4, (rows[1] + cols[1]) * 4);
+            for ch in 0..4 {
+                let (sa, sb, sc, sd) = (data[a + ch], data[b + ch], data[c + ch], data[d + ch]);
+                px[ch] = if srgb && ch < 3 {
+                    // Summed in this order, as the chain has always been built (bytes kept).
+                    let lin = (to_linear(sa) + to_linear(sb) + to_linear(sc) + to_linear(sd)) / 4.0;
+                    crate::color::linear_to_srgb_exact(lin)
                 } else {
-                    ((samples.iter().map(|&s| s as u32).sum::<u32>() + 2) / 4) as u8
+                    ((sa as u32 + sb as u32 + sc as u32 + sd as u32 + 2) / 4) as u8
                 };
-                out[((y * nw + x) * 4) as usize + c] = v;
             }
         }
-    }
-    (nw, nh, out)
+    });
+    (nw as u32, nh, out)
 }
 
 #[cfg(test)]

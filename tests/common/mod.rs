@@ -52,13 +52,16 @@ pub fn write(path: &Path, text: &str) {
     std::fs::write(path, text).unwrap();
 }
 
-/// Runs `generate` with `config` into `out`, panicking with the CLI's output on failure.
-pub fn generate(dir: &Path, config: &str, out: &Path, extra_args: &[&str]) {
+/// Runs `generate` with `config` into `out`, panicking with the CLI's output on failure;
+/// what it printed.
+pub fn generate(dir: &Path, config: &str, out: &Path, extra_args: &[&str]) -> String {
     let cfg = dir.join("config.toml");
     write(&cfg, config);
     let mut args = vec!["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()];
     args.extend_from_slice(extra_args);
-    assert_ok(&arsynth(&args));
+    let result = arsynth(&args);
+    assert_ok(&result);
+    String::from_utf8_lossy(&result.stdout).into_owned()
 }
 
 pub struct FrameData {

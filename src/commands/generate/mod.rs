@@ -149,10 +149,13 @@ impl std::fmt::Display for Summary {
         if self.skipped > 0 {
             write!(f, "; {} sequences were already finished and checked, so skipped", self.skipped)?;
         }
-        if self.uploads.evictions > 0 {
-            let u = &self.uploads;
+        let u = &self.uploads;
+        if u.evictions > 0 {
             let peak = u.peak_bytes as f64 / (1024.0 * 1024.0);
             write!(f, "; meshes uploaded {} times, {} freed for the memory budget (peak {peak:.0} MiB)", u.uploads, u.evictions)?;
+        }
+        if u.for_variants > 0 {
+            write!(f, "; {} variants' materials added to meshes on the GPU", u.for_variants)?;
         }
         match &self.merged {
             Some(m) => write!(f, "\n{m}"),

@@ -38,9 +38,10 @@ pub fn draw_meshes(
         pass.set_vertex_buffer(0, mesh.vertex_buffer.slice(..));
         pass.set_index_buffer(mesh.index_buffer.slice(..), wgpu::IndexFormat::Uint32);
         for r in &mesh.ranges {
-            let m = inst.variant.and_then(|v| r.variant_materials.get(v).copied().flatten()).unwrap_or(r.material);
+            let m = crate::assets::material_for(r.material, &r.variant_materials, inst.variant);
+            let material = mesh.materials[m].as_ref().expect("the materials of the drawn variants are uploaded with the mesh");
             pass.set_pipeline(&pipelines[r.double_sided as usize]);
-            pass.set_bind_group(2, &mesh.materials[m], &[]);
+            pass.set_bind_group(2, material, &[]);
             pass.draw_indexed(r.first..r.first + r.count, 0, 0..1);
         }
     }
