@@ -381,13 +381,16 @@ impl Default for MobilePoseTargetConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct ObjectronExportConfig {
     pub export: bool,
-    /// Frames per TFRecord shard.
+    /// Frames per TFRecord shard (SequenceExample shards hold whole sequences up to as many).
     pub shard_frames: usize,
+    /// Also one `tf.train.SequenceExample` per sequence (Objectron's video form).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub sequence_examples: bool,
 }
 
 impl Default for ObjectronExportConfig {
     fn default() -> Self {
-        Self { export: false, shard_frames: 500 }
+        Self { export: false, shard_frames: 500, sequence_examples: false }
     }
 }
 

@@ -74,6 +74,12 @@ enum Command {
         /// Frames per TFRecord shard.
         #[arg(long, default_value_t = 500)]
         shard_frames: usize,
+        /// Also write one tf.train.SequenceExample per sequence, into DATASET/objectron/sequences/.
+        #[arg(long)]
+        sequence_examples: bool,
+        /// Replace an export the dataset already holds.
+        #[arg(long)]
+        overwrite: bool,
     },
     /// Check a dataset's labels: self-consistency, EPnP round trip, and agreement with a
     /// reference model. Exits non-zero when a self-consistency check fails.
@@ -276,8 +282,9 @@ fn run(cli: Cli) -> Result<String> {
         Command::ImportObjectron { geometry, frames, out, name, every, rotate } => {
             objectron::import_command(&scene::objectron::ImportOptions { geometry, frames, out, name, every, rotation: rotate })?
         }
-        Command::ExportObjectron { dataset, shard_frames } => {
-            objectron::export_command(&objectron::ExportOptions { dataset, shard_frames })?
+        Command::ExportObjectron { dataset, shard_frames, sequence_examples, overwrite } => {
+            let settings = arsynth::config::ObjectronExportConfig { export: true, shard_frames, sequence_examples };
+            objectron::export_command(&objectron::ExportOptions { dataset, settings, overwrite })?
         }
         Command::Check { dataset, model, report, min_pixels, heatmap_threshold, local_max_distance, threads, quiet } => {
             let progress = !quiet;

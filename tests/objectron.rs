@@ -53,23 +53,35 @@ fn export_round_trips_through_python_protobuf_and_tfrecord() {
     require_python("google.protobuf, grpc_tools, tfrecord, numpy", PIP);
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let cfg = config_text("seed = 5\n[sequences]\nper_scene = 2\nframes = 7\nobjects = [2, 3]\n[output.objectron]\nshard_frames = 5");
+    let cfg = config_text(
+        "seed = 5\n[sequences]\nper_scene = 3\nframes = 7\nobjects = [2, 3]\n[output.objectron]\nshard_frames = 8\nsequence_examples = true",
+    );
     generate(dir.path(), &cfg, &out, &["--objectron"]);
     let parsed_dir = dir.path().join("parsed");
     python(&tool("read_export.py"), &[out.to_str().unwrap(), parsed_dir.to_str().unwrap(), "--proto-dir", protos.to_str().unwrap()]);
     let parsed: Value = serde_json::from_str(&std::fs::read_to_string(parsed_dir.join("parsed.json")).unwrap()).unwrap();
 
     let labels = labels_in(&out);
-    assert_eq!(labels.len(), 14);
-    assert_eq!(parsed["records_crc_checked"], 14, "every record's framing and CRCs verified in Python");
-    let shards: std::collections::BTreeSet<&str> =
-        parsed["examples"].as_array().unwrap().iter().map(|e| e["shard"].as_str().unwrap()).collect();
+    assert_eq!(labels.len(), 21);
+    assert_eq!(parsed["records_crc_checked"], 21 + 3, "every record's framing and CRCs verified in Python");
+    let shards = |key: &str| -> Vec<String> {
+        let names: std::collections::BTreeSet<&str> =
+            parsed[key].as_array().unwrap().iter().map(|e| e["shard"].as_str().unwrap()).collect();
+        names.into_iter().map(String::from).collect()
+    };
     assert_eq!(
-        shards.into_iter().collect::<Vec<_>>(),
+        shards("examples"),
+        ["records-00000-of-00003.tfrecord", "records-00001-of-00003.tfrecord", "records-00002-of-00003.tfrecord"]
+    );
+    // Whole sequences of 7 frames, at most 8 frames a shard: one sequence each.
+    assert_eq!(
+        shards("sequence_examples"),
         ["records-00000-of-00003.tfrecord", "records-00001-of-00003.tfrecord", "records-00002-of-00003.tfrecord"]
     );
     let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
-    assert_eq!(manifest["objectron"]["frames"], 14);
+    assert_eq!(manifest["objectron"]["frames"], 21);
+    assert_eq!(manifest["objectron"]["sequence_records"].as_array().unwrap().len(), 3);
+    check_sequence_examples(&parsed, &labels);
 
     for (i, (path, l)) in labels.iter().enumerate() {
         let seq_key = format!("{}/{}", l["frame"]["scene"].as_str().unwrap(), l["frame"]["sequence"].as_str().unwrap());
@@ -86,11 +98,47 @@ fn export_round_trips_through_python_protobuf_and_tfrecord() {
         check_example(&what, &parsed["examples"][i], l, &fa["camera"], &seq_key, (&parsed_dir, i), path.parent().unwrap());
     }
 
-    // The export is deterministic: export-objectron on the same dataset rewrites the same bytes.
+    // An export is never replaced unasked; asked, it is deterministic (the same bytes as
+    // generate's), and a different one leaves nothing of the one before.
+    let dataset = out.to_str().unwrap();
     let before: Vec<Vec<u8>> = files_under(&out.join("objectron")).iter().map(|p| std::fs::read(p).unwrap()).collect();
-    assert_ok(&arsynth(&["export-objectron", out.to_str().unwrap(), "--shard-frames", "5"]));
+    let refused = arsynth(&["export-objectron", dataset]);
+    assert!(!refused.status.success() && stderr(&refused).contains("--overwrite"), "{}", stderr(&refused));
+    let again = ["export-objectron", dataset, "--shard-frames", "8", "--sequence-examples", "--overwrite"];
+    assert_ok(&arsynth(&again));
     let after: Vec<Vec<u8>> = files_under(&out.join("objectron")).iter().map(|p| std::fs::read(p).unwrap()).collect();
     assert!(before == after, "export-objectron reproduces generate's export byte for byte");
+    assert_ok(&arsynth(&["export-objectron", dataset, "--shard-frames", "100", "--overwrite"]));
+    let names: Vec<String> =
+        files_under(&out.join("objectron")).iter().map(|p| p.strip_prefix(&out).unwrap().display().to_string()).collect();
+    assert!(
+        names.iter().filter(|n| n.ends_with(".tfrecord")).eq(["objectron/tfrecords/records-00000-of-00001.tfrecord"].iter()),
+        "{names:?}"
+    );
+    assert!(!out.join(".arsynth/staging").exists(), "the staging folder is gone");
+}
+
+/// Each sequence's SequenceExample against its frames' labels and Examples (read back by
+/// the `tfrecord` package's sequence loader).
+fn check_sequence_examples(parsed: &Value, labels: &[(PathBuf, Value)]) {
+    let records = parsed["sequence_examples"].as_array().unwrap();
+    assert_eq!(records.len(), 3);
+    let mut frame = 0;
+    for r in records {
+        let n = r["count"].as_u64().unwrap() as usize;
+        let l = &labels[frame].1;
+        let key = format!("{}/{}", l["frame"]["scene"].as_str().unwrap(), l["frame"]["sequence"].as_str().unwrap());
+        assert_eq!(r["sequence_id"], key.as_str());
+        assert_eq!(r["image/id"], serde_json::json!((0..n).collect::<Vec<_>>()), "{key}");
+        for i in 0..n {
+            let (l, ex) = (&labels[frame + i].1, &parsed["examples"][frame + i]);
+            assert_eq!(r["image/timestamp"][i], ex["image/timestamp"][0], "{key} frame {i}");
+            assert_eq!(r["point_2d"][i], ex["point_2d"], "{key} frame {i}");
+            assert_eq!(l["frame"]["index"].as_u64(), Some(i as u64));
+        }
+        frame += n;
+    }
+    assert_eq!(frame, labels.len());
 }
 
 /// A frame's annotation against its labels: id, timestamp, camera, plane, one annotation per object.
@@ -165,6 +213,13 @@ fn check_example(what: &str, ex: &Value, l: &Value, cam: &Value, seq_key: &str, 
     let index = l["frame"]["index"].as_u64().unwrap() as usize;
     let rgb = l["image"]["file"].as_str().unwrap();
     assert_eq!(ex["image/filename"], format!("{seq_key}/{rgb}"));
+    // Objectron's names: the microsecond timestamp and the frame's number in its sequence.
+    let micros = (l["frame"]["timestamp"].as_f64().unwrap() * 1e6).round() as i64;
+    assert_eq!(ex["image/timestamp"][0].as_i64(), Some(micros), "{what}");
+    assert_eq!(ex["image/id"][0].as_u64(), Some(index as u64), "{what}");
+    assert_eq!(ex["image/colorspace"], "RGB");
+    assert!(ex.get("timestamp_mcsec").is_none(), "{what}: the old name is gone");
+    assert_eq!(ex.get("camera/orientation"), l["camera"].get("orientation"), "{what}");
     let image = std::fs::read(parsed_dir.join(format!("images/{i:06}.image"))).unwrap();
     assert!(image == std::fs::read(frame_dir.join(rgb)).unwrap(), "{what}: image/encoded is the frame's JPEG byte for byte");
     let alpha = std::fs::read(parsed_dir.join(format!("images/{i:06}.alpha"))).unwrap();
@@ -189,10 +244,10 @@ fn check_example(what: &str, ex: &Value, l: &Value, cam: &Value, seq_key: &str, 
 }
 
 #[test]
-#[ignore = "needs ../shared and python3 with protobuf, grpcio-tools"]
+#[ignore = "needs ../shared and python3 with protobuf, grpcio-tools, tfrecord, numpy"]
 fn a_python_written_session_imports_generates_and_passes_check() {
     let shared = shared();
-    require_python("google.protobuf, grpc_tools", PIP);
+    require_python("google.protobuf, grpc_tools, tfrecord, numpy", PIP);
     let trajectory = shared.join("assets/trajectories/arkit-pyojinkim/ARKit_camera_pose.txt");
     let dir = tempfile::tempdir().unwrap();
     let (rendered, geometry) = (dir.path().join("rendered"), dir.path().join("geometry.pbdata"));
@@ -225,6 +280,16 @@ fn a_python_written_session_imports_generates_and_passes_check() {
     check_nocs_and_depth(&out);
     assert_ok(&arsynth(&["check", out.to_str().unwrap(), "--quiet"]));
     assert!(out.join("objectron/annotations/session/seq000.pbdata").exists());
+    // The capture was portrait (its frames are turned from the sensor's): the labels and
+    // Objectron's camera/orientation say so.
+    let parsed_dir = dir.path().join("parsed");
+    let protos = proto_dir();
+    python(&tool("read_export.py"), &[out.to_str().unwrap(), parsed_dir.to_str().unwrap(), "--proto-dir", protos.to_str().unwrap()]);
+    let parsed: Value = serde_json::from_str(&std::fs::read_to_string(parsed_dir.join("parsed.json")).unwrap()).unwrap();
+    let examples = parsed["examples"].as_array().unwrap();
+    assert_eq!(examples.len(), 8);
+    assert!(examples.iter().all(|e| e["camera/orientation"] == "portrait"), "{:?}", examples[0].get("camera/orientation"));
+    assert!(frames(&out).iter().all(|f| f.labels["camera"]["orientation"] == "portrait"));
 }
 
 /// A 16-frame session along the ARKit trajectory: its "video" (portrait frames rendered by
@@ -451,4 +516,28 @@ fn sessions_that_cannot_become_scenes_fail_clearly() {
     assert!(err.contains("geometry.pbdata") && err.contains("empty"), "{err}");
     let err = stderr(&import(dir.path(), b"\xff\xff\xff\xff garbage", &frames));
     assert!(err.contains("no readable ARFrame"), "{err}");
+}
+
+/// An unfinished dataset (no manifest) is refused; an export that fails part way (a frame's
+/// image gone) names the file and leaves the export before it untouched, with nothing staged.
+#[test]
+fn failed_or_unfinished_exports_change_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let cfg = config_text("seed = 2\n[sequences]\nper_scene = 2\nframes = 2\nobjects = [1, 2]\n");
+    generate(dir.path(), &cfg, &out, &["--objectron"]);
+    let export: Vec<(PathBuf, Vec<u8>)> =
+        files_under(&out.join("objectron")).into_iter().map(|p| (p.clone(), std::fs::read(&p).unwrap())).collect();
+    let rgb = files_under(&out).into_iter().rev().find(|p| p.to_string_lossy().ends_with(".rgb.jpg")).unwrap();
+    std::fs::remove_file(&rgb).unwrap();
+    let failed = arsynth(&["export-objectron", out.to_str().unwrap(), "--overwrite", "--sequence-examples"]);
+    assert!(!failed.status.success() && stderr(&failed).contains(&rgb.display().to_string()), "{}", stderr(&failed));
+    let now: Vec<(PathBuf, Vec<u8>)> =
+        files_under(&out.join("objectron")).into_iter().map(|p| (p.clone(), std::fs::read(&p).unwrap())).collect();
+    assert!(now == export, "the earlier export is untouched");
+    assert!(!out.join(".arsynth/staging").exists());
+
+    std::fs::remove_file(out.join("manifest.json")).unwrap();
+    let unfinished = arsynth(&["export-objectron", out.to_str().unwrap(), "--overwrite"]);
+    assert!(!unfinished.status.success() && stderr(&unfinished).contains("did not finish"), "{}", stderr(&unfinished));
 }

@@ -273,8 +273,15 @@ pub fn make_scene(dir: &Path, spec: &SceneSpec) -> Result<usize> {
             file.display()
         ),
     };
-    let scene =
-        SceneFile { format: SCENE_FORMAT.into(), name: spec.name.clone(), source, frames: records, planes: vec![plane], environment: None };
+    let scene = SceneFile {
+        format: SCENE_FORMAT.into(),
+        name: spec.name.clone(),
+        source,
+        frames: records,
+        planes: vec![plane],
+        environment: None,
+        orientation: None,
+    };
     let json = serde_json::to_vec_pretty(&scene)?;
     write_atomic(&dir.join(SCENE_FILE), &json)?;
     Ok(poses.len())

@@ -58,7 +58,7 @@ pub fn merge_generate(dataset: &Path, hashes: bool) -> Result<String> {
     let export = manifest.config.output.objectron.clone();
     if export.export {
         let categories = manifest.meshes.iter().map(|m| (m.id.clone(), m.category.clone())).collect();
-        let s = objectron::export(dataset, &manifest.sequences, &categories, export.shard_frames)
+        let s = objectron::export(dataset, &manifest.sequences, &categories, &export)
             .with_context(|| format!("Objectron export into {}; {MANIFEST_FILE} was not written", dataset.display()))?;
         manifest.objectron = Some(s);
     }

@@ -1,6 +1,7 @@
 //! `arsynth import-objectron` (an Objectron / ARKit session as a scene) and
 //! `arsynth export-objectron` (a finished dataset as Objectron annotations and TFRecords).
 
+use crate::config::ObjectronExportConfig;
 use crate::io::layout::OBJECTRON_DIR;
 use crate::output::objectron::export_dataset;
 use crate::scene::objectron::{import, ImportOptions};
@@ -12,8 +13,10 @@ use std::path::PathBuf;
 pub struct ExportOptions {
     /// A dataset folder written by `generate`.
     pub dataset: PathBuf,
-    /// Frames per TFRecord shard.
-    pub shard_frames: usize,
+    /// Frames per TFRecord shard, and whether to write SequenceExamples too.
+    pub settings: ObjectronExportConfig,
+    /// Replace an export already in the dataset.
+    pub overwrite: bool,
 }
 
 /// `arsynth import-objectron`: the import, its warnings on stderr; what to print.
@@ -39,10 +42,14 @@ pub fn import_command(opts: &ImportOptions) -> Result<String> {
 
 /// `arsynth export-objectron`: the export of a finished dataset; what to print.
 pub fn export_command(opts: &ExportOptions) -> Result<String> {
-    let (dataset, shard_frames) = (&opts.dataset, opts.shard_frames);
-    let s = export_dataset(dataset, shard_frames)?;
+    let dataset = &opts.dataset;
+    let s = export_dataset(dataset, &opts.settings, opts.overwrite)?;
+    let sequence_records = match s.sequence_records.len() {
+        0 => String::new(),
+        n => format!(", {n} SequenceExample shards"),
+    };
     Ok(format!(
-        "exported {} frames of {} sequences: {} annotation files, {} TFRecord shards in {}",
+        "exported {} frames of {} sequences: {} annotation files, {} TFRecord shards{sequence_records} in {}",
         s.frames,
         s.sequences,
         s.annotations.len(),

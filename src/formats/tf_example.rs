@@ -1,5 +1,6 @@
-//! `tf.train.Example` (TensorFlow's `example.proto` and `feature.proto`). The feature map
-//! is a `BTreeMap` so that an Example always encodes to the same bytes.
+//! `tf.train.Example` and `tf.train.SequenceExample` (TensorFlow's `example.proto` and
+//! `feature.proto`). Feature maps are `BTreeMap`s so that a record always encodes to the same
+//! bytes.
 
 use std::collections::BTreeMap;
 
@@ -7,6 +8,27 @@ use std::collections::BTreeMap;
 pub struct Example {
     #[prost(message, optional, tag = "1")]
     pub features: Option<Features>,
+}
+
+/// A video as one record: per-video `context`, and per feature one value per frame.
+#[derive(Clone, PartialEq, prost::Message)]
+pub struct SequenceExample {
+    #[prost(message, optional, tag = "1")]
+    pub context: Option<Features>,
+    #[prost(message, optional, tag = "2")]
+    pub feature_lists: Option<FeatureLists>,
+}
+
+#[derive(Clone, PartialEq, prost::Message)]
+pub struct FeatureList {
+    #[prost(message, repeated, tag = "1")]
+    pub feature: Vec<Feature>,
+}
+
+#[derive(Clone, PartialEq, prost::Message)]
+pub struct FeatureLists {
+    #[prost(btree_map = "string, message", tag = "1")]
+    pub feature_list: BTreeMap<String, FeatureList>,
 }
 
 #[derive(Clone, PartialEq, prost::Message)]
@@ -67,5 +89,19 @@ impl Example {
     }
     pub fn get(&self, name: &str) -> Option<&Kind> {
         self.features.as_ref()?.feature.get(name)?.kind.as_ref()
+    }
+}
+
+impl SequenceExample {
+    /// The frames' features as feature lists (frame order), each name listed in every frame
+    /// that has it; `context` as is.
+    pub fn from_frames(context: BTreeMap<String, Feature>, frames: Vec<BTreeMap<String, Feature>>) -> Self {
+        let mut lists: BTreeMap<String, FeatureList> = BTreeMap::new();
+        for frame in frames {
+            for (name, feature) in frame {
+                lists.entry(name).or_default().feature.push(feature);
+            }
+        }
+        SequenceExample { context: Some(Features { feature: context }), feature_lists: Some(FeatureLists { feature_list: lists }) }
     }
 }

@@ -7,6 +7,7 @@
 //!                              .depth.exr, .labels.json [, .heatmap.npy, .offsets.npy, .shape.npy]
 //! <dataset>/objectron/annotations/<scene>/<sequence>.pbdata
 //! <dataset>/objectron/tfrecords/records-SSSSS-of-NNNNN.tfrecord
+//! <dataset>/objectron/sequences/records-SSSSS-of-NNNNN.tfrecord   (SequenceExamples, an option)
 //! <composites>/<index>.<blend>.rgb.jpg, <index>.mask.png, <index>.semantic.png, <index>.labels.json,
 //!              coco.json, rejected.json, manifest.json
 //! ```
@@ -111,6 +112,17 @@ pub fn objectron_records_dir() -> String {
 /// TFRecord shard `shard` of `shards`, relative to the dataset.
 pub fn objectron_records(shard: usize, shards: usize) -> String {
     format!("{}/records-{shard:05}-of-{shards:05}.tfrecord", objectron_records_dir())
+}
+
+/// SequenceExample shard `shard` of `shards` (whole sequences), relative to the dataset.
+pub fn objectron_sequence_records(shard: usize, shards: usize) -> String {
+    format!("{OBJECTRON_DIR}/sequences/records-{shard:05}-of-{shards:05}.tfrecord")
+}
+
+/// Where an export is written before it replaces the dataset's (nothing half-written is
+/// left where a reader looks), relative to the dataset.
+pub fn export_staging(export: &str) -> String {
+    format!(".arsynth/staging/{export}")
 }
 
 /// Synthetic-2D: the COCO instances file and the list of rejected inputs, beside the composites.

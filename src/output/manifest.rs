@@ -32,12 +32,15 @@ pub struct Manifest {
 }
 
 /// What the Objectron export wrote (paths relative to the dataset).
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct ObjectronSummary {
     pub sequences: usize,
     pub frames: usize,
     pub annotations: Vec<String>,
     pub tfrecords: Vec<String>,
+    /// SequenceExample shards, when asked for.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sequence_records: Vec<String>,
 }
 
 #[derive(Serialize, Deserialize, Default, Clone, Copy)]

@@ -1,19 +1,24 @@
 //! Objectron export of a finished dataset: per sequence an annotation `Sequence`
 //! (`objectron/annotations/<scene>/<sequence>.pbdata`) and, over all frames, sharded
 //! TFRecord files of `tf.train.Example` with Objectron's feature names
-//! (`objectron/tfrecords/records-SSSSS-of-NNNNN.tfrecord`). Everything is read back from the
-//! dataset's own files, so the export holds exactly what the labels and images hold.
+//! (`objectron/tfrecords/records-SSSSS-of-NNNNN.tfrecord`) and, as an option, one
+//! `tf.train.SequenceExample` per sequence (`objectron/sequences/…`). Everything is read back
+//! from the dataset's own files, so the export holds exactly what the labels and images hold.
 
 use super::manifest::{ObjectronSummary, SequenceInfo};
+use crate::config::ObjectronExportConfig;
 use crate::conventions::{mat4_from_rows, mat4_to_rows, Intrinsics, AR_PROJECTION_FAR, AR_PROJECTION_NEAR, BOX_VERTEX_SIGNS};
 use crate::formats::objectron::{
     AnnotatedKeyPoint, ArCamera, FrameAnnotation, KeyPoint, NormalizedPoint2D, Object, ObjectAnnotation, ObjectMethod, ObjectType, Point3D,
     Sequence, TrackingState,
 };
-use crate::formats::tf_example::{Example, Feature};
+use crate::formats::tf_example::{Example, Feature, SequenceExample};
 use crate::formats::tfrecord::TfRecordWriter;
 use crate::io::fs::write_atomic;
-use crate::io::layout::{objectron_annotation, objectron_records, objectron_records_dir, sequence_dir, FrameFiles, MANIFEST_FILE};
+use crate::io::layout::{
+    export_staging, objectron_annotation, objectron_records, objectron_records_dir, objectron_sequence_records, sequence_dir,
+    sequence_path, FrameFiles, MANIFEST_FILE, OBJECTRON_DIR,
+};
 use crate::products::labels::FrameLabels;
 use anyhow::{bail, Context, Result};
 use prost::Message;
@@ -34,64 +39,129 @@ struct MeshCategory {
     category: String,
 }
 
-/// Exports a dataset folder written by `generate` (its manifest says what it holds).
-pub fn export_dataset(dataset: &Path, shard_frames: usize) -> Result<ObjectronSummary> {
+/// Exports a dataset folder written by `generate` (its manifest says what it holds). An
+/// earlier export there is replaced only when `overwrite`.
+pub fn export_dataset(dataset: &Path, settings: &ObjectronExportConfig, overwrite: bool) -> Result<ObjectronSummary> {
     let path = dataset.join(MANIFEST_FILE);
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("reading {} (a dataset without a manifest did not finish)", path.display()))?;
     let m: ManifestView = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let target = dataset.join(OBJECTRON_DIR);
+    if target.exists() && !overwrite {
+        bail!("{} already holds an Objectron export; pass --overwrite to replace it", target.display());
+    }
     let categories = m.meshes.into_iter().map(|c| (c.id, c.category)).collect();
-    export(dataset, &m.sequences, &categories, shard_frames)
+    export(dataset, &m.sequences, &categories, settings)
 }
 
-/// `categories`: mesh id → category.
+/// `categories`: mesh id → category. Everything is written into a staging folder first and
+/// then moved into place over any earlier export, so a failed export leaves no half of one.
 pub fn export(
     dataset: &Path,
     sequences: &[SequenceInfo],
     categories: &BTreeMap<String, String>,
-    shard_frames: usize,
+    settings: &ObjectronExportConfig,
 ) -> Result<ObjectronSummary> {
-    if shard_frames == 0 {
+    if settings.shard_frames == 0 {
         bail!("frames per TFRecord shard must be at least 1");
     }
+    let staging = dataset.join(export_staging(OBJECTRON_DIR));
+    remove_dir_if_present(&staging)?;
+    let staged = staging.parent().expect("has a parent");
+    let summary = write_export(dataset, &staging, sequences, categories, settings).inspect_err(|_| {
+        let _ = std::fs::remove_dir_all(&staging);
+        let _ = std::fs::remove_dir(staged);
+    })?;
+    let target = dataset.join(OBJECTRON_DIR);
+    remove_dir_if_present(&target)?;
+    std::fs::rename(staging.join(OBJECTRON_DIR), &target)
+        .with_context(|| format!("moving the export from {} to {}", staging.display(), target.display()))?;
+    remove_dir_if_present(&staging)?;
+    // The staging folder's parent too, when nothing else is staged there.
+    let _ = std::fs::remove_dir(staged);
+    Ok(summary)
+}
+
+fn remove_dir_if_present(dir: &Path) -> Result<()> {
+    match std::fs::remove_dir_all(dir) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e).with_context(|| format!("removing {}", dir.display())),
+        _ => Ok(()),
+    }
+}
+
+/// Shards of whole sequences: a new one starts when the next sequence would take the current
+/// one past `shard_frames` (a longer sequence has a shard of its own). Per sequence, its shard.
+fn sequence_shards(sequences: &[SequenceInfo], shard_frames: usize) -> (Vec<usize>, usize) {
+    let (mut shard, mut frames) = (0, 0);
+    let mut of = Vec::with_capacity(sequences.len());
+    for s in sequences {
+        if frames > 0 && frames + s.frames > shard_frames {
+            (shard, frames) = (shard + 1, 0);
+        }
+        frames += s.frames;
+        of.push(shard);
+    }
+    (of, shard + 1)
+}
+
+/// The export, named as in the dataset, below `root`.
+fn write_export(
+    dataset: &Path,
+    root: &Path,
+    sequences: &[SequenceInfo],
+    categories: &BTreeMap<String, String>,
+    settings: &ObjectronExportConfig,
+) -> Result<ObjectronSummary> {
+    let shard_frames = settings.shard_frames;
     let total: usize = sequences.iter().map(|s| s.frames).sum();
     let shards = total.div_ceil(shard_frames).max(1);
-    let records_dir = dataset.join(objectron_records_dir());
+    let (sequence_shard, sequence_shard_count) = sequence_shards(sequences, shard_frames);
+    let records_dir = root.join(objectron_records_dir());
     std::fs::create_dir_all(&records_dir).with_context(|| format!("creating {}", records_dir.display()))?;
-    let shard_name = |s: usize| objectron_records(s, shards);
-    let mut summary = ObjectronSummary { sequences: sequences.len(), frames: 0, annotations: Vec::new(), tfrecords: Vec::new() };
+    let mut summary = ObjectronSummary { sequences: sequences.len(), frames: 0, ..Default::default() };
     let mut writer: Option<TfRecordWriter> = None;
-    for seq in sequences {
+    let mut sequence_writer: Option<(usize, TfRecordWriter)> = None;
+    for (seq, &seq_shard) in sequences.iter().zip(&sequence_shard) {
         let dir = sequence_dir(dataset, &seq.scene, &seq.sequence);
         let mut annotation = Sequence { objects: sequence_objects(seq, categories)?, frame_annotations: Vec::new() };
+        let mut frames = Vec::new();
         for index in 0..seq.frames {
-            // The labels and mask names do not depend on the RGB format; the image is named in the labels.
-            let names = FrameFiles::new(index);
-            let labels_path = dir.join(&names.labels);
-            let text = std::fs::read_to_string(&labels_path).with_context(|| format!("reading {}", labels_path.display()))?;
-            let labels: FrameLabels = serde_json::from_str(&text).with_context(|| format!("parsing {}", labels_path.display()))?;
-            let image_path = dir.join(&labels.image.file);
-            let image = std::fs::read(&image_path).with_context(|| format!("reading {}", image_path.display()))?;
-            let mask_path = dir.join(&names.mask);
-            let mask = std::fs::read(&mask_path).with_context(|| format!("reading {}", mask_path.display()))?;
+            let (labels, image, mask) = read_frame(&dir, index)?;
             let cam = camera(&labels);
             annotation.frame_annotations.push(frame_annotation(&labels, cam.clone()));
-
             if summary.frames.is_multiple_of(shard_frames) {
                 if let Some(w) = writer.take() {
                     w.finish()?;
                 }
-                let name = shard_name(summary.frames / shard_frames);
-                writer = Some(TfRecordWriter::create(&dataset.join(&name))?);
+                let name = objectron_records(summary.frames / shard_frames, shards);
+                writer = Some(TfRecordWriter::create(&root.join(&name))?);
                 summary.tfrecords.push(name);
             }
             let relative = format!("{}/{}/{}", seq.scene, seq.sequence, labels.image.file);
-            let example = tf_example(&labels, cam, image, mask, &relative);
+            let features = frame_features(&labels, cam, image, mask, &relative);
+            let example = Example::from_features(features.clone());
             writer.as_mut().expect("a shard is open").write(&example.encode_to_vec())?;
+            if settings.sequence_examples {
+                frames.push(features);
+            }
             summary.frames += 1;
         }
+        if settings.sequence_examples {
+            if sequence_writer.as_ref().is_none_or(|(s, _)| *s != seq_shard) {
+                if let Some((_, w)) = sequence_writer.take() {
+                    w.finish()?;
+                }
+                let name = objectron_sequence_records(seq_shard, sequence_shard_count);
+                std::fs::create_dir_all(root.join(&name).parent().expect("has a parent"))
+                    .with_context(|| format!("creating the folder of {name}"))?;
+                sequence_writer = Some((seq_shard, TfRecordWriter::create(&root.join(&name))?));
+                summary.sequence_records.push(name);
+            }
+            let record = sequence_example(seq, frames);
+            sequence_writer.as_mut().expect("a shard is open").1.write(&record.encode_to_vec())?;
+        }
         let name = objectron_annotation(&seq.scene, &seq.sequence);
-        let path = dataset.join(&name);
+        let path = root.join(&name);
         std::fs::create_dir_all(path.parent().expect("has a parent"))
             .with_context(|| format!("creating the folder of {}", path.display()))?;
         write_atomic(&path, &annotation.encode_to_vec())?;
@@ -100,7 +170,34 @@ pub fn export(
     if let Some(w) = writer.take() {
         w.finish()?;
     }
+    if let Some((_, w)) = sequence_writer.take() {
+        w.finish()?;
+    }
     Ok(summary)
+}
+
+/// A frame's labels, its RGB file and its mask file, as written.
+fn read_frame(dir: &Path, index: usize) -> Result<(FrameLabels, Vec<u8>, Vec<u8>)> {
+    // The labels and mask names do not depend on the RGB format; the image is named in the labels.
+    let names = FrameFiles::new(index);
+    let labels_path = dir.join(&names.labels);
+    let text = std::fs::read_to_string(&labels_path).with_context(|| format!("reading {}", labels_path.display()))?;
+    let labels: FrameLabels = serde_json::from_str(&text).with_context(|| format!("parsing {}", labels_path.display()))?;
+    let image_path = dir.join(&labels.image.file);
+    let image = std::fs::read(&image_path).with_context(|| format!("reading {}", image_path.display()))?;
+    let mask_path = dir.join(&names.mask);
+    let mask = std::fs::read(&mask_path).with_context(|| format!("reading {}", mask_path.display()))?;
+    Ok((labels, image, mask))
+}
+
+/// A sequence as Objectron's video records hold it: context `sequence_id` (scene/sequence)
+/// and `count` (frames), and each frame feature as a feature list in frame order.
+fn sequence_example(seq: &SequenceInfo, frames: Vec<BTreeMap<String, Feature>>) -> SequenceExample {
+    let context = BTreeMap::from([
+        ("sequence_id".to_string(), Feature::bytes(vec![sequence_path(&seq.scene, &seq.sequence).into_bytes()])),
+        ("count".to_string(), Feature::ints(vec![frames.len() as i64])),
+    ]);
+    SequenceExample::from_frames(context, frames)
 }
 
 fn rows3(m: &[[f64; 3]; 3]) -> Vec<f32> {
@@ -193,10 +290,10 @@ fn frame_annotation(labels: &FrameLabels, camera: ArCamera) -> FrameAnnotation {
     }
 }
 
-/// One frame as Objectron's training records hold it; per-instance features are
-/// concatenated in label order. `image/alpha` is the frame's 16-bit instance mask PNG
-/// (values are `object/id`).
-fn tf_example(labels: &FrameLabels, cam: ArCamera, image: Vec<u8>, mask: Vec<u8>, filename: &str) -> Example {
+/// One frame's features, named as Objectron's `FEATURE_MAP` reads them (its `features.py`);
+/// per-instance features are concatenated in label order. `image/alpha` is the frame's
+/// 16-bit instance mask PNG (values are `object/id`).
+fn frame_features(labels: &FrameLabels, cam: ArCamera, image: Vec<u8>, mask: Vec<u8>, filename: &str) -> BTreeMap<String, Feature> {
     let objects = &labels.objects;
     let format = if labels.image.file.ends_with(".png") { "png" } else { "jpeg" };
     let mut f = BTreeMap::new();
@@ -209,8 +306,11 @@ fn tf_example(labels: &FrameLabels, cam: ArCamera, image: Vec<u8>, mask: Vec<u8>
     put("image/width", Feature::ints(vec![labels.image.width as i64]));
     put("image/height", Feature::ints(vec![labels.image.height as i64]));
     put("image/channels", Feature::ints(vec![3]));
+    put("image/colorspace", Feature::bytes(vec![b"RGB".to_vec()]));
     put("image/alpha", Feature::bytes(vec![mask]));
-    put("timestamp_mcsec", Feature::ints(vec![(labels.frame.timestamp * 1e6).round() as i64]));
+    // Microseconds since the capture started; the frame's index in its sequence.
+    put("image/timestamp", Feature::ints(vec![(labels.frame.timestamp * 1e6).round() as i64]));
+    put("image/id", Feature::ints(vec![labels.frame.index as i64]));
     put("instance_num", Feature::ints(vec![objects.len() as i64]));
     put("point_num", Feature::ints(objects.iter().map(|o| o.keypoints_3d.len() as i64).collect()));
     put("point_2d", Feature::floats(objects.iter().flat_map(|o| o.keypoints_normalized.iter().flatten().map(|&v| v as f32)).collect()));
@@ -225,10 +325,13 @@ fn tf_example(labels: &FrameLabels, cam: ArCamera, image: Vec<u8>, mask: Vec<u8>
     put("camera/extrinsics", Feature::floats(cam.transform));
     put("camera/projection", Feature::floats(cam.projection_matrix));
     put("camera/view", Feature::floats(cam.view_matrix));
+    if let Some(o) = &labels.camera.orientation {
+        put("camera/orientation", Feature::bytes(vec![o.as_bytes().to_vec()]));
+    }
     let plane = labels.plane.as_ref();
     put("plane/center", Feature::floats(plane.map(|p| f32s(&p.center)).unwrap_or_default()));
     put("plane/normal", Feature::floats(plane.map(|p| f32s(&p.normal)).unwrap_or_default()));
-    Example::from_features(f)
+    f
 }
 
 #[cfg(test)]

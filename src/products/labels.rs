@@ -40,6 +40,9 @@ pub struct FrameInfo {
 pub struct CameraInfo {
     pub intrinsics: [[f64; 3]; 3],
     pub world_from_camera: [[f64; 4]; 4],
+    /// `portrait` or `landscape`, where the scene's capture records it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orientation: Option<String>,
 }
 
 /// The supporting plane in the camera frame, as Objectron stores it.
@@ -139,7 +142,11 @@ pub fn frame_labels(ctx: &FrameContext, spec: &FrameSpec, render: &RenderOutput,
             scene_frame: spec.frame.scene_frame,
             timestamp: scene.frames[spec.frame.scene_frame].timestamp,
         },
-        camera: CameraInfo { intrinsics: k.to_matrix(), world_from_camera: mat4_to_rows(&spec.world_from_camera) },
+        camera: CameraInfo {
+            intrinsics: k.to_matrix(),
+            world_from_camera: mat4_to_rows(&spec.world_from_camera),
+            orientation: scene.orientation.map(|o| o.name().to_string()),
+        },
         plane,
         objects,
     }

@@ -34,6 +34,28 @@ pub struct SceneFile {
     /// the scene folder: reflections, and the lights of frames without SH.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub environment: Option<String>,
+    /// How the device was held while capturing, where the capture records it: `portrait` or
+    /// `landscape` (Objectron's `camera/orientation`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orientation: Option<Orientation>,
+}
+
+/// How the device was held (ARKit's sensor is landscape; a portrait capture turns its images).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Orientation {
+    Portrait,
+    Landscape,
+}
+
+impl Orientation {
+    /// Objectron's word for it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Orientation::Portrait => "portrait",
+            Orientation::Landscape => "landscape",
+        }
+    }
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -110,6 +132,7 @@ pub struct Scene {
     pub frames: Vec<Frame>,
     pub planes: Vec<Plane>,
     pub environment: Option<PathBuf>,
+    pub orientation: Option<Orientation>,
 }
 
 #[derive(Clone, Debug)]
@@ -258,7 +281,8 @@ impl Scene {
                 bail!("environment {} does not exist", e.display());
             }
         }
-        Ok(Scene { name: file.name, dir: dir.to_path_buf(), source: file.source, width, height, frames, planes, environment })
+        let orientation = file.orientation;
+        Ok(Scene { name: file.name, dir: dir.to_path_buf(), source: file.source, width, height, frames, planes, environment, orientation })
     }
 
     pub fn horizontal_planes(&self) -> impl Iterator<Item = &Plane> {

@@ -6,7 +6,9 @@
 //! found from the image size against `image_resolution_*` and, when the image is portrait,
 //! from gravity (the stored camera's up axis should point up in the world).
 
-use super::{Alignment, DirectionalLight, FrameRecord, LightEstimate, PlaneRecord, Scene, SceneFile, SCENE_FILE, SCENE_FORMAT};
+use super::{
+    Alignment, DirectionalLight, FrameRecord, LightEstimate, Orientation, PlaneRecord, Scene, SceneFile, SCENE_FILE, SCENE_FORMAT,
+};
 use crate::conventions::{is_rigid, mat4_from_rows, mat4_to_rows, orthonormalized, ImageRotation, Intrinsics};
 use crate::formats::objectron::{ArCamera, ArFrame, ArLightEstimate, ArPlaneAnchor, PlaneAlignment};
 use crate::formats::pbdata::read_pbdata;
@@ -87,6 +89,8 @@ pub fn import(opts: &ImportOptions) -> Result<ImportReport> {
         frames: copy_frames(&usable, &images, opts, &turn)?,
         planes: planes.clone(),
         environment: None,
+        // ARKit's sensor image is landscape: a capture whose images are turned was portrait.
+        orientation: Some(if rotation == ImageRotation::None { Orientation::Landscape } else { Orientation::Portrait }),
     };
     let json = serde_json::to_vec_pretty(&scene).context("serializing the scene")?;
     crate::io::fs::write_atomic(&out.join(SCENE_FILE), &json)?;

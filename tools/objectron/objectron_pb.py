@@ -4,8 +4,10 @@
 annotation_data_pb2, object_pb2) compiled from the .proto files in proto_dir, the files
 arsynth's own message definitions are written from.
 """
+import atexit
 import importlib
 import os
+import shutil
 import sys
 import tempfile
 
@@ -14,6 +16,7 @@ from grpc_tools import protoc
 
 def load(proto_dir):
     out = tempfile.mkdtemp(prefix="objectron_pb_")
+    atexit.register(shutil.rmtree, out, True)
     names = ["a_r_capture_metadata.proto", "object.proto", "annotation_data.proto"]
     args = ["protoc", f"-I{proto_dir}", f"--python_out={out}"] + [os.path.join(proto_dir, n) for n in names]
     if protoc.main(args) != 0:
