@@ -498,11 +498,13 @@ impl Config {
         let mut config: Config = toml::from_str(&text).with_context(|| format!("parsing config {}", path.display()))?;
         let written: toml::Table = toml::from_str(&text).with_context(|| format!("parsing config {}", path.display()))?;
         let base = path.parent().unwrap_or(Path::new(""));
+        // Absolute, so that a dataset's manifest can name its inputs relative to one folder
+        // whatever folder a later merge runs in.
         let fix = |p: &mut PathBuf, in_file: bool| {
             if !in_file {
                 *p = locate_bundled(p);
             } else if p.is_relative() {
-                *p = base.join(&*p);
+                *p = absolute(&base.join(&*p));
             }
         };
         for s in &mut config.scenes {
@@ -663,14 +665,19 @@ fn validate_camera_and_materials(c: &CameraConfig, m: &MaterialConfig) -> Result
 /// Bundled assets live beside Cargo.toml; a user may run the binary from elsewhere.
 fn locate_bundled(rel: &Path) -> PathBuf {
     if rel.exists() {
-        return rel.to_path_buf();
+        return absolute(rel);
     }
     let in_tree = Path::new(env!("CARGO_MANIFEST_DIR")).join(rel);
     if in_tree.exists() {
         in_tree
     } else {
-        rel.to_path_buf()
+        absolute(rel)
     }
+}
+
+/// `p` from the current folder (no links resolved); as it is if that cannot be found.
+fn absolute(p: &Path) -> PathBuf {
+    std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
 }
 
 #[cfg(test)]

@@ -45,3 +45,44 @@ fn bench_reports_frames_per_second_and_stages() {
         assert!(s.contains(word), "bench output lacks {word}: {s}");
     }
 }
+
+/// Every string a dataset's JSON holds that is an absolute path, with where it is.
+fn absolute_paths(v: &serde_json::Value, at: &str, found: &mut Vec<String>) {
+    match v {
+        serde_json::Value::String(s) if s.starts_with('/') => found.push(format!("{at} = {s}")),
+        serde_json::Value::Array(a) => a.iter().enumerate().for_each(|(i, x)| absolute_paths(x, &format!("{at}[{i}]"), found)),
+        serde_json::Value::Object(o) => o.iter().for_each(|(k, x)| absolute_paths(x, &format!("{at}.{k}"), found)),
+        _ => {}
+    }
+}
+
+/// A dataset names its inputs relative to one recorded root, so it can move: nothing in its
+/// manifest or labels is an absolute path but `input_root`, and after a move `check` and
+/// `export-objectron` work on it as before.
+#[test]
+fn a_dataset_holds_no_absolute_path_and_works_where_it_is_moved() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("made-here");
+    generate(dir.path(), &config_text("seed = 8\n[sequences]\nper_scene = 2\nframes = 2\n"), &out, &[]);
+    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let root = std::path::PathBuf::from(manifest["input_root"].as_str().unwrap());
+    let mut found = vec![];
+    absolute_paths(&manifest, "manifest", &mut found);
+    assert_eq!(found, [format!("manifest.input_root = {}", root.display())]);
+    for s in manifest["scenes"].as_array().unwrap() {
+        assert!(root.join(s["path"].as_str().unwrap()).join("scene.json").is_file(), "{s}");
+    }
+    for m in manifest["meshes"].as_array().unwrap() {
+        assert!(root.join(m["path"].as_str().unwrap()).is_file(), "{m}");
+    }
+    for f in files_under(&out).iter().filter(|p| p.to_string_lossy().ends_with(".labels.json")) {
+        let labels: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(f).unwrap()).unwrap();
+        absolute_paths(&labels, &f.display().to_string(), &mut found);
+    }
+    assert_eq!(found.len(), 1, "{found:?}");
+    let moved = dir.path().join("moved/elsewhere");
+    std::fs::create_dir_all(moved.parent().unwrap()).unwrap();
+    std::fs::rename(&out, &moved).unwrap();
+    assert_ok(&arsynth(&["check", moved.to_str().unwrap(), "--quiet"]));
+    assert_ok(&arsynth(&["export-objectron", moved.to_str().unwrap()]));
+}

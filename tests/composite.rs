@@ -73,6 +73,11 @@ fn masks_and_occlusion_match_an_independent_recomputation() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     assert_ok(&composite(dir.path(), &out, &["--count", "12", "--blend", "all"]));
+    // Labels name inputs relative to the roots the manifest records (a dataset that moves
+    // stays valid): only the roots are absolute.
+    let manifest = json(&out.join("manifest.json"));
+    let root = |key: &str| std::path::PathBuf::from(manifest[key].as_str().unwrap());
+    assert!(root("cutouts").is_absolute() && root("backgrounds").is_absolute(), "{manifest}");
     let mut checked_objects = 0;
     let mut occluded = 0;
     for i in 0..12 {
@@ -82,18 +87,25 @@ fn masks_and_occlusion_match_an_independent_recomputation() {
         let (mw, mh, mask) = arsynth::io::codec::read_mask(&out.join(format!("{i:06}.mask.png"))).unwrap();
         assert_eq!((mw as usize, mh as usize), (w, h));
         // Every paste in its recorded order; later ones cover earlier ones, distractors are 0.
-        let mut layers: Vec<(u64, Option<u64>, Value, String)> = vec![];
+        let mut layers: Vec<(u64, Option<u64>, Value, std::path::PathBuf)> = vec![];
         for o in labels["objects"].as_array().unwrap() {
             layers.push((
                 o["paste"]["order"].as_u64().unwrap(),
                 Some(o["id"].as_u64().unwrap()),
                 o["paste"].clone(),
-                o["cutout"].as_str().unwrap().into(),
+                root("cutouts").join(o["cutout"].as_str().unwrap()),
             ));
         }
         for d in labels["distractors"].as_array().unwrap() {
-            layers.push((d["paste"]["order"].as_u64().unwrap(), None, d["paste"].clone(), d["cutout"].as_str().unwrap().into()));
+            layers.push((
+                d["paste"]["order"].as_u64().unwrap(),
+                None,
+                d["paste"].clone(),
+                root("distractors").join(d["cutout"].as_str().unwrap()),
+            ));
         }
+        let background = labels["frame"]["background"].as_str().unwrap();
+        assert!(!background.starts_with('/') && root("backgrounds").join(background).is_file(), "{background}");
         layers.sort_by_key(|l| l.0);
         let mut expected = vec![0u16; w * h];
         let mut ambiguous = vec![false; w * h];

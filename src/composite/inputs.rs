@@ -5,6 +5,7 @@
 
 use super::cache::judge_all;
 use super::config::FilterConfig;
+use crate::io::fs::portable_path;
 use anyhow::{bail, Context, Result};
 use image::{DynamicImage, RgbImage, RgbaImage};
 use serde::{Deserialize, Serialize};
@@ -83,6 +84,9 @@ impl Verdict {
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Rejected {
+    /// Which input it was in (`cutouts`, `distractors`, `backgrounds`) …
+    pub input: String,
+    /// … and its path there (relative to that input's root, which the manifest records).
     pub file: String,
     pub reason: Rejection,
     pub detail: String,
@@ -197,6 +201,7 @@ pub fn category(root: &Path, file: &Path, categories: &BTreeMap<String, String>,
 /// `dataset`; also how many verdicts came from the cache.
 pub fn load_cutouts(
     dataset: &Path,
+    input: &str,
     root: &Path,
     f: &FilterConfig,
     categories: &BTreeMap<String, String>,
@@ -229,7 +234,9 @@ pub fn load_cutouts(
             Verdict::Accepted { width, height } => {
                 ok.push(Cutout { category: category(root, &p, categories, default_category), file: p, width, height })
             }
-            Verdict::Rejected { reason, detail } => rejected.push(Rejected { file: p.display().to_string(), reason, detail }),
+            Verdict::Rejected { reason, detail } => {
+                rejected.push(Rejected { input: input.into(), file: portable_path(root, &p), reason, detail })
+            }
         }
     }
     Ok((ok, rejected, judged.cached))
@@ -250,7 +257,9 @@ pub fn load_backgrounds(dataset: &Path, root: &Path, f: &FilterConfig) -> Result
     for (p, v) in judged.verdicts {
         match v {
             Verdict::Accepted { .. } => ok.push(p),
-            Verdict::Rejected { reason, detail } => rejected.push(Rejected { file: p.display().to_string(), reason, detail }),
+            Verdict::Rejected { reason, detail } => {
+                rejected.push(Rejected { input: "backgrounds".into(), file: portable_path(root, &p), reason, detail })
+            }
         }
     }
     Ok((ok, rejected, judged.cached))

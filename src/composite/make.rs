@@ -5,6 +5,7 @@
 use super::layout::{self, BackgroundCrop, Coverage, Paste};
 use super::{blend, coco, inputs, output_labels, CompositeJob, CompositeLabels, DistractorRecord, ObjectRecord};
 use crate::io::codec::{encode_grey8, encode_mask, encode_rgb};
+use crate::io::fs::portable_path;
 use crate::io::fs::write_atomic;
 use crate::io::journal::FileRecord;
 use crate::io::layout::CompositeFiles;
@@ -129,7 +130,10 @@ pub fn make_one(job: &CompositeJob, index: usize, out: &Path, cutouts: &Cache<Rg
         .pastes
         .iter()
         .filter(|(p, _)| p.distractor)
-        .map(|(p, _)| DistractorRecord { cutout: job.distractors[p.source].file.display().to_string(), paste: p.clone() })
+        .map(|(p, _)| DistractorRecord {
+            cutout: portable_path(job.distractors_root.as_deref().expect("distractors have a root"), &job.distractors[p.source].file),
+            paste: p.clone(),
+        })
         .collect();
     let labels = CompositeLabels {
         image: output_labels::ImageRef { width: w, height: h, file: images[0].clone() },
@@ -142,7 +146,7 @@ pub fn make_one(job: &CompositeJob, index: usize, out: &Path, cutouts: &Cache<Rg
             .collect(),
         frame: output_labels::FrameRef {
             index,
-            background: drawn.bg_path.display().to_string(),
+            background: portable_path(&job.backgrounds_root, &drawn.bg_path),
             background_crop: drawn.crop,
             mask: files.mask.clone(),
             semantic: files.semantic.clone(),
@@ -257,7 +261,7 @@ fn object_records(job: &CompositeJob, drawn: &Drawn, occ: &Occlusion, w: u32) ->
         objects.push(ObjectRecord {
             id,
             category: c.category.clone(),
-            cutout: c.file.display().to_string(),
+            cutout: portable_path(&job.cutouts_root, &c.file),
             bbox_mask: [x0 as f64, y0 as f64, x1 as f64 + 1.0, y1 as f64 + 1.0],
             pixels: n,
             full_pixels: cov.pixels as u32,

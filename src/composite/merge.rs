@@ -46,8 +46,12 @@ pub struct RunConfig {
 struct Manifest<'a> {
     tool: String,
     config: &'a CompositeConfig,
+    /// The input roots (absolute): the labels' `cutout` and `background` paths and
+    /// `rejected.json`'s files are relative to them.
     cutouts: &'a str,
     backgrounds: &'a str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    distractors: Option<&'a str>,
     counts: ManifestCounts,
     rejected_by_reason: BTreeMap<String, usize>,
     categories: &'a [String],
@@ -110,6 +114,7 @@ pub fn merge(dataset: &Path, hashes: bool) -> Result<String> {
         config: &run.config,
         cutouts: &inputs.cutouts_root,
         backgrounds: &inputs.backgrounds_root,
+        distractors: run.distractors.as_deref(),
         counts: ManifestCounts {
             composites: sum.composites,
             images: coco.images.len(),

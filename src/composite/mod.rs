@@ -234,16 +234,21 @@ pub fn prepare(
     distractors_root: Option<&Path>,
 ) -> Result<CompositeJob> {
     config.validate()?;
+    // Absolute: the manifest records the roots, the labels their files relative to them.
+    let absolute = |p: &Path| std::path::absolute(p).with_context(|| format!("finding {}", p.display()));
+    let (cutouts_root, backgrounds_root) = (&absolute(cutouts_root)?, &absolute(backgrounds_root)?);
+    let distractors_root = distractors_root.map(absolute).transpose()?;
+    let distractors_root = distractors_root.as_deref();
     let (filter, cats, default) = (&config.filter, &config.categories, &config.default_category);
-    let (cutouts, mut rejected, mut cached) = inputs::load_cutouts(dataset, cutouts_root, filter, cats, default)
+    let (cutouts, mut rejected, mut cached) = inputs::load_cutouts(dataset, "cutouts", cutouts_root, filter, cats, default)
         .with_context(|| format!("cut-outs {}", cutouts_root.display()))?;
     if cutouts.is_empty() {
         bail!("every cut-out under {} was rejected ({} files; reasons in the error list above)", cutouts_root.display(), rejected.len());
     }
     let distractors = match distractors_root {
         Some(d) => {
-            let (ok, rej, hits) =
-                inputs::load_cutouts(dataset, d, filter, cats, default).with_context(|| format!("distractors {}", d.display()))?;
+            let (ok, rej, hits) = inputs::load_cutouts(dataset, "distractors", d, filter, cats, default)
+                .with_context(|| format!("distractors {}", d.display()))?;
             rejected.extend(rej);
             cached += hits;
             ok
@@ -263,7 +268,7 @@ pub fn prepare(
     if categories.len() > 255 {
         bail!("{} categories; the semantic mask holds at most 255", categories.len());
     }
-    let mut roots = vec![cutouts_root, backgrounds_root];
+    let mut roots: Vec<&Path> = vec![cutouts_root, backgrounds_root];
     roots.extend(distractors_root);
     Ok(CompositeJob {
         attributions: attributions(&roots),

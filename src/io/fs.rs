@@ -66,6 +66,37 @@ pub fn sync_filesystem(dir: &Path) -> Result<()> {
     synced.with_context(|| format!("syncing the filesystem of {} to disk", dir.display()))
 }
 
+/// `path` as a dataset records it: relative to `root` and `/`-separated, so that the dataset
+/// stays valid when it moves to another machine (`root` is recorded once, in the manifest).
+/// A path outside `root` is kept as it is.
+pub fn portable_path(root: &Path, path: &Path) -> String {
+    match path.strip_prefix(root) {
+        Ok(rel) if rel.as_os_str().is_empty() => ".".to_string(),
+        Ok(rel) => rel.components().map(|c| c.as_os_str().to_string_lossy()).collect::<Vec<_>>().join("/"),
+        Err(_) => path.display().to_string(),
+    }
+}
+
+/// The deepest folder that holds every one of `paths` (absolute), reading a glob pattern only
+/// up to its first component with a wildcard; `/` when they share nothing else.
+pub fn common_folder<'a>(paths: impl IntoIterator<Item = &'a Path>) -> PathBuf {
+    let mut common: Option<Vec<std::path::Component>> = None;
+    for p in paths {
+        let literal: Vec<std::path::Component> =
+            p.components().take_while(|c| !c.as_os_str().to_string_lossy().contains(['*', '?', '['])).collect();
+        common = Some(match common {
+            None => literal,
+            Some(c) => c.into_iter().zip(literal).take_while(|(a, b)| a == b).map(|(a, _)| a).collect(),
+        });
+    }
+    let folder: PathBuf = common.unwrap_or_default().into_iter().collect();
+    if folder.as_os_str().is_empty() {
+        PathBuf::from("/")
+    } else {
+        folder
+    }
+}
+
 /// Removes `path` if it is there: another process removing it first is no error.
 pub fn remove_if_present(path: &Path) -> Result<()> {
     match std::fs::remove_file(path) {
@@ -122,6 +153,19 @@ pub fn folder_size(dir: &Path) -> u64 {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn portable_paths_are_relative_to_the_common_folder() {
+        let root =
+            common_folder([Path::new("/w/main/scenes/floor"), Path::new("/w/shared/assets/meshes/*/model.obj"), Path::new("/w/shared/x")]);
+        assert_eq!(root, Path::new("/w"));
+        assert_eq!(portable_path(&root, Path::new("/w/main/scenes/floor")), "main/scenes/floor");
+        assert_eq!(portable_path(&root, Path::new("/w")), ".");
+        assert_eq!(portable_path(&root, Path::new("/elsewhere/a.obj")), "/elsewhere/a.obj", "outside the root: kept");
+        assert_eq!(common_folder([Path::new("/a/b"), Path::new("/c")]), Path::new("/"));
+        assert_eq!(common_folder([Path::new("/a/b/*.obj")]), Path::new("/a/b"));
+    }
+
     use super::*;
 
     #[test]

@@ -16,6 +16,10 @@ use serde::{Deserialize, Serialize};
 pub struct Manifest {
     pub tool: String,
     pub version: String,
+    /// The folder every input path in the manifest (scenes, meshes, environment maps, in the
+    /// config too, and in warnings) is relative to: the only absolute path a dataset records.
+    #[serde(default)]
+    pub input_root: String,
     pub seed: u64,
     pub config: Config,
     pub adapter: AdapterReport,
@@ -176,9 +180,10 @@ impl Manifest {
         let config = Config { out: ".".into(), ..config };
         let used: std::collections::BTreeSet<&str> =
             units.iter().flat_map(|u| u.sequence.objects.iter().map(|o| o.mesh.as_str())).collect();
-        Manifest {
+        let manifest = Manifest {
             tool: "arsynth".into(),
             version: env!("CARGO_PKG_VERSION").into(),
+            input_root: String::new(),
             seed: config.seed,
             config,
             adapter: inputs.adapter.clone(),
@@ -195,7 +200,59 @@ impl Manifest {
             attributions: inputs.attributions.clone(),
             warnings,
             objectron: None,
+        };
+        manifest.portable()
+    }
+
+    /// Its input paths relative to the folder that holds them all, recorded as `input_root`.
+    fn portable(mut self) -> Manifest {
+        use crate::io::fs::{common_folder, portable_path};
+        use std::path::{Path, PathBuf};
+        let c = &self.config;
+        // Scenes and mesh folders are folders; a mesh, a mesh pattern or a map names a file.
+        let file = |p: &Path| {
+            p.extension().is_some_and(|e| matches!(e.to_ascii_lowercase().to_str(), Some("obj" | "gltf" | "glb" | "exr" | "hdr")))
+        };
+        let folder = |p: &Path| if file(p) { p.parent().unwrap_or(p).to_path_buf() } else { p.to_path_buf() };
+        let inputs: Vec<PathBuf> = c
+            .scenes
+            .iter()
+            .map(|s| folder(&s.path))
+            .chain(c.meshes.iter().map(|m| folder(&m.path)))
+            .chain(c.lighting.environment.iter().map(|e| folder(e)))
+            .chain(self.scenes.iter().flat_map(|s| s.environment.iter().map(|e| folder(Path::new(e)))))
+            .collect();
+        let root = common_folder(inputs.iter().map(PathBuf::as_path));
+        let rel = |p: &Path| PathBuf::from(portable_path(&root, p));
+        for s in &mut self.config.scenes {
+            s.path = rel(&s.path);
         }
+        for m in &mut self.config.meshes {
+            m.path = rel(&m.path);
+        }
+        if let Some(e) = &mut self.config.lighting.environment {
+            *e = rel(e);
+        }
+        let text = |t: &str| portable_path(&root, Path::new(t));
+        for s in &mut self.scenes {
+            s.path = text(&s.path);
+            s.environment = s.environment.as_deref().map(text);
+        }
+        // Messages name their files too: the same paths, relative to the same folder.
+        let prefix = format!("{}/", root.display());
+        let message = |m: &mut String| {
+            if root != Path::new("/") {
+                *m = m.replace(&prefix, "");
+            }
+        };
+        for m in &mut self.meshes {
+            m.path = text(&m.path);
+            m.warnings.iter_mut().for_each(message);
+        }
+        self.warnings.iter_mut().for_each(message);
+        self.attributions.iter_mut().for_each(message);
+        self.input_root = root.display().to_string();
+        self
     }
 }
 
