@@ -359,6 +359,9 @@ pub struct OutputConfig {
     pub mobilepose: MobilePoseTargetConfig,
     /// Objectron export after the last frame (annotation `Sequence`s and TFRecords).
     pub objectron: ObjectronExportConfig,
+    /// Also a WebDataset export (tar shards of whole samples), when set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub webdataset: Option<WebDatasetConfig>,
 }
 
 /// Heatmap σ of the MobilePose training targets.
@@ -374,6 +377,19 @@ pub struct MobilePoseTargetConfig {
 impl Default for MobilePoseTargetConfig {
     fn default() -> Self {
         Self { sigma_scale: 0.1, sigma_min: 1.0 }
+    }
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WebDatasetConfig {
+    /// Frames (samples) per tar shard.
+    pub shard_frames: usize,
+}
+
+impl Default for WebDatasetConfig {
+    fn default() -> Self {
+        Self { shard_frames: 1000 }
     }
 }
 
@@ -478,6 +494,7 @@ impl Default for OutputConfig {
             targets: TargetsKind::None,
             mobilepose: MobilePoseTargetConfig::default(),
             objectron: ObjectronExportConfig::default(),
+            webdataset: None,
         }
     }
 }
@@ -594,6 +611,9 @@ impl Config {
         }
         if !(1..=100).contains(&self.output.jpeg_quality) {
             bail!("output.jpeg_quality must be 1–100, got {}", self.output.jpeg_quality);
+        }
+        if self.output.webdataset.as_ref().is_some_and(|w| w.shard_frames == 0) {
+            bail!("output.webdataset.shard_frames must be at least 1");
         }
         if self.output.objectron.shard_frames == 0 {
             bail!("output.objectron.shard_frames must be at least 1");

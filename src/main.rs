@@ -3,7 +3,7 @@
 #![warn(clippy::too_many_lines)]
 
 use anyhow::Result;
-use arsynth::commands::{bench, generate, inspect, make_assets, merge, objectron, preview};
+use arsynth::commands::{bench, generate, inspect, make_assets, merge, objectron, preview, webdataset};
 use arsynth::config::TargetsKind;
 use arsynth::{check, composite, scene};
 use clap::{Parser, Subcommand};
@@ -77,6 +77,18 @@ enum Command {
         /// Also write one tf.train.SequenceExample per sequence, into DATASET/objectron/sequences/.
         #[arg(long)]
         sequence_examples: bool,
+        /// Replace an export the dataset already holds.
+        #[arg(long)]
+        overwrite: bool,
+    },
+    /// Write a finished dataset as WebDataset tar shards (one sample per frame, every file
+    /// of the frame), into DATASET/webdataset/.
+    ExportWebdataset {
+        /// Dataset folder written by `generate`.
+        dataset: PathBuf,
+        /// Frames (samples) per tar shard.
+        #[arg(long, default_value_t = 1000)]
+        shard_frames: usize,
         /// Replace an export the dataset already holds.
         #[arg(long)]
         overwrite: bool,
@@ -260,6 +272,24 @@ fn main() {
     }
 }
 
+/// The imports and exports of other tools' formats.
+fn run_format(command: Command) -> Result<String> {
+    match command {
+        Command::ImportObjectron { geometry, frames, out, name, every, rotate } => {
+            objectron::import_command(&scene::objectron::ImportOptions { geometry, frames, out, name, every, rotation: rotate })
+        }
+        Command::ExportObjectron { dataset, shard_frames, sequence_examples, overwrite } => {
+            let settings = arsynth::config::ObjectronExportConfig { export: true, shard_frames, sequence_examples };
+            objectron::export_command(&objectron::ExportOptions { dataset, settings, overwrite })
+        }
+        Command::ExportWebdataset { dataset, shard_frames, overwrite } => {
+            let settings = arsynth::config::WebDatasetConfig { shard_frames };
+            webdataset::export_command(&webdataset::ExportOptions { dataset, settings, overwrite })
+        }
+        _ => unreachable!("run_format is called with the format commands"),
+    }
+}
+
 /// Dispatches to the command; what it returns is printed on stdout.
 fn run(cli: Cli) -> Result<String> {
     Ok(match cli.command {
@@ -279,12 +309,8 @@ fn run(cli: Cli) -> Result<String> {
                 overwrite,
             })?
         }
-        Command::ImportObjectron { geometry, frames, out, name, every, rotate } => {
-            objectron::import_command(&scene::objectron::ImportOptions { geometry, frames, out, name, every, rotation: rotate })?
-        }
-        Command::ExportObjectron { dataset, shard_frames, sequence_examples, overwrite } => {
-            let settings = arsynth::config::ObjectronExportConfig { export: true, shard_frames, sequence_examples };
-            objectron::export_command(&objectron::ExportOptions { dataset, settings, overwrite })?
+        command @ (Command::ImportObjectron { .. } | Command::ExportObjectron { .. } | Command::ExportWebdataset { .. }) => {
+            run_format(command)?
         }
         Command::Check { dataset, model, report, min_pixels, heatmap_threshold, local_max_distance, threads, quiet } => {
             let progress = !quiet;

@@ -8,6 +8,7 @@
 //! <dataset>/objectron/annotations/<scene>/<sequence>.pbdata
 //! <dataset>/objectron/tfrecords/records-SSSSS-of-NNNNN.tfrecord
 //! <dataset>/objectron/sequences/records-SSSSS-of-NNNNN.tfrecord   (SequenceExamples, an option)
+//! <dataset>/webdataset/shard-NNNNNN.tar     <key>.rgb.jpg, <key>.mask.png, … per frame
 //! <composites>/<index>.<blend>.rgb.jpg, <index>.mask.png, <index>.semantic.png, <index>.labels.json,
 //!              coco.json, rejected.json, manifest.json
 //! ```
@@ -117,6 +118,20 @@ pub fn objectron_records(shard: usize, shards: usize) -> String {
 /// SequenceExample shard `shard` of `shards` (whole sequences), relative to the dataset.
 pub fn objectron_sequence_records(shard: usize, shards: usize) -> String {
     format!("{OBJECTRON_DIR}/sequences/records-{shard:05}-of-{shards:05}.tfrecord")
+}
+
+/// Folder of the WebDataset export, relative to the dataset.
+pub const WEBDATASET_DIR: &str = "webdataset";
+
+/// WebDataset shard `shard`, relative to the dataset.
+pub fn webdataset_shard(shard: usize) -> String {
+    format!("{WEBDATASET_DIR}/shard-{shard:06}.tar")
+}
+
+/// A frame's sample key in the WebDataset export: `<scene>/<sequence>/<frame stem>` with any
+/// dot made an underscore (WebDataset takes a member's key up to its name's first dot).
+pub fn webdataset_key(scene: &str, sequence: &str, index: usize) -> String {
+    format!("{}/{}/{}", scene.replace('.', "_"), sequence.replace('.', "_"), frame_stem(index))
 }
 
 /// Where an export is written before it replaces the dataset's (nothing half-written is

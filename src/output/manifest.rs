@@ -33,6 +33,16 @@ pub struct Manifest {
     /// What the Objectron export wrote (`output.objectron.export`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub objectron: Option<ObjectronSummary>,
+    /// What the WebDataset export wrote (`output.webdataset`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub webdataset: Option<WebDatasetSummary>,
+}
+
+/// What the WebDataset export wrote: samples (frames) and shards (relative to the dataset).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct WebDatasetSummary {
+    pub samples: usize,
+    pub shards: Vec<String>,
 }
 
 /// What the Objectron export wrote (paths relative to the dataset).
@@ -200,6 +210,7 @@ impl Manifest {
             attributions: inputs.attributions.clone(),
             warnings,
             objectron: None,
+            webdataset: None,
         };
         manifest.portable()
     }

@@ -6,6 +6,7 @@
 //! from the dataset's own files, so the export holds exactly what the labels and images hold.
 
 use super::manifest::{ObjectronSummary, SequenceInfo};
+use super::{read_manifest, refuse_existing, staged_export};
 use crate::config::ObjectronExportConfig;
 use crate::conventions::{mat4_from_rows, mat4_to_rows, Intrinsics, AR_PROJECTION_FAR, AR_PROJECTION_NEAR, BOX_VERTEX_SIGNS};
 use crate::formats::objectron::{
@@ -16,8 +17,8 @@ use crate::formats::tf_example::{Example, Feature, SequenceExample};
 use crate::formats::tfrecord::TfRecordWriter;
 use crate::io::fs::write_atomic;
 use crate::io::layout::{
-    export_staging, objectron_annotation, objectron_records, objectron_records_dir, objectron_sequence_records, sequence_dir,
-    sequence_path, FrameFiles, MANIFEST_FILE, OBJECTRON_DIR,
+    objectron_annotation, objectron_records, objectron_records_dir, objectron_sequence_records, sequence_dir, sequence_path, FrameFiles,
+    OBJECTRON_DIR,
 };
 use crate::products::labels::FrameLabels;
 use anyhow::{bail, Context, Result};
@@ -42,20 +43,13 @@ struct MeshCategory {
 /// Exports a dataset folder written by `generate` (its manifest says what it holds). An
 /// earlier export there is replaced only when `overwrite`.
 pub fn export_dataset(dataset: &Path, settings: &ObjectronExportConfig, overwrite: bool) -> Result<ObjectronSummary> {
-    let path = dataset.join(MANIFEST_FILE);
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("reading {} (a dataset without a manifest did not finish)", path.display()))?;
-    let m: ManifestView = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-    let target = dataset.join(OBJECTRON_DIR);
-    if target.exists() && !overwrite {
-        bail!("{} already holds an Objectron export; pass --overwrite to replace it", target.display());
-    }
+    let m: ManifestView = read_manifest(dataset)?;
+    refuse_existing(dataset, OBJECTRON_DIR, "an Objectron export", overwrite)?;
     let categories = m.meshes.into_iter().map(|c| (c.id, c.category)).collect();
     export(dataset, &m.sequences, &categories, settings)
 }
 
-/// `categories`: mesh id → category. Everything is written into a staging folder first and
-/// then moved into place over any earlier export, so a failed export leaves no half of one.
+/// `categories`: mesh id → category. Staged, then moved into place over any earlier export.
 pub fn export(
     dataset: &Path,
     sequences: &[SequenceInfo],
@@ -65,28 +59,7 @@ pub fn export(
     if settings.shard_frames == 0 {
         bail!("frames per TFRecord shard must be at least 1");
     }
-    let staging = dataset.join(export_staging(OBJECTRON_DIR));
-    remove_dir_if_present(&staging)?;
-    let staged = staging.parent().expect("has a parent");
-    let summary = write_export(dataset, &staging, sequences, categories, settings).inspect_err(|_| {
-        let _ = std::fs::remove_dir_all(&staging);
-        let _ = std::fs::remove_dir(staged);
-    })?;
-    let target = dataset.join(OBJECTRON_DIR);
-    remove_dir_if_present(&target)?;
-    std::fs::rename(staging.join(OBJECTRON_DIR), &target)
-        .with_context(|| format!("moving the export from {} to {}", staging.display(), target.display()))?;
-    remove_dir_if_present(&staging)?;
-    // The staging folder's parent too, when nothing else is staged there.
-    let _ = std::fs::remove_dir(staged);
-    Ok(summary)
-}
-
-fn remove_dir_if_present(dir: &Path) -> Result<()> {
-    match std::fs::remove_dir_all(dir) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e).with_context(|| format!("removing {}", dir.display())),
-        _ => Ok(()),
-    }
+    staged_export(dataset, OBJECTRON_DIR, |root| write_export(dataset, root, sequences, categories, settings))
 }
 
 /// Shards of whole sequences: a new one starts when the next sequence would take the current

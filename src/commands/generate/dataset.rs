@@ -3,14 +3,14 @@
 //! writes.
 
 use crate::config::Config;
-use crate::io::layout::{MANIFEST_FILE, OBJECTRON_DIR};
+use crate::io::layout::{MANIFEST_FILE, OBJECTRON_DIR, WEBDATASET_DIR};
 use crate::output::manifest::RunInputs;
 use crate::plan::load::Inputs;
 use anyhow::{Context, Result};
 use serde_json::Value;
 
 /// The dataset-wide files of a Synthetic-3D dataset: written by the merge only.
-pub const MERGED: [&str; 2] = [MANIFEST_FILE, OBJECTRON_DIR];
+pub const MERGED: [&str; 3] = [MANIFEST_FILE, OBJECTRON_DIR, WEBDATASET_DIR];
 
 /// The config as journals record it (and compare it).
 pub fn config_value(config: &Config) -> Result<Value> {

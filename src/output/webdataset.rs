@@ -1,0 +1,131 @@
+//! WebDataset export of a finished dataset: tar shards (`webdataset/shard-NNNNNN.tar`) of
+//! whole samples, one per frame, in sequence then frame order, `shard_frames` to a shard. A
+//! sample holds every file of its frame, named `<key>.<suffix>` with the suffix the dataset
+//! gives it (`rgb.jpg`, `mask.png`, `nocs.exr`, `depth.exr`, `labels.json`, and the MobilePose
+//! targets when written), byte for byte. Members are in order, with fixed metadata (mode 0644,
+//! mtime 0, uid and gid 0, no user or group names), so the same dataset gives the same bytes.
+
+use super::manifest::{SequenceInfo, WebDatasetSummary};
+use super::{read_manifest, refuse_existing, staged_export};
+use crate::config::WebDatasetConfig;
+use crate::io::layout::{frame_stem, sequence_dir, webdataset_key, webdataset_shard, FrameFiles, WEBDATASET_DIR};
+use anyhow::{bail, Context, Result};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+#[derive(Deserialize)]
+struct ManifestView {
+    sequences: Vec<SequenceInfo>,
+}
+
+/// Exports a dataset folder written by `generate`; an earlier export there is replaced only
+/// when `overwrite`.
+pub fn export_dataset(dataset: &Path, settings: &WebDatasetConfig, overwrite: bool) -> Result<WebDatasetSummary> {
+    let m: ManifestView = read_manifest(dataset)?;
+    refuse_existing(dataset, WEBDATASET_DIR, "a WebDataset export", overwrite)?;
+    export(dataset, &m.sequences, settings)
+}
+
+/// Staged, then moved into place over any earlier export.
+pub fn export(dataset: &Path, sequences: &[SequenceInfo], settings: &WebDatasetConfig) -> Result<WebDatasetSummary> {
+    if settings.shard_frames == 0 {
+        bail!("frames per WebDataset shard must be at least 1");
+    }
+    let mut keys = BTreeMap::new();
+    for s in sequences {
+        let key = webdataset_key(&s.scene, &s.sequence, 0);
+        if let Some(other) = keys.insert(key.clone(), format!("{}/{}", s.scene, s.sequence)) {
+            bail!("sequences {other} and {}/{} would share the WebDataset key {key} (dots become underscores)", s.scene, s.sequence);
+        }
+    }
+    staged_export(dataset, WEBDATASET_DIR, |root| write_shards(dataset, root, sequences, settings.shard_frames))
+}
+
+fn write_shards(dataset: &Path, root: &Path, sequences: &[SequenceInfo], shard_frames: usize) -> Result<WebDatasetSummary> {
+    std::fs::create_dir_all(root.join(WEBDATASET_DIR)).with_context(|| format!("creating {}", root.join(WEBDATASET_DIR).display()))?;
+    let mut summary = WebDatasetSummary::default();
+    let mut shard: Option<Shard> = None;
+    for seq in sequences {
+        let dir = sequence_dir(dataset, &seq.scene, &seq.sequence);
+        let mut members = frame_members(&dir, seq.frames)?;
+        for (index, files) in members.iter_mut().enumerate() {
+            if summary.samples.is_multiple_of(shard_frames) {
+                if let Some(s) = shard.take() {
+                    s.finish()?;
+                }
+                let name = webdataset_shard(summary.samples / shard_frames);
+                shard = Some(Shard::create(root.join(&name))?);
+                summary.shards.push(name);
+            }
+            let key = webdataset_key(&seq.scene, &seq.sequence, index);
+            let s = shard.as_mut().expect("a shard is open");
+            for (suffix, path) in files.iter() {
+                let data = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+                s.append(&format!("{key}.{suffix}"), &data)?;
+            }
+            summary.samples += 1;
+        }
+    }
+    if let Some(s) = shard.take() {
+        s.finish()?;
+    }
+    Ok(summary)
+}
+
+/// Per frame of a sequence folder, its files by suffix (the name after `<stem>.`), sorted;
+/// a frame without its labels (written last) is an error naming the file.
+fn frame_members(dir: &Path, frames: usize) -> Result<Vec<BTreeMap<String, PathBuf>>> {
+    let mut members = vec![BTreeMap::new(); frames];
+    let stems: BTreeMap<String, usize> = (0..frames).map(|i| (frame_stem(i), i)).collect();
+    for entry in std::fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))? {
+        let path = entry.with_context(|| format!("listing {}", dir.display()))?.path();
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
+        let Some((stem, suffix)) = name.split_once('.') else { continue };
+        if let Some(&i) = stems.get(stem) {
+            if path.is_file() {
+                members[i].insert(suffix.to_string(), path);
+            }
+        }
+    }
+    for (i, files) in members.iter().enumerate() {
+        let labels = dir.join(FrameFiles::new(i).labels);
+        if !labels.is_file() {
+            bail!("{} is missing: the dataset's frame {i} of {} is not whole", labels.display(), dir.display());
+        }
+        debug_assert!(files.keys().any(|k| k == "labels.json"));
+    }
+    Ok(members)
+}
+
+/// One tar shard being written.
+struct Shard {
+    path: PathBuf,
+    builder: tar::Builder<BufWriter<std::fs::File>>,
+}
+
+impl Shard {
+    fn create(path: PathBuf) -> Result<Shard> {
+        let file = std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+        Ok(Shard { builder: tar::Builder::new(BufWriter::new(file)), path })
+    }
+
+    fn append(&mut self, name: &str, data: &[u8]) -> Result<()> {
+        let mut header = tar::Header::new_gnu();
+        header.set_entry_type(tar::EntryType::Regular);
+        header.set_size(data.len() as u64);
+        header.set_mode(0o644);
+        header.set_mtime(0);
+        header.set_uid(0);
+        header.set_gid(0);
+        self.builder.append_data(&mut header, name, data).with_context(|| format!("writing {name} into {}", self.path.display()))
+    }
+
+    fn finish(self) -> Result<()> {
+        let path = self.path;
+        let mut out = self.builder.into_inner().with_context(|| format!("finishing {}", path.display()))?;
+        out.flush().with_context(|| format!("writing {}", path.display()))?;
+        out.get_ref().sync_all().with_context(|| format!("syncing {}", path.display()))
+    }
+}

@@ -1,0 +1,84 @@
+//! The WebDataset export read back by the `webdataset` package from PyPI
+//! (`tools/webdataset/read_shards.py`): every frame one sample, every member its file byte for
+//! byte, shards byte-identical across runs and thread counts; exports that are refused.
+
+mod common;
+use common::*;
+use serde_json::Value;
+use std::path::Path;
+
+const PIP: &str = "pip install webdataset";
+
+fn tars(dataset: &Path) -> Vec<(String, Vec<u8>)> {
+    files_under(&dataset.join("webdataset"))
+        .into_iter()
+        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()))
+        .collect()
+}
+
+#[test]
+#[ignore = "needs python3 with webdataset (pip install webdataset)"]
+fn shards_read_by_webdataset_hold_every_frame_file_and_are_deterministic() {
+    require_python("webdataset", PIP);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let cfg = config_text("seed = 6\n[sequences]\nper_scene = 3\nframes = 3\nobjects = [2, 3]\n[output.webdataset]\nshard_frames = 4");
+    generate(dir.path(), &cfg, &out, &["--targets", "mobilepose"]);
+    // Objects cut by the image edge are in it (the bundled floor's camera rarely puts one shoe
+    // in front of another: occlusion is tested where it is planted, tests/visibility.rs).
+    let objects: Vec<Value> = frames(&out).iter().flat_map(|f| f.labels["objects"].as_array().unwrap().clone()).collect();
+    assert!(objects.iter().any(|o| o["truncated"] == true), "some object is truncated");
+
+    let tool = root().join("tools/webdataset/read_shards.py");
+    let said: Value = serde_json::from_str(python(&tool, &[out.to_str().unwrap()]).trim()).unwrap();
+    assert_eq!(said["samples"], 9);
+    assert_eq!(said["members"], 9 * 8, "rgb, mask, nocs, depth, labels and three MobilePose targets per frame");
+    assert_eq!(said["per_shard"], serde_json::json!({"shard-000000.tar": 4, "shard-000001.tar": 4, "shard-000002.tar": 1}));
+    let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["webdataset"]["samples"], 9);
+
+    // Another run of the same config, on one encoder thread: the same shards, byte for byte.
+    let again = dir.path().join("again");
+    generate(dir.path(), &cfg, &again, &["--targets", "mobilepose", "--threads", "1"]);
+    assert!(tars(&out) == tars(&again), "shards are byte-identical across runs and thread counts");
+
+    // export-webdataset: refused over an export unless asked, then the same bytes; a different
+    // export leaves nothing of the one before.
+    let dataset = out.to_str().unwrap();
+    let refused = arsynth(&["export-webdataset", dataset]);
+    assert!(!refused.status.success() && stderr(&refused).contains("--overwrite"), "{}", stderr(&refused));
+    let before = tars(&out);
+    assert_ok(&arsynth(&["export-webdataset", dataset, "--shard-frames", "4", "--overwrite"]));
+    assert!(tars(&out) == before);
+    assert_ok(&arsynth(&["export-webdataset", dataset, "--overwrite"]));
+    let names: Vec<String> = tars(&out).into_iter().map(|(n, _)| n).collect();
+    assert_eq!(names, ["shard-000000.tar"]);
+    python(&tool, &[dataset]);
+}
+
+/// An unfinished dataset is refused; a frame that lost its labels fails the export naming the
+/// file, with the earlier export untouched and nothing staged.
+#[test]
+fn unfinished_or_damaged_datasets_are_not_exported() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    generate(
+        dir.path(),
+        &config_text("seed = 1\n[sequences]\nper_scene = 1\nframes = 2\n[output.webdataset]\nshard_frames = 1"),
+        &out,
+        &[],
+    );
+    let before = tars(&out);
+    assert_eq!(before.len(), 2);
+    let labels = files_under(&out).into_iter().find(|p| p.to_string_lossy().ends_with("000001.labels.json")).unwrap();
+    std::fs::remove_file(&labels).unwrap();
+    let failed = arsynth(&["export-webdataset", out.to_str().unwrap(), "--overwrite"]);
+    assert!(!failed.status.success() && stderr(&failed).contains(&labels.display().to_string()), "{}", stderr(&failed));
+    assert!(tars(&out) == before, "the earlier export is untouched");
+    assert!(!out.join(".arsynth/staging").exists());
+    std::fs::remove_file(out.join("manifest.json")).unwrap();
+    let unfinished = arsynth(&["export-webdataset", out.to_str().unwrap(), "--overwrite"]);
+    assert!(!unfinished.status.success() && stderr(&unfinished).contains("did not finish"), "{}", stderr(&unfinished));
+    let zero = arsynth(&["export-webdataset", out.to_str().unwrap(), "--shard-frames", "0"]);
+    assert!(!zero.status.success());
+}
