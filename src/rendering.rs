@@ -27,8 +27,8 @@ struct ResidentMeshes {
     budget: u64,
     /// Counts frames, for least recently used.
     clock: u64,
-    /// Meshes whose upload warnings were printed.
-    warned: std::collections::HashSet<usize>,
+    /// Upload warnings printed so far (each once, however often its mesh is uploaded).
+    warned: std::collections::HashSet<String>,
     pub stats: UploadStats,
 }
 
@@ -100,8 +100,11 @@ impl ResidentMeshes {
                     up
                 }
             };
-            if self.warned.insert(m) {
-                up.warnings.iter().for_each(|w| eprintln!("warning: {w}"));
+            for w in up.warnings {
+                if !self.warned.contains(&w) {
+                    eprintln!("warning: {w}");
+                    self.warned.insert(w);
+                }
             }
             self.stats.peak_bytes = self.stats.peak_bytes.max(self.used());
         }

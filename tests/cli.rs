@@ -41,9 +41,23 @@ fn bench_reports_frames_per_second_and_stages() {
     let r = arsynth(&["bench", "--frames", "4"]);
     assert_ok(&r);
     let s = String::from_utf8_lossy(&r.stdout);
-    for word in ["frames/s", "placement", "render", "readback", "encode", "write"] {
+    for word in ["frames/s", "placement", "render", "readback", "encode", "write", "GPU ms per pass"] {
         assert!(s.contains(word), "bench output lacks {word}: {s}");
     }
+    // Vulkan (lavapipe, as CI installs it) writes timestamps between passes: each pass timed.
+    // (GL through llvmpipe does too; an adapter without them says so instead.)
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("vulkan.toml");
+    write(&cfg, &config_text("[render]\nbackend = \"vulkan\""));
+    let r = arsynth(&["bench", "--frames", "3", "--config", cfg.to_str().unwrap()]);
+    assert_ok(&r);
+    let s = String::from_utf8_lossy(&r.stdout);
+    let line = s.lines().find(|l| l.starts_with("GPU ms per pass")).unwrap_or_default();
+    for pass in ["shadow", "main", "catcher", "coverage", "visibility", "readback copies", "sum"] {
+        assert!(line.contains(pass), "no time for {pass}: {s}");
+    }
+    let sum: f64 = line.rsplit("sum ").next().unwrap().trim().parse().unwrap();
+    assert!(sum > 0.0, "{line}");
 }
 
 /// Every string a dataset's JSON holds that is an absolute path, with where it is.

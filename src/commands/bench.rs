@@ -65,7 +65,8 @@ pub fn report(s: &Summary, triangles: usize) -> String {
         "adapter: {}\nframes: {}  objects labelled: {}  triangles per shoe: {}\n\
          end to end: {:.2} frames/s ({:.1} ms/frame wall)\n\
          per frame (ms): placement {:.3} | decode bg {:.2} | render {:.2} | readback {:.2} | composite+labels {:.2} | encode {:.2} | write {:.2}\n\
-         (render and readback run on the calling thread; decode, composite, encode and write overlap them on other threads)",
+         (render and readback run on the calling thread; decode, composite, encode and write overlap them on other threads)\n\
+         {}",
         s.adapter,
         s.frames,
         s.objects,
@@ -79,7 +80,19 @@ pub fn report(s: &Summary, triangles: usize) -> String {
         per(st.composite_labels),
         per(st.encode),
         per(st.write),
+        pass_times(st),
     )
+}
+
+/// The GPU's time per pass, per frame, or why there is none.
+fn pass_times(st: &crate::commands::generate::StageTimes) -> String {
+    if st.timed_frames == 0 {
+        return "GPU ms per pass: not offered by this adapter (it needs TIMESTAMP_QUERY and TIMESTAMP_QUERY_INSIDE_ENCODERS, which lavapipe and llvmpipe have)".into();
+    }
+    let n = st.timed_frames as f64;
+    let each: Vec<String> =
+        crate::render::timing::PASSES.iter().zip(&st.passes).map(|(name, ms)| format!("{name} {:.2}", ms / n)).collect();
+    format!("GPU ms per pass ({} frames timed): {} | sum {:.2}", st.timed_frames, each.join(" | "), st.passes.iter().sum::<f64>() / n)
 }
 
 /// Times `check` on a dataset: self-consistency alone (frames/s), then with a reference

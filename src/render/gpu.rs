@@ -73,7 +73,9 @@ impl GpuContext {
             let limits = adapter.limits();
             let request = adapter.request_device(&wgpu::DeviceDescriptor {
                 label: Some("arsynth"),
-                required_features: wgpu::Features::empty(),
+                // Timestamps between passes when offered (bench's per-pass times); rendering
+                // does not depend on them.
+                required_features: adapter.features() & super::timing::features(),
                 required_limits: limits,
                 experimental_features: wgpu::ExperimentalFeatures::disabled(),
                 memory_hints: wgpu::MemoryHints::Performance,

@@ -19,6 +19,7 @@ mod readback;
 pub mod request;
 mod shared;
 mod targets;
+pub mod timing;
 mod uploads;
 
 use crate::assets::MeshAsset;
@@ -55,6 +56,7 @@ pub struct Renderer {
     visibility: VisibilityPass,
     targets: Targets,
     readback: Readback,
+    timer: Option<timing::PassTimer>,
     meshes: GpuMeshes,
     planes: Vec<GpuPlane>,
     /// Index 0: none (a black 1×1 map), so every frame binds the same layout.
@@ -93,6 +95,7 @@ impl Renderer {
         let (shadow, main, catcher) = (ShadowPass::new(device, &shared), MainPass::new(device, &shared), CatcherPass::new(device, &shared));
         let (coverage, visibility) = (CoveragePass::new(device, &shared, msaa), VisibilityPass::new(device, &shared, &targets));
         let readback = Readback::new(device, width, height);
+        let timer = timing::PassTimer::new(device, &ctx.queue);
         let default_textures = uploads::default_textures(&ctx);
         let none = uploads::upload_environment(&ctx, &shared, &uploads::no_environment());
         if let Some(e) = pollster::block_on(scope.pop()) {
@@ -112,6 +115,7 @@ impl Renderer {
             visibility,
             targets,
             readback,
+            timer,
             meshes,
             planes,
             environments,
@@ -190,10 +194,16 @@ impl Renderer {
 
         let list = DrawList { camera_group: &self.environments[env].camera_group, meshes: &self.meshes, instances: req.instances };
         let mut encoder = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
+        let half = self.timer.as_mut().map(timing::PassTimer::begin);
+        let timer = self.timer.as_ref().zip(half);
+        let mark = |e: &mut wgpu::CommandEncoder, k| timer.inspect(|(t, h)| t.mark(e, *h, k));
+        mark(&mut encoder, 0);
         if shadow_fit.is_some() {
             self.shadow.record(&mut encoder, &self.shared, &self.meshes, req.instances);
         }
+        mark(&mut encoder, 1);
         self.main.record(&mut encoder, &self.shared, &self.targets, &list);
+        mark(&mut encoder, 2);
         let shaded = match &req.shadow_catcher {
             Some(catcher) if !catcher.planes.is_empty() => {
                 let shadow_dir = req.lighting.shadows.then_some(light_dir);
@@ -203,15 +213,23 @@ impl Renderer {
             }
             _ => false,
         };
+        mark(&mut encoder, 3);
         let covered = self.coverage.record(&mut encoder, &self.shared, &self.targets, &list);
+        mark(&mut encoder, 4);
         let mesh_bounds: Vec<Option<[f64; 4]>> =
             placed.iter().map(|p| p.projected_bounds(&view.camera_from_world, &req.intrinsics)).collect();
         let rects: Vec<[u32; 4]> = mesh_bounds.iter().map(|b| view.screen_rect(*b)).collect();
         let needs_solo = geometry::may_be_occluded(&rects);
         let solo = Solo { needed: &needs_solo, rects: &rects, size: (self.width, self.height) };
         self.visibility.record(&mut encoder, &self.shared, &self.targets, &list, &solo);
-        let copies = Copies { coverage: covered, shade: shaded };
+        mark(&mut encoder, 5);
+        let copies = Copies { coverage: covered, shade: shaded, stamps: timer.is_some() };
         let slot = self.readback.record(&mut encoder, &self.targets, &self.visibility.counts, copies)?;
+        if let Some((t, h)) = timer {
+            t.mark(&mut encoder, h, 6);
+            let offset = t.resolve(&mut encoder, h);
+            self.readback.record_stamps(&mut encoder, slot, &t.resolved, offset);
+        }
         let submission = queue.submit([encoder.finish()]);
         let in_flight = self.readback.map(slot, submission, copies);
         let ids = req.instances.iter().map(|i| i.id).collect();
@@ -272,6 +290,7 @@ impl Renderer {
             depth: out.depth,
             shade: out.shade,
             objects,
+            pass_ms: out.stamps.as_deref().zip(self.timer.as_ref()).map(|(s, t)| t.pass_ms(s)),
             gpu_ms: submit_ms + (gpu_done - started).as_secs_f64() * 1e3,
             readback_ms: gpu_done.elapsed().as_secs_f64() * 1e3,
         })

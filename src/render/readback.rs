@@ -25,6 +25,8 @@ struct Layout {
     shade: Region,
     /// The solo pixel counts (u32 per layer) after the images.
     counts: u64,
+    /// Then the pass timestamps (u64 each), when the renderer times its passes.
+    stamps: u64,
     size: u64,
 }
 
@@ -38,7 +40,9 @@ impl Layout {
             r
         };
         let (color, ids, nocs, depth, coverage, shade) = (region(4), region(2), region(8), region(4), region(1), region(1));
-        Layout { color, ids, nocs, depth, coverage, shade, counts: offset, size: offset + 4 * MAX_OBJECTS_PER_FRAME as u64 }
+        let stamps = offset + 4 * MAX_OBJECTS_PER_FRAME as u64;
+        let size = stamps + 8 * u64::from(super::timing::STAMPS);
+        Layout { color, ids, nocs, depth, coverage, shade, counts: offset, stamps, size }
     }
 }
 
@@ -47,6 +51,8 @@ impl Layout {
 pub struct Copies {
     /// The MSAA coverage resolve (without MSAA the colour's alpha is the coverage).
     pub coverage: bool,
+    /// The pass timestamps.
+    pub stamps: bool,
     /// The shadow catcher's target, when its pass ran.
     pub shade: bool,
 }
@@ -61,6 +67,8 @@ pub struct Readout {
     pub coverage: Option<Vec<u8>>,
     pub shade: Option<Vec<u8>>,
     pub counts: Vec<u32>,
+    /// The frame's pass timestamps (raw ticks), when timed.
+    pub stamps: Option<Vec<u64>>,
 }
 
 /// A staging buffer waiting for its frame's GPU work.
@@ -125,6 +133,13 @@ impl Readback {
         Ok(slot)
     }
 
+    /// Records the copy of the frame's resolved pass timestamps (at `offset` in `resolved`)
+    /// into its staging buffer `slot`, after [`Readback::record`].
+    pub fn record_stamps(&self, encoder: &mut wgpu::CommandEncoder, slot: usize, resolved: &wgpu::Buffer, offset: u64) {
+        let bytes = 8 * u64::from(super::timing::STAMPS);
+        encoder.copy_buffer_to_buffer(resolved, offset, &self.buffers[slot], self.layout.stamps, bytes);
+    }
+
     fn copy(&self, encoder: &mut wgpu::CommandEncoder, slot: usize, target: &Target, region: Region) {
         encoder.copy_texture_to_buffer(
             target.texture.as_image_copy(),
@@ -172,6 +187,13 @@ impl Readback {
                 coverage: frame.copies.coverage.then(|| self.rows(&data, l.coverage)),
                 shade: frame.copies.shade.then(|| self.rows(&data, l.shade)),
                 counts: bytemuck::cast_slice::<u8, u32>(&data[c..c + 4 * MAX_OBJECTS_PER_FRAME]).to_vec(),
+                stamps: frame.copies.stamps.then(|| {
+                    let s = l.stamps as usize;
+                    data[s..s + 8 * super::timing::STAMPS as usize]
+                        .chunks_exact(8)
+                        .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+                        .collect()
+                }),
             }
         };
         self.buffers[slot].unmap();
@@ -212,6 +234,7 @@ mod tests {
             assert_eq!(pair[1].offset, pair[0].offset + pair[0].row as u64 * 3);
         }
         assert_eq!(l.counts, l.shade.offset + l.shade.row as u64 * 3);
-        assert_eq!(l.size, l.counts + 4 * MAX_OBJECTS_PER_FRAME as u64);
+        assert_eq!(l.stamps, l.counts + 4 * MAX_OBJECTS_PER_FRAME as u64);
+        assert_eq!(l.size, l.stamps + 8 * u64::from(crate::render::timing::STAMPS));
     }
 }

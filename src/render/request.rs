@@ -130,4 +130,7 @@ pub struct RenderOutput {
     pub gpu_ms: f64,
     /// Time to copy the mapped targets out (readback stage).
     pub readback_ms: f64,
+    /// GPU time of each of [`crate::render::timing::PASSES`], where the adapter writes
+    /// timestamps between passes.
+    pub pass_ms: Option<Vec<f64>>,
 }

@@ -78,6 +78,10 @@ pub struct StageTimes {
     pub decode: f64,
     pub render: f64,
     pub readback: f64,
+    /// GPU ms per pass ([`crate::render::timing::PASSES`]) summed over the frames that
+    /// were timed, and how many were (none where the adapter cannot time passes).
+    pub passes: Vec<f64>,
+    pub timed_frames: usize,
     pub composite_labels: f64,
     pub encode: f64,
     pub write: f64,

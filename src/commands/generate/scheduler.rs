@@ -166,6 +166,11 @@ impl Encoders<'_> {
     fn dispatch<'s>(&self, scope: &rayon::Scope<'s>, frame: Rendered, stages: &mut StageTimes) {
         stages.render += frame.render.gpu_ms;
         stages.readback += frame.render.readback_ms;
+        if let Some(passes) = &frame.render.pass_ms {
+            stages.passes.resize(passes.len(), 0.0);
+            stages.passes.iter_mut().zip(passes).for_each(|(sum, ms)| *sum += ms);
+            stages.timed_frames += 1;
+        }
         self.tokens.0.send(()).expect("token channel open");
         let job = Arc::clone(self.job);
         let done = self.done.clone();

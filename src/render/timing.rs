@@ -1,0 +1,69 @@
+//! GPU time per pass, where the adapter can write timestamps between passes
+//! (`TIMESTAMP_QUERY` and `TIMESTAMP_QUERY_INSIDE_ENCODERS`: lavapipe and GL through llvmpipe
+//! can). A frame writes `STAMPS` timestamps, one before its first pass and one after each
+//! stage, into its own half of the query set (two frames may be in flight); they are resolved
+//! and copied out with the frame's targets, so timing adds no wait.
+
+/// The stages between consecutive timestamps, in frame order.
+pub const PASSES: [&str; 6] = ["shadow", "main", "catcher", "coverage", "visibility", "readback copies"];
+/// Timestamps per frame.
+pub const STAMPS: u32 = PASSES.len() as u32 + 1;
+
+pub struct PassTimer {
+    set: wgpu::QuerySet,
+    /// Where the queries resolve to, one 256-byte aligned half per frame in flight.
+    pub resolved: wgpu::Buffer,
+    /// Nanoseconds per timestamp tick.
+    period_ns: f64,
+    next: u32,
+}
+
+/// The features a timer needs.
+pub fn features() -> wgpu::Features {
+    wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS
+}
+
+impl PassTimer {
+    /// `None` when the device was opened without [`features`].
+    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue) -> Option<PassTimer> {
+        if !device.features().contains(features()) {
+            return None;
+        }
+        let set = device.create_query_set(&wgpu::QuerySetDescriptor {
+            label: Some("pass times"),
+            ty: wgpu::QueryType::Timestamp,
+            count: 2 * STAMPS,
+        });
+        let resolved = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("pass times"),
+            size: 2 * wgpu::QUERY_RESOLVE_BUFFER_ALIGNMENT,
+            usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        Some(PassTimer { set, resolved, period_ns: f64::from(queue.get_timestamp_period()), next: 0 })
+    }
+
+    /// The half of the query set the next frame writes.
+    pub fn begin(&mut self) -> u32 {
+        let half = self.next;
+        self.next = 1 - half;
+        half
+    }
+
+    /// Timestamp `k` (0 ..= PASSES.len()) of the frame writing `half`.
+    pub fn mark(&self, encoder: &mut wgpu::CommandEncoder, half: u32, k: u32) {
+        encoder.write_timestamp(&self.set, half * STAMPS + k);
+    }
+
+    /// Resolves the frame's timestamps into `resolved`; the offset they are at.
+    pub fn resolve(&self, encoder: &mut wgpu::CommandEncoder, half: u32) -> u64 {
+        let offset = u64::from(half) * wgpu::QUERY_RESOLVE_BUFFER_ALIGNMENT;
+        encoder.resolve_query_set(&self.set, half * STAMPS..(half + 1) * STAMPS, &self.resolved, offset);
+        offset
+    }
+
+    /// Milliseconds of each stage from a frame's raw timestamps.
+    pub fn pass_ms(&self, stamps: &[u64]) -> Vec<f64> {
+        stamps.windows(2).map(|w| w[1].saturating_sub(w[0]) as f64 * self.period_ns * 1e-6).collect()
+    }
+}
