@@ -198,8 +198,10 @@ impl Renderer {
         let timer = self.timer.as_ref().zip(half);
         let mark = |e: &mut wgpu::CommandEncoder, k| timer.inspect(|(t, h)| t.mark(e, *h, k));
         mark(&mut encoder, 0);
-        if shadow_fit.is_some() {
-            self.shadow.record(&mut encoder, &self.shared, &self.meshes, req.instances);
+        if let Some(fit) = shadow_fit {
+            let casters = req.instances.iter().map(|i| (i.mesh.0, i.world_from_object)).collect();
+            let key = passes::shadow::ShadowKey { fit, light_dir, casters };
+            self.shadow.record(&mut encoder, &self.shared, &self.meshes, req.instances, key);
         }
         mark(&mut encoder, 1);
         self.main.record(&mut encoder, &self.shared, &self.targets, &list);

@@ -2,6 +2,7 @@
 //! (orthographic, fitted around them by `geometry::fit_shadow_map`); the main and
 //! shadow-catcher passes look it up.
 
+use crate::render::geometry::ShadowFit;
 use crate::render::request::DrawInstance;
 use crate::render::shared::{uniform_entry, vertex_layout, Shared, SHADOW_FORMAT};
 use crate::render::uploads::GpuMeshes;
@@ -10,6 +11,18 @@ pub struct ShadowPass {
     pipeline: wgpu::RenderPipeline,
     /// The camera uniform alone: the shadow map is this pass's target, so it cannot be bound.
     camera_group: wgpu::BindGroup,
+    /// What the shadow map holds now: a frame that would draw the same keeps it.
+    drawn: Option<ShadowKey>,
+}
+
+/// Everything the shadow map depends on: the light's fit and direction, and each caster's
+/// mesh and pose in draw order. Objects stand still through a sequence, so while the light
+/// does too, the map is the same and is drawn once (the bytes of every frame are unchanged).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShadowKey {
+    pub fit: ShadowFit,
+    pub light_dir: glam::Vec3,
+    pub casters: Vec<(usize, glam::DMat4)>,
 }
 
 impl ShadowPass {
@@ -50,10 +63,23 @@ impl ShadowPass {
             multiview_mask: None,
             cache: None,
         });
-        ShadowPass { pipeline, camera_group }
+        ShadowPass { pipeline, camera_group, drawn: None }
     }
 
-    pub fn record(&self, encoder: &mut wgpu::CommandEncoder, shared: &Shared, meshes: &GpuMeshes, instances: &[DrawInstance]) {
+    /// Draws the shadow map for `key` unless it already holds it (mesh handles are never
+    /// reused, so a caster uploaded again has another key).
+    pub fn record(
+        &mut self,
+        encoder: &mut wgpu::CommandEncoder,
+        shared: &Shared,
+        meshes: &GpuMeshes,
+        instances: &[DrawInstance],
+        key: ShadowKey,
+    ) {
+        if self.drawn.as_ref() == Some(&key) {
+            return;
+        }
+        self.drawn = Some(key);
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("shadow"),
             color_attachments: &[],
