@@ -171,8 +171,8 @@ fn planckian_xy(t: f64) -> (f64, f64) {
 
 #[cfg(test)]
 mod tests {
-    /// Encodes every `step`-th float in [-0.1, 1.1] both ways (all of [0, 1] with step 1,
-    /// which the `exhaustive` variant does when asked for).
+    /// Encodes every `step`-th float in [0, 1.1] both ways, and a few outside it (every one of
+    /// [0, 1.1] with step 1, which the `exhaustive` variant does; CI runs it).
     fn exact_matches_powf(step: usize) {
         let (lo, hi) = (0.0f32.to_bits(), 1.1f32.to_bits());
         for bits in (lo..=hi).step_by(step) {

@@ -521,7 +521,8 @@ impl Config {
             if !in_file {
                 *p = locate_bundled(p);
             } else if p.is_relative() {
-                *p = absolute(&base.join(&*p));
+                let pattern = !base.join(&*p).exists() && p.to_string_lossy().contains(['*', '?', '[']);
+                *p = if pattern { glob_below(base, p) } else { absolute(&base.join(&*p)) };
             }
         };
         for s in &mut config.scenes {
@@ -695,9 +696,40 @@ fn locate_bundled(rel: &Path) -> PathBuf {
     }
 }
 
-/// `p` from the current folder (no links resolved); as it is if that cannot be found.
+/// A glob pattern written relative to `base`, made absolute: its leading `..` taken out of
+/// `base`, and `base` escaped (a `[` in a folder's name is a name, not a class).
+fn glob_below(base: &Path, pattern: &Path) -> PathBuf {
+    use std::path::Component;
+    let mut folder = absolute(base);
+    let mut rest = PathBuf::new();
+    for c in pattern.components() {
+        match c {
+            Component::ParentDir if rest.as_os_str().is_empty() => {
+                folder.pop();
+            }
+            Component::CurDir => {}
+            c => rest.push(c),
+        }
+    }
+    PathBuf::from(glob::Pattern::escape(&folder.to_string_lossy())).join(rest)
+}
+
+/// `p` from the current folder with `.` and `..` taken out lexically (links are not
+/// resolved: a linked folder keeps the name it was given, and mesh ids come from names).
 fn absolute(p: &Path) -> PathBuf {
-    std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
+    use std::path::Component;
+    let whole = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let mut out = PathBuf::new();
+    for c in whole.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => {
+                out.pop();
+            }
+            c => out.push(c),
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -730,6 +762,17 @@ mod tests {
         assert!(c.scenes[0].path.join("scene.json").exists(), "bundled scene found: {}", c.scenes[0].path.display());
         std::fs::write(&path, "seed = 1\n").unwrap();
         assert_eq!(Config::load(&path).unwrap().out, PathBuf::from("out"));
+        // `..` is taken out (the manifest's input root is then the folder that holds the
+        // inputs); a `[` in the config's folder is not a glob class in a pattern below it.
+        let odd = dir.path().join("run[1]/configs");
+        std::fs::create_dir_all(odd.join("../meshes")).unwrap();
+        std::fs::write(odd.join("../meshes/a.obj"), "").unwrap();
+        let path = odd.join("c.toml");
+        std::fs::write(&path, "[[meshes]]\npath = \"../meshes/*.obj\"\n[[scenes]]\npath = \"../scene\"\n").unwrap();
+        let c = Config::load(&path).unwrap();
+        assert_eq!(c.scenes[0].path, dir.path().join("run[1]/scene"));
+        let found = c.meshes[0].files().unwrap();
+        assert_eq!(found, [dir.path().join("run[1]/meshes/a.obj")]);
     }
 
     #[test]

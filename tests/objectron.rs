@@ -116,6 +116,8 @@ fn export_round_trips_through_python_protobuf_and_tfrecord() {
         "{names:?}"
     );
     assert!(!out.join(".arsynth/staging").exists(), "the staging folder is gone");
+    let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["objectron"]["tfrecords"], serde_json::json!(["objectron/tfrecords/records-00000-of-00001.tfrecord"]));
 }
 
 /// Each sequence's SequenceExample against its frames' labels and Examples (read back by

@@ -32,8 +32,10 @@ fn gltf_variants_shoe_gets_different_variants_and_exact_labels() {
 }
 
 /// Only the drawn variant's textures are decoded and uploaded; a sequence that draws the same
-/// (still resident) shoe with another variant adds that variant's materials to it.
-/// Neither changes a byte against uploading everything for every frame (a 0 MiB budget).
+/// (still resident) shoe with another variant adds that variant's materials to it. Adding them
+/// to a resident mesh changes no byte against uploading the mesh afresh for each frame that
+/// draws it (a 0 MiB budget). (That drawing only the drawn variant's materials changes no byte
+/// against uploading all of them was checked against the binary before this change.)
 #[test]
 #[ignore = "needs ../shared"]
 fn variants_uploaded_when_first_drawn_change_no_byte() {

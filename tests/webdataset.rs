@@ -53,6 +53,12 @@ fn shards_read_by_webdataset_hold_every_frame_file_and_are_deterministic() {
     assert_ok(&arsynth(&["export-webdataset", dataset, "--overwrite"]));
     let names: Vec<String> = tars(&out).into_iter().map(|(n, _)| n).collect();
     assert_eq!(names, ["shard-000000.tar"]);
+    let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(
+        manifest["webdataset"]["shards"],
+        serde_json::json!(["webdataset/shard-000000.tar"]),
+        "the manifest lists what the export wrote"
+    );
     python(&tool, &[dataset]);
 }
 
@@ -70,6 +76,8 @@ fn unfinished_or_damaged_datasets_are_not_exported() {
     );
     let before = tars(&out);
     assert_eq!(before.len(), 2);
+    let zero = arsynth(&["export-webdataset", out.to_str().unwrap(), "--shard-frames", "0", "--overwrite"]);
+    assert!(!zero.status.success() && stderr(&zero).contains("at least 1"), "{}", stderr(&zero));
     let labels = files_under(&out).into_iter().find(|p| p.to_string_lossy().ends_with("000001.labels.json")).unwrap();
     std::fs::remove_file(&labels).unwrap();
     let failed = arsynth(&["export-webdataset", out.to_str().unwrap(), "--overwrite"]);
@@ -79,6 +87,4 @@ fn unfinished_or_damaged_datasets_are_not_exported() {
     std::fs::remove_file(out.join("manifest.json")).unwrap();
     let unfinished = arsynth(&["export-webdataset", out.to_str().unwrap(), "--overwrite"]);
     assert!(!unfinished.status.success() && stderr(&unfinished).contains("did not finish"), "{}", stderr(&unfinished));
-    let zero = arsynth(&["export-webdataset", out.to_str().unwrap(), "--shard-frames", "0"]);
-    assert!(!zero.status.success());
 }

@@ -77,6 +77,29 @@ pub fn portable_path(root: &Path, path: &Path) -> String {
     }
 }
 
+/// `text` (a message) with each path in it that starts `root/` made relative to `root`: only
+/// where a path starts (at the start, or after a space, quote or bracket), so `/data/w/x` keeps
+/// its bytes when the root is `/w`. With root `/` nothing changes.
+pub fn portable_message(root: &Path, text: &str) -> String {
+    if root == Path::new("/") {
+        return text.to_string();
+    }
+    let prefix = format!("{}/", root.display());
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(at) = rest.find(&prefix) {
+        let before = rest[..at].chars().next_back().or_else(|| out.chars().next_back());
+        let starts_path = before.is_none_or(|c| c.is_whitespace() || "\"'([{<`=:".contains(c));
+        out.push_str(&rest[..at]);
+        if !starts_path {
+            out.push_str(&prefix);
+        }
+        rest = &rest[at + prefix.len()..];
+    }
+    out.push_str(rest);
+    out
+}
+
 /// The deepest folder that holds every one of `paths` (absolute), reading a glob pattern only
 /// up to its first component with a wildcard; `/` when they share nothing else.
 pub fn common_folder<'a>(paths: impl IntoIterator<Item = &'a Path>) -> PathBuf {
@@ -164,6 +187,9 @@ mod tests {
         assert_eq!(portable_path(&root, Path::new("/elsewhere/a.obj")), "/elsewhere/a.obj", "outside the root: kept");
         assert_eq!(common_folder([Path::new("/a/b"), Path::new("/c")]), Path::new("/"));
         assert_eq!(common_folder([Path::new("/a/b/*.obj")]), Path::new("/a/b"));
+        let m = "mesh /w/main/a.obj: texture (/w/shared/t.png) missing; /data/w/x.png kept; '/w/q'";
+        assert_eq!(portable_message(Path::new("/w"), m), "mesh main/a.obj: texture (shared/t.png) missing; /data/w/x.png kept; 'q'");
+        assert_eq!(portable_message(Path::new("/"), m), m);
     }
 
     use super::*;

@@ -134,11 +134,9 @@ pub fn webdataset_key(scene: &str, sequence: &str, index: usize) -> String {
     format!("{}/{}/{}", scene.replace('.', "_"), sequence.replace('.', "_"), frame_stem(index))
 }
 
-/// Where an export is written before it replaces the dataset's (nothing half-written is
-/// left where a reader looks), relative to the dataset.
-pub fn export_staging(export: &str) -> String {
-    format!(".arsynth/staging/{export}")
-}
+/// Where exports are written before they replace the dataset's (nothing half-written is left
+/// where a reader looks), one folder per export in progress, relative to the dataset.
+pub const EXPORT_STAGING_DIR: &str = ".arsynth/staging";
 
 /// Synthetic-2D: the COCO instances file and the list of rejected inputs, beside the composites.
 pub const COCO_FILE: &str = "coco.json";

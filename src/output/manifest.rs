@@ -250,12 +250,7 @@ impl Manifest {
             s.environment = s.environment.as_deref().map(text);
         }
         // Messages name their files too: the same paths, relative to the same folder.
-        let prefix = format!("{}/", root.display());
-        let message = |m: &mut String| {
-            if root != Path::new("/") {
-                *m = m.replace(&prefix, "");
-            }
-        };
+        let message = |m: &mut String| *m = crate::io::fs::portable_message(&root, m);
         for m in &mut self.meshes {
             m.path = text(&m.path);
             m.warnings.iter_mut().for_each(message);

@@ -8,7 +8,7 @@ pub mod manifest;
 pub mod objectron;
 pub mod webdataset;
 
-use crate::io::layout::{export_staging, MANIFEST_FILE};
+use crate::io::layout::{EXPORT_STAGING_DIR, MANIFEST_FILE};
 use anyhow::{bail, Context, Result};
 use std::path::Path;
 
@@ -30,30 +30,47 @@ pub(crate) fn refuse_existing(dataset: &Path, name: &str, what: &str, overwrite:
     Ok(())
 }
 
-/// Writes export `name` (a folder of the dataset) with `write`, which gets a staging root to
-/// write below (names as in the dataset: `name/…`), then moves it into place over any earlier
-/// one: a failed export leaves no half of one, and the earlier one as it was.
+/// Writes export `name` (a folder of the dataset) with `write`, which gets a staging root of
+/// this process's own to write below (names as in the dataset: `name/…`), then swaps it into
+/// place: the earlier export is moved aside first and put back if the swap fails, so readers
+/// see the old export or the new one whole, and a failed export leaves the old one as it was.
 pub(crate) fn staged_export<T>(dataset: &Path, name: &str, write: impl FnOnce(&Path) -> Result<T>) -> Result<T> {
-    let staging = dataset.join(export_staging(name));
-    remove_dir_if_present(&staging)?;
-    let staged = staging.parent().expect("has a parent");
-    let written = write(&staging).inspect_err(|_| {
-        let _ = std::fs::remove_dir_all(&staging);
-        let _ = std::fs::remove_dir(staged);
-    })?;
-    let target = dataset.join(name);
-    remove_dir_if_present(&target)?;
-    std::fs::rename(staging.join(name), &target)
-        .with_context(|| format!("moving the export from {} to {}", staging.display(), target.display()))?;
-    remove_dir_if_present(&staging)?;
-    // The staging folder's parent too, when nothing else is staged there.
-    let _ = std::fs::remove_dir(staged);
-    Ok(written)
+    let staging_root = dataset.join(EXPORT_STAGING_DIR);
+    std::fs::create_dir_all(&staging_root).with_context(|| format!("creating {}", staging_root.display()))?;
+    // Removed when dropped, on every path out of here.
+    let staging = tempfile::Builder::new()
+        .prefix(&format!("{name}-"))
+        .tempdir_in(&staging_root)
+        .with_context(|| format!("creating a staging folder in {}", staging_root.display()))?;
+    let written = write(staging.path());
+    let swapped = written
+        .and_then(|w| swap_into_place(&staging.path().join(name), &dataset.join(name), &staging.path().join("replaced")).map(|()| w));
+    drop(staging);
+    // The staging folder too, when no other export is staged there.
+    let _ = std::fs::remove_dir(&staging_root);
+    swapped
 }
 
-fn remove_dir_if_present(dir: &Path) -> Result<()> {
-    match std::fs::remove_dir_all(dir) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e).with_context(|| format!("removing {}", dir.display())),
-        _ => Ok(()),
+/// Moves `new` to `target`, the folder there first moved to `aside` (and back on failure).
+fn swap_into_place(new: &Path, target: &Path, aside: &Path) -> Result<()> {
+    let had_old = target.exists();
+    if had_old {
+        std::fs::rename(target, aside).with_context(|| format!("moving the earlier export {} aside", target.display()))?;
     }
+    if let Err(e) = std::fs::rename(new, target) {
+        if had_old {
+            let _ = std::fs::rename(aside, target);
+        }
+        return Err(e).with_context(|| format!("moving the export from {} to {}", new.display(), target.display()));
+    }
+    Ok(())
+}
+
+/// Rewrites the finished dataset's manifest with `change` (an export made by its own
+/// command records what it wrote, as one made by the merge does).
+pub(crate) fn update_manifest(dataset: &Path, change: impl FnOnce(&mut manifest::Manifest)) -> Result<()> {
+    let mut m: manifest::Manifest = read_manifest(dataset)?;
+    change(&mut m);
+    let json = serde_json::to_vec_pretty(&m).context("serializing the manifest")?;
+    crate::io::fs::write_atomic(&dataset.join(MANIFEST_FILE), &json)
 }

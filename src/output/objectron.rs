@@ -6,7 +6,7 @@
 //! from the dataset's own files, so the export holds exactly what the labels and images hold.
 
 use super::manifest::{ObjectronSummary, SequenceInfo};
-use super::{read_manifest, refuse_existing, staged_export};
+use super::{read_manifest, refuse_existing, staged_export, update_manifest};
 use crate::config::ObjectronExportConfig;
 use crate::conventions::{mat4_from_rows, mat4_to_rows, Intrinsics, AR_PROJECTION_FAR, AR_PROJECTION_NEAR, BOX_VERTEX_SIGNS};
 use crate::formats::objectron::{
@@ -46,7 +46,9 @@ pub fn export_dataset(dataset: &Path, settings: &ObjectronExportConfig, overwrit
     let m: ManifestView = read_manifest(dataset)?;
     refuse_existing(dataset, OBJECTRON_DIR, "an Objectron export", overwrite)?;
     let categories = m.meshes.into_iter().map(|c| (c.id, c.category)).collect();
-    export(dataset, &m.sequences, &categories, settings)
+    let summary = export(dataset, &m.sequences, &categories, settings)?;
+    update_manifest(dataset, |m| m.objectron = Some(summary.clone()))?;
+    Ok(summary)
 }
 
 /// `categories`: mesh id → category. Staged, then moved into place over any earlier export.
@@ -112,10 +114,11 @@ fn write_export(
             }
             let relative = format!("{}/{}/{}", seq.scene, seq.sequence, labels.image.file);
             let features = frame_features(&labels, cam, image, mask, &relative);
-            let example = Example::from_features(features.clone());
+            let example = Example::from_features(features);
             writer.as_mut().expect("a shard is open").write(&example.encode_to_vec())?;
             if settings.sequence_examples {
-                frames.push(features);
+                // The same features (the image too) go on into the sequence's record.
+                frames.push(example.features.expect("made from features").feature);
             }
             summary.frames += 1;
         }

@@ -6,7 +6,7 @@
 //! mtime 0, uid and gid 0, no user or group names), so the same dataset gives the same bytes.
 
 use super::manifest::{SequenceInfo, WebDatasetSummary};
-use super::{read_manifest, refuse_existing, staged_export};
+use super::{read_manifest, refuse_existing, staged_export, update_manifest};
 use crate::config::WebDatasetConfig;
 use crate::io::layout::{frame_stem, sequence_dir, webdataset_key, webdataset_shard, FrameFiles, WEBDATASET_DIR};
 use anyhow::{bail, Context, Result};
@@ -25,7 +25,9 @@ struct ManifestView {
 pub fn export_dataset(dataset: &Path, settings: &WebDatasetConfig, overwrite: bool) -> Result<WebDatasetSummary> {
     let m: ManifestView = read_manifest(dataset)?;
     refuse_existing(dataset, WEBDATASET_DIR, "a WebDataset export", overwrite)?;
-    export(dataset, &m.sequences, settings)
+    let summary = export(dataset, &m.sequences, settings)?;
+    update_manifest(dataset, |m| m.webdataset = Some(summary.clone()))?;
+    Ok(summary)
 }
 
 /// Staged, then moved into place over any earlier export.

@@ -29,16 +29,22 @@ def main():
                 if not m.isfile() or m.mode != 0o644 or m.mtime != 0 or m.uid != 0 or m.gid != 0:
                     raise ValueError(f"{path}: {m.name}: mode {m.mode:o}, mtime {m.mtime}, uid {m.uid}, gid {m.gid}")
     manifest = json.load(open(os.path.join(dataset, "manifest.json")))
-    expected = [
-        f"{s['scene']}/{s['sequence']}/{i:06}" for s in manifest["sequences"] for i in range(s["frames"])
+    # Per frame in order: its key (dots in names made underscores, as README says) and folder.
+    frames = [
+        (f"{s['scene'].replace('.', '_')}/{s['sequence'].replace('.', '_')}/{i:06}", os.path.join(dataset, s["scene"], s["sequence"]), f"{i:06}")
+        for s in manifest["sequences"]
+        for i in range(s["frames"])
     ]
+    expected = [k for k, _, _ in frames]
     keys, per_shard, members = [], {}, 0
     for sample in wds.WebDataset(shards, shardshuffle=False):
         key = sample["__key__"]
         keys.append(key)
         shard = os.path.basename(sample["__url__"])
         per_shard[shard] = per_shard.get(shard, 0) + 1
-        folder, stem = os.path.split(os.path.join(dataset, key))
+        if len(keys) > len(frames) or frames[len(keys) - 1][0] != key:
+            raise ValueError(f"sample {len(keys) - 1} is {key}, the manifest's frame there {frames[len(keys) - 1][0] if len(keys) <= len(frames) else 'none'}")
+        _, folder, stem = frames[len(keys) - 1]
         files = {n[len(stem) + 1:] for n in os.listdir(folder) if n.startswith(stem + ".")}
         got = {k for k in sample if not k.startswith("__")}
         if got != files:
