@@ -198,7 +198,10 @@ enum Command {
     Bench {
         #[arg(long, default_value_t = 120)]
         frames: usize,
-        /// Mesh to use for the 3 objects (default: the bundled ~23k-triangle shoe).
+        /// Shoes per frame.
+        #[arg(long, default_value_t = 3)]
+        objects: usize,
+        /// Mesh to use for the objects (default: the bundled ~23k-triangle shoe).
         #[arg(long)]
         mesh: Option<PathBuf>,
         #[arg(long, default_value_t = 0)]
@@ -350,8 +353,8 @@ fn run(cli: Cli) -> Result<String> {
         Command::Preview { scene, config, out, frames, seed, compare_realism, environment } => {
             preview::command(&preview::PreviewOptions { scene, config, out, frames, seed, compare_realism, environment })?
         }
-        Command::Bench { frames, mesh, threads, config, check, model } => {
-            bench::command(&bench::BenchOptions { frames, mesh, threads, config, check, model })?
+        Command::Bench { frames, objects, mesh, threads, config, check, model } => {
+            bench::command(&bench::BenchOptions { frames, objects, mesh, threads, config, check, model })?
         }
         Command::MakeAssets { trajectory, start, step, frames, scene_dir, name, mesh_dir, scene_only } => {
             make_assets::command(&make_assets::MakeAssetsOptions {

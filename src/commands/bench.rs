@@ -7,12 +7,14 @@ use crate::check::{self, reference, CheckOptions};
 use crate::config::{Config, MeshEntry};
 use crate::plan::{self, load};
 use crate::products::mobilepose::DecoderConfig;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub struct BenchOptions {
     pub frames: usize,
+    /// Shoes per frame (placement may fit fewer on the scene's planes: see the labelled count).
+    pub objects: usize,
     pub mesh: Option<PathBuf>,
     pub threads: usize,
     /// TOML config; `None`: the bundled defaults.
@@ -42,8 +44,9 @@ pub fn run(opts: &BenchOptions) -> Result<(Summary, usize, tempfile::TempDir)> {
     if let Some(mesh) = &opts.mesh {
         config.meshes = vec![MeshEntry { path: mesh.clone(), weight: 1.0, overrides: Default::default() }];
     }
-    config.sequences.objects = [3, 3];
+    config.sequences.objects = [opts.objects, opts.objects];
     config.threads = opts.threads;
+    config.validate().context("bench --objects")?;
     let out = tempfile::Builder::new().prefix("arsynth-bench").tempdir()?;
     let inputs = load::inputs(&config)?;
     // As many sequences of the first scene as the frame count needs.
