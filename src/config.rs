@@ -2,6 +2,7 @@
 //! runs the bundled procedural scene and shoe. README.md documents each field.
 
 use crate::conventions::{Axis, MAX_OBJECTS_PER_FRAME};
+use crate::io::fs::absolute_path;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -66,7 +67,7 @@ impl MeshEntry {
     pub fn files(&self) -> Result<Vec<PathBuf>> {
         let text = self.path.to_string_lossy();
         // A path that exists is taken as it is, even with glob characters in its name.
-        let found: Vec<PathBuf> = if !self.path.exists() && text.contains(['*', '?', '[']) {
+        let found: Vec<PathBuf> = if !self.path.exists() && crate::io::fs::is_glob(&text) {
             let paths = glob::glob(&text).with_context(|| format!("[[meshes]] path {text:?} is not a valid glob"))?;
             let mut found = Vec::new();
             for p in paths {
@@ -521,8 +522,8 @@ impl Config {
             if !in_file {
                 *p = locate_bundled(p);
             } else if p.is_relative() {
-                let pattern = !base.join(&*p).exists() && p.to_string_lossy().contains(['*', '?', '[']);
-                *p = if pattern { glob_below(base, p) } else { absolute(&base.join(&*p)) };
+                let pattern = !base.join(&*p).exists() && crate::io::fs::is_glob(&p.to_string_lossy());
+                *p = if pattern { glob_below(base, p) } else { absolute_path(&base.join(&*p)) };
             }
         };
         for s in &mut config.scenes {
@@ -686,13 +687,13 @@ fn validate_camera_and_materials(c: &CameraConfig, m: &MaterialConfig) -> Result
 /// Bundled assets live beside Cargo.toml; a user may run the binary from elsewhere.
 fn locate_bundled(rel: &Path) -> PathBuf {
     if rel.exists() {
-        return absolute(rel);
+        return absolute_path(rel);
     }
     let in_tree = Path::new(env!("CARGO_MANIFEST_DIR")).join(rel);
     if in_tree.exists() {
         in_tree
     } else {
-        absolute(rel)
+        absolute_path(rel)
     }
 }
 
@@ -700,7 +701,7 @@ fn locate_bundled(rel: &Path) -> PathBuf {
 /// `base`, and `base` escaped (a `[` in a folder's name is a name, not a class).
 fn glob_below(base: &Path, pattern: &Path) -> PathBuf {
     use std::path::Component;
-    let mut folder = absolute(base);
+    let mut folder = absolute_path(base);
     let mut rest = PathBuf::new();
     for c in pattern.components() {
         match c {
@@ -712,24 +713,6 @@ fn glob_below(base: &Path, pattern: &Path) -> PathBuf {
         }
     }
     PathBuf::from(glob::Pattern::escape(&folder.to_string_lossy())).join(rest)
-}
-
-/// `p` from the current folder with `.` and `..` taken out lexically (links are not
-/// resolved: a linked folder keeps the name it was given, and mesh ids come from names).
-fn absolute(p: &Path) -> PathBuf {
-    use std::path::Component;
-    let whole = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
-    let mut out = PathBuf::new();
-    for c in whole.components() {
-        match c {
-            Component::CurDir => {}
-            Component::ParentDir => {
-                out.pop();
-            }
-            c => out.push(c),
-        }
-    }
-    out
 }
 
 #[cfg(test)]

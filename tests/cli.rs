@@ -11,7 +11,7 @@ fn generate_on_bundled_defaults_writes_a_complete_dataset() {
     assert_ok(&r);
     let stdout = String::from_utf8_lossy(&r.stdout);
     assert!(stdout.contains("frames/s") && stdout.contains("adapter"), "{stdout}");
-    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let manifest = json(&out.join("manifest.json"));
     let frames = manifest["counts"]["frames"].as_u64().unwrap();
     assert_eq!(frames, 48, "2 sequences × 24 frames by default");
     for ext in ["rgb.jpg", "mask.png", "nocs.exr", "depth.exr", "labels.json"] {
@@ -78,7 +78,7 @@ fn a_dataset_holds_no_absolute_path_and_works_where_it_is_moved() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("made-here");
     generate(dir.path(), &config_text("seed = 8\n[sequences]\nper_scene = 2\nframes = 2\n"), &out, &[]);
-    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let manifest = json(&out.join("manifest.json"));
     let root = std::path::PathBuf::from(manifest["input_root"].as_str().unwrap());
     let mut found = vec![];
     absolute_paths(&manifest, "manifest", &mut found);

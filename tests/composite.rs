@@ -32,10 +32,6 @@ fn composite(dir: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
     arsynth(&args)
 }
 
-fn json(path: &Path) -> Value {
-    serde_json::from_slice(&std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))).unwrap()
-}
-
 /// Bilinear alpha at cut-out point (x, y), pixel centres at i + 0.5, transparent outside.
 fn alpha(img: &RgbaImage, x: f64, y: f64) -> f64 {
     let (fx, fy) = (x - 0.5, y - 0.5);

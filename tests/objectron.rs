@@ -78,7 +78,7 @@ fn export_round_trips_through_python_protobuf_and_tfrecord() {
         shards("sequence_examples"),
         ["records-00000-of-00003.tfrecord", "records-00001-of-00003.tfrecord", "records-00002-of-00003.tfrecord"]
     );
-    let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let manifest = json(&out.join("manifest.json"));
     assert_eq!(manifest["objectron"]["frames"], 21);
     assert_eq!(manifest["objectron"]["sequence_records"].as_array().unwrap().len(), 3);
     check_sequence_examples(&parsed, &labels);
@@ -116,7 +116,7 @@ fn export_round_trips_through_python_protobuf_and_tfrecord() {
         "{names:?}"
     );
     assert!(!out.join(".arsynth/staging").exists(), "the staging folder is gone");
-    let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let manifest = json(&out.join("manifest.json"));
     assert_eq!(manifest["objectron"]["tfrecords"], serde_json::json!(["objectron/tfrecords/records-00000-of-00001.tfrecord"]));
 }
 

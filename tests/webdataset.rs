@@ -34,7 +34,7 @@ fn shards_read_by_webdataset_hold_every_frame_file_and_are_deterministic() {
     assert_eq!(said["samples"], 9);
     assert_eq!(said["members"], 9 * 8, "rgb, mask, nocs, depth, labels and three MobilePose targets per frame");
     assert_eq!(said["per_shard"], serde_json::json!({"shard-000000.tar": 4, "shard-000001.tar": 4, "shard-000002.tar": 1}));
-    let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let manifest = json(&out.join("manifest.json"));
     assert_eq!(manifest["webdataset"]["samples"], 9);
 
     // Another run of the same config, on one encoder thread: the same shards, byte for byte.
@@ -53,7 +53,7 @@ fn shards_read_by_webdataset_hold_every_frame_file_and_are_deterministic() {
     assert_ok(&arsynth(&["export-webdataset", dataset, "--overwrite"]));
     let names: Vec<String> = tars(&out).into_iter().map(|(n, _)| n).collect();
     assert_eq!(names, ["shard-000000.tar"]);
-    let manifest: Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let manifest = json(&out.join("manifest.json"));
     assert_eq!(
         manifest["webdataset"]["shards"],
         serde_json::json!(["webdataset/shard-000000.tar"]),

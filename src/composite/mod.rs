@@ -235,9 +235,9 @@ pub fn prepare(
 ) -> Result<CompositeJob> {
     config.validate()?;
     // Absolute: the manifest records the roots, the labels their files relative to them.
-    let absolute = |p: &Path| std::path::absolute(p).with_context(|| format!("finding {}", p.display()));
-    let (cutouts_root, backgrounds_root) = (&absolute(cutouts_root)?, &absolute(backgrounds_root)?);
-    let distractors_root = distractors_root.map(absolute).transpose()?;
+    let absolute = crate::io::fs::absolute_path;
+    let (cutouts_root, backgrounds_root) = (&absolute(cutouts_root), &absolute(backgrounds_root));
+    let distractors_root = distractors_root.map(absolute);
     let distractors_root = distractors_root.as_deref();
     let (filter, cats, default) = (&config.filter, &config.categories, &config.default_category);
     let (cutouts, mut rejected, mut cached) = inputs::load_cutouts(dataset, "cutouts", cutouts_root, filter, cats, default)

@@ -100,13 +100,36 @@ pub fn portable_message(root: &Path, text: &str) -> String {
     out
 }
 
+/// Whether `text` (a path as written) has glob wildcards in it.
+pub fn is_glob(text: &str) -> bool {
+    text.contains(['*', '?', '['])
+}
+
+/// `p` from the current folder with `.` and `..` taken out lexically (links are not
+/// resolved: a linked folder keeps the name it was given, and mesh ids come from names); as
+/// it is if the current folder cannot be found.
+pub fn absolute_path(p: &Path) -> PathBuf {
+    use std::path::Component;
+    let whole = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    let mut out = PathBuf::new();
+    for c in whole.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir => {
+                out.pop();
+            }
+            c => out.push(c),
+        }
+    }
+    out
+}
+
 /// The deepest folder that holds every one of `paths` (absolute), reading a glob pattern only
 /// up to its first component with a wildcard; `/` when they share nothing else.
 pub fn common_folder<'a>(paths: impl IntoIterator<Item = &'a Path>) -> PathBuf {
     let mut common: Option<Vec<std::path::Component>> = None;
     for p in paths {
-        let literal: Vec<std::path::Component> =
-            p.components().take_while(|c| !c.as_os_str().to_string_lossy().contains(['*', '?', '['])).collect();
+        let literal: Vec<std::path::Component> = p.components().take_while(|c| !is_glob(&c.as_os_str().to_string_lossy())).collect();
         common = Some(match common {
             None => literal,
             Some(c) => c.into_iter().zip(literal).take_while(|(a, b)| a == b).map(|(a, _)| a).collect(),
