@@ -363,6 +363,9 @@ pub struct OutputConfig {
     /// Also a WebDataset export (tar shards of whole samples), when set.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub webdataset: Option<WebDatasetConfig>,
+    /// Also a BOP export (BOP-scenewise layout, models, masks drawn alone), when true.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub bop: bool,
 }
 
 /// Heatmap σ of the MobilePose training targets.
@@ -496,6 +499,7 @@ impl Default for OutputConfig {
             mobilepose: MobilePoseTargetConfig::default(),
             objectron: ObjectronExportConfig::default(),
             webdataset: None,
+            bop: false,
         }
     }
 }
@@ -616,6 +620,9 @@ impl Config {
         }
         if self.output.webdataset.as_ref().is_some_and(|w| w.shard_frames == 0) {
             bail!("output.webdataset.shard_frames must be at least 1");
+        }
+        if self.output.bop && p.size == SizeSource::Prior {
+            bail!("output.bop needs placement.size = \"mesh\": BOP poses are rigid, one model per object id, and prior sizes scale each instance");
         }
         if self.output.objectron.shard_frames == 0 {
             bail!("output.objectron.shard_frames must be at least 1");

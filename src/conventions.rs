@@ -213,6 +213,15 @@ pub fn mat3_from_rows(rows: &[[f64; 3]; 3]) -> DMat3 {
     DMat3::from_cols_array_2d(rows).transpose()
 }
 
+/// OpenCV's camera axes (x right, y down, z forward: BOP, COLMAP) from arsynth's (x right,
+/// y up, looking down −z): y and z flipped.
+pub const OPENCV_FROM_CAMERA: DMat3 = DMat3::from_cols(DVec3::X, DVec3::NEG_Y, DVec3::NEG_Z);
+
+/// A BOP model's frame from the canonical object frame: BOP puts the upright object's up on
+/// +z (canonical +y), so canonical (x, y, z) is BOP (x, −z, y); the origin, the box centre,
+/// is the same.
+pub const BOP_MODEL_FROM_CANONICAL: DMat3 = DMat3::from_cols(DVec3::X, DVec3::Z, DVec3::NEG_Y);
+
 /// The nearest exactly rigid transform to an almost rigid `m` (rotation part replaced by
 /// its nearest rotation, via SVD). AR logs store poses to a few decimals, so their
 /// rotations are orthonormal only to ~1e-6; labels derived from them must be exact.
@@ -295,6 +304,19 @@ pub const MAX_OBJECTS_PER_FRAME: usize = 32;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn opencv_and_bop_model_axes() {
+        // In front of arsynth's camera and above its centre: OpenCV's z > 0 and y < 0.
+        let p = OPENCV_FROM_CAMERA * DVec3::new(0.1, 0.2, -1.0);
+        assert_eq!(p, DVec3::new(0.1, -0.2, 1.0));
+        assert_eq!(OPENCV_FROM_CAMERA.determinant(), 1.0);
+        // The canonical up (+y) is BOP's +z; the toe (+z) is BOP's −y; a rotation.
+        assert_eq!(BOP_MODEL_FROM_CANONICAL * DVec3::Y, DVec3::Z);
+        assert_eq!(BOP_MODEL_FROM_CANONICAL * DVec3::Z, DVec3::NEG_Y);
+        assert_eq!(BOP_MODEL_FROM_CANONICAL * DVec3::X, DVec3::X);
+        assert_eq!(BOP_MODEL_FROM_CANONICAL.determinant(), 1.0);
+    }
 
     #[test]
     fn orthonormalized_is_exactly_rigid_and_close() {

@@ -3,7 +3,7 @@
 #![warn(clippy::too_many_lines)]
 
 use anyhow::Result;
-use arsynth::commands::{bench, generate, inspect, make_assets, merge, objectron, preview, webdataset};
+use arsynth::commands::{bench, bop, generate, inspect, make_assets, merge, objectron, preview, webdataset};
 use arsynth::config::TargetsKind;
 use arsynth::{check, composite, scene};
 use clap::{Parser, Subcommand};
@@ -41,6 +41,9 @@ enum Command {
         /// Also export Objectron annotations and TFRecords (sets `output.objectron.export`).
         #[arg(long)]
         objectron: bool,
+        /// Also export the dataset in the BOP-scenewise layout (sets `output.bop`).
+        #[arg(long)]
+        bop: bool,
         #[command(flatten)]
         batch: BatchArgs,
     },
@@ -89,6 +92,15 @@ enum Command {
         /// Frames (samples) per tar shard.
         #[arg(long, default_value_t = 1000)]
         shard_frames: usize,
+        /// Replace an export the dataset already holds.
+        #[arg(long)]
+        overwrite: bool,
+    },
+    /// Write a finished dataset in the BOP-scenewise layout (models in mm, poses in OpenCV
+    /// camera axes, depth, full and visible masks, COCO), into DATASET/bop/.
+    ExportBop {
+        /// Dataset folder written by `generate`.
+        dataset: PathBuf,
         /// Replace an export the dataset already holds.
         #[arg(long)]
         overwrite: bool,
@@ -289,6 +301,7 @@ fn run_format(command: Command) -> Result<String> {
             let settings = arsynth::config::WebDatasetConfig { shard_frames };
             webdataset::export_command(&webdataset::ExportOptions { dataset, settings, overwrite })
         }
+        Command::ExportBop { dataset, overwrite } => bop::export_command(&bop::ExportOptions { dataset, overwrite }),
         _ => unreachable!("run_format is called with the format commands"),
     }
 }
@@ -296,7 +309,7 @@ fn run_format(command: Command) -> Result<String> {
 /// Dispatches to the command; what it returns is printed on stdout.
 fn run(cli: Cli) -> Result<String> {
     Ok(match cli.command {
-        Command::Generate { config, out, seed, threads, quiet, targets, objectron, batch } => {
+        Command::Generate { config, out, seed, threads, quiet, targets, objectron, bop, batch } => {
             let BatchArgs { shard, shards, dry_run, overwrite } = batch;
             generate::command(&generate::GenerateOptions {
                 config,
@@ -305,6 +318,7 @@ fn run(cli: Cli) -> Result<String> {
                 threads,
                 targets,
                 objectron,
+                bop,
                 progress: !quiet,
                 shard,
                 shards,
@@ -312,9 +326,10 @@ fn run(cli: Cli) -> Result<String> {
                 overwrite,
             })?
         }
-        command @ (Command::ImportObjectron { .. } | Command::ExportObjectron { .. } | Command::ExportWebdataset { .. }) => {
-            run_format(command)?
-        }
+        command @ (Command::ImportObjectron { .. }
+        | Command::ExportObjectron { .. }
+        | Command::ExportWebdataset { .. }
+        | Command::ExportBop { .. }) => run_format(command)?,
         Command::Check { dataset, model, report, min_pixels, heatmap_threshold, local_max_distance, threads, quiet } => {
             let progress = !quiet;
             check::command(&check::CommandOptions {

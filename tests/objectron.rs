@@ -53,10 +53,12 @@ fn export_round_trips_through_python_protobuf_and_tfrecord() {
     require_python("google.protobuf, grpc_tools, tfrecord, numpy", PIP);
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let cfg = config_text(
-        "seed = 5\n[sequences]\nper_scene = 3\nframes = 7\nobjects = [2, 3]\n[output.objectron]\nshard_frames = 8\nsequence_examples = true",
-    );
+    let cfg = config_text(&format!(
+        "seed = 5\n[sequences]\nper_scene = 3\nframes = 7\nstride = 4\nobjects = [8, 10]\n{CROWDED}\
+         [output.objectron]\nshard_frames = 8\nsequence_examples = true"
+    ));
     generate(dir.path(), &cfg, &out, &["--objectron"]);
+    assert_occluded_and_truncated(&out);
     let parsed_dir = dir.path().join("parsed");
     python(&tool("read_export.py"), &[out.to_str().unwrap(), parsed_dir.to_str().unwrap(), "--proto-dir", protos.to_str().unwrap()]);
     let parsed: Value = serde_json::from_str(&std::fs::read_to_string(parsed_dir.join("parsed.json")).unwrap()).unwrap();

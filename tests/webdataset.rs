@@ -22,20 +22,19 @@ fn shards_read_by_webdataset_hold_every_frame_file_and_are_deterministic() {
     require_python("webdataset", PIP);
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let cfg = config_text("seed = 6\n[sequences]\nper_scene = 3\nframes = 3\nobjects = [2, 3]\n[output.webdataset]\nshard_frames = 4");
+    let cfg = config_text(&format!(
+        "seed = 11\n[sequences]\nper_scene = 3\nframes = 4\nstride = 4\nobjects = [8, 10]\n{CROWDED}[output.webdataset]\nshard_frames = 4"
+    ));
     generate(dir.path(), &cfg, &out, &["--targets", "mobilepose"]);
-    // Objects cut by the image edge are in it (the bundled floor's camera rarely puts one shoe
-    // in front of another: occlusion is tested where it is planted, tests/visibility.rs).
-    let objects: Vec<Value> = frames(&out).iter().flat_map(|f| f.labels["objects"].as_array().unwrap().clone()).collect();
-    assert!(objects.iter().any(|o| o["truncated"] == true), "some object is truncated");
+    assert_occluded_and_truncated(&out);
 
     let tool = root().join("tools/webdataset/read_shards.py");
     let said: Value = serde_json::from_str(python(&tool, &[out.to_str().unwrap()]).trim()).unwrap();
-    assert_eq!(said["samples"], 9);
-    assert_eq!(said["members"], 9 * 8, "rgb, mask, nocs, depth, labels and three MobilePose targets per frame");
-    assert_eq!(said["per_shard"], serde_json::json!({"shard-000000.tar": 4, "shard-000001.tar": 4, "shard-000002.tar": 1}));
+    assert_eq!(said["samples"], 12);
+    assert_eq!(said["members"], 12 * 8, "rgb, mask, nocs, depth, labels and three MobilePose targets per frame");
+    assert_eq!(said["per_shard"], serde_json::json!({"shard-000000.tar": 4, "shard-000001.tar": 4, "shard-000002.tar": 4}));
     let manifest = json(&out.join("manifest.json"));
-    assert_eq!(manifest["webdataset"]["samples"], 9);
+    assert_eq!(manifest["webdataset"]["samples"], 12);
 
     // Another run of the same config, on one encoder thread: the same shards, byte for byte.
     let again = dir.path().join("again");

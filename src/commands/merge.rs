@@ -10,7 +10,7 @@ use crate::io::fs::write_atomic;
 use crate::io::journal::{read_all, Ledger, GENERATE_KIND as GENERATE};
 use crate::io::layout::MANIFEST_FILE;
 use crate::output::manifest::{Manifest, RunInputs, SequenceUnit};
-use crate::output::{objectron, webdataset};
+use crate::output::{bop, objectron, webdataset};
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
@@ -66,6 +66,11 @@ pub fn merge_generate(dataset: &Path, hashes: bool) -> Result<String> {
         let s = webdataset::export(dataset, &manifest.sequences, &settings)
             .with_context(|| format!("WebDataset export into {}; {MANIFEST_FILE} was not written", dataset.display()))?;
         manifest.webdataset = Some(s);
+    }
+    if manifest.config.output.bop {
+        let s = bop::export(dataset, &manifest)
+            .with_context(|| format!("BOP export into {}; {MANIFEST_FILE} was not written", dataset.display()))?;
+        manifest.bop = Some(s);
     }
     let json = serde_json::to_vec_pretty(&manifest).context("serializing the manifest")?;
     write_atomic(&dataset.join(MANIFEST_FILE), &json)?;

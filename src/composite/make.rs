@@ -3,7 +3,8 @@
 //! blending mode, every file written atomically (labels last) and recorded for the journal.
 
 use super::layout::{self, BackgroundCrop, Coverage, Paste};
-use super::{blend, coco, inputs, output_labels, CompositeJob, CompositeLabels, DistractorRecord, ObjectRecord};
+use super::{blend, inputs, output_labels, CompositeJob, CompositeLabels, DistractorRecord, ObjectRecord};
+use crate::formats::coco;
 use crate::io::codec::{encode_grey8, encode_mask, encode_rgb};
 use crate::io::fs::portable_path;
 use crate::io::fs::write_atomic;

@@ -4,7 +4,8 @@
 
 use super::inputs::Rejected;
 use super::run::{FragmentComposite, UnitCounts};
-use super::{coco, config::CompositeConfig, KIND};
+use super::{config::CompositeConfig, KIND};
+use crate::formats::coco;
 use crate::io::fs::write_atomic;
 use crate::io::journal::Ledger;
 use crate::io::layout::{COCO_FILE, MANIFEST_FILE, REJECTED_FILE};

@@ -11,7 +11,6 @@
 
 pub mod blend;
 mod cache;
-pub mod coco;
 pub mod config;
 pub mod inputs;
 pub mod layout;

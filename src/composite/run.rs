@@ -3,9 +3,9 @@
 //! and annotations without ids) is written and the unit goes into the journal. `merge`
 //! numbers the fragments' images and annotations in unit order.
 
-use super::coco;
 use super::make::{make_annotated, Annotated, Cache, Made};
 use super::{CompositeJob, Summary, KIND};
+use crate::formats::coco;
 use crate::io::fs::write_atomic;
 use crate::io::journal::{FileRecord, Header, Journal, UnitRecord, STATE_DIR};
 use crate::signals::{StopFlag, Stopped};

@@ -9,6 +9,9 @@
 //! <dataset>/objectron/tfrecords/records-SSSSS-of-NNNNN.tfrecord
 //! <dataset>/objectron/sequences/records-SSSSS-of-NNNNN.tfrecord   (SequenceExamples, an option)
 //! <dataset>/webdataset/shard-NNNNNN.tar     <key>.rgb.jpg, <key>.mask.png, … per frame
+//! <dataset>/bop/camera.json, dataset_info.json, models/models_info.json, models/obj_OOOOOO.ply
+//! <dataset>/bop/train_pbr/<scene id>/scene_camera.json, scene_gt.json, scene_gt_info.json,
+//!     scene_gt_coco.json, rgb/IIIIII.jpg, depth/IIIIII.png, mask/IIIIII_GGGGGG.png, mask_visib/…
 //! <composites>/<index>.<blend>.rgb.jpg, <index>.mask.png, <index>.semantic.png, <index>.labels.json,
 //!              coco.json, rejected.json, manifest.json
 //! ```
@@ -132,6 +135,32 @@ pub fn webdataset_shard(shard: usize) -> String {
 /// dot made an underscore (WebDataset takes a member's key up to its name's first dot).
 pub fn webdataset_key(scene: &str, sequence: &str, index: usize) -> String {
     format!("{}/{}/{}", scene.replace('.', "_"), sequence.replace('.', "_"), frame_stem(index))
+}
+
+/// Folder of the BOP export (a BOP dataset root), relative to the dataset.
+pub const BOP_DIR: &str = "bop";
+
+/// The BOP split arsynth's scenes go in: BlenderProc's name for rendered training images.
+pub const BOP_SPLIT: &str = "train_pbr";
+
+/// The BOP export's model of object `obj_id`, relative to the BOP root.
+pub fn bop_model(obj_id: u32) -> String {
+    format!("models/obj_{obj_id:06}.ply")
+}
+
+/// The folder of BOP scene `scene_id`, relative to the BOP root.
+pub fn bop_scene(scene_id: usize) -> String {
+    format!("{BOP_SPLIT}/{scene_id:06}")
+}
+
+/// An image's file name in a BOP scene's `rgb/` or `depth/` folder.
+pub fn bop_image(image_id: usize, extension: &str) -> String {
+    format!("{image_id:06}.{extension}")
+}
+
+/// A ground-truth instance's file name in a BOP scene's `mask/` or `mask_visib/` folder.
+pub fn bop_mask(image_id: usize, gt_id: usize) -> String {
+    format!("{image_id:06}_{gt_id:06}.png")
 }
 
 /// Where exports are written before they replace the dataset's (nothing half-written is left

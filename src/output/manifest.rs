@@ -36,6 +36,26 @@ pub struct Manifest {
     /// What the WebDataset export wrote (`output.webdataset`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub webdataset: Option<WebDatasetSummary>,
+    /// What the BOP export wrote (`output.bop`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bop: Option<BopSummary>,
+}
+
+/// What the BOP export wrote: scenes (one per sequence), images, ground-truth instances, the
+/// models (relative to the dataset), depth pixels too far for its 16 bits (written as 0), mask
+/// pixels the silhouettes drawn alone lacked (0 when the adapter is the one that drew the
+/// frames; a few along edges from another), and the adapter that drew the silhouettes.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct BopSummary {
+    pub scenes: usize,
+    pub images: usize,
+    pub instances: usize,
+    pub models: Vec<String>,
+    pub depth_beyond_range: u64,
+    pub silhouette_pixels_added: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adapter: Option<AdapterReport>,
 }
 
 /// What the WebDataset export wrote: samples (frames) and shards (relative to the dataset).
@@ -211,6 +231,7 @@ impl Manifest {
             warnings,
             objectron: None,
             webdataset: None,
+            bop: None,
         };
         manifest.portable()
     }

@@ -1,8 +1,9 @@
 //! Writers: a frame's files ([`frame_writer`]), the dataset's `manifest.json` written last
 //! ([`manifest`]), and the exports read back from the written dataset ([`objectron`],
-//! [`webdataset`]), each staged and moved into place whole. Names come from `io::layout`,
+//! [`webdataset`], [`bop`]), each staged and moved into place whole. Names come from `io::layout`,
 //! encodings from `io::codec`.
 
+pub mod bop;
 pub mod frame_writer;
 pub mod manifest;
 pub mod objectron;

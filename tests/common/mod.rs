@@ -50,6 +50,18 @@ pub fn config_text(extra: &str) -> String {
     text
 }
 
+/// Placement that crowds shoes on the floor (no margin, aimed near the image centre): the
+/// bundled camera sees the floor from above, so apart they rarely hide each other. With a long
+/// `sequences.stride` the camera's motion also takes some past the image edge.
+pub const CROWDED: &str = "[placement]\nmargin_m = 0.0\ntarget_region = 0.6\nmin_visible_fraction = 0.5\n";
+
+/// Asserts that a dataset holds objects partly hidden by others and objects cut by the edge.
+pub fn assert_occluded_and_truncated(out: &Path) {
+    let objects: Vec<Value> = frames(out).iter().flat_map(|f| f.labels["objects"].as_array().unwrap().clone()).collect();
+    assert!(objects.iter().any(|o| f(&o["visibility"]) < 0.99), "some object is partly hidden");
+    assert!(objects.iter().any(|o| o["truncated"] == true), "some object is cut by the image edge");
+}
+
 pub fn write(path: &Path, text: &str) {
     if let Some(d) = path.parent() {
         std::fs::create_dir_all(d).unwrap();

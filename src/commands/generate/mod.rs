@@ -38,6 +38,8 @@ pub struct GenerateOptions {
     pub targets: Option<TargetsKind>,
     /// Also write the Objectron export.
     pub objectron: bool,
+    /// Also write the BOP export.
+    pub bop: bool,
     pub progress: bool,
     /// This process's shard; `None`: from the environment, else the whole dataset.
     pub shard: Option<Shard>,
@@ -58,6 +60,9 @@ impl GenerateOptions {
         }
         if self.objectron {
             config.output.objectron.export = true;
+        }
+        if self.bop {
+            config.output.bop = true;
         }
         if let Some(s) = self.seed {
             config.seed = s;

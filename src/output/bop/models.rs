@@ -1,0 +1,193 @@
+//! The BOP export's object models: the dataset's meshes loaded again as `generate` loaded them,
+//! written as binary PLY in millimetres in BOP's model frame (z up, origin at the box centre),
+//! with vertex normals and vertex colours, and their `models_info.json` entries.
+
+use crate::assets::{load_mesh_with, MeshAsset};
+use crate::color::{linear_to_srgb, srgb_to_linear};
+use crate::config::Config;
+use crate::conventions::BOP_MODEL_FROM_CANONICAL;
+use crate::output::manifest::MeshInfo;
+use anyhow::{bail, Context, Result};
+use glam::{DVec3, Vec3};
+use serde::Serialize;
+use std::path::Path;
+
+/// The meshes `infos` lists (a manifest's), from the files under `input_root` with the
+/// settings of the config entry that named each; one whose canonical box no longer matches
+/// what the dataset recorded (the file or its settings changed) is refused.
+pub fn load_meshes(config: &Config, input_root: &Path, infos: &[MeshInfo]) -> Result<Vec<MeshAsset>> {
+    let mut rooted = config.clone();
+    for m in &mut rooted.meshes {
+        m.path = crate::io::fs::absolute_path(&input_root.join(&m.path));
+    }
+    let entries = rooted.mesh_files()?;
+    infos
+        .iter()
+        .map(|info| {
+            let path = crate::io::fs::absolute_path(&input_root.join(&info.path));
+            let entry = entries
+                .iter()
+                .find(|e| e.path == path)
+                .with_context(|| format!("mesh {:?}: {} is not among the config's meshes any more", info.id, path.display()))?;
+            let mut mesh = load_mesh_with(&path, &entry.overrides, false)?;
+            mesh.id = info.id.clone();
+            let recorded = DVec3::from_array(info.box_size);
+            if (mesh.box_size - recorded).abs().max_element() > 1e-9 * recorded.max_element().max(1.0) {
+                bail!(
+                    "mesh {:?} ({}) changed since the dataset was made: its box is {:?} m, the dataset recorded {:?} m",
+                    info.id,
+                    path.display(),
+                    mesh.box_size.to_array(),
+                    info.box_size
+                );
+            }
+            Ok(mesh)
+        })
+        .collect()
+}
+
+/// A model's `models_info.json` entry: millimetres in the model frame.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ModelInfo {
+    /// The largest distance between two of its vertices.
+    pub diameter: f64,
+    pub min_x: f64,
+    pub min_y: f64,
+    pub min_z: f64,
+    pub size_x: f64,
+    pub size_y: f64,
+    pub size_z: f64,
+}
+
+/// A model's vertices (position mm, normal, sRGB colour) and triangles, as the PLY holds them.
+pub struct Model {
+    pub positions: Vec<Vec3>,
+    pub normals: Vec<Vec3>,
+    pub colors: Vec<[u8; 3]>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// `mesh` in BOP's model frame and millimetres, coloured by its default material's base colour
+/// (the base-colour texture sampled at each vertex's UV, times the factor).
+pub fn model_of(mesh: &MeshAsset) -> Result<Model> {
+    let rotation = BOP_MODEL_FROM_CANONICAL.as_mat3();
+    let mut textures: Vec<Option<Vec<u8>>> = vec![None; mesh.textures.len()];
+    let mut model = Model { positions: Vec::new(), normals: Vec::new(), colors: Vec::new(), triangles: Vec::new() };
+    for prim in &mesh.primitives {
+        let material = &mesh.materials[prim.material];
+        let texture = match material.base_color_texture {
+            Some(t) => {
+                if textures[t].is_none() {
+                    textures[t] = Some(mesh.textures[t].rgba().with_context(|| format!("mesh {:?}: its model's colours", mesh.id))?);
+                }
+                Some((&mesh.textures[t], textures[t].as_deref().unwrap_or_default()))
+            }
+            None => None,
+        };
+        let base = (model.positions.len()) as u32;
+        for v in &prim.vertices {
+            model.positions.push(rotation * Vec3::from_array(v.position) * 1000.0);
+            model.normals.push((rotation * Vec3::from_array(v.normal)).normalize_or_zero());
+            let texel = texture.map(|(t, rgba)| {
+                let (x, y) = (texel_index(v.uv[0], t.width), texel_index(v.uv[1], t.height));
+                let i = 4 * (y * t.width as usize + x);
+                let channel = |c: usize| if t.srgb { srgb_to_linear(rgba[i + c]) } else { rgba[i + c] as f32 / 255.0 };
+                [channel(0), channel(1), channel(2)]
+            });
+            let [r, g, b] = texel.unwrap_or([1.0; 3]);
+            let f = material.base_color_factor;
+            model.colors.push([linear_to_srgb(r * f[0]), linear_to_srgb(g * f[1]), linear_to_srgb(b * f[2])]);
+        }
+        model.triangles.extend(prim.indices.chunks_exact(3).map(|t| [base + t[0], base + t[1], base + t[2]]));
+    }
+    if model.triangles.is_empty() {
+        bail!("mesh {:?} has no triangles to write as a BOP model", mesh.id);
+    }
+    Ok(model)
+}
+
+/// The texel a UV coordinate falls in, the texture repeated (glTF's default wrap).
+fn texel_index(uv: f32, size: u32) -> usize {
+    let wrapped = uv - uv.floor();
+    ((wrapped * size as f32) as usize).min(size as usize - 1)
+}
+
+impl Model {
+    /// Its `models_info.json` entry, from the vertices as written (f32 millimetres).
+    pub fn info(&self) -> Result<ModelInfo> {
+        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        for p in &self.positions {
+            (lo, hi) = (lo.min(*p), hi.max(*p));
+        }
+        // The farthest pair of vertices lies on the convex hull.
+        let points: Vec<glam_hull::Vec3A> = self.positions.iter().map(|p| glam_hull::Vec3A::from_array(p.to_array())).collect();
+        let hull =
+            quickhull::ConvexTriangleMesh::try_from_points(&points, None).map_err(|e| anyhow::anyhow!("convex hull of a model: {e:?}"))?;
+        let corners: Vec<DVec3> = hull.vertices().iter().map(|v| DVec3::new(v.x as f64, v.y as f64, v.z as f64)).collect();
+        let mut diameter: f64 = 0.0;
+        for (i, a) in corners.iter().enumerate() {
+            for b in &corners[i + 1..] {
+                diameter = diameter.max(a.distance(*b));
+            }
+        }
+        let (lo, size) = (lo.as_dvec3(), (hi - lo).as_dvec3());
+        Ok(ModelInfo { diameter, min_x: lo.x, min_y: lo.y, min_z: lo.z, size_x: size.x, size_y: size.y, size_z: size.z })
+    }
+
+    /// Binary little-endian PLY: float x y z nx ny nz, uchar red green blue; triangles as
+    /// `list uchar int vertex_indices` (what the BOP toolkit's `load_ply` reads).
+    pub fn ply(&self, comment: &str) -> Vec<u8> {
+        let header = format!(
+            "ply\nformat binary_little_endian 1.0\ncomment {comment}\nelement vertex {}\nproperty float x\nproperty float y\n\
+             property float z\nproperty float nx\nproperty float ny\nproperty float nz\nproperty uchar red\n\
+             property uchar green\nproperty uchar blue\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+            self.positions.len(),
+            self.triangles.len()
+        );
+        let mut out = header.into_bytes();
+        out.reserve(self.positions.len() * 27 + self.triangles.len() * 13);
+        for ((p, n), c) in self.positions.iter().zip(&self.normals).zip(&self.colors) {
+            for v in p.to_array().iter().chain(&n.to_array()) {
+                out.extend_from_slice(&v.to_le_bytes());
+            }
+            out.extend_from_slice(c);
+        }
+        for t in &self.triangles {
+            out.push(3);
+            for i in t {
+                out.extend_from_slice(&(*i as i32).to_le_bytes());
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_model_is_in_millimetres_with_z_up_and_the_box_centre_at_the_origin() {
+        let dir = tempfile::tempdir().unwrap();
+        crate::assets::procedural_shoe::write(dir.path()).unwrap();
+        let mesh = crate::assets::load_mesh(&dir.path().join("shoe.obj"), &Default::default()).unwrap();
+        let model = model_of(&mesh).unwrap();
+        let info = model.info().unwrap();
+        // Canonical (w, h, d) along x, y, z becomes BOP (w, d, h) along x, y, z.
+        let size = mesh.box_size * 1000.0;
+        assert!((info.size_x - size.x).abs() < 0.01 && (info.size_y - size.z).abs() < 0.01 && (info.size_z - size.y).abs() < 0.01);
+        assert!((info.min_z + size.y / 2.0).abs() < 0.01, "the origin is the box centre");
+        assert!(info.diameter <= size.length() + 0.01 && info.diameter > size.max_element(), "within the box's diagonal");
+        let ply = model.ply("test");
+        let end = ply.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+        assert_eq!(ply.len() - end, model.positions.len() * 27 + model.triangles.len() * 13);
+    }
+
+    #[test]
+    fn uvs_wrap_into_the_texture() {
+        assert_eq!(texel_index(0.0, 4), 0);
+        assert_eq!(texel_index(0.99, 4), 3);
+        assert_eq!(texel_index(1.25, 4), 1);
+        assert_eq!(texel_index(-0.25, 4), 3);
+    }
+}

@@ -1,0 +1,111 @@
+//! The BOP export read back by an independent reader written from the BOP format document
+//! (`tools/bop/read_bop.py`: poses projected with cam_K onto the labelled keypoints, masks
+//! against arsynth's instance masks, counts, boxes, depth against the EXR, COCO RLE through
+//! pycocotools), on crowded sequences with occlusions and objects cut by the image edge; the
+//! export byte-identical across runs and thread counts; exports that are refused.
+
+mod common;
+use common::*;
+use serde_json::Value;
+use std::path::Path;
+
+const PIP: &str = "pip install numpy pillow OpenEXR pycocotools";
+
+fn bop_files(dataset: &Path) -> Vec<(String, Vec<u8>)> {
+    let root = dataset.join("bop");
+    files_under(&root)
+        .into_iter()
+        .map(|p| (p.strip_prefix(&root).unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()))
+        .collect()
+}
+
+/// Shoes crowded on the floor hide each other; some are cut by the image edge.
+fn crowded(meshes: &str) -> String {
+    format!("seed = 11\n[sequences]\nper_scene = 3\nframes = 4\nstride = 4\nobjects = [8, 10]\n{CROWDED}[output]\nbop = true\n{meshes}")
+}
+
+#[test]
+#[ignore = "needs ../shared and python3 with numpy, Pillow, OpenEXR and pycocotools"]
+fn bop_export_read_by_an_independent_reader_matches_the_dataset() {
+    require_python("numpy, PIL, OpenEXR, pycocotools", PIP);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let variants = shared().join("assets/meshes/materials-variants-shoe/MaterialsVariantsShoe.gltf");
+    let meshes = format!(
+        "\n[[meshes]]\npath = \"{}\"\n\n[[meshes]]\npath = \"{}\"\n",
+        root().join("meshes/procedural-shoe/shoe.obj").display(),
+        variants.display()
+    );
+    let cfg = config_text(&crowded(&meshes));
+    generate(dir.path(), &cfg, &out, &[]);
+    assert_occluded_and_truncated(&out);
+    let tool = root().join("tools/bop/read_bop.py");
+    let said: Value = serde_json::from_str(python(&tool, &[out.to_str().unwrap()]).trim()).unwrap();
+    let labelled: usize = frames(&out).iter().map(|f| f.labels["objects"].as_array().unwrap().len()).sum();
+    assert_eq!(said["scenes"], 3);
+    assert_eq!(said["images"], 12);
+    assert_eq!(said["models"], 2, "one model per mesh");
+    assert_eq!(said["instances"], labelled);
+    assert_eq!(said["keypoints_checked"], labelled, "every pose checked against its keypoints");
+    assert!(said["occluded"].as_u64().unwrap() > 0, "some instance is partly hidden: {said}");
+    assert!(said["truncated"].as_u64().unwrap() > 0, "some silhouette reaches past the image: {said}");
+    let manifest = json(&out.join("manifest.json"));
+    assert_eq!(manifest["bop"]["instances"], labelled);
+    assert_eq!(manifest["bop"]["silhouette_pixels_added"], 0, "drawn alone by the frames' adapter, every mask pixel is in the silhouette");
+    assert_eq!(manifest["bop"]["models"], serde_json::json!(["bop/models/obj_000001.ply", "bop/models/obj_000002.ply"]));
+
+    // The same config on one encoder thread: the same export, byte for byte.
+    let again = dir.path().join("again");
+    generate(dir.path(), &cfg, &again, &["--threads", "1"]);
+    let first = bop_files(&out);
+    assert!(first == bop_files(&again), "the BOP export is byte-identical across runs and thread counts");
+
+    // export-bop: refused over an export unless asked, then the same bytes.
+    let dataset = out.to_str().unwrap();
+    let refused = arsynth(&["export-bop", dataset]);
+    assert!(!refused.status.success() && stderr(&refused).contains("--overwrite"), "{}", stderr(&refused));
+    assert_ok(&arsynth(&["export-bop", dataset, "--overwrite"]));
+    assert!(bop_files(&out) == first);
+}
+
+/// Prior sizes cannot be BOP (rigid poses, one model per id): refused before the run, and by
+/// export-bop on a finished dataset. An unfinished dataset is refused; a frame that lost its
+/// labels fails the export naming the file, the earlier export untouched and nothing staged.
+#[test]
+fn datasets_bop_cannot_hold_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let prior = config_text("seed = 1\n[sequences]\nper_scene = 1\nframes = 2\n[placement]\nsize = \"prior\"\n[output]\nbop = true");
+    write(&dir.path().join("prior.toml"), &prior);
+    let early = arsynth(&[
+        "generate",
+        "--config",
+        dir.path().join("prior.toml").to_str().unwrap(),
+        "--out",
+        dir.path().join("p").to_str().unwrap(),
+    ]);
+    assert!(!early.status.success() && stderr(&early).contains("placement.size"), "{}", stderr(&early));
+    assert!(!dir.path().join("p").join("bop").exists());
+    let scaled = dir.path().join("scaled");
+    generate(dir.path(), &prior.replace("bop = true", "bop = false"), &scaled, &[]);
+    let refused = arsynth(&["export-bop", scaled.to_str().unwrap()]);
+    assert!(!refused.status.success() && stderr(&refused).contains("placement.size = \"mesh\""), "{}", stderr(&refused));
+    assert!(!scaled.join("bop").exists());
+
+    let out = dir.path().join("out");
+    generate(dir.path(), &config_text("seed = 1\n[sequences]\nper_scene = 1\nframes = 2\n[output]\nbop = true"), &out, &[]);
+    let before = bop_files(&out);
+    assert!(
+        before.iter().any(|(n, _)| n == "train_pbr/000000/mask_visib/000001_000000.png"),
+        "{:?}",
+        before.iter().map(|f| &f.0).collect::<Vec<_>>()
+    );
+    let labels = files_under(&out).into_iter().find(|p| p.to_string_lossy().ends_with("seq000/000001.labels.json")).unwrap();
+    std::fs::remove_file(&labels).unwrap();
+    let failed = arsynth(&["export-bop", out.to_str().unwrap(), "--overwrite"]);
+    assert!(!failed.status.success() && stderr(&failed).contains(&labels.display().to_string()), "{}", stderr(&failed));
+    assert!(bop_files(&out) == before, "the earlier export is untouched");
+    assert!(!out.join(".arsynth/staging").exists());
+    std::fs::remove_file(out.join("manifest.json")).unwrap();
+    let unfinished = arsynth(&["export-bop", out.to_str().unwrap(), "--overwrite"]);
+    assert!(!unfinished.status.success() && stderr(&unfinished).contains("did not finish"), "{}", stderr(&unfinished));
+}
