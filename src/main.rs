@@ -104,6 +104,9 @@ enum Command {
         /// Replace an export the dataset already holds.
         #[arg(long)]
         overwrite: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
     },
     /// Check a dataset's labels: self-consistency, EPnP round trip, and agreement with a
     /// reference model. Exits non-zero when a self-consistency check fails.
@@ -301,7 +304,9 @@ fn run_format(command: Command) -> Result<String> {
             let settings = arsynth::config::WebDatasetConfig { shard_frames };
             webdataset::export_command(&webdataset::ExportOptions { dataset, settings, overwrite })
         }
-        Command::ExportBop { dataset, overwrite } => bop::export_command(&bop::ExportOptions { dataset, overwrite }),
+        Command::ExportBop { dataset, overwrite, quiet } => {
+            bop::export_command(&bop::ExportOptions { dataset, overwrite, progress: !quiet })
+        }
         _ => unreachable!("run_format is called with the format commands"),
     }
 }

@@ -109,3 +109,24 @@ fn datasets_bop_cannot_hold_are_refused() {
     let unfinished = arsynth(&["export-bop", out.to_str().unwrap(), "--overwrite"]);
     assert!(!unfinished.status.success() && stderr(&unfinished).contains("did not finish"), "{}", stderr(&unfinished));
 }
+
+/// PNG frames are exported as PNG (byte for byte), with a warning the manifest keeps: the BOP
+/// toolkit expects JPEG in `train_pbr` unless told otherwise.
+#[test]
+fn png_frames_are_exported_with_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    generate(
+        dir.path(),
+        &config_text("seed = 1\n[sequences]\nper_scene = 1\nframes = 1\n[output]\nrgb_format = \"png\"\nbop = true"),
+        &out,
+        &[],
+    );
+    let manifest = json(&out.join("manifest.json"));
+    assert!(manifest["bop"]["warnings"].to_string().contains("rgb_ext"), "{}", manifest["bop"]);
+    let frame = std::fs::read(out.join("procedural-floor/seq000/000000.rgb.png")).unwrap();
+    assert!(std::fs::read(out.join("bop/train_pbr/000000/rgb/000000.png")).unwrap() == frame);
+    let again = arsynth(&["export-bop", out.to_str().unwrap(), "--overwrite"]);
+    assert_ok(&again);
+    assert!(stderr(&again).contains("warning: the frames are png"), "{}", stderr(&again));
+}

@@ -2,7 +2,9 @@
 #   kubectl wait --for=condition=complete --timeout=24h job/arsynth-shards
 #   kubectl apply -f deploy/kubernetes/merge-job.yaml
 # It checks that every unit is present exactly once and that all shards ran the same config
-# and version, then writes manifest.json (and the merged COCO file for a composite run).
+# and version, then writes manifest.json (and the merged COCO file for a composite run, or the
+# exports a generate config asks for; the BOP export draws every object alone again, so with
+# output.bop this Job needs the shards' GPU resources and their inputs mounted as they were).
 # Missing units are listed with the shard index to re-run. Running it twice changes nothing.
 apiVersion: batch/v1
 kind: Job

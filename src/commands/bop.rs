@@ -12,11 +12,16 @@ pub struct ExportOptions {
     pub dataset: PathBuf,
     /// Replace an export already in the dataset.
     pub overwrite: bool,
+    /// A progress bar on stderr.
+    pub progress: bool,
 }
 
 /// The export; what to print.
 pub fn export_command(opts: &ExportOptions) -> Result<String> {
-    let s = export_dataset(&opts.dataset, opts.overwrite)?;
+    let s = export_dataset(&opts.dataset, opts.overwrite, opts.progress)?;
+    for w in &s.warnings {
+        eprintln!("warning: {w}");
+    }
     let adapter = s.adapter.as_ref().map(|a| format!("; silhouettes drawn by {} ({})", a.name, a.backend)).unwrap_or_default();
     Ok(format!(
         "exported {} images ({} object instances, {} models) as {} BOP scenes into {}{adapter}",

@@ -33,14 +33,14 @@ pub fn command(opts: &MergeOptions) -> Result<String> {
             "{} has no journal: it is not a dataset made by arsynth generate or composite (or none of its shards has finished a unit yet)",
             opts.dataset.display()
         ),
-        Some(GENERATE) => merge_generate(&opts.dataset, opts.verify_hashes),
+        Some(GENERATE) => merge_generate(&opts.dataset, opts.verify_hashes, true),
         Some(composite::KIND) => composite::merge(&opts.dataset, opts.verify_hashes),
         Some(other) => bail!("{}: journals of an unknown kind {other:?}", opts.dataset.display()),
     }
 }
 
 /// Merges a Synthetic-3D dataset: the manifest from the journals, the Objectron export.
-pub fn merge_generate(dataset: &Path, hashes: bool) -> Result<String> {
+pub fn merge_generate(dataset: &Path, hashes: bool, progress: bool) -> Result<String> {
     let all = Ledger::read(dataset, GENERATE)?.assemble(dataset, hashes)?;
     let config: Config = serde_json::from_value(all.header.config.clone()).context("reading the config a journal recorded")?;
     let shards: Vec<RunInputs> = all
@@ -68,7 +68,7 @@ pub fn merge_generate(dataset: &Path, hashes: bool) -> Result<String> {
         manifest.webdataset = Some(s);
     }
     if manifest.config.output.bop {
-        let s = bop::export(dataset, &manifest)
+        let s = bop::export(dataset, &manifest, progress)
             .with_context(|| format!("BOP export into {}; {MANIFEST_FILE} was not written", dataset.display()))?;
         manifest.bop = Some(s);
     }

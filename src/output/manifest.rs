@@ -56,6 +56,9 @@ pub struct BopSummary {
     pub silhouette_pixels_added: u64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub adapter: Option<AdapterReport>,
+    /// What a BOP reader may trip on (PNG frames, image sizes that differ between scenes).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 /// What the WebDataset export wrote: samples (frames) and shards (relative to the dataset).

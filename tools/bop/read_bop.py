@@ -10,10 +10,13 @@ pycocotools. Checks:
 - models: models_info.json's min/size are the PLY's vertex bounds; the diameter is at least
   the farthest pair found and at most the box diagonal;
 - poses: the model's box (from models_info) projected with cam_K lands on arsynth's labelled
-  keypoints; the model's vertices project onto the object's `mask`; visible depth lies within
-  the posed model's depth range;
+  keypoints, vertex by vertex in DESIGN.md's order (the object's +x, +y up, +z toe are BOP's
+  +x, +z, -y, as the README's BOP section says), its up axis is the labels' up; the model's
+  vertices project onto the object's `mask`; visible depth lies within the posed model's range;
 - cameras: cam_R_w2c / cam_t_w2c agree with arsynth's world_from_camera;
-- masks: every mask_visib is arsynth's instance mask of that object; mask contains mask_visib;
+- masks: every mask_visib is arsynth's instance mask of that object; mask contains mask_visib
+  and has the pixels arsynth's visibility says the object covers alone; a silhouette counted
+  past the image edge has its bbox_obj reach past it;
   px_count_visib, px_count_all, px_count_valid, visib_fract, bbox_visib and bbox_obj as the
   document defines them (boxes as bop_toolkit's calc_2d_bbox: x, y, x_max - x_min, y_max - y_min);
 - depth: mm = value x depth_scale agrees with arsynth's EXR depth within half a step;
@@ -135,10 +138,15 @@ def check_camera(cam, labels, where):
         fail(f"{where}: cam_K is not the labels' intrinsics")
 
 
+# DESIGN.md's box vertex order: signs of the object's (x, y up, z toe) half-sizes.
+BOX_SIGNS = [(-1, -1, -1), (-1, -1, 1), (-1, 1, -1), (-1, 1, 1), (1, -1, -1), (1, -1, 1), (1, 1, -1), (1, 1, 1)]
+
+
 def box_corners(info):
-    lo = np.array([info["min_x"], info["min_y"], info["min_z"]])
-    size = np.array([info["size_x"], info["size_y"], info["size_z"]])
-    return np.array([lo + size * np.array([i, j, k]) for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    """The model box's vertices in DESIGN.md's order: the object's (x, y, z) is BOP's (x, z, -y)."""
+    centre = np.array([info["min_x"] + info["size_x"] / 2, info["min_y"] + info["size_y"] / 2, info["min_z"] + info["size_z"] / 2])
+    half = np.array([info["size_x"], info["size_y"], info["size_z"]]) / 2
+    return np.array([centre + half * np.array([sx, -sz, sy]) for sx, sy, sz in BOX_SIGNS])
 
 
 def project(K, p):
@@ -152,19 +160,22 @@ def check_instance(where, gt, info_entry, obj, model, K, ids, depth_mm, mask, vi
     if np.abs(r @ r.T - np.eye(3)).max() > 1e-9 or abs(np.linalg.det(r) - 1) > 1e-9:
         fail(f"{where}: cam_R_m2c is not a rotation")
     points, info = model
-    # The box's corners and centre land on arsynth's keypoints (centre first, then the corners
-    # in arsynth's order: matched as a set here).
+    # The box's centre and vertices land on arsynth's keypoints, in order.
     corners = box_corners(info) @ r.T + t
     labelled = np.array(obj["keypoints_2d"])
     if (corners[:, 2] > 0).all():
         centre = project(K, t[None, :])[0]
         if np.abs(centre - labelled[0]).max() > 0.05:
             fail(f"{where}: the model origin projects to {centre}, the labelled centre is {labelled[0]}")
-        uv = project(K, corners)
-        nearest = np.sqrt(((uv[:, None, :] - labelled[None, 1:, :]) ** 2).sum(-1)).min(1)
-        if nearest.max() > 0.05:
-            fail(f"{where}: a model box corner projects {nearest.max():.3f} px from every labelled keypoint")
+        off = np.sqrt(((project(K, corners) - labelled[1:]) ** 2).sum(-1))
+        if off.max() > 0.05:
+            fail(f"{where}: model box vertex {int(off.argmax()) + 1} projects {off.max():.3f} px from its labelled keypoint")
         stats["keypoints_checked"] += 1
+    # The model's up (+z) is the labelled object's up (its rotation's second column), in
+    # OpenCV axes; its height is the labelled box's.
+    up = opencv_from_arsynth() @ np.array(obj["rotation"])[:, 1]
+    if np.abs(r[:, 2] - up).max() > 1e-9 or abs(info["size_z"] - obj["scale"][1] * 1000) > 1e-2:
+        fail(f"{where}: the model's +z is not the object's up, or its height is not the box's")
     # The model's vertices project onto its silhouette (within a pixel of it).
     cam = points @ r.T + t
     front = cam[:, 2] > 0
@@ -188,13 +199,19 @@ def check_instance(where, gt, info_entry, obj, model, K, ids, depth_mm, mask, vi
     if (visib & ~mask).any():
         fail(f"{where}: mask_visib has pixels outside mask")
     n_visib, n_mask = int(visib.sum()), int(mask.sum())
+    if n_visib > 0 and abs(n_mask - n_visib / obj["visibility"]) > 0.5:
+        fail(f"{where}: mask has {n_mask} pixels; arsynth's labels say the object alone covers {n_visib / obj['visibility']:.1f}")
     e = info_entry
     if e["px_count_visib"] != n_visib or n_visib != obj["pixels"]:
         fail(f"{where}: px_count_visib {e['px_count_visib']}, mask_visib {n_visib}, labels {obj['pixels']}")
     if obj["truncated"]:
         if e["px_count_all"] < n_mask:
             fail(f"{where}: px_count_all {e['px_count_all']} below the in-image silhouette {n_mask}")
-        stats["truncated"] += int(e["px_count_all"] > n_mask)
+        if e["px_count_all"] > n_mask:
+            stats["truncated"] += 1
+            x, y, w, h = e["bbox_obj"]
+            if n_visib > 0 and not (x < 0 or y < 0 or x + w >= width or y + h >= height):
+                fail(f"{where}: px_count_all counts pixels past the image, but bbox_obj {e['bbox_obj']} stays inside it")
     elif e["px_count_all"] != n_mask:
         fail(f"{where}: px_count_all {e['px_count_all']}, mask {n_mask} (not truncated)")
     if abs(e["visib_fract"] - (n_visib / e["px_count_all"] if e["px_count_all"] else 0.0)) > 1e-12:

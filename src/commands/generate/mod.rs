@@ -219,7 +219,7 @@ pub fn command(opts: &GenerateOptions) -> Result<String> {
     };
     summary.skipped = skipped;
     if resolved.shard.count == 1 {
-        summary.merged = Some(super::merge::merge_generate(&out, false)?);
+        summary.merged = Some(super::merge::merge_generate(&out, false, opts.progress)?);
     }
     Ok(summary.to_string())
 }
@@ -244,7 +244,7 @@ fn dry_run(config: &Config, scenes: &[Scene], units: &[UnitRef], shard: Shard) -
 pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
     let run = ShardRun { shard: Shard::WHOLE, units: job.sequences.len(), kept: Vec::new(), progress };
     let mut summary = run_shard(job, out, run, &StopFlag::default())?;
-    summary.merged = Some(super::merge::merge_generate(out, false)?);
+    summary.merged = Some(super::merge::merge_generate(out, false, progress)?);
     Ok(summary)
 }
 

@@ -37,18 +37,18 @@ pub const DEPTH_SCALE: f64 = 0.1;
 
 /// Exports a dataset folder written by `generate`; an earlier export there is replaced only
 /// when `overwrite`.
-pub fn export_dataset(dataset: &Path, overwrite: bool) -> Result<BopSummary> {
-    let m: Manifest = read_manifest(dataset)?;
+pub fn export_dataset(dataset: &Path, overwrite: bool, progress: bool) -> Result<BopSummary> {
+    let m: Manifest = read_manifest(dataset).context("the BOP export reads datasets written by `generate`")?;
     refuse_existing(dataset, BOP_DIR, "a BOP export", overwrite)?;
-    let summary = export(dataset, &m)?;
+    let summary = export(dataset, &m, progress)?;
     update_manifest(dataset, |m| m.bop = Some(summary.clone()))?;
     Ok(summary)
 }
 
 /// Staged, then moved into place over any earlier export. Inputs are checked before any
 /// frame is read: the meshes load as the dataset recorded them, every instance keeps its
-/// mesh's size.
-pub fn export(dataset: &Path, manifest: &Manifest) -> Result<BopSummary> {
+/// mesh's size. `progress` shows a bar on stderr (where it is a terminal).
+pub fn export(dataset: &Path, manifest: &Manifest, progress: bool) -> Result<BopSummary> {
     let meshes = models::load_meshes(&manifest.config, Path::new(&manifest.input_root), &manifest.meshes)?;
     for seq in &manifest.sequences {
         for o in &seq.objects {
@@ -69,11 +69,23 @@ pub fn export(dataset: &Path, manifest: &Manifest) -> Result<BopSummary> {
         let bop = root.join(BOP_DIR);
         let mut summary = write_models(&bop, &meshes)?;
         let mut silhouettes = Silhouettes::new(manifest.config.render.backend, &meshes);
-        let mut camera = None;
+        let bar = progress_bar(progress, manifest.sequences.iter().map(|s| s.frames).sum());
+        let mut camera: Option<Camera> = None;
         for (scene_id, seq) in manifest.sequences.iter().enumerate() {
             let first = write_scene(dataset, &bop, scene_id, seq, &manifest.meshes, &mut silhouettes, &mut summary)?;
+            bar.inc(seq.frames as u64);
+            if let (Some(a), Some(b)) = (&camera, &first) {
+                if (a.width, a.height) != (b.width, b.height) && summary.warnings.iter().all(|w| !w.contains("camera.json")) {
+                    summary.warnings.push(format!(
+                        "scenes differ in image size ({}×{} and {}×{}): camera.json holds the first frame's; each image's own size \
+                         and cam_K are in its scene",
+                        a.width, a.height, b.width, b.height
+                    ));
+                }
+            }
             camera = camera.or(first);
         }
+        bar.finish_and_clear();
         let camera = camera.context("the dataset has no frames to export")?;
         write_json(&bop.join("camera.json"), &camera)?;
         write_json(&bop.join("dataset_info.json"), &dataset_info(manifest))?;
@@ -81,6 +93,19 @@ pub fn export(dataset: &Path, manifest: &Manifest) -> Result<BopSummary> {
         summary.adapter = silhouettes.adapter.take();
         Ok(summary)
     })
+}
+
+fn progress_bar(shown: bool, frames: usize) -> indicatif::ProgressBar {
+    if !shown {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(frames as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} BOP export [{bar:40}] {pos}/{len} frames ({per_sec}, eta {eta})")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    bar
 }
 
 fn mesh_index(meshes: &[MeshInfo], id: &str) -> Result<usize> {
@@ -245,6 +270,11 @@ impl SceneWriter<'_> {
         let labels: FrameLabels = serde_json::from_str(&text).with_context(|| format!("parsing {}", labels_path.display()))?;
         let (w, h) = (labels.image.width, labels.image.height);
         let extension = Path::new(&labels.image.file).extension().and_then(|e| e.to_str()).unwrap_or("jpg").to_string();
+        if extension != "jpg" && self.summary.warnings.iter().all(|w| !w.contains("rgb_ext")) {
+            self.summary
+                .warnings
+                .push(format!("the frames are {extension}: the BOP toolkit's dataset_params expects .jpg in {BOP_SPLIT} (set rgb_ext)"));
+        }
         let rgb = self.source.join(&labels.image.file);
         let bytes = std::fs::read(&rgb).with_context(|| format!("reading {}", rgb.display()))?;
         write_atomic(&self.scene.join("rgb").join(bop_image(image_id, &extension)), &bytes)?;

@@ -13,37 +13,48 @@ use serde::Serialize;
 use std::path::Path;
 
 /// The meshes `infos` lists (a manifest's), from the files under `input_root` with the
-/// settings of the config entry that named each; one whose canonical box no longer matches
-/// what the dataset recorded (the file or its settings changed) is refused.
+/// settings of a config entry that names each; one whose canonical box or category no longer
+/// matches what the dataset recorded (the file or its settings changed) is refused. A file two
+/// entries name with different settings gets the first whose settings give what was recorded.
 pub fn load_meshes(config: &Config, input_root: &Path, infos: &[MeshInfo]) -> Result<Vec<MeshAsset>> {
     let mut rooted = config.clone();
     for m in &mut rooted.meshes {
         m.path = crate::io::fs::absolute_path(&input_root.join(&m.path));
     }
     let entries = rooted.mesh_files()?;
-    infos
-        .iter()
-        .map(|info| {
-            let path = crate::io::fs::absolute_path(&input_root.join(&info.path));
-            let entry = entries
-                .iter()
-                .find(|e| e.path == path)
-                .with_context(|| format!("mesh {:?}: {} is not among the config's meshes any more", info.id, path.display()))?;
-            let mut mesh = load_mesh_with(&path, &entry.overrides, false)?;
-            mesh.id = info.id.clone();
-            let recorded = DVec3::from_array(info.box_size);
-            if (mesh.box_size - recorded).abs().max_element() > 1e-9 * recorded.max_element().max(1.0) {
-                bail!(
-                    "mesh {:?} ({}) changed since the dataset was made: its box is {:?} m, the dataset recorded {:?} m",
-                    info.id,
-                    path.display(),
-                    mesh.box_size.to_array(),
-                    info.box_size
-                );
-            }
-            Ok(mesh)
-        })
-        .collect()
+    infos.iter().map(|info| load_recorded(info, &entries, input_root)).collect()
+}
+
+fn load_recorded(info: &MeshInfo, entries: &[crate::config::MeshEntry], input_root: &Path) -> Result<MeshAsset> {
+    let path = crate::io::fs::absolute_path(&input_root.join(&info.path));
+    let recorded = DVec3::from_array(info.box_size);
+    let mut found = None;
+    for entry in entries.iter().filter(|e| e.path == path) {
+        let mesh = load_mesh_with(&path, &entry.overrides, false)?;
+        let same_box = (mesh.box_size - recorded).abs().max_element() <= 1e-9 * recorded.max_element().max(1.0);
+        if same_box && mesh.category == info.category {
+            found = Some(mesh);
+            break;
+        }
+        found.get_or_insert(mesh);
+    }
+    let Some(mut mesh) = found else {
+        bail!("mesh {:?}: {} is not among the config's meshes any more", info.id, path.display());
+    };
+    if (mesh.box_size - recorded).abs().max_element() > 1e-9 * recorded.max_element().max(1.0) || mesh.category != info.category {
+        bail!(
+            "mesh {:?} ({}) changed since the dataset was made: its box is {:?} m and its category {:?}, the dataset recorded \
+             {:?} m and {:?}",
+            info.id,
+            path.display(),
+            mesh.box_size.to_array(),
+            mesh.category,
+            info.box_size,
+            info.category
+        );
+    }
+    mesh.id = info.id.clone();
+    Ok(mesh)
 }
 
 /// A model's `models_info.json` entry: millimetres in the model frame.
@@ -74,6 +85,15 @@ pub fn model_of(mesh: &MeshAsset) -> Result<Model> {
     let mut textures: Vec<Option<Vec<u8>>> = vec![None; mesh.textures.len()];
     let mut model = Model { positions: Vec::new(), normals: Vec::new(), colors: Vec::new(), triangles: Vec::new() };
     for prim in &mesh.primitives {
+        // Only the vertices its triangles use (the canonical box is theirs).
+        let mut index_of: Vec<Option<u32>> = vec![None; prim.vertices.len()];
+        let mut used: Vec<usize> = Vec::new();
+        for &i in &prim.indices {
+            if index_of[i as usize].is_none() {
+                index_of[i as usize] = Some((model.positions.len() + used.len()) as u32);
+                used.push(i as usize);
+            }
+        }
         let material = &mesh.materials[prim.material];
         let texture = match material.base_color_texture {
             Some(t) => {
@@ -84,8 +104,7 @@ pub fn model_of(mesh: &MeshAsset) -> Result<Model> {
             }
             None => None,
         };
-        let base = (model.positions.len()) as u32;
-        for v in &prim.vertices {
+        for v in used.iter().map(|&i| &prim.vertices[i]) {
             model.positions.push(rotation * Vec3::from_array(v.position) * 1000.0);
             model.normals.push((rotation * Vec3::from_array(v.normal)).normalize_or_zero());
             let texel = texture.map(|(t, rgba)| {
@@ -98,7 +117,8 @@ pub fn model_of(mesh: &MeshAsset) -> Result<Model> {
             let f = material.base_color_factor;
             model.colors.push([linear_to_srgb(r * f[0]), linear_to_srgb(g * f[1]), linear_to_srgb(b * f[2])]);
         }
-        model.triangles.extend(prim.indices.chunks_exact(3).map(|t| [base + t[0], base + t[1], base + t[2]]));
+        let new = |i: u32| index_of[i as usize].expect("every index was given a new one above");
+        model.triangles.extend(prim.indices.chunks_exact(3).map(|t| [new(t[0]), new(t[1]), new(t[2])]));
     }
     if model.triangles.is_empty() {
         bail!("mesh {:?} has no triangles to write as a BOP model", mesh.id);
@@ -135,8 +155,10 @@ impl Model {
     }
 
     /// Binary little-endian PLY: float x y z nx ny nz, uchar red green blue; triangles as
-    /// `list uchar int vertex_indices` (what the BOP toolkit's `load_ply` reads).
+    /// `list uchar int vertex_indices` (what the BOP toolkit's `load_ply` reads). The header is
+    /// ASCII: other characters of `comment` become `?`.
     pub fn ply(&self, comment: &str) -> Vec<u8> {
+        let comment: String = comment.chars().map(|c| if c.is_ascii() && !c.is_ascii_control() { c } else { '?' }).collect();
         let header = format!(
             "ply\nformat binary_little_endian 1.0\ncomment {comment}\nelement vertex {}\nproperty float x\nproperty float y\n\
              property float z\nproperty float nx\nproperty float ny\nproperty float nz\nproperty uchar red\n\
@@ -178,9 +200,19 @@ mod tests {
         assert!((info.size_x - size.x).abs() < 0.01 && (info.size_y - size.z).abs() < 0.01 && (info.size_z - size.y).abs() < 0.01);
         assert!((info.min_z + size.y / 2.0).abs() < 0.01, "the origin is the box centre");
         assert!(info.diameter <= size.length() + 0.01 && info.diameter > size.max_element(), "within the box's diagonal");
-        let ply = model.ply("test");
+        let ply = model.ply("tést");
         let end = ply.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
         assert_eq!(ply.len() - end, model.positions.len() * 27 + model.triangles.len() * 13);
+        assert!(ply[..end].is_ascii() && ply.windows(12).any(|w| w == b"comment t?st"), "an ASCII header");
+
+        // A vertex no triangle uses is left out (the canonical box is the triangles').
+        let mut stray = mesh.clone();
+        let mut far = stray.primitives[0].vertices[0];
+        far.position = [9.0, 9.0, 9.0];
+        stray.primitives[0].vertices.push(far);
+        let without = model_of(&stray).unwrap();
+        assert_eq!(without.positions.len(), model.positions.len());
+        assert_eq!(without.info().unwrap(), info);
     }
 
     #[test]
