@@ -253,7 +253,17 @@ enum Command {
         /// Only the scene, not the shoe.
         #[arg(long)]
         scene_only: bool,
+        /// Frame size WIDTHxHEIGHT (default 640x480; 480x640 along a trajectory).
+        #[arg(long, value_parser = parse_size)]
+        size: Option<(u32, u32)>,
     },
+}
+
+/// `WIDTHxHEIGHT`, e.g. `1920x1440`.
+fn parse_size(text: &str) -> std::result::Result<(u32, u32), String> {
+    let (w, h) = text.split_once(['x', '×']).ok_or_else(|| format!("{text:?}: expected WIDTHxHEIGHT, e.g. 1920x1440"))?;
+    let number = |s: &str| s.trim().parse::<u32>().map_err(|e| format!("{text:?}: {e}"));
+    Ok((number(w)?, number(h)?))
 }
 
 /// Running one shard of a dataset, resuming, overwriting (see README: Running at scale).
@@ -376,17 +386,9 @@ fn run(cli: Cli) -> Result<String> {
         Command::Bench { frames, objects, mesh, threads, config, check, model } => {
             bench::command(&bench::BenchOptions { frames, objects, mesh, threads, config, check, model })?
         }
-        Command::MakeAssets { trajectory, start, step, frames, scene_dir, name, mesh_dir, scene_only } => {
-            make_assets::command(&make_assets::MakeAssetsOptions {
-                trajectory,
-                start,
-                step,
-                frames,
-                scene_dir,
-                name,
-                mesh_dir,
-                scene_only,
-            })?
+        Command::MakeAssets { trajectory, start, step, frames, scene_dir, name, mesh_dir, scene_only, size } => {
+            let opts = make_assets::MakeAssetsOptions { trajectory, start, step, frames, scene_dir, name, mesh_dir, scene_only, size };
+            make_assets::command(&opts)?
         }
     })
 }

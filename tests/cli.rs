@@ -36,6 +36,22 @@ fn preview_writes_one_contact_sheet() {
     assert!(stderr(&r).contains("no-such-scene"));
 }
 
+/// `make-assets --size` renders the floor at that size with the same field of view (the focal
+/// length follows the longer side), and a bad size is refused by name.
+#[test]
+fn make_assets_renders_the_scene_at_the_size_asked_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("small");
+    assert_ok(&arsynth(&["make-assets", "--scene-only", "--size", "320x200", "--frames", "2", "--scene-dir", scene.to_str().unwrap()]));
+    let s = json(&scene.join("scene.json"));
+    let k = &s["frames"][0]["intrinsics"];
+    assert!((f(&k[0][0]) - 0.81 * 320.0).abs() < 1e-9, "{k}");
+    let frame = image::open(scene.join(s["frames"][1]["image"].as_str().unwrap())).unwrap();
+    assert_eq!((frame.width(), frame.height()), (320, 200));
+    let bad = arsynth(&["make-assets", "--scene-only", "--size", "320", "--scene-dir", scene.to_str().unwrap()]);
+    assert!(!bad.status.success() && stderr(&bad).contains("WIDTHxHEIGHT"), "{}", stderr(&bad));
+}
+
 #[test]
 fn bench_reports_frames_per_second_and_stages() {
     let r = arsynth(&["bench", "--frames", "4"]);

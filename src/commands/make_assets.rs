@@ -214,6 +214,9 @@ pub struct MakeAssetsOptions {
     pub mesh_dir: PathBuf,
     /// Only the scene, not the shoe.
     pub scene_only: bool,
+    /// Frame size (width, height); default 640×480, or 480×640 along a trajectory (portrait,
+    /// as ARKit logs are held). The field of view stays the same.
+    pub size: Option<(u32, u32)>,
 }
 
 /// The whole command: the shoe (unless `scene_only`; said as soon as it is written), then
@@ -227,10 +230,15 @@ pub fn command(opts: &MakeAssetsOptions) -> Result<String> {
         Some(n) => n.clone(),
         None => opts.scene_dir.file_name().and_then(|n| n.to_str()).context("scene_dir has no folder name")?.to_string(),
     };
-    let (path, width, height) = match &opts.trajectory {
-        Some(file) => (CameraPath::Arkit { file, start: opts.start, step: opts.step, frames: opts.frames }, 480, 640),
-        None => (CameraPath::Handheld { frames: opts.frames }, 640, 480),
+    let (path, (width, height)) = match &opts.trajectory {
+        Some(file) => {
+            (CameraPath::Arkit { file, start: opts.start, step: opts.step, frames: opts.frames }, opts.size.unwrap_or((480, 640)))
+        }
+        None => (CameraPath::Handheld { frames: opts.frames }, opts.size.unwrap_or((640, 480))),
     };
+    if width < 16 || height < 16 {
+        bail!("make-assets --size {width}x{height}: frames must be at least 16×16");
+    }
     let spec = SceneSpec { name, path, width, height, backend: Default::default() };
     let n = make_scene(&opts.scene_dir, &spec)?;
     Ok(format!("wrote scene {} ({n} frames, {width}×{height}) to {}", spec.name, opts.scene_dir.display()))
