@@ -1,6 +1,7 @@
 //! Each labelled object drawn alone, for BOP's `mask/` (the full silhouette in the image) and
 //! `px_count_all` / `bbox_obj` (the silhouette with its part beyond the image edge, as the BOP
-//! toolkit counts it on a canvas three times the image's size). The object is drawn by the
+//! toolkit counts it on a canvas three times the image's size: here the eight image-sized tiles
+//! around the image, those the object's projected box reaches). The object is drawn by the
 //! renderer `generate` used, with the same pose, intrinsics and image size, so the silhouette
 //! holds every pixel the frame's mask gives the object: the frame's main pass drew the same
 //! triangles with others in front.
@@ -14,9 +15,9 @@ use anyhow::Result;
 use glam::{DMat4, DVec3, Vec3};
 use std::collections::HashMap;
 
-/// How many image widths (heights) the canvas for the part beyond the image spans: the BOP
-/// toolkit's own three.
-const CANVAS: u32 = 3;
+/// The tiles around the image, in image widths and heights: with the image, the BOP toolkit's
+/// canvas of three times its size.
+const TILES: [(i64, i64); 8] = [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)];
 
 /// An object's silhouette, drawn alone.
 pub struct Silhouette {
@@ -24,7 +25,7 @@ pub struct Silhouette {
     pub inside: Vec<bool>,
     /// Its pixels in the image.
     pub inside_pixels: u64,
-    /// Its pixels in the image and beyond it (on the 3× canvas).
+    /// Its pixels in the image and beyond it (within a canvas of 3× the image's size).
     pub all_pixels: u64,
     /// [x_min, y_min, x_max, y_max] of every pixel of it, image coordinates (may lie outside).
     pub bounds: Option<[i64; 4]>,
@@ -85,16 +86,14 @@ impl Silhouettes {
         }
         s.all_pixels = s.inside_pixels;
         if object.truncated {
-            // The canvas: the image in its middle, its principal point moved with it.
-            let wide = Intrinsics { cx: k.cx + w as f64, cy: k.cy + h as f64, ..k };
-            let (cw, ch) = (CANVAS * w, CANVAS * h);
-            let canvas = self.draw((cw, ch), wide, world_from_camera, world_from_object, mesh)?;
-            for (i, _) in canvas.iter().enumerate().filter(|(_, &id)| id != 0) {
-                let (x, y) = ((i % cw as usize) as i64 - w as i64, (i / cw as usize) as i64 - h as i64);
-                // The image's own pixels come from the image-sized drawing above.
-                if !(0..w as i64).contains(&x) || !(0..h as i64).contains(&y) {
+            for (tx, ty) in tiles_reached(object, w, h) {
+                // The tile's pixel (x, y) is the image's (x + tx·w, y + ty·h).
+                let (dx, dy) = (tx * w as i64, ty * h as i64);
+                let tile = Intrinsics { cx: k.cx - dx as f64, cy: k.cy - dy as f64, ..k };
+                let ids = self.draw((w, h), tile, world_from_camera, world_from_object, mesh)?;
+                for (i, _) in ids.iter().enumerate().filter(|(_, &id)| id != 0) {
                     s.all_pixels += 1;
-                    grow(&mut s.bounds, x, y);
+                    grow(&mut s.bounds, (i % w as usize) as i64 + dx, (i / w as usize) as i64 + dy);
                 }
             }
         }
@@ -128,6 +127,18 @@ impl Silhouettes {
         })?;
         Ok(out.ids)
     }
+}
+
+/// The tiles around a `w × h` image that `object`'s silhouette may reach: those its projected
+/// box overlaps, or all eight when part of the box is behind the camera (its projection then
+/// bounds nothing).
+fn tiles_reached(object: &ObjectLabel, w: u32, h: u32) -> Vec<(i64, i64)> {
+    if object.keypoints_3d.iter().any(|p| p[2] >= 0.0) {
+        return TILES.to_vec();
+    }
+    let [u0, v0, u1, v1] = object.bbox_projected;
+    let overlaps = |lo: f64, hi: f64, t: i64, size: u32| hi >= (t * size as i64) as f64 && lo < ((t + 1) * size as i64) as f64;
+    TILES.iter().copied().filter(|&(tx, ty)| overlaps(u0, u1, tx, w) && overlaps(v0, v1, ty, h)).collect()
 }
 
 fn grow(bounds: &mut Option<[i64; 4]>, x: i64, y: i64) {
@@ -182,6 +193,27 @@ mod tests {
         assert_eq!(s.inside, [false, true, true, true]);
         assert_eq!((s.inside_pixels, s.all_pixels, s.bounds), (3, 8, Some([1, 0, 3, 0])));
         assert_eq!(s.include(&[false, true, false, false], 4), Ok(0), "a visible part inside it adds nothing");
+    }
+
+    fn object(bbox_projected: [f64; 4], z: f64) -> ObjectLabel {
+        serde_json::from_value(serde_json::json!({
+            "id": 1, "category": "shoe", "mesh": "shoe", "variant": null,
+            "rotation": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], "translation": [0.0, 0.0, -1.0], "scale": [0.1, 0.1, 0.3],
+            "world_rotation": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], "world_translation": [0.0, 0.0, 0.0],
+            "keypoints_3d": [[0.0, 0.0, -1.0], [0.0, 0.0, z]], "keypoints_2d": [], "keypoints_normalized": [],
+            "bbox_mask": [0.0, 0.0, 1.0, 1.0], "bbox_projected": bbox_projected, "pixels": 1, "visibility": 1.0, "truncated": true
+        }))
+        .unwrap()
+    }
+
+    #[test]
+    fn only_the_tiles_the_projected_box_reaches_are_drawn() {
+        // 100×100: a box reaching 20 px left of the image and 20 px below it.
+        let mut reached = tiles_reached(&object([-20.0, 10.0, 50.0, 120.0], -1.5), 100, 100);
+        reached.sort();
+        assert_eq!(reached, [(-1, 0), (-1, 1), (0, 1)]);
+        assert!(tiles_reached(&object([10.0, 10.0, 50.0, 50.0], -1.5), 100, 100).is_empty(), "inside the image: no tile");
+        assert_eq!(tiles_reached(&object([10.0, 10.0, 50.0, 50.0], 0.2), 100, 100).len(), 8, "behind the camera: every tile");
     }
 
     #[test]
