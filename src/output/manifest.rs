@@ -56,7 +56,8 @@ pub struct BopSummary {
     pub silhouette_pixels_added: u64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub adapter: Option<AdapterReport>,
-    /// What a BOP reader may trip on (PNG frames, image sizes that differ between scenes).
+    /// What a BOP reader may trip on (PNG frames, image sizes that differ between scenes), and
+    /// textures the models' colours had to do without.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
 }

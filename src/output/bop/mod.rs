@@ -128,7 +128,7 @@ fn write_models(bop: &Path, meshes: &[crate::assets::MeshAsset]) -> Result<BopSu
     let mut summary = BopSummary::default();
     for (i, mesh) in meshes.iter().enumerate() {
         let obj_id = i as u32 + 1;
-        let model = models::model_of(mesh)?;
+        let model = models::model_of(mesh, &mut summary.warnings)?;
         infos.insert(obj_id, model.info()?);
         let name = bop_model(obj_id);
         write_atomic(&bop.join(&name), &model.ply(&format!("arsynth mesh {}", mesh.id)))?;

@@ -7,7 +7,7 @@ use crate::color::{linear_to_srgb, srgb_to_linear};
 use crate::config::Config;
 use crate::conventions::BOP_MODEL_FROM_CANONICAL;
 use crate::output::manifest::MeshInfo;
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use glam::{DVec3, Vec3};
 use serde::Serialize;
 use std::path::Path;
@@ -79,10 +79,13 @@ pub struct Model {
 }
 
 /// `mesh` in BOP's model frame and millimetres, coloured by its default material's base colour
-/// (the base-colour texture sampled at each vertex's UV, times the factor).
-pub fn model_of(mesh: &MeshAsset) -> Result<Model> {
+/// (the base-colour texture sampled at each vertex's UV, times the factor). A texture that
+/// cannot be decoded leaves the factor alone, as the renderer draws it, with a warning in
+/// `warnings`.
+pub fn model_of(mesh: &MeshAsset, warnings: &mut Vec<String>) -> Result<Model> {
     let rotation = BOP_MODEL_FROM_CANONICAL.as_mat3();
-    let mut textures: Vec<Option<Vec<u8>>> = vec![None; mesh.textures.len()];
+    // Decoded on first use; `Some(None)`: could not be.
+    let mut textures: Vec<Option<Option<Vec<u8>>>> = vec![None; mesh.textures.len()];
     let mut model = Model { positions: Vec::new(), normals: Vec::new(), colors: Vec::new(), triangles: Vec::new() };
     for prim in &mesh.primitives {
         // Only the vertices its triangles use (the canonical box is theirs).
@@ -97,10 +100,14 @@ pub fn model_of(mesh: &MeshAsset) -> Result<Model> {
         let material = &mesh.materials[prim.material];
         let texture = match material.base_color_texture {
             Some(t) => {
-                if textures[t].is_none() {
-                    textures[t] = Some(mesh.textures[t].rgba().with_context(|| format!("mesh {:?}: its model's colours", mesh.id))?);
-                }
-                Some((&mesh.textures[t], textures[t].as_deref().unwrap_or_default()))
+                let decoded = textures[t].get_or_insert_with(|| match mesh.textures[t].rgba() {
+                    Ok(rgba) => Some(rgba),
+                    Err(e) => {
+                        warnings.push(format!("mesh {:?}: model colours without texture {}: {e:#}", mesh.id, mesh.textures[t].name));
+                        None
+                    }
+                });
+                decoded.as_deref().map(|rgba| (&mesh.textures[t], rgba))
             }
             None => None,
         };
@@ -193,7 +200,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         crate::assets::procedural_shoe::write(dir.path()).unwrap();
         let mesh = crate::assets::load_mesh(&dir.path().join("shoe.obj"), &Default::default()).unwrap();
-        let model = model_of(&mesh).unwrap();
+        let model = model_of(&mesh, &mut Vec::new()).unwrap();
         let info = model.info().unwrap();
         // Canonical (w, h, d) along x, y, z becomes BOP (w, d, h) along x, y, z.
         let size = mesh.box_size * 1000.0;
@@ -210,9 +217,25 @@ mod tests {
         let mut far = stray.primitives[0].vertices[0];
         far.position = [9.0, 9.0, 9.0];
         stray.primitives[0].vertices.push(far);
-        let without = model_of(&stray).unwrap();
+        let without = model_of(&stray, &mut Vec::new()).unwrap();
         assert_eq!(without.positions.len(), model.positions.len());
         assert_eq!(without.info().unwrap(), info);
+
+        // A texture that cannot be read: the base colour factor alone, and a warning.
+        let mut lost = mesh.clone();
+        let textured = lost.materials.iter().position(|m| m.base_color_texture.is_some()).expect("the shoe is textured");
+        lost.materials = vec![lost.materials[textured].clone()];
+        lost.primitives.iter_mut().for_each(|p| p.material = 0);
+        let textured = 0;
+        let t = lost.materials[textured].base_color_texture.unwrap();
+        lost.textures[t].source = crate::assets::TextureSource::File("/nonexistent/shoe.png".into());
+        let mut warnings = Vec::new();
+        let plain = model_of(&lost, &mut warnings).unwrap();
+        assert!(warnings.len() == 1 && warnings[0].contains("without texture"), "{warnings:?}");
+        let f = lost.materials[textured].base_color_factor;
+        let want = [linear_to_srgb(f[0]), linear_to_srgb(f[1]), linear_to_srgb(f[2])];
+        assert!(plain.colors.iter().all(|c| *c == want), "one material: every vertex takes its factor");
+        assert_ne!(plain.colors, model.colors);
     }
 
     #[test]
