@@ -100,14 +100,7 @@ fn datasets_bop_cannot_hold_are_refused() {
         before.iter().map(|f| &f.0).collect::<Vec<_>>()
     );
     let labels = files_under(&out).into_iter().find(|p| p.to_string_lossy().ends_with("seq000/000001.labels.json")).unwrap();
-    std::fs::remove_file(&labels).unwrap();
-    let failed = arsynth(&["export-bop", out.to_str().unwrap(), "--overwrite"]);
-    assert!(!failed.status.success() && stderr(&failed).contains(&labels.display().to_string()), "{}", stderr(&failed));
-    assert!(bop_files(&out) == before, "the earlier export is untouched");
-    assert!(!out.join(".arsynth/staging").exists());
-    std::fs::remove_file(out.join("manifest.json")).unwrap();
-    let unfinished = arsynth(&["export-bop", out.to_str().unwrap(), "--overwrite"]);
-    assert!(!unfinished.status.success() && stderr(&unfinished).contains("did not finish"), "{}", stderr(&unfinished));
+    assert_damaged_and_unfinished_refused(&out, "bop", &labels, "export-bop", &[]);
 }
 
 /// PNG frames are exported as PNG (byte for byte), with a warning the manifest keeps: the BOP

@@ -530,18 +530,6 @@ fn failed_or_unfinished_exports_change_nothing() {
     let out = dir.path().join("out");
     let cfg = config_text("seed = 2\n[sequences]\nper_scene = 2\nframes = 2\nobjects = [1, 2]\n");
     generate(dir.path(), &cfg, &out, &["--objectron"]);
-    let export: Vec<(PathBuf, Vec<u8>)> =
-        files_under(&out.join("objectron")).into_iter().map(|p| (p.clone(), std::fs::read(&p).unwrap())).collect();
     let rgb = files_under(&out).into_iter().rev().find(|p| p.to_string_lossy().ends_with(".rgb.jpg")).unwrap();
-    std::fs::remove_file(&rgb).unwrap();
-    let failed = arsynth(&["export-objectron", out.to_str().unwrap(), "--overwrite", "--sequence-examples"]);
-    assert!(!failed.status.success() && stderr(&failed).contains(&rgb.display().to_string()), "{}", stderr(&failed));
-    let now: Vec<(PathBuf, Vec<u8>)> =
-        files_under(&out.join("objectron")).into_iter().map(|p| (p.clone(), std::fs::read(&p).unwrap())).collect();
-    assert!(now == export, "the earlier export is untouched");
-    assert!(!out.join(".arsynth/staging").exists());
-
-    std::fs::remove_file(out.join("manifest.json")).unwrap();
-    let unfinished = arsynth(&["export-objectron", out.to_str().unwrap(), "--overwrite"]);
-    assert!(!unfinished.status.success() && stderr(&unfinished).contains("did not finish"), "{}", stderr(&unfinished));
+    assert_damaged_and_unfinished_refused(&out, "objectron", &rgb, "export-objectron", &["--sequence-examples"]);
 }

@@ -77,13 +77,7 @@ fn unfinished_or_damaged_datasets_are_not_exported() {
     assert_eq!(before.len(), 2);
     let zero = arsynth(&["export-webdataset", out.to_str().unwrap(), "--shard-frames", "0", "--overwrite"]);
     assert!(!zero.status.success() && stderr(&zero).contains("at least 1"), "{}", stderr(&zero));
+    assert!(tars(&out) == before, "a refused export leaves the earlier one");
     let labels = files_under(&out).into_iter().find(|p| p.to_string_lossy().ends_with("000001.labels.json")).unwrap();
-    std::fs::remove_file(&labels).unwrap();
-    let failed = arsynth(&["export-webdataset", out.to_str().unwrap(), "--overwrite"]);
-    assert!(!failed.status.success() && stderr(&failed).contains(&labels.display().to_string()), "{}", stderr(&failed));
-    assert!(tars(&out) == before, "the earlier export is untouched");
-    assert!(!out.join(".arsynth/staging").exists());
-    std::fs::remove_file(out.join("manifest.json")).unwrap();
-    let unfinished = arsynth(&["export-webdataset", out.to_str().unwrap(), "--overwrite"]);
-    assert!(!unfinished.status.success() && stderr(&unfinished).contains("did not finish"), "{}", stderr(&unfinished));
+    assert_damaged_and_unfinished_refused(&out, "webdataset", &labels, "export-webdataset", &[]);
 }

@@ -22,6 +22,14 @@ pub(crate) fn read_manifest<T: serde::de::DeserializeOwned>(dataset: &Path) -> R
     serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
 }
 
+/// A finished frame's labels, read from the sequence folder `dir` (what every export reads a
+/// frame by).
+pub(crate) fn read_labels(dir: &Path, files: &crate::io::layout::FrameFiles) -> Result<crate::products::labels::FrameLabels> {
+    let path = dir.join(&files.labels);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
 /// Refuses to replace the export `name` (a folder of the dataset) unless `overwrite`.
 pub(crate) fn refuse_existing(dataset: &Path, name: &str, what: &str, overwrite: bool) -> Result<()> {
     let target = dataset.join(name);

@@ -6,7 +6,7 @@
 //! from the dataset's own files, so the export holds exactly what the labels and images hold.
 
 use super::manifest::{ObjectronSummary, SequenceInfo};
-use super::{read_manifest, refuse_existing, staged_export, update_manifest};
+use super::{read_labels, read_manifest, refuse_existing, staged_export, update_manifest};
 use crate::config::ObjectronExportConfig;
 use crate::conventions::{mat4_from_rows, mat4_to_rows, Intrinsics, AR_PROJECTION_FAR, AR_PROJECTION_NEAR, BOX_VERTEX_SIGNS};
 use crate::formats::objectron::{
@@ -156,9 +156,7 @@ fn write_export(
 fn read_frame(dir: &Path, index: usize) -> Result<(FrameLabels, Vec<u8>, Vec<u8>)> {
     // The labels and mask names do not depend on the RGB format; the image is named in the labels.
     let names = FrameFiles::new(index);
-    let labels_path = dir.join(&names.labels);
-    let text = std::fs::read_to_string(&labels_path).with_context(|| format!("reading {}", labels_path.display()))?;
-    let labels: FrameLabels = serde_json::from_str(&text).with_context(|| format!("parsing {}", labels_path.display()))?;
+    let labels = read_labels(dir, &names)?;
     let image_path = dir.join(&labels.image.file);
     let image = std::fs::read(&image_path).with_context(|| format!("reading {}", image_path.display()))?;
     let mask_path = dir.join(&names.mask);

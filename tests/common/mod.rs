@@ -55,6 +55,29 @@ pub fn config_text(extra: &str) -> String {
 /// `sequences.stride` the camera's motion also takes some past the image edge.
 pub const CROWDED: &str = "[placement]\nmargin_m = 0.0\ntarget_region = 0.6\nmin_visible_fraction = 0.5\n";
 
+/// Every file below `dir` with its bytes, by path.
+pub fn files_and_bytes(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    files_under(dir).into_iter().map(|p| (p.clone(), std::fs::read(&p).unwrap())).collect()
+}
+
+/// What every export must do with a dataset it cannot read whole: with `lost` (one of a frame's
+/// files) removed, `arsynth EXPORT DATASET --overwrite EXTRA…` fails naming that file, leaves
+/// the earlier export (folder `export` of the dataset) as it was and nothing staged; without the
+/// manifest, the dataset is refused as unfinished.
+pub fn assert_damaged_and_unfinished_refused(out: &Path, export: &str, lost: &Path, command: &str, extra: &[&str]) {
+    let before = files_and_bytes(&out.join(export));
+    assert!(!before.is_empty(), "an earlier export to keep");
+    std::fs::remove_file(lost).unwrap();
+    let args: Vec<&str> = [command, out.to_str().unwrap(), "--overwrite"].into_iter().chain(extra.iter().copied()).collect();
+    let failed = arsynth(&args);
+    assert!(!failed.status.success() && stderr(&failed).contains(&lost.display().to_string()), "{}", stderr(&failed));
+    assert!(files_and_bytes(&out.join(export)) == before, "the earlier export is untouched");
+    assert!(!out.join(".arsynth/staging").exists(), "nothing staged is left");
+    std::fs::remove_file(out.join("manifest.json")).unwrap();
+    let unfinished = arsynth(&args);
+    assert!(!unfinished.status.success() && stderr(&unfinished).contains("did not finish"), "{}", stderr(&unfinished));
+}
+
 /// Asserts that a dataset holds objects partly hidden by others and objects cut by the edge.
 pub fn assert_occluded_and_truncated(out: &Path) {
     let objects: Vec<Value> = frames(out).iter().flat_map(|f| f.labels["objects"].as_array().unwrap().clone()).collect();

@@ -16,7 +16,7 @@ mod models;
 mod silhouettes;
 
 use super::manifest::{BopSummary, Manifest, MeshInfo, SequenceInfo};
-use super::{read_manifest, refuse_existing, staged_export, update_manifest};
+use super::{read_labels, read_manifest, refuse_existing, staged_export, update_manifest};
 use crate::conventions::{mat3_from_rows, mat4_from_rows, BOP_MODEL_FROM_CANONICAL, OPENCV_FROM_CAMERA};
 use crate::formats::coco;
 use crate::io::codec::{encode_grey8, encode_mask, read_depth, read_mask};
@@ -266,8 +266,7 @@ impl SceneWriter<'_> {
     fn image(&mut self, image_id: usize) -> Result<FrameLabels> {
         let frame = FrameFiles::new(image_id);
         let labels_path = self.source.join(&frame.labels);
-        let text = std::fs::read_to_string(&labels_path).with_context(|| format!("reading {}", labels_path.display()))?;
-        let labels: FrameLabels = serde_json::from_str(&text).with_context(|| format!("parsing {}", labels_path.display()))?;
+        let labels = read_labels(self.source, &frame)?;
         let (w, h) = (labels.image.width, labels.image.height);
         let extension = Path::new(&labels.image.file).extension().and_then(|e| e.to_str()).unwrap_or("jpg").to_string();
         if extension != "jpg" && self.summary.warnings.iter().all(|w| !w.contains("rgb_ext")) {
@@ -370,9 +369,7 @@ fn gt_info(solo: &Silhouette, visible: &[bool], depth: &[u16], width: u32) -> Gt
     let mut px_count_visib = 0;
     for (i, _) in visible.iter().enumerate().filter(|(_, &v)| v) {
         px_count_visib += 1;
-        let (x, y) = ((i % width as usize) as i64, (i / width as usize) as i64);
-        let b = visib_bounds.get_or_insert([x, y, x, y]);
-        *b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+        silhouettes::grow(&mut visib_bounds, (i % width as usize) as i64, (i / width as usize) as i64);
     }
     let px_count_valid = solo.inside.iter().zip(depth).filter(|(&s, &d)| s && d > 0).count() as u64;
     let bbox = |b: Option<[i64; 4]>| match b {

@@ -28,21 +28,21 @@ pub fn load_meshes(config: &Config, input_root: &Path, infos: &[MeshInfo]) -> Re
 fn load_recorded(info: &MeshInfo, entries: &[crate::config::MeshEntry], input_root: &Path) -> Result<MeshAsset> {
     let path = crate::io::fs::absolute_path(&input_root.join(&info.path));
     let recorded = DVec3::from_array(info.box_size);
-    let mut found = None;
-    for entry in entries.iter().filter(|e| e.path == path) {
-        let mesh = load_mesh_with(&path, &entry.overrides, false)?;
-        let same_box = (mesh.box_size - recorded).abs().max_element() <= 1e-9 * recorded.max_element().max(1.0);
-        if same_box && mesh.category == info.category {
-            found = Some(mesh);
-            break;
-        }
-        found.get_or_insert(mesh);
-    }
-    let Some(mut mesh) = found else {
-        bail!("mesh {:?}: {} is not among the config's meshes any more", info.id, path.display());
+    let as_recorded = |m: &MeshAsset| {
+        (m.box_size - recorded).abs().max_element() <= 1e-9 * recorded.max_element().max(1.0) && m.category == info.category
     };
-    if (mesh.box_size - recorded).abs().max_element() > 1e-9 * recorded.max_element().max(1.0) || mesh.category != info.category {
-        bail!(
+    let mut first = None;
+    for entry in entries.iter().filter(|e| e.path == path) {
+        let mut mesh = load_mesh_with(&path, &entry.overrides, false)?;
+        if as_recorded(&mesh) {
+            mesh.id = info.id.clone();
+            return Ok(mesh);
+        }
+        first.get_or_insert(mesh);
+    }
+    match first {
+        None => bail!("mesh {:?}: {} is not among the config's meshes any more", info.id, path.display()),
+        Some(mesh) => bail!(
             "mesh {:?} ({}) changed since the dataset was made: its box is {:?} m and its category {:?}, the dataset recorded \
              {:?} m and {:?}",
             info.id,
@@ -51,10 +51,8 @@ fn load_recorded(info: &MeshInfo, entries: &[crate::config::MeshEntry], input_ro
             mesh.category,
             info.box_size,
             info.category
-        );
+        ),
     }
-    mesh.id = info.id.clone();
-    Ok(mesh)
 }
 
 /// A model's `models_info.json` entry: millimetres in the model frame.

@@ -141,7 +141,8 @@ fn tiles_reached(object: &ObjectLabel, w: u32, h: u32) -> Vec<(i64, i64)> {
     TILES.iter().copied().filter(|&(tx, ty)| overlaps(u0, u1, tx, w) && overlaps(v0, v1, ty, h)).collect()
 }
 
-fn grow(bounds: &mut Option<[i64; 4]>, x: i64, y: i64) {
+/// `bounds` ([x_min, y_min, x_max, y_max]) grown to hold pixel (x, y).
+pub(super) fn grow(bounds: &mut Option<[i64; 4]>, x: i64, y: i64) {
     let b = bounds.get_or_insert([x, y, x, y]);
     *b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
 }
