@@ -60,9 +60,8 @@ pub fn encode_nocs(nocs: &[half::f16], width: u32, height: u32, c: ExrCompressio
         (nocs[i], nocs[i + 1], nocs[i + 2])
     });
     let image = Image::from_encoded_channels((w, height as usize), encoding(c), channels);
-    let mut cursor = Cursor::new(Vec::new());
-    image.write().non_parallel().to_buffered(&mut cursor).context("encoding NOCS EXR")?;
-    Ok(cursor.into_inner())
+    let component = |name: &str| ["R", "G", "B"].iter().position(|n| *n == name);
+    write_scan_lines(image.write().non_parallel().infer_meta_data(), nocs, 4, component).context("encoding NOCS EXR")
 }
 
 /// Depth as float channel Z: −Z metres, 0 where nothing was rendered.
@@ -70,9 +69,57 @@ pub fn encode_depth(depth: &[f32], width: u32, height: u32, c: ExrCompression) -
     let w = width as usize;
     let channels = SpecificChannels::build().with_channel("Z").with_pixel_fn(|p: Vec2<usize>| (depth[p.y() * w + p.x()],));
     let image = Image::from_encoded_channels((w, height as usize), encoding(c), channels);
-    let mut cursor = Cursor::new(Vec::new());
-    image.write().non_parallel().to_buffered(&mut cursor).context("encoding depth EXR")?;
-    Ok(cursor.into_inner())
+    write_scan_lines(image.write().non_parallel().infer_meta_data(), depth, 1, |name| (name == "Z").then_some(0))
+        .context("encoding depth EXR")
+}
+
+/// Writes a one-layer scan-line EXR with the exr crate's own headers, compression and chunk
+/// writer, filling each block's lines straight from `pixels` (interleaved, `stride` samples
+/// a pixel; `component` maps a channel name to its place in a pixel). `headers` come from
+/// the same `Image` the crate would write (its pixel function is never called). The crate's
+/// per-pixel path, which `encode_exr_generic` in the tests takes, cost more than its
+/// compression (5.4 of 9.7 ms for a 640×480 NOCS map); the bytes are the same.
+fn write_scan_lines<T: bytemuck::Pod>(
+    headers: exr::meta::Headers,
+    pixels: &[T],
+    stride: usize,
+    component: impl Fn(&str) -> Option<usize>,
+) -> Result<Vec<u8>> {
+    let header = headers.first().context("an EXR with no layer")?;
+    let width = header.layer_size.width();
+    anyhow::ensure!(
+        pixels.len() == width * header.layer_size.height() * stride,
+        "{} samples for a {}×{} image",
+        pixels.len(),
+        width,
+        header.layer_size.height()
+    );
+    let sources: Vec<usize> = header
+        .channels
+        .list
+        .iter()
+        .map(|c| component(&c.name.to_string()).with_context(|| format!("no samples for channel {}", c.name)))
+        .collect::<Result<_>>()?;
+    let mut out = Cursor::new(Vec::with_capacity(std::mem::size_of_val(pixels) / 8));
+    exr::block::write(&mut out, headers, true, |meta, chunks| {
+        let blocks = meta.collect_ordered_block_data(|block| {
+            let (x0, y0, w, h) = (block.pixel_position.x(), block.pixel_position.y(), block.pixel_size.x(), block.pixel_size.y());
+            let mut line: Vec<T> = Vec::with_capacity(w);
+            let mut data = Vec::with_capacity(w * h * sources.len() * std::mem::size_of::<T>());
+            for y in y0..y0 + h {
+                let row = &pixels[(y * width + x0) * stride..(y * width + x0 + w) * stride];
+                for &k in &sources {
+                    line.clear();
+                    line.extend(row.iter().skip(k).step_by(stride));
+                    data.extend_from_slice(bytemuck::cast_slice(&line));
+                }
+            }
+            data
+        });
+        use exr::block::writer::ChunksWriter;
+        chunks.on_progress(|_| ()).compress_all_blocks_sequential(&meta, blocks)
+    })?;
+    Ok(out.into_inner())
 }
 
 /// 8-bit greyscale PNG (semantic masks: 0 = background, k = category k).
@@ -221,6 +268,50 @@ mod tests {
         assert_eq!(read_mask(&p).unwrap().2, ids);
         // No temporary file is left behind.
         assert!(std::fs::read_dir(dir.path()).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".partial")));
+    }
+
+    /// The exr crate's own per-pixel writer, which `write_scan_lines` must match byte for byte.
+    fn encode_exr_generic(nocs: &[half::f16], depth: &[f32], w: usize, h: usize, c: ExrCompression) -> (Vec<u8>, Vec<u8>) {
+        let n = SpecificChannels::build().with_channel("R").with_channel("G").with_channel("B").with_pixel_fn(|p: Vec2<usize>| {
+            let i = (p.y() * w + p.x()) * 4;
+            (nocs[i], nocs[i + 1], nocs[i + 2])
+        });
+        let d = SpecificChannels::build().with_channel("Z").with_pixel_fn(|p: Vec2<usize>| (depth[p.y() * w + p.x()],));
+        let (mut a, mut b) = (Cursor::new(Vec::new()), Cursor::new(Vec::new()));
+        Image::from_encoded_channels((w, h), encoding(c), n).write().non_parallel().to_buffered(&mut a).unwrap();
+        Image::from_encoded_channels((w, h), encoding(c), d).write().non_parallel().to_buffered(&mut b).unwrap();
+        (a.into_inner(), b.into_inner())
+    }
+
+    #[test]
+    fn exr_lines_filled_directly_give_the_crates_own_bytes() {
+        // Runs of zeros, smooth ramps and noise, at sizes that leave a partial ZIP block.
+        let (w, h) = (37usize, 21usize);
+        let mut state = 7u32;
+        let mut noise = || {
+            state = state.wrapping_mul(1664525).wrapping_add(1013904223);
+            (state >> 8) as f32 / (1u32 << 24) as f32
+        };
+        let nocs: Vec<half::f16> = (0..w * h * 4)
+            .map(|i| {
+                let (x, y) = ((i / 4) % w, (i / 4) / w);
+                let v = if x < 5 || y > 17 {
+                    0.0
+                } else if y < 8 {
+                    x as f32 / w as f32
+                } else {
+                    noise()
+                };
+                half::f16::from_f32(v + (i % 4) as f32 * 0.01)
+            })
+            .collect();
+        let depth: Vec<f32> = (0..w * h).map(|i| if i % w < 9 { 0.0 } else { 0.4 + noise() }).collect();
+        for c in [ExrCompression::None, ExrCompression::Rle, ExrCompression::Zip] {
+            let (n, d) = encode_exr_generic(&nocs, &depth, w, h, c);
+            assert_eq!(encode_nocs(&nocs, w as u32, h as u32, c).unwrap(), n, "NOCS {c:?}");
+            assert_eq!(encode_depth(&depth, w as u32, h as u32, c).unwrap(), d, "depth {c:?}");
+        }
+        assert!(encode_depth(&depth[1..], w as u32, h as u32, ExrCompression::Rle).is_err());
     }
 
     #[test]

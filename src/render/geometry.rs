@@ -129,59 +129,155 @@ impl View {
         [x0, y0, x1.saturating_sub(x0), y1.saturating_sub(y0)]
     }
 
-    /// The pixel rectangle [x, y, w, h] where the objects can darken their planes: around
-    /// each object's footprint (contact reach) and its shadow cast along the light onto its
-    /// plane. `support`: the plane each object stands on (point, unit normal); `shadow_dir`:
-    /// the light's direction when shadows are on. The whole image when a point of it is
-    /// behind the camera or there are several planes (a shadow may fall on another one).
-    pub fn shade_rect(
+    /// Disjoint pixel rectangles [x, y, w, h] that hold every pixel where the objects can
+    /// darken their planes: around each object's footprint (contact reach) and its shadow
+    /// cast along the light onto its plane. The catcher runs its fragment shader only there,
+    /// so it costs what the shadows cover, not the span between objects. `support`: the
+    /// plane each object stands on (point, unit normal); `contact_radius`: the contact
+    /// falloff as a share of the footprint; `shadow`: the light, when the frame has shadows.
+    /// The whole image when a point of a region is behind the camera or there are several
+    /// planes (a shadow may fall on another one).
+    pub fn shade_rects(
         &self,
         objects: &[Placed],
         support: &[(DVec3, DVec3)],
         planes: usize,
         contact_radius: f32,
-        shadow_dir: Option<Vec3>,
-    ) -> [u32; 4] {
-        let full = [0, 0, self.width, self.height];
+        shadow: Option<ShadowReach>,
+    ) -> Vec<[u32; 4]> {
+        let full = vec![[0, 0, self.width, self.height]];
         if planes != 1 {
             return full;
         }
-        let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-        for (object, (p0, n)) in objects.iter().zip(support) {
-            for (centre, radius) in shade_discs(object, *p0, *n, contact_radius, shadow_dir) {
-                let u = n.any_orthonormal_vector();
-                let v = n.cross(u);
-                for (su, sv) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
-                    let w = centre + (u * su + v * sv) * radius;
-                    let pc = self.camera_from_world.transform_point3(w);
-                    if -pc.z < NEAR {
-                        return full;
-                    }
-                    let Some(uv) = self.intrinsics.project(pc) else { return full };
+        let mut rects = Vec::new();
+        for (object, &(p0, n)) in objects.iter().zip(support) {
+            let foot = footprint(object, (p0, n), contact_radius);
+            let mut regions = vec![contact_region(&foot)];
+            regions.extend(shadow.and_then(|s| shadow_region(object, p0, n, s)));
+            for points in regions {
+                let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+                for p in points {
+                    let pc = self.camera_from_world.transform_point3(p);
+                    let uv = if -pc.z < NEAR { None } else { self.intrinsics.project(pc) };
+                    let Some(uv) = uv else { return full };
                     b = [b[0].min(uv.x), b[1].min(uv.y), b[2].max(uv.x), b[3].max(uv.y)];
                 }
+                rects.push(self.screen_rect(Some(b)));
             }
         }
-        if !b[0].is_finite() {
-            return [0, 0, 0, 0];
-        }
-        self.screen_rect(Some(b))
+        disjoint(merge_where_no_dearer(rects))
     }
 }
 
-/// Discs (centre, radius) on an object's plane that hold all it darkens there: around its
-/// footprint, and around its shadow when the light reaches the plane from above.
-fn shade_discs(object: &Placed, p0: DVec3, n: DVec3, contact_radius: f32, shadow_dir: Option<Vec3>) -> Vec<(DVec3, f64)> {
-    let (c, r) = object.world_sphere();
-    let mut discs = vec![(c - n * (c - p0).dot(n), r * (1.0 + 2.0 * contact_radius as f64))];
-    if let Some(l) = shadow_dir.map(|l| l.as_dvec3()) {
-        let ln = l.dot(n);
-        if ln < -1e-3 {
-            let t = (p0 - c).dot(n) / ln;
-            discs.push((c + l * t, r / -ln + r));
+/// Rectangles whose bounding box costs no more pixels than they do apart are merged (fewer
+/// draws, no more fragments); the empty ones are dropped.
+fn merge_where_no_dearer(mut rects: Vec<[u32; 4]>) -> Vec<[u32; 4]> {
+    let area = |r: &[u32; 4]| r[2] as u64 * r[3] as u64;
+    let union = |a: &[u32; 4], b: &[u32; 4]| {
+        let (x0, y0) = (a[0].min(b[0]), a[1].min(b[1]));
+        let (x1, y1) = ((a[0] + a[2]).max(b[0] + b[2]), (a[1] + a[3]).max(b[1] + b[3]));
+        [x0, y0, x1 - x0, y1 - y0]
+    };
+    rects.retain(|r| area(r) > 0);
+    'again: loop {
+        for i in 0..rects.len() {
+            for j in i + 1..rects.len() {
+                let u = union(&rects[i], &rects[j]);
+                if area(&u) <= area(&rects[i]) + area(&rects[j]) {
+                    rects[i] = u;
+                    rects.swap_remove(j);
+                    continue 'again;
+                }
+            }
         }
+        return rects;
     }
-    discs
+}
+
+/// The same pixels as `rects`, each in exactly one rectangle: every rectangle less the
+/// ones before it (a pixel shaded twice would cost twice).
+fn disjoint(rects: Vec<[u32; 4]>) -> Vec<[u32; 4]> {
+    let mut out: Vec<[u32; 4]> = Vec::new();
+    for r in rects {
+        let mut pieces = vec![r];
+        for taken in &out {
+            pieces = pieces.into_iter().flat_map(|p| subtract(p, *taken)).collect();
+        }
+        out.extend(pieces);
+    }
+    out
+}
+
+/// `a` less `b`: up to four rectangles (the bands above and below `b`, then left and right).
+fn subtract(a: [u32; 4], b: [u32; 4]) -> Vec<[u32; 4]> {
+    let (ax1, ay1, bx1, by1) = (a[0] + a[2], a[1] + a[3], b[0] + b[2], b[1] + b[3]);
+    if b[0] >= ax1 || bx1 <= a[0] || b[1] >= ay1 || by1 <= a[1] {
+        return vec![a];
+    }
+    let (y0, y1) = (a[1].max(b[1]), ay1.min(by1));
+    let pieces = [
+        [a[0], a[1], a[2], y0 - a[1]],
+        [a[0], y1, a[2], ay1 - y1],
+        [a[0], y0, b[0].saturating_sub(a[0]), y1 - y0],
+        [bx1.max(a[0]), y0, ax1.saturating_sub(bx1), y1 - y0],
+    ];
+    pieces.into_iter().filter(|p| p[2] > 0 && p[3] > 0).collect()
+}
+
+/// Contact occlusion this many falloff radii outside a footprint is exp(−3.2²) < 1/27000 of
+/// the contact strength, so even 32 objects together stay under half a step of the 8-bit
+/// shade target: past it a pixel keeps the target's clear value, exactly as if shaded.
+const CONTACT_REACH_FALLOFFS: f64 = 3.2;
+
+/// The directional light as far as the shadow catcher's rectangles need it: the direction it
+/// travels in, and how far (metres, across the light) the shader's shadow lookup reaches
+/// from a point: its filter taps, their bilinear texels and its normal offset.
+#[derive(Clone, Copy, Debug)]
+pub struct ShadowReach {
+    pub dir: Vec3,
+    pub blur_m: f64,
+}
+
+impl ShadowReach {
+    /// The reach of `lighting.wgsl`'s `shadow_visibility` for a map of `texel_m` texels
+    /// and a filter `softness` (tap spacing, texels): half the spacing each way, a bilinear
+    /// texel, and the 1.5-texel normal offset.
+    pub fn new(dir: Vec3, texel_m: f32, softness: f32) -> ShadowReach {
+        ShadowReach { dir, blur_m: (softness as f64 * 0.5 + 1.0 + 1.5) * texel_m as f64 }
+    }
+}
+
+/// Points on the plane whose hull holds all the contact occlusion of `foot`: its rectangle
+/// grown by the contact reach along both axes.
+fn contact_region(foot: &Footprint) -> Vec<DVec3> {
+    let reach = CONTACT_REACH_FALLOFFS * foot.centre_radius[3] as f64;
+    let centre = Vec3::from_slice(&foot.centre_radius[..3]).as_dvec3();
+    let a = Vec3::from_slice(&foot.axis_a[..3]).as_dvec3() * (foot.axis_a[3] as f64 + reach);
+    let b = Vec3::from_slice(&foot.axis_b[..3]).as_dvec3() * (foot.axis_b[3] as f64 + reach);
+    [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].iter().map(|(sa, sb)| centre + a * *sa + b * *sb).collect()
+}
+
+/// Points on the plane (point `p0`, normal `n`) whose hull holds the object's shadow: its
+/// box's corners cast along the light, each grown by the lookup's reach, which a plane at
+/// a slant to the light stretches by 1 / cos. `None` when the light does not reach the
+/// plane from above.
+fn shadow_region(object: &Placed, p0: DVec3, n: DVec3, shadow: ShadowReach) -> Option<Vec<DVec3>> {
+    let l = shadow.dir.as_dvec3();
+    let ln = l.dot(n);
+    if ln >= -1e-3 {
+        return None;
+    }
+    let grow = shadow.blur_m / -ln;
+    let (u, v) = (n.any_orthonormal_vector(), n.cross(n.any_orthonormal_vector()));
+    let (centre, half) = (object.mesh.centre.as_dvec3(), object.mesh.half_extent.as_dvec3());
+    let mut points = Vec::with_capacity(32);
+    for corner in 0..8 {
+        let signs = DVec3::new([-1.0, 1.0][corner & 1], [-1.0, 1.0][(corner >> 1) & 1], [-1.0, 1.0][corner >> 2]);
+        let q = object.world_from_object.transform_point3(centre + half * signs);
+        let cast = q + l * ((p0 - q).dot(n) / ln);
+        points.extend([(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].iter().map(|(su, sv)| cast + (u * *su + v * *sv) * grow));
+    }
+    Some(points)
 }
 
 /// An object's footprint on its plane for contact shadows (the shaders' layout): its box
@@ -199,23 +295,20 @@ pub struct Footprint {
 
 /// Footprints of the objects (at most [`MAX_FOOTPRINTS`]) on the planes they stand on.
 pub fn footprints(objects: &[Placed], support: &[(DVec3, DVec3)], contact_radius: f32) -> Vec<Footprint> {
-    objects
-        .iter()
-        .zip(support)
-        .take(MAX_FOOTPRINTS)
-        .map(|(o, (point, normal))| {
-            let m = o.world_from_object;
-            let centre = m.transform_point3(o.mesh.centre.as_dvec3());
-            let on_plane = centre - *normal * (centre - *point).dot(*normal);
-            let (a, ha, b, hb) = footprint_axes(&m, o.mesh.half_extent.as_dvec3(), *normal);
-            let radius = contact_radius as f64 * 2.0 * ha.min(hb);
-            Footprint {
-                centre_radius: on_plane.as_vec3().extend(radius.max(1e-3) as f32).to_array(),
-                axis_a: a.as_vec3().extend(ha as f32).to_array(),
-                axis_b: b.as_vec3().extend(hb as f32).to_array(),
-            }
-        })
-        .collect()
+    objects.iter().zip(support).take(MAX_FOOTPRINTS).map(|(o, s)| footprint(o, *s, contact_radius)).collect()
+}
+
+fn footprint(o: &Placed, (point, normal): (DVec3, DVec3), contact_radius: f32) -> Footprint {
+    let m = o.world_from_object;
+    let centre = m.transform_point3(o.mesh.centre.as_dvec3());
+    let on_plane = centre - normal * (centre - point).dot(normal);
+    let (a, ha, b, hb) = footprint_axes(&m, o.mesh.half_extent.as_dvec3(), normal);
+    let radius = contact_radius as f64 * 2.0 * ha.min(hb);
+    Footprint {
+        centre_radius: on_plane.as_vec3().extend(radius.max(1e-3) as f32).to_array(),
+        axis_a: a.as_vec3().extend(ha as f32).to_array(),
+        axis_b: b.as_vec3().extend(hb as f32).to_array(),
+    }
 }
 
 /// The footprint's two unit axes in the plane and its half lengths along them. Standing
@@ -250,6 +343,7 @@ pub fn may_be_occluded(rects: &[[u32; 4]]) -> Vec<bool> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::DVec2;
 
     fn cube() -> MeshBounds {
         let mut corners = Vec::new();
@@ -331,20 +425,91 @@ mod tests {
         assert_eq!(fit_shadow_map(&[], light, 1024), None);
     }
 
+    fn covers(rects: &[[u32; 4]], x: u32, y: u32) -> usize {
+        rects.iter().filter(|r| x >= r[0] && x < r[0] + r[2] && y >= r[1] && y < r[1] + r[3]).count()
+    }
+
     #[test]
-    fn the_shade_rect_holds_the_footprint_and_the_shadow() {
+    fn the_shade_rects_hold_every_plane_pixel_the_objects_can_darken() {
         let b = cube();
         let v = view();
-        let objects = [Placed { mesh: &b, world_from_object: DMat4::IDENTITY }];
-        let support = [(DVec3::ZERO, DVec3::Y)];
-        let light = Vec3::new(1.0, -1.0, 0.0).normalize();
-        let without = v.shade_rect(&objects, &support, 1, 0.35, None);
-        let with = v.shade_rect(&objects, &support, 1, 0.35, Some(light));
-        // The shadow falls toward +x: the rectangle grows that way.
-        assert!(with[0] <= without[0] && with[0] + with[2] > without[0] + without[2], "{without:?} {with:?}");
-        let centre = v.intrinsics.project(v.camera_from_world.transform_point3(DVec3::ZERO)).unwrap();
-        assert!(centre.x > without[0] as f64 && centre.x < (without[0] + without[2]) as f64);
-        assert_eq!(v.shade_rect(&objects, &support, 2, 0.35, None), [0, 0, 640, 480]);
+        let objects: Vec<Placed> = [DVec3::new(-0.35, 0.0, 0.0), DVec3::new(0.3, 0.0, -0.2), DVec3::new(0.33, 0.0, -0.1)]
+            .iter()
+            .map(|t| Placed { mesh: &b, world_from_object: DMat4::from_translation(*t) * DMat4::from_rotation_y(0.4) })
+            .collect();
+        let support = [(DVec3::ZERO, DVec3::Y); 3];
+        let light = Vec3::new(0.8, -1.0, 0.1).normalize();
+        let contact = 0.35;
+        let shadow = ShadowReach::new(light, 0.004, 2.0);
+        let rects = v.shade_rects(&objects, &support, 1, contact, Some(shadow));
+        let feet = footprints(&objects, &support, contact);
+        let (mut inside, mut outside) = (0, 0);
+        for y in 0..v.height {
+            for x in 0..v.width {
+                let n = covers(&rects, x, y);
+                assert!(n <= 1, "pixel ({x}, {y}) in {n} rectangles");
+                inside += n;
+                // The plane point seen through the pixel centre, found independently of the
+                // discs: it must be far from every footprint and out of every shadow.
+                let ray = v.camera_from_world.inverse().transform_vector3(v.intrinsics.ray(DVec2::new(x as f64 + 0.5, y as f64 + 0.5)));
+                let eye = v.camera_from_world.inverse().transform_point3(DVec3::ZERO);
+                if n == 1 || ray.y >= 0.0 {
+                    continue;
+                }
+                outside += 1;
+                let p = eye + ray * (-eye.y / ray.y);
+                for (o, f) in objects.iter().zip(&feet) {
+                    let d = p - Vec3::from_slice(&f.centre_radius[..3]).as_dvec3();
+                    let (da, db) = (d.dot(Vec3::from_slice(&f.axis_a[..3]).as_dvec3()), d.dot(Vec3::from_slice(&f.axis_b[..3]).as_dvec3()));
+                    let gap = DVec2::new((da.abs() - f.axis_a[3] as f64).max(0.0), (db.abs() - f.axis_b[3] as f64).max(0.0)).length();
+                    assert!(gap >= CONTACT_REACH_FALLOFFS * f.centre_radius[3] as f64, "pixel ({x}, {y}) is near a footprint");
+                    // Not in the shadow: the ray back toward the light passes farther than the
+                    // lookup's reach from the object's box (sphere-traced in the object's frame).
+                    let object_from_world = o.world_from_object.inverse();
+                    let (q, d) = (object_from_world.transform_point3(p), object_from_world.transform_vector3(-light.as_dvec3()));
+                    let (lo, hi) = (o.mesh.centre - o.mesh.half_extent, o.mesh.centre + o.mesh.half_extent);
+                    let mut t = 0.0;
+                    while t < 3.0 {
+                        let at = q + d * t;
+                        let gap = (at - at.clamp(lo.as_dvec3(), hi.as_dvec3())).length();
+                        assert!(gap > shadow.blur_m, "pixel ({x}, {y}) may be in a shadow");
+                        t += (gap - shadow.blur_m).max(1e-4);
+                    }
+                }
+            }
+        }
+        // Three objects, two of them close: far fewer pixels than their bounding rectangle.
+        assert!(inside > 0 && outside > 0);
+        assert!(rects.len() > 1, "{rects:?}");
+        let span = |r: &[[u32; 4]]| {
+            let (x0, y0) = (r.iter().map(|r| r[0]).min().unwrap(), r.iter().map(|r| r[1]).min().unwrap());
+            let (x1, y1) = (r.iter().map(|r| r[0] + r[2]).max().unwrap(), r.iter().map(|r| r[1] + r[3]).max().unwrap());
+            (x1 - x0) as usize * (y1 - y0) as usize
+        };
+        assert!(inside * 10 < span(&rects) * 9, "{inside} pixels of {}", span(&rects));
+        // Several planes: the whole image.
+        assert_eq!(v.shade_rects(&objects, &support, 2, contact, None), vec![[0, 0, 640, 480]]);
+    }
+
+    #[test]
+    fn disjoint_rects_cover_the_same_pixels_once() {
+        let rects = vec![[0, 0, 10, 10], [5, 5, 10, 10], [2, 2, 3, 3], [20, 0, 5, 30], [0, 8, 40, 2], [7, 0, 1, 1], [3, 3, 0, 9]];
+        let out = disjoint(merge_where_no_dearer(rects.clone()));
+        for y in 0..40 {
+            for x in 0..50 {
+                let want = covers(&rects, x, y) > 0;
+                assert_eq!(covers(&out, x, y), want as usize, "pixel ({x}, {y}) in {out:?}");
+            }
+        }
+        // One inside another merges; apart they stay apart.
+        assert_eq!(merge_where_no_dearer(vec![[0, 0, 10, 10], [2, 2, 3, 3]]), vec![[0, 0, 10, 10]]);
+        assert_eq!(merge_where_no_dearer(vec![[0, 0, 10, 10], [20, 20, 3, 3]]).len(), 2);
+    }
+
+    #[test]
+    fn contact_occlusion_past_its_reach_is_below_half_a_shade_step() {
+        let per_object = (-CONTACT_REACH_FALLOFFS * CONTACT_REACH_FALLOFFS).exp();
+        assert!(1.0 - (1.0 - per_object).powi(MAX_FOOTPRINTS as i32) < 0.5 / 255.0);
     }
 
     #[test]

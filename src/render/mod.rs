@@ -208,8 +208,8 @@ impl Renderer {
         mark(&mut encoder, 2);
         let shaded = match &req.shadow_catcher {
             Some(catcher) if !catcher.planes.is_empty() => {
-                let shadow_dir = req.lighting.shadows.then_some(light_dir);
-                let frame = self.catcher_frame(catcher, &placed, &view, shadow_dir);
+                let shadow = shadow_fit.map(|f| geometry::ShadowReach::new(light_dir, f.texel_m, req.lighting.shadow_softness));
+                let frame = self.catcher_frame(catcher, &placed, &view, shadow);
                 self.catcher.record(&mut encoder, queue, &self.targets, list.camera_group, &frame)?;
                 true
             }
@@ -239,21 +239,21 @@ impl Renderer {
     }
 
     /// The catcher pass's frame: contact footprints (when contact shadows are on) and the
-    /// rectangle where the objects can darken their planes.
+    /// rectangles where the objects can darken their planes.
     fn catcher_frame<'a>(
         &'a self,
         catcher: &'a ShadowCatcher,
         placed: &[Placed],
         view: &View,
-        shadow_dir: Option<Vec3>,
+        shadow: Option<geometry::ShadowReach>,
     ) -> CatcherFrame<'a> {
         let footprints = if catcher.contact_strength <= 0.0 {
             Vec::new()
         } else {
             geometry::footprints(placed, &catcher.support, catcher.contact_radius)
         };
-        let scissor = view.shade_rect(placed, &catcher.support, catcher.planes.len(), catcher.contact_radius, shadow_dir);
-        CatcherFrame { catcher, footprints, planes: &self.planes, scissor }
+        let rects = view.shade_rects(placed, &catcher.support, catcher.planes.len(), catcher.contact_radius, shadow);
+        CatcherFrame { catcher, footprints, planes: &self.planes, rects }
     }
 
     fn validate(&self, req: &FrameRequest) -> Result<()> {

@@ -24,12 +24,13 @@ pub struct CatcherPass {
     bind_group: wgpu::BindGroup,
 }
 
-/// One frame's catcher: its settings, the footprints, the planes and the scissor rectangle.
+/// One frame's catcher: its settings, the footprints, the planes and the disjoint scissor
+/// rectangles it shades.
 pub struct CatcherFrame<'a> {
     pub catcher: &'a ShadowCatcher<'a>,
     pub footprints: Vec<Footprint>,
     pub planes: &'a [GpuPlane],
-    pub scissor: [u32; 4],
+    pub rects: Vec<[u32; 4]>,
 }
 
 impl CatcherPass {
@@ -101,17 +102,18 @@ impl CatcherPass {
             multiview_mask: None,
         });
         pass.set_pipeline(&self.pipeline);
-        // Shadows and contact occlusion can only fall near the objects: the rest of the
-        // target stays 1 without running the fragment shader there.
-        let [x, y, w, h] = frame.scissor;
-        pass.set_scissor_rect(x, y, w, h);
         pass.set_bind_group(0, camera_group, &[]);
         pass.set_bind_group(1, &self.bind_group, &[]);
-        for handle in frame.catcher.planes.iter().filter(|_| w > 0 && h > 0) {
-            let plane = frame.planes.get(handle.0).context("plane handle was never uploaded")?;
-            pass.set_vertex_buffer(0, plane.vertex_buffer.slice(..));
-            pass.set_index_buffer(plane.index_buffer.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..plane.count, 0, 0..1);
+        // Shadows and contact occlusion can only fall near the objects: the rest of the
+        // target stays 1 without running the fragment shader there.
+        for &[x, y, w, h] in frame.rects.iter().filter(|r| r[2] > 0 && r[3] > 0) {
+            pass.set_scissor_rect(x, y, w, h);
+            for handle in frame.catcher.planes {
+                let plane = frame.planes.get(handle.0).context("plane handle was never uploaded")?;
+                pass.set_vertex_buffer(0, plane.vertex_buffer.slice(..));
+                pass.set_index_buffer(plane.index_buffer.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..plane.count, 0, 0..1);
+            }
         }
         Ok(())
     }
