@@ -202,11 +202,13 @@ pub struct Renderers {
     spare: Option<GpuContext>,
     backends: wgpu::Backends,
     pub adapter: AdapterReport,
+    /// Renderers made from now on time their passes (`Renderer::time_passes`).
+    pub time_passes: bool,
 }
 
 impl Renderers {
     pub fn new(ctx: GpuContext, backends: wgpu::Backends) -> Renderers {
-        Renderers { adapter: ctx.adapter.clone(), by_size: Vec::new(), spare: Some(ctx), backends }
+        Renderers { adapter: ctx.adapter.clone(), by_size: Vec::new(), spare: Some(ctx), backends, time_passes: false }
     }
 
     /// The index of the renderer for `size` frames, made now if needed.
@@ -218,7 +220,11 @@ impl Renderers {
             Some(c) => c,
             None => GpuContext::new(self.backends)?,
         };
-        self.by_size.push((size, PreparedRenderer::new(ctx, job, size.0, size.1)?));
+        let mut prepared = PreparedRenderer::new(ctx, job, size.0, size.1)?;
+        if self.time_passes {
+            prepared.renderer.time_passes();
+        }
+        self.by_size.push((size, prepared));
         Ok(self.by_size.len() - 1)
     }
 

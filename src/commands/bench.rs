@@ -57,7 +57,7 @@ pub fn run(opts: &BenchOptions) -> Result<(Summary, usize, tempfile::TempDir)> {
     config.sequences.per_scene = opts.frames.div_ceil(scene_frames).max(1);
     let triangles = inputs.meshes[0].triangle_count();
     let job = plan::plan(config, scenes, inputs.meshes, inputs.warnings)?;
-    let summary = generate::run(job, out.path(), true)?;
+    let summary = generate::run(job, out.path(), true, true)?;
     Ok((summary, triangles, out))
 }
 

@@ -95,7 +95,6 @@ impl Renderer {
         let (shadow, main, catcher) = (ShadowPass::new(device, &shared), MainPass::new(device, &shared), CatcherPass::new(device, &shared));
         let (coverage, visibility) = (CoveragePass::new(device, &shared, msaa), VisibilityPass::new(device, &shared, &targets));
         let readback = Readback::new(device, width, height);
-        let timer = timing::PassTimer::new(device, &ctx.queue);
         let default_textures = uploads::default_textures(&ctx);
         let none = uploads::upload_environment(&ctx, &shared, &uploads::no_environment());
         if let Some(e) = pollster::block_on(scope.pop()) {
@@ -115,11 +114,19 @@ impl Renderer {
             visibility,
             targets,
             readback,
-            timer,
+            timer: None,
             meshes,
             planes,
             environments,
         })
+    }
+
+    /// Writes timestamps between the passes from now on, where the adapter can (`bench`'s
+    /// per-pass times); returns whether it can. Off unless asked: lavapipe finishes every
+    /// pass before a timestamp, which costs 2–4 % of a frame.
+    pub fn time_passes(&mut self) -> bool {
+        self.timer = timing::PassTimer::new(&self.ctx.device, &self.ctx.queue);
+        self.timer.is_some()
     }
 
     /// Uploads a mesh: vertices, indices, and `materials` (`MeshAsset::materials_drawn` of the

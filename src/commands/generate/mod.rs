@@ -215,7 +215,12 @@ pub fn command(opts: &GenerateOptions) -> Result<String> {
         Summary::nothing(&out, resolved.shard)
     } else {
         let job = plan::plan_units(config, inputs.scenes, inputs.meshes, inputs.warnings, &todo)?;
-        run_shard(job, &out, ShardRun { shard: resolved.shard, units: units.len(), kept: prior.kept, progress: opts.progress }, &stop)?
+        run_shard(
+            job,
+            &out,
+            ShardRun { shard: resolved.shard, units: units.len(), kept: prior.kept, progress: opts.progress, time_passes: false },
+            &stop,
+        )?
     };
     summary.skipped = skipped;
     if resolved.shard.count == 1 {
@@ -240,9 +245,9 @@ fn dry_run(config: &Config, scenes: &[Scene], units: &[UnitRef], shard: Shard) -
 }
 
 /// Runs the whole dataset into `out` (a writable folder) in this process, then merges.
-/// `progress` shows a bar on stderr.
-pub fn run(job: Job, out: &Path, progress: bool) -> Result<Summary> {
-    let run = ShardRun { shard: Shard::WHOLE, units: job.sequences.len(), kept: Vec::new(), progress };
+/// `progress` shows a bar on stderr; `time_passes` times each GPU pass (`bench`).
+pub fn run(job: Job, out: &Path, progress: bool, time_passes: bool) -> Result<Summary> {
+    let run = ShardRun { shard: Shard::WHOLE, units: job.sequences.len(), kept: Vec::new(), progress, time_passes };
     let mut summary = run_shard(job, out, run, &StopFlag::default())?;
     summary.merged = Some(super::merge::merge_generate(out, false, progress)?);
     Ok(summary)
@@ -255,6 +260,8 @@ struct ShardRun {
     units: usize,
     kept: Vec<UnitRecord>,
     progress: bool,
+    /// GPU time per pass in the summary (`bench`).
+    time_passes: bool,
 }
 
 /// Renders the job's sequences into `out`, journaling each finished one.
@@ -263,6 +270,7 @@ fn run_shard(job: Job, out: &Path, run: ShardRun, stop: &StopFlag) -> Result<Sum
     let job = Arc::new(job);
     let backends = job.config.render.backend.backends();
     let mut renderers = Renderers::new(GpuContext::new(backends)?, backends);
+    renderers.time_passes = run.time_passes;
     let adapter = renderers.adapter.clone();
     let inputs = serde_json::to_value(RunInputs::of(&job, adapter.clone())).context("serializing the run's inputs")?;
     let header = Header::new(KIND, run.shard, run.units, dataset::config_value(&job.config)?, inputs);
