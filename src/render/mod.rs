@@ -229,8 +229,8 @@ impl Renderer {
             placed.iter().map(|p| p.projected_bounds(&view.camera_from_world, &req.intrinsics)).collect();
         let rects: Vec<[u32; 4]> = mesh_bounds.iter().map(|b| view.screen_rect(*b)).collect();
         let needs_solo = geometry::may_be_occluded(&rects);
-        let solo = Solo { needed: &needs_solo, rects: &rects, size: (self.width, self.height) };
-        self.visibility.record(&mut encoder, &self.shared, &self.targets, &list, &solo);
+        let solo = Solo { needed: &needs_solo, rects: &rects };
+        self.visibility.record(&mut encoder, queue, &self.shared, &self.targets, &list, &solo);
         mark(&mut encoder, 5);
         let copies = Copies { coverage: covered, shade: shaded, stamps: timer.is_some() };
         let slot = self.readback.record(&mut encoder, &self.targets, &self.visibility.counts, copies)?;

@@ -1,17 +1,27 @@
 //! Visibility pass: an object that another object's screen rectangle reaches may be
 //! occluded, so its silhouette is drawn alone into its own layer (scissored to its
-//! rectangle) and a compute shader counts each layer's pixels: the denominator of its
-//! visibility. Every other object's unoccluded pixels are its mask pixels.
+//! rectangle) and a compute shader counts that layer's pixels within the rectangle: the
+//! denominator of its visibility. Every other object's unoccluded pixels are its mask pixels.
 
 use super::{draw_meshes, DrawList};
 use crate::conventions::MAX_OBJECTS_PER_FRAME;
-use crate::render::shared::{color_target, shader, Shared, SOLO_FORMAT};
+use crate::render::shared::{color_target, shader, uniform_entry, Shared, SOLO_FORMAT};
 use crate::render::targets::{cleared, Targets};
+use bytemuck::{Pod, Zeroable};
+
+/// One layer to count (`count.wgsl`'s `Job`): where its silhouette was drawn.
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct CountJob {
+    origin_layer: [u32; 4],
+    size: [u32; 4],
+}
 
 pub struct VisibilityPass {
     solo_pipelines: [wgpu::RenderPipeline; 2],
     count_pipeline: wgpu::ComputePipeline,
     count_bind_group: wgpu::BindGroup,
+    jobs: wgpu::Buffer,
     /// Pixels per layer (u32 each), copied into the readback.
     pub counts: wgpu::Buffer,
 }
@@ -20,7 +30,6 @@ pub struct VisibilityPass {
 pub struct Solo<'a> {
     pub needed: &'a [bool],
     pub rects: &'a [[u32; 4]],
-    pub size: (u32, u32),
 }
 
 impl VisibilityPass {
@@ -50,7 +59,14 @@ impl VisibilityPass {
                     },
                     count: None,
                 },
+                uniform_entry(2, wgpu::ShaderStages::COMPUTE, false),
             ],
+        });
+        let jobs = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("count jobs"),
+            size: (std::mem::size_of::<CountJob>() * MAX_OBJECTS_PER_FRAME) as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
         });
         let count_pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some("count"),
@@ -76,12 +92,21 @@ impl VisibilityPass {
             entries: &[
                 wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&targets.solo_array) },
                 wgpu::BindGroupEntry { binding: 1, resource: counts.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: jobs.as_entire_binding() },
             ],
         });
-        VisibilityPass { solo_pipelines, count_pipeline, count_bind_group, counts }
+        VisibilityPass { solo_pipelines, count_pipeline, count_bind_group, jobs, counts }
     }
 
-    pub fn record(&self, encoder: &mut wgpu::CommandEncoder, shared: &Shared, targets: &Targets, list: &DrawList, solo: &Solo) {
+    pub fn record(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        queue: &wgpu::Queue,
+        shared: &Shared,
+        targets: &Targets,
+        list: &DrawList,
+        solo: &Solo,
+    ) {
         for i in (0..list.instances.len()).filter(|&i| solo.needed[i]) {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("solo"),
@@ -96,11 +121,22 @@ impl VisibilityPass {
             draw_meshes(&mut pass, shared, list, &self.solo_pipelines, Some(i));
         }
         encoder.clear_buffer(&self.counts, 0, None);
-        if solo.needed.iter().any(|b| *b) {
+        // Only the drawn layers, each only within its rectangle: the rest of a layer is
+        // empty (or stale, for an object that needed no solo pass).
+        let jobs: Vec<CountJob> = (0..list.instances.len())
+            .filter(|&i| solo.needed[i] && solo.rects[i][2] > 0 && solo.rects[i][3] > 0)
+            .map(|i| {
+                let [x, y, w, h] = solo.rects[i];
+                CountJob { origin_layer: [x, y, i as u32, 0], size: [w, h, 0, 0] }
+            })
+            .collect();
+        if !jobs.is_empty() {
+            queue.write_buffer(&self.jobs, 0, bytemuck::cast_slice(&jobs));
+            let (w, h) = jobs.iter().fold((0, 0), |(w, h), j| (j.size[0].max(w), j.size[1].max(h)));
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("count"), timestamp_writes: None });
             pass.set_pipeline(&self.count_pipeline);
             pass.set_bind_group(0, &self.count_bind_group, &[]);
-            pass.dispatch_workgroups(solo.size.0.div_ceil(16), solo.size.1.div_ceil(16), list.instances.len() as u32);
+            pass.dispatch_workgroups(w.div_ceil(16), h.div_ceil(16), jobs.len() as u32);
         }
     }
 }
