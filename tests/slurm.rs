@@ -30,10 +30,10 @@ fn run(cmd: &mut Command) -> Output {
     o
 }
 
-/// Twelve sequences of four frames: twelve units, three per task of a 4-task array.
-fn config(dir: &Path) -> PathBuf {
+/// Twelve sequences of `frames` frames: twelve units, three per task of a 4-task array.
+fn config(dir: &Path, frames: usize) -> PathBuf {
     let cfg = dir.join("config.toml");
-    write(&cfg, &config_text("seed = 31\n[sequences]\nper_scene = 12\nframes = 4\nobjects = [1, 2]\n"));
+    write(&cfg, &config_text(&format!("seed = 31\n[sequences]\nper_scene = 12\nframes = {frames}\nobjects = [1, 2]\n")));
     cfg
 }
 
@@ -46,7 +46,7 @@ fn sbatch_flags(dir: &Path) -> String {
 fn an_array_job_and_its_merge_write_what_one_process_writes() {
     require_slurm();
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path());
+    let cfg = config(dir.path(), 4);
     let single = dir.path().join("single");
     assert_ok(&arsynth(&["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", single.to_str().unwrap()]));
     let out = dir.path().join("sharded");
@@ -90,7 +90,10 @@ fn job_gone(job: &str) -> bool {
 fn a_task_killed_mid_run_and_resubmitted_gives_the_same_bytes() {
     require_slurm();
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path());
+    // Sequences long enough (about a second each with the array's tasks side by side) that
+    // the kill below lands before task 1's last one: with 4 frames a fast task finished
+    // between seeing its first journal line and the kill.
+    let cfg = config(dir.path(), 24);
     let single = dir.path().join("single");
     assert_ok(&arsynth(&["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", single.to_str().unwrap()]));
     let out = dir.path().join("sharded");

@@ -173,16 +173,11 @@ impl View {
 /// draws, no more fragments); the empty ones are dropped.
 fn merge_where_no_dearer(mut rects: Vec<[u32; 4]>) -> Vec<[u32; 4]> {
     let area = |r: &[u32; 4]| r[2] as u64 * r[3] as u64;
-    let union = |a: &[u32; 4], b: &[u32; 4]| {
-        let (x0, y0) = (a[0].min(b[0]), a[1].min(b[1]));
-        let (x1, y1) = ((a[0] + a[2]).max(b[0] + b[2]), (a[1] + a[3]).max(b[1] + b[3]));
-        [x0, y0, x1 - x0, y1 - y0]
-    };
     rects.retain(|r| area(r) > 0);
     'again: loop {
         for i in 0..rects.len() {
             for j in i + 1..rects.len() {
-                let u = union(&rects[i], &rects[j]);
+                let u = bounding(&rects[i], &rects[j]);
                 if area(&u) <= area(&rects[i]) + area(&rects[j]) {
                     rects[i] = u;
                     rects.swap_remove(j);
@@ -195,17 +190,31 @@ fn merge_where_no_dearer(mut rects: Vec<[u32; 4]>) -> Vec<[u32; 4]> {
 }
 
 /// The same pixels as `rects`, each in exactly one rectangle: every rectangle less the
-/// ones before it (a pixel shaded twice would cost twice).
+/// ones before it (a pixel shaded twice would cost twice). Rectangles can split into many
+/// pieces; past `MAX_SHADE_RECTS` (one draw each) their bounding rectangle is drawn instead.
 fn disjoint(rects: Vec<[u32; 4]>) -> Vec<[u32; 4]> {
     let mut out: Vec<[u32; 4]> = Vec::new();
-    for r in rects {
-        let mut pieces = vec![r];
+    for r in &rects {
+        let mut pieces = vec![*r];
         for taken in &out {
             pieces = pieces.into_iter().flat_map(|p| subtract(p, *taken)).collect();
         }
         out.extend(pieces);
+        if out.len() > MAX_SHADE_RECTS {
+            return rects.into_iter().reduce(|a, b| bounding(&a, &b)).into_iter().collect();
+        }
     }
     out
+}
+
+/// Draws of the catcher plane a frame may take (see `disjoint`).
+const MAX_SHADE_RECTS: usize = 256;
+
+/// The smallest rectangle holding `a` and `b`.
+fn bounding(a: &[u32; 4], b: &[u32; 4]) -> [u32; 4] {
+    let (x0, y0) = (a[0].min(b[0]), a[1].min(b[1]));
+    let (x1, y1) = ((a[0] + a[2]).max(b[0] + b[2]), (a[1] + a[3]).max(b[1] + b[3]));
+    [x0, y0, x1 - x0, y1 - y0]
 }
 
 /// `a` less `b`: up to four rectangles (the bands above and below `b`, then left and right).
@@ -450,7 +459,7 @@ mod tests {
                 assert!(n <= 1, "pixel ({x}, {y}) in {n} rectangles");
                 inside += n;
                 // The plane point seen through the pixel centre, found independently of the
-                // discs: it must be far from every footprint and out of every shadow.
+                // regions: it must be far from every footprint and out of every shadow.
                 let ray = v.camera_from_world.inverse().transform_vector3(v.intrinsics.ray(DVec2::new(x as f64 + 0.5, y as f64 + 0.5)));
                 let eye = v.camera_from_world.inverse().transform_point3(DVec3::ZERO);
                 if n == 1 || ray.y >= 0.0 {
@@ -501,6 +510,10 @@ mod tests {
                 assert_eq!(covers(&out, x, y), want as usize, "pixel ({x}, {y}) in {out:?}");
             }
         }
+        // A staircase of overlapping rectangles splits into many pieces: past the cap, one
+        // bounding rectangle holds them all.
+        let stairs: Vec<[u32; 4]> = (0..200).map(|i| [i, i, 40, 40]).collect();
+        assert_eq!(disjoint(stairs), vec![[0, 0, 239, 239]]);
         // One inside another merges; apart they stay apart.
         assert_eq!(merge_where_no_dearer(vec![[0, 0, 10, 10], [2, 2, 3, 3]]), vec![[0, 0, 10, 10]]);
         assert_eq!(merge_where_no_dearer(vec![[0, 0, 10, 10], [20, 20, 3, 3]]).len(), 2);
