@@ -15,6 +15,8 @@ const SHADOW_REACH_M: f32 = 30.0;
 const SHADOW_BIAS_M: f32 = 0.004;
 /// Most contact-shadow footprints the plane pass takes (shaders/plane.wgsl).
 pub const MAX_FOOTPRINTS: usize = 32;
+// Every object of a frame has a footprint (`View::shade_rects` pairs them up).
+const _: () = assert!(MAX_FOOTPRINTS >= crate::conventions::MAX_OBJECTS_PER_FRAME);
 
 /// What the CPU keeps of a mesh's shape at upload (canonical frame).
 pub struct MeshBounds {
@@ -133,16 +135,16 @@ impl View {
     /// darken their planes: around each object's footprint (contact reach) and its shadow
     /// cast along the light onto its plane. The catcher runs its fragment shader only there,
     /// so it costs what the shadows cover, not the span between objects. `support`: the
-    /// plane each object stands on (point, unit normal); `contact_radius`: the contact
-    /// falloff as a share of the footprint; `shadow`: the light, when the frame has shadows.
+    /// plane each object stands on (point, unit normal); `feet`: their footprints
+    /// ([`footprints`]); `shadow`: the light, when the frame has shadows.
     /// The whole image when a point of a region is behind the camera or there are several
     /// planes (a shadow may fall on another one).
     pub fn shade_rects(
         &self,
         objects: &[Placed],
         support: &[(DVec3, DVec3)],
+        feet: &[Footprint],
         planes: usize,
-        contact_radius: f32,
         shadow: Option<ShadowReach>,
     ) -> Vec<[u32; 4]> {
         let full = vec![[0, 0, self.width, self.height]];
@@ -150,9 +152,8 @@ impl View {
             return full;
         }
         let mut rects = Vec::new();
-        for (object, &(p0, n)) in objects.iter().zip(support) {
-            let foot = footprint(object, (p0, n), contact_radius);
-            let mut regions = vec![contact_region(&foot)];
+        for ((object, &(p0, n)), foot) in objects.iter().zip(support).zip(feet) {
+            let mut regions = vec![contact_region(foot)];
             regions.extend(shadow.and_then(|s| shadow_region(object, p0, n, s)));
             for points in regions {
                 let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
@@ -450,8 +451,8 @@ mod tests {
         let light = Vec3::new(0.8, -1.0, 0.1).normalize();
         let contact = 0.35;
         let shadow = ShadowReach::new(light, 0.004, 2.0);
-        let rects = v.shade_rects(&objects, &support, 1, contact, Some(shadow));
         let feet = footprints(&objects, &support, contact);
+        let rects = v.shade_rects(&objects, &support, &feet, 1, Some(shadow));
         let (mut inside, mut outside) = (0, 0);
         for y in 0..v.height {
             for x in 0..v.width {
@@ -497,7 +498,7 @@ mod tests {
         };
         assert!(inside * 10 < span(&rects) * 9, "{inside} pixels of {}", span(&rects));
         // Several planes: the whole image.
-        assert_eq!(v.shade_rects(&objects, &support, 2, contact, None), vec![[0, 0, 640, 480]]);
+        assert_eq!(v.shade_rects(&objects, &support, &feet, 2, None), vec![[0, 0, 640, 480]]);
     }
 
     #[test]

@@ -254,12 +254,10 @@ impl Renderer {
         view: &View,
         shadow: Option<geometry::ShadowReach>,
     ) -> CatcherFrame<'a> {
-        let footprints = if catcher.contact_strength <= 0.0 {
-            Vec::new()
-        } else {
-            geometry::footprints(placed, &catcher.support, catcher.contact_radius)
-        };
-        let rects = view.shade_rects(placed, &catcher.support, catcher.planes.len(), catcher.contact_radius, shadow);
+        let feet = geometry::footprints(placed, &catcher.support, catcher.contact_radius);
+        let rects = view.shade_rects(placed, &catcher.support, &feet, catcher.planes.len(), shadow);
+        // The shader's contact term loops over the footprints it is given: none when off.
+        let footprints = if catcher.contact_strength <= 0.0 { Vec::new() } else { feet };
         CatcherFrame { catcher, footprints, planes: &self.planes, rects }
     }
 
