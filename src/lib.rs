@@ -10,7 +10,8 @@
 //!
 //! `commands/` drives it (`generate`, `preview`, `bench`, `make-assets`); `composite/` is the
 //! Synthetic-2D job and `check/` reads datasets back. The leaves at the bottom
-//! (`conventions`, `config`, `io`, `formats`, `geometry`, `color`, `filter`, `rng`, `draw`)
+//! (`conventions`, `config`, `io`, `formats`, `geometry`, `color`, `filter`, `rng`, `draw`,
+//! `progress`)
 //! import nothing above them.
 
 #![warn(clippy::too_many_lines)]
@@ -31,6 +32,7 @@ pub mod lighting;
 pub mod output;
 pub mod plan;
 pub mod products;
+pub mod progress;
 pub mod render;
 pub mod rendering;
 pub mod rng;

@@ -11,7 +11,6 @@ use crate::geometry::metrics::{self, ApSummary, ScoredMatch};
 use crate::products::labels::FrameLabels;
 use anyhow::{bail, Context, Result};
 use consistency::{FramePaths, ObjectCheck};
-use indicatif::{ProgressBar, ProgressStyle};
 use model::ReferenceModel;
 use rayon::prelude::*;
 use reference::Prediction;
@@ -207,12 +206,7 @@ pub fn run(dataset: &Path, opts: &CheckOptions, progress: bool) -> Result<Report
     crate::io::fs::ensure_writable_dir(&opts.report_dir)?;
 
     let start = std::time::Instant::now();
-    let bar = if progress { ProgressBar::new(frames.len() as u64) } else { ProgressBar::hidden() };
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} checking [{bar:40}] {pos}/{len} frames ({per_sec}, eta {eta})")
-            .unwrap()
-            .progress_chars("=> "),
-    );
+    let bar = crate::progress::bar(progress, frames.len(), "checking", "frames");
     let mut found = Findings::default();
     for chunk in frames.chunks(CHUNK) {
         let results: Vec<Result<FrameResult>> = chunk.par_iter().map(|f| check_one(f, model.as_ref(), &opts.reference)).collect();

@@ -10,7 +10,6 @@ use crate::io::fs::write_atomic;
 use crate::io::journal::{FileRecord, Header, Journal, UnitRecord, STATE_DIR};
 use crate::signals::{StopFlag, Stopped};
 use anyhow::{anyhow, Context, Result};
-use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -65,10 +64,7 @@ pub fn run_shard(
     debug_assert_eq!(header.kind, KIND);
     let all = units(job.config.count, job.config.unit_composites);
     let total: usize = todo.iter().map(|&u| all[u].len()).sum();
-    let bar = if progress { ProgressBar::new(total as u64) } else { ProgressBar::hidden() };
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} compositing [{bar:40}] {pos}/{len} ({per_sec}, eta {eta})").unwrap().progress_chars("=> "),
-    );
+    let bar = crate::progress::bar(progress, total, "compositing", "");
     let start = std::time::Instant::now();
     let mut journal = Journal::start(out, header, kept)?;
     let caches = (Cache::new(512), Cache::new(16));

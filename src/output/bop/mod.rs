@@ -69,7 +69,7 @@ pub fn export(dataset: &Path, manifest: &Manifest, progress: bool) -> Result<Bop
         let bop = root.join(BOP_DIR);
         let mut summary = write_models(&bop, &meshes)?;
         let mut silhouettes = Silhouettes::new(manifest.config.render.backend, &meshes);
-        let bar = progress_bar(progress, manifest.sequences.iter().map(|s| s.frames).sum());
+        let bar = crate::progress::bar(progress, manifest.sequences.iter().map(|s| s.frames).sum(), "BOP export", "frames");
         let mut camera: Option<Camera> = None;
         for (scene_id, seq) in manifest.sequences.iter().enumerate() {
             let first = write_scene(dataset, &bop, scene_id, seq, &manifest.meshes, &mut silhouettes, &mut summary)?;
@@ -93,19 +93,6 @@ pub fn export(dataset: &Path, manifest: &Manifest, progress: bool) -> Result<Bop
         summary.adapter = silhouettes.adapter.take();
         Ok(summary)
     })
-}
-
-fn progress_bar(shown: bool, frames: usize) -> indicatif::ProgressBar {
-    if !shown {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(frames as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{spinner} BOP export [{bar:40}] {pos}/{len} frames ({per_sec}, eta {eta})")
-            .expect("a valid template")
-            .progress_chars("=> "),
-    );
-    bar
 }
 
 fn mesh_index(meshes: &[MeshInfo], id: &str) -> Result<usize> {
