@@ -55,6 +55,11 @@ fn one() -> f64 {
 }
 
 /// The file extensions a mesh may have.
+/// `render.lod_max_error_px` by default: a quarter of a pixel, below what the mask's and the
+/// coverage's sampling resolve.
+pub const DEFAULT_LOD_MAX_ERROR_PX: f32 = 0.25;
+/// Past a few pixels a level of detail would visibly change the shape.
+const MAX_LOD_ERROR_PX: f32 = 4.0;
 pub const MESH_EXTENSIONS: [&str; 3] = ["obj", "gltf", "glb"];
 
 fn is_mesh_file(path: &std::path::Path) -> bool {
@@ -303,6 +308,11 @@ pub struct RenderConfig {
     /// Colour samples per pixel (1 or 4); labels are always one sample at the pixel centre.
     pub msaa: u32,
     pub backend: BackendChoice,
+    /// Level of detail: each object is drawn with the coarsest simplified copy of its mesh
+    /// whose geometric error, projected, stays within this many pixels of the full mesh (the
+    /// labels' box is the full mesh's either way; masks, NOCS and depth come from what was
+    /// drawn). 0 draws every mesh in full.
+    pub lod_max_error_px: f32,
     /// GPU memory (MiB) the uploaded meshes may hold; the least recently drawn are freed past
     /// it. Outputs do not depend on it, so the manifest leaves it out.
     #[serde(skip_serializing)]
@@ -484,7 +494,7 @@ impl Default for LightingConfig {
 
 impl Default for RenderConfig {
     fn default() -> Self {
-        RenderConfig { msaa: 4, backend: BackendChoice::Auto, mesh_memory_mb: 1024 }
+        RenderConfig { msaa: 4, backend: BackendChoice::Auto, lod_max_error_px: DEFAULT_LOD_MAX_ERROR_PX, mesh_memory_mb: 1024 }
     }
 }
 
@@ -611,6 +621,10 @@ impl Config {
         let PoseShares { upright, resting } = p.poses;
         if !(upright.is_finite() && resting.is_finite() && upright >= 0.0 && resting >= 0.0 && upright + resting > 0.0) {
             bail!("placement.poses = {{ upright = {upright}, resting = {resting} }}: shares must be ≥ 0 and not both 0");
+        }
+        let lod = self.render.lod_max_error_px;
+        if !(0.0..=MAX_LOD_ERROR_PX).contains(&lod) {
+            bail!("render.lod_max_error_px must be between 0 (full meshes) and {MAX_LOD_ERROR_PX} pixels, got {lod}");
         }
         if !matches!(self.render.msaa, 1 | 4) {
             bail!("render.msaa must be 1 or 4, got {}", self.render.msaa);

@@ -179,6 +179,7 @@ impl PreparedRenderer {
             instances: &instances,
             environment,
             shadow_catcher,
+            lod_max_error_px: job.config.render.lod_max_error_px,
         })
     }
 

@@ -2,6 +2,7 @@
 //! (+y up out of the sole, +z toward the toe, metres, box centred on the origin).
 
 mod canonical;
+pub mod detail;
 mod gltf_loader;
 mod obj_loader;
 pub mod procedural_shoe;
@@ -180,6 +181,9 @@ pub struct MeshAsset {
     pub centre_of_mass: DVec3,
     /// The stable ways it can lie on a plane, most likely first (empty for the floor).
     pub resting: Vec<resting::RestingPose>,
+    /// Its simplified copies, finest first, with their measured errors (`detail`); empty for
+    /// a mesh too small to gain from one, or one made in code.
+    pub detail: Vec<detail::DetailLevel>,
     /// How often it is drawn relative to the job's other meshes (its `[[meshes]]` weight).
     pub weight: f64,
 }
@@ -319,15 +323,16 @@ pub fn load_mesh_with(path: &Path, overrides: &MeshOverrides, find_resting: bool
         .with_context(|| format!("mesh {}: its canonical frame", path.display()))?;
     asset.winding = winding;
     asset.attribution = read_attribution(path);
-    if !find_resting {
-        return Ok(asset);
-    }
     // From the vertices the triangles use (stray ones would lift the mesh off the plane).
     let used = asset.primitives.iter().flat_map(|p| p.indices.iter().map(|&i| Vec3::from_array(p.vertices[i as usize].position)));
-    match resting::resting_poses(used, asset.centre_of_mass) {
-        Ok(poses) if !poses.is_empty() => asset.resting = poses,
-        Ok(_) => asset.warnings.push(format!("mesh {}: no resting pose found; it is only placed upright", path.display())),
-        Err(e) => {
+    let (levels, resting) =
+        rayon::join(|| detail::detail_levels(&asset), || find_resting.then(|| resting::resting_poses(used, asset.centre_of_mass)));
+    asset.detail = levels;
+    match resting {
+        None => {}
+        Some(Ok(poses)) if !poses.is_empty() => asset.resting = poses,
+        Some(Ok(_)) => asset.warnings.push(format!("mesh {}: no resting pose found; it is only placed upright", path.display())),
+        Some(Err(e)) => {
             asset.warnings.push(format!("mesh {}: its resting poses cannot be found ({e:#}); it is only placed upright", path.display()))
         }
     }

@@ -28,8 +28,8 @@ pub struct BenchOptions {
 /// The whole command: the workload (its figures printed as soon as they are known), then
 /// `check` when asked; what is left to print.
 pub fn command(opts: &BenchOptions) -> Result<String> {
-    let (summary, triangles, dataset) = run(opts)?;
-    let report = report(&summary, triangles);
+    let (summary, workload, dataset) = run(opts)?;
+    let report = report(&summary, &workload);
     if !opts.check {
         return Ok(report);
     }
@@ -37,9 +37,15 @@ pub fn command(opts: &BenchOptions) -> Result<String> {
     check(dataset.path(), opts.model.as_deref())
 }
 
-/// Runs the workload; returns the summary, the triangle count of the first mesh and the
-/// (temporary) dataset it wrote.
-pub fn run(opts: &BenchOptions) -> Result<(Summary, usize, tempfile::TempDir)> {
+/// What the report says of the workload besides the run's summary.
+pub struct Workload {
+    /// Of the first mesh, in full.
+    pub triangles: usize,
+    pub lod_max_error_px: f32,
+}
+
+/// Runs the workload; returns the summary, the workload and the (temporary) dataset it wrote.
+pub fn run(opts: &BenchOptions) -> Result<(Summary, Workload, tempfile::TempDir)> {
     let mut config = Config::load_or_bundled(opts.config.as_deref())?;
     if let Some(mesh) = &opts.mesh {
         config.meshes = vec![MeshEntry { path: mesh.clone(), weight: 1.0, overrides: Default::default() }];
@@ -55,17 +61,17 @@ pub fn run(opts: &BenchOptions) -> Result<(Summary, usize, tempfile::TempDir)> {
     let scenes = inputs.scenes.into_iter().take(1).collect();
     config.sequences.frames = opts.frames.min(scene_frames);
     config.sequences.per_scene = opts.frames.div_ceil(scene_frames).max(1);
-    let triangles = inputs.meshes[0].triangle_count();
+    let workload = Workload { triangles: inputs.meshes[0].triangle_count(), lod_max_error_px: config.render.lod_max_error_px };
     let job = plan::plan(config, scenes, inputs.meshes, inputs.warnings)?;
     let summary = generate::run(job, out.path(), true, true)?;
-    Ok((summary, triangles, out))
+    Ok((summary, workload, out))
 }
 
-pub fn report(s: &Summary, triangles: usize) -> String {
+pub fn report(s: &Summary, workload: &Workload) -> String {
     let per = |ms: f64| ms / s.frames.max(1) as f64;
     let st = &s.stages;
     format!(
-        "adapter: {}\nframes: {}  objects labelled: {}  triangles per shoe: {}\n\
+        "adapter: {}\nframes: {}  objects labelled: {}  triangles per shoe: {} (drawn: {:.0} on average, render.lod_max_error_px = {})\n\
          end to end: {:.2} frames/s ({:.1} ms/frame wall)\n\
          per frame (ms): placement {:.3} | decode bg {:.2} | render {:.2} | readback {:.2} | composite+labels {:.2} | encode {:.2} | write {:.2}\n\
          (render and readback run on the calling thread; decode, composite, encode and write overlap them on other threads)\n\
@@ -73,7 +79,9 @@ pub fn report(s: &Summary, triangles: usize) -> String {
         s.adapter,
         s.frames,
         s.objects,
-        triangles,
+        workload.triangles,
+        st.triangles_drawn as f64 / st.objects_drawn.max(1) as f64,
+        workload.lod_max_error_px,
         s.fps(),
         s.seconds * 1e3 / s.frames.max(1) as f64,
         per(s.placement_ms),

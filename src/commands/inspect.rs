@@ -82,6 +82,8 @@ fn report(mesh: &MeshAsset, out: &Path) -> Result<String> {
     );
     let poses: Vec<String> = mesh.resting.iter().take(6).map(|p| format!("{} {:.0} %", pose_name(p.down), p.probability * 100.0)).collect();
     let _ = writeln!(text, "  rests  {} ways: {}", mesh.resting.len(), poses.join(", "));
+    let levels: Vec<String> = mesh.detail.iter().map(|l| format!("{} ({:.2} mm)", l.triangles(), l.error * 1e3)).collect();
+    let _ = writeln!(text, "  detail {} simplified copies, triangles (measured error): {}", levels.len(), levels.join(", "));
     for w in &mesh.warnings {
         let _ = writeln!(text, "  warning: {w}");
     }

@@ -97,6 +97,7 @@ fn floor_mesh(half: f64, centre: DVec3) -> MeshAsset {
     let mut material = Material::plain("oak", [1.0; 4], 0.55);
     material.base_color_texture = Some(0);
     MeshAsset {
+        detail: Vec::new(),
         id: "floor".into(),
         path: "procedural".into(),
         category: "floor".into(),
@@ -324,6 +325,7 @@ fn render_frames(dir: &Path, spec: &SceneSpec, k: Intrinsics, poses: &[(f64, DMa
             instances: &[DrawInstance { mesh: handle, variant: None, world_from_object: floor_pose, id: 1, material: Default::default() }],
             environment: None,
             shadow_catcher: None,
+            lod_max_error_px: 0.0,
         })?;
         let mut rgb = vec![0u8; (w * h * 3) as usize];
         composite_covered(&out.color, &out.coverage, w as usize, &wall, &mut rgb);

@@ -49,9 +49,34 @@ pub struct Placed<'a> {
 impl Placed<'_> {
     /// The bounding sphere in the world.
     pub fn world_sphere(&self) -> (DVec3, f64) {
+        (self.world_from_object.transform_point3(self.mesh.centre.as_dvec3()), self.mesh.radius as f64 * self.scale())
+    }
+
+    /// The largest of the pose's axis scales (uniform in practice).
+    fn scale(&self) -> f64 {
         let m = self.world_from_object;
-        let scale = m.x_axis.truncate().length().max(m.y_axis.truncate().length()).max(m.z_axis.truncate().length());
-        (m.transform_point3(self.mesh.centre.as_dvec3()), self.mesh.radius as f64 * scale)
+        m.x_axis.truncate().length().max(m.y_axis.truncate().length()).max(m.z_axis.truncate().length())
+    }
+
+    /// Which of the mesh's levels of detail to draw: the coarsest of `errors` (finest first,
+    /// 0 for the full mesh; canonical units) that moves no surface point by more than
+    /// `max_px` pixels on screen; the full mesh when the object reaches the near plane.
+    ///
+    /// A point at camera depth z and normalized image position ρ moved by d moves at most
+    /// f·d/z·√(1 + |ρ|²) pixels (f the larger focal length); the bounding sphere bounds z
+    /// from below and |ρ| from above. Only the pose and the focal lengths enter, not the
+    /// image size or principal point, so an object drawn alone (the BOP export's tiles)
+    /// gets the level its frame drew.
+    pub fn detail_level(&self, errors: &[f32], camera_from_world: &DMat4, k: &Intrinsics, max_px: f64) -> usize {
+        let (centre, radius) = self.world_sphere();
+        let c = camera_from_world.transform_point3(centre);
+        let z = -c.z - radius;
+        if max_px <= 0.0 || z < NEAR {
+            return 0;
+        }
+        let rho = (c.truncate().length() + radius) / z;
+        let px_per_unit = k.fx.max(k.fy) * self.scale() / z * (1.0 + rho * rho).sqrt();
+        errors.iter().rposition(|&e| e as f64 * px_per_unit <= max_px).unwrap_or(0)
     }
 
     /// Bounds [u0, v0, u1, v1] of the projected mesh, not clipped to the image; `None` when
@@ -558,5 +583,49 @@ mod tests {
     fn only_objects_others_reach_may_be_occluded() {
         let rects = [[0, 0, 10, 10], [5, 5, 10, 10], [100, 100, 5, 5], [0, 0, 0, 0]];
         assert_eq!(may_be_occluded(&rects), vec![true, true, false, false]);
+    }
+
+    #[test]
+    fn the_detail_level_moves_no_surface_point_more_than_the_limit() {
+        use rand::{Rng, SeedableRng};
+        let mesh = cube();
+        let errors = [0.0, 0.0005, 0.002, 0.008, 0.03];
+        let v = view();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut chosen = Vec::new();
+        for &(distance, lateral, scale) in &[(0.3, 0.0, 1.0), (1.0, 0.4, 1.0), (2.5, -1.0, 1.5), (6.0, 2.0, 0.7), (20.0, 0.0, 1.0)] {
+            // Along the view ray through a point `lateral` metres to the side.
+            let camera_point = DVec3::new(lateral, 0.1, -distance);
+            let world_from_object = v.camera_from_world.inverse()
+                * DMat4::from_scale_rotation_translation(DVec3::splat(scale), glam::DQuat::from_rotation_y(0.7), camera_point);
+            let placed = Placed { mesh: &mesh, world_from_object };
+            let level = placed.detail_level(&errors, &v.camera_from_world, &v.intrinsics, 0.25);
+            chosen.push(level);
+            // Brute force: points of the mesh's sphere moved by the level's error (scaled as
+            // the pose scales it) in random directions, projected.
+            let camera_from_object = v.camera_from_world * world_from_object;
+            let moved = errors[level] as f64 * scale;
+            for _ in 0..4000 {
+                let offset = DVec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+                let p = camera_from_object
+                    .transform_point3(mesh.centre.as_dvec3() + offset.normalize_or_zero() * mesh.radius as f64 * rng.random::<f64>());
+                let d = DVec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))
+                    .normalize_or_zero()
+                    * moved;
+                let shift = v.intrinsics.project(p + d).unwrap().distance(v.intrinsics.project(p).unwrap());
+                assert!(shift <= 0.25 + 1e-9, "level {level} at {distance} m moves a point {shift} px");
+            }
+            // Where the principal point and image size differ (the BOP export's tiles), the
+            // same level.
+            let tile = Intrinsics { cx: v.intrinsics.cx - 640.0, cy: v.intrinsics.cy + 480.0, ..v.intrinsics };
+            assert_eq!(placed.detail_level(&errors, &v.camera_from_world, &tile, 0.25), level);
+            assert_eq!(placed.detail_level(&errors, &v.camera_from_world, &v.intrinsics, 0.0), 0, "0 px: the full mesh");
+        }
+        assert_eq!(chosen[0], 0, "near: full detail");
+        assert!(chosen.windows(2).all(|w| w[0] <= w[1]) && chosen[4] >= 3, "coarser with distance: {chosen:?}");
+        // Reaching the near plane: the full mesh.
+        let at_camera =
+            Placed { mesh: &mesh, world_from_object: v.camera_from_world.inverse() * DMat4::from_translation(DVec3::new(0.0, 0.0, -0.05)) };
+        assert_eq!(at_camera.detail_level(&errors, &v.camera_from_world, &v.intrinsics, 4.0), 0);
     }
 }

@@ -67,6 +67,7 @@ pub struct Renderer {
 pub struct Ticket {
     in_flight: InFlight,
     ids: Vec<u16>,
+    triangles: Vec<u32>,
     needs_solo: Vec<bool>,
     mesh_bounds: Vec<Option<[f64; 4]>>,
     submit_ms: f64,
@@ -199,7 +200,13 @@ impl Renderer {
         let nocs_scales: Vec<f32> = req.instances.iter().map(|i| self.meshes.get(i.mesh.0).inv_diagonal).collect();
         self.shared.write_instances(queue, req.instances, &nocs_scales);
 
-        let list = DrawList { camera_group: &self.environments[env].camera_group, meshes: &self.meshes, instances: req.instances };
+        let levels = self.detail_levels(req, &placed, &view);
+        let list = DrawList {
+            camera_group: &self.environments[env].camera_group,
+            meshes: &self.meshes,
+            instances: req.instances,
+            levels: &levels,
+        };
         let mut encoder = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         let half = self.timer.as_mut().map(timing::PassTimer::begin);
         let timer = self.timer.as_ref().zip(half);
@@ -242,7 +249,20 @@ impl Renderer {
         let submission = queue.submit([encoder.finish()]);
         let in_flight = self.readback.map(slot, submission, copies);
         let ids = req.instances.iter().map(|i| i.id).collect();
-        Ok(Ticket { in_flight, ids, needs_solo, mesh_bounds, submit_ms: started.elapsed().as_secs_f64() * 1e3 })
+        let triangles = req.instances.iter().zip(&levels).map(|(i, &l)| self.meshes.get(i.mesh.0).triangles_at(l)).collect();
+        Ok(Ticket { in_flight, ids, triangles, needs_solo, mesh_bounds, submit_ms: started.elapsed().as_secs_f64() * 1e3 })
+    }
+
+    /// Per instance, the level of detail every pass draws it at.
+    fn detail_levels(&self, req: &FrameRequest, placed: &[Placed], view: &View) -> Vec<usize> {
+        req.instances
+            .iter()
+            .zip(placed)
+            .map(|(i, p)| {
+                let errors: Vec<f32> = self.meshes.get(i.mesh.0).levels.iter().map(|l| l.error).collect();
+                p.detail_level(&errors, &view.camera_from_world, &req.intrinsics, req.lod_max_error_px as f64)
+            })
+            .collect()
     }
 
     /// The catcher pass's frame: contact footprints (when contact shadows are on) and the
@@ -278,14 +298,19 @@ impl Renderer {
 
     /// Waits for a submitted frame and copies its targets out.
     pub fn collect(&mut self, ticket: Ticket) -> Result<RenderOutput> {
-        let Ticket { in_flight, ids, needs_solo, mesh_bounds, submit_ms } = ticket;
+        let Ticket { in_flight, ids, triangles, needs_solo, mesh_bounds, submit_ms } = ticket;
         let started = Instant::now();
         self.readback.wait(&self.ctx.device, &in_flight)?;
         let gpu_done = Instant::now();
         let out = self.readback.read(in_flight)?;
         let coverage = out.coverage.unwrap_or_else(|| out.color.chunks_exact(4).map(|c| c[3]).collect());
         let objects = (0..ids.len())
-            .map(|i| RenderedObject { id: ids[i], solo_pixels: needs_solo[i].then_some(out.counts[i]), mesh_bounds: mesh_bounds[i] })
+            .map(|i| RenderedObject {
+                id: ids[i],
+                triangles: triangles[i],
+                solo_pixels: needs_solo[i].then_some(out.counts[i]),
+                mesh_bounds: mesh_bounds[i],
+            })
             .collect();
         Ok(RenderOutput {
             width: self.width,

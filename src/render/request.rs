@@ -93,12 +93,17 @@ pub struct FrameRequest<'a> {
     pub environment: Option<EnvironmentHandle>,
     /// `None`: no plane pass (the background stays as it is).
     pub shadow_catcher: Option<ShadowCatcher<'a>>,
+    /// Level of detail: each object is drawn with its mesh's coarsest simplified copy that
+    /// stays within this many pixels of the full mesh on screen (0: always the full mesh).
+    pub lod_max_error_px: f32,
 }
 
 /// One drawn instance, by its mask id.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderedObject {
     pub id: u16,
+    /// Triangles drawn for it: its mesh at the level of detail the frame chose.
+    pub triangles: u32,
     /// Pixels it covers in the image when drawn alone; `None` where no other object can
     /// hide it, so that it equals its visible mask pixels.
     pub solo_pixels: Option<u32>,

@@ -29,10 +29,19 @@ pub struct DrawRange {
     pub double_sided: bool,
 }
 
+/// One level of detail: its primitives' index ranges, and how far its surface may lie from
+/// the full mesh's (canonical units; 0 for the full mesh).
+pub struct DetailDraws {
+    pub error: f32,
+    pub ranges: Vec<DrawRange>,
+}
+
 pub struct GpuMesh {
     pub vertex_buffer: wgpu::Buffer,
+    /// The full mesh's triangles, then each coarser level's (`assets::detail`).
     pub index_buffer: wgpu::Buffer,
-    pub ranges: Vec<DrawRange>,
+    /// Finest first: the full mesh, then its simplified copies, all on the same vertices.
+    pub levels: Vec<DetailDraws>,
     /// One bind group per material, for the materials uploaded (see `add_materials`).
     pub materials: Vec<Option<wgpu::BindGroup>>,
     /// Per texture: `None` until a material that samples it is uploaded, then the texture,
@@ -45,6 +54,13 @@ pub struct GpuMesh {
     pub shadow_proxy: Proxy,
     /// What its buffers and textures (with mips) hold, for the renderer's memory budget.
     pub bytes: u64,
+}
+
+impl GpuMesh {
+    /// Triangles drawn at level of detail `level`.
+    pub fn triangles_at(&self, level: usize) -> u32 {
+        self.levels[level].ranges.iter().map(|r| r.count / 3).sum()
+    }
 }
 
 /// The uploaded meshes by handle; a removed mesh leaves its slot empty so handles stay valid.
@@ -134,6 +150,21 @@ pub fn upload_mesh(
             double_sided: p.double_sided,
         });
     }
+    // The full mesh has one range per primitive, in the primitives' order.
+    let mut levels = vec![DetailDraws { error: 0.0, ranges }];
+    for level in &mesh.detail {
+        let mut ranges = Vec::new();
+        let mut base = 0;
+        for ((p, triangles), full) in mesh.primitives.iter().zip(&level.indices).zip(&levels[0].ranges) {
+            let first = indices.len() as u32;
+            indices.extend(triangles.iter().map(|i| i + base));
+            base += p.vertices.len() as u32;
+            if !triangles.is_empty() {
+                ranges.push(DrawRange { first, count: triangles.len() as u32, variant_materials: full.variant_materials.clone(), ..*full });
+            }
+        }
+        levels.push(DetailDraws { error: level.error, ranges });
+    }
     let (proxy_positions, proxy_indices) = mesh.shadow_proxy(SHADOW_PROXY_CELLS);
     let proxy_vertices: Vec<Vertex> =
         proxy_positions.iter().map(|p| Vertex { position: p.to_array(), normal: [0.0, 1.0, 0.0], uv: [0.0; 2] }).collect();
@@ -141,7 +172,7 @@ pub fn upload_mesh(
     let mut gpu = GpuMesh {
         vertex_buffer: buffer(device, &mesh.id, bytemuck::cast_slice(&vertices), wgpu::BufferUsages::VERTEX),
         index_buffer: buffer(device, &mesh.id, bytemuck::cast_slice(&indices), wgpu::BufferUsages::INDEX),
-        ranges,
+        levels,
         materials: (0..mesh.materials.len()).map(|_| None).collect(),
         textures: vec![None; mesh.textures.len()],
         inv_diagonal: (1.0 / mesh.box_size.length()) as f32,

@@ -118,6 +118,7 @@ pub(super) fn canonicalize(raw: RawMesh, path: &Path, overrides: &MeshOverrides,
         winding: String::new(),
         centre_of_mass,
         resting: Vec::new(),
+        detail: Vec::new(),
         weight: 1.0,
     })
 }

@@ -87,6 +87,9 @@ pub struct StageTimes {
     /// were timed, and how many were (none where the adapter cannot time passes).
     pub passes: Vec<f64>,
     pub timed_frames: usize,
+    /// Objects drawn and the triangles drawn for them (at their levels of detail).
+    pub objects_drawn: usize,
+    pub triangles_drawn: u64,
     pub composite_labels: f64,
     pub encode: f64,
     pub write: f64,
@@ -179,6 +182,8 @@ pub fn command(opts: &GenerateOptions) -> Result<String> {
     let config = opts.config()?;
     let resolved = shard::resolve(opts.shard, opts.shards, |k| std::env::var(k).ok())?;
     eprintln!("shard {} ({})", resolved.shard, resolved.source);
+    // Opening the GPU takes as long as loading a mesh: one beside the other.
+    let gpu = (!opts.dry_run).then(|| OpeningGpu::start(config.render.backend.backends()));
     let inputs = load::inputs(&config)?;
     for w in &inputs.warnings {
         eprintln!("warning: {w}");
@@ -215,8 +220,10 @@ pub fn command(opts: &GenerateOptions) -> Result<String> {
         Summary::nothing(&out, resolved.shard)
     } else {
         let job = plan::plan_units(config, inputs.scenes, inputs.meshes, inputs.warnings, &todo)?;
+        let gpu = gpu.expect("opened unless a dry run");
         run_shard(
             job,
+            gpu,
             &out,
             ShardRun { shard: resolved.shard, units: units.len(), kept: prior.kept, progress: opts.progress, time_passes: false },
             &stop,
@@ -248,9 +255,23 @@ fn dry_run(config: &Config, scenes: &[Scene], units: &[UnitRef], shard: Shard) -
 /// `progress` shows a bar on stderr; `time_passes` times each GPU pass (`bench`).
 pub fn run(job: Job, out: &Path, progress: bool, time_passes: bool) -> Result<Summary> {
     let run = ShardRun { shard: Shard::WHOLE, units: job.sequences.len(), kept: Vec::new(), progress, time_passes };
-    let mut summary = run_shard(job, out, run, &StopFlag::default())?;
+    let gpu = OpeningGpu::start(job.config.render.backend.backends());
+    let mut summary = run_shard(job, gpu, out, run, &StopFlag::default())?;
     summary.merged = Some(super::merge::merge_generate(out, false, progress)?);
     Ok(summary)
+}
+
+/// The GPU device being opened on its own thread.
+struct OpeningGpu(std::thread::JoinHandle<Result<GpuContext>>);
+
+impl OpeningGpu {
+    fn start(backends: wgpu::Backends) -> OpeningGpu {
+        OpeningGpu(std::thread::spawn(move || GpuContext::new(backends)))
+    }
+
+    fn wait(self) -> Result<GpuContext> {
+        self.0.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+    }
 }
 
 /// One shard's run: which shard, how many units the dataset has, the units of this shard an
@@ -265,11 +286,10 @@ struct ShardRun {
 }
 
 /// Renders the job's sequences into `out`, journaling each finished one.
-fn run_shard(job: Job, out: &Path, run: ShardRun, stop: &StopFlag) -> Result<Summary> {
+fn run_shard(job: Job, gpu: OpeningGpu, out: &Path, run: ShardRun, stop: &StopFlag) -> Result<Summary> {
     let start = Instant::now();
     let job = Arc::new(job);
-    let backends = job.config.render.backend.backends();
-    let mut renderers = Renderers::new(GpuContext::new(backends)?, backends);
+    let mut renderers = Renderers::new(gpu.wait()?, job.config.render.backend.backends());
     renderers.time_passes = run.time_passes;
     let adapter = renderers.adapter.clone();
     let inputs = serde_json::to_value(RunInputs::of(&job, adapter.clone())).context("serializing the run's inputs")?;

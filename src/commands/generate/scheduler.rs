@@ -178,6 +178,8 @@ impl Encoders<'_> {
     fn dispatch<'s>(&self, scope: &rayon::Scope<'s>, frame: Rendered, stages: &mut StageTimes) {
         stages.render += frame.render.gpu_ms;
         stages.readback += frame.render.readback_ms;
+        stages.objects_drawn += frame.render.objects.len();
+        stages.triangles_drawn += frame.render.objects.iter().map(|o| o.triangles as u64).sum::<u64>();
         if let Some(passes) = &frame.render.pass_ms {
             stages.passes.resize(passes.len(), 0.0);
             stages.passes.iter_mut().zip(passes).for_each(|(sum, ms)| *sum += ms);

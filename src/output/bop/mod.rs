@@ -68,7 +68,7 @@ pub fn export(dataset: &Path, manifest: &Manifest, progress: bool) -> Result<Bop
     staged_export(dataset, BOP_DIR, |root| {
         let bop = root.join(BOP_DIR);
         let mut summary = write_models(&bop, &meshes)?;
-        let mut silhouettes = Silhouettes::new(manifest.config.render.backend, &meshes);
+        let mut silhouettes = Silhouettes::new(manifest.config.render.backend, manifest.config.render.lod_max_error_px, &meshes);
         let bar = crate::progress::bar(progress, manifest.sequences.iter().map(|s| s.frames).sum(), "BOP export", "frames");
         let mut camera: Option<Camera> = None;
         for (scene_id, seq) in manifest.sequences.iter().enumerate() {

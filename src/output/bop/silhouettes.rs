@@ -56,6 +56,7 @@ impl Silhouette {
 /// image edge), each with the meshes uploaded as drawn.
 pub struct Silhouettes {
     backend: BackendChoice,
+    lod_max_error_px: f32,
     /// The meshes with one plain material: a silhouette needs only their triangles.
     plain: Vec<MeshAsset>,
     renderers: HashMap<(u32, u32), (Renderer, HashMap<usize, MeshHandle>)>,
@@ -64,9 +65,11 @@ pub struct Silhouettes {
 }
 
 impl Silhouettes {
-    pub fn new(backend: BackendChoice, meshes: &[MeshAsset]) -> Silhouettes {
+    /// `lod_max_error_px`: the dataset's `render.lod_max_error_px`, so each object is drawn at
+    /// the level of detail its frame drew it at.
+    pub fn new(backend: BackendChoice, lod_max_error_px: f32, meshes: &[MeshAsset]) -> Silhouettes {
         let plain = meshes.iter().map(geometry_only).collect();
-        Silhouettes { backend, plain, renderers: HashMap::new(), adapter: None }
+        Silhouettes { backend, lod_max_error_px, plain, renderers: HashMap::new(), adapter: None }
     }
 
     /// `object` of `frame` (drawn from mesh `mesh`) alone.
@@ -124,6 +127,7 @@ impl Silhouettes {
             instances: &[DrawInstance { mesh: handle, variant: None, world_from_object, id: 1, material: Default::default() }],
             environment: None,
             shadow_catcher: None,
+            lod_max_error_px: self.lod_max_error_px,
         })?;
         Ok(out.ids)
     }

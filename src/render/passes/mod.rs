@@ -17,6 +17,8 @@ pub struct DrawList<'a> {
     pub camera_group: &'a wgpu::BindGroup,
     pub meshes: &'a GpuMeshes,
     pub instances: &'a [DrawInstance],
+    /// Per instance: the level of detail every pass draws it at (`GpuMesh::levels`).
+    pub levels: &'a [usize],
 }
 
 /// Draws the list's instances (or only instance `only`) with `pipelines` ([culled,
@@ -37,7 +39,7 @@ pub fn draw_meshes(
         pass.set_bind_group(1, &shared.instance_bind_group, &[Shared::instance_offset(i)]);
         pass.set_vertex_buffer(0, mesh.vertex_buffer.slice(..));
         pass.set_index_buffer(mesh.index_buffer.slice(..), wgpu::IndexFormat::Uint32);
-        for r in &mesh.ranges {
+        for r in &mesh.levels[list.levels[i]].ranges {
             let m = crate::assets::material_for(r.material, &r.variant_materials, inst.variant);
             let material = mesh.materials[m].as_ref().expect("the materials of the drawn variants are uploaded with the mesh");
             pass.set_pipeline(&pipelines[r.double_sided as usize]);
