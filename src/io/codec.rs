@@ -117,9 +117,79 @@ fn write_scan_lines<T: bytemuck::Pod>(
             data
         });
         use exr::block::writer::ChunksWriter;
-        chunks.on_progress(|_| ()).compress_all_blocks_sequential(&meta, blocks)
+        let header = &meta.headers[0];
+        if header.compression != Compression::RLE || cfg!(target_endian = "big") {
+            return chunks.on_progress(|_| ()).compress_all_blocks_sequential(&meta, blocks);
+        }
+        let layer_y = header.own_attributes.layer_position.y();
+        let mut scratch = Vec::new();
+        for (index, block) in blocks {
+            let packed = rle_block(&block.data, &mut scratch);
+            // As the crate does: compressed only where it is smaller.
+            let compressed_pixels_le = if packed.len() < block.data.len() { packed } else { block.data };
+            let y_coordinate = block.index.pixel_position.y() as i32 + layer_y;
+            let compressed_block = exr::block::chunk::CompressedBlock::ScanLine(exr::block::chunk::CompressedScanLineBlock {
+                y_coordinate,
+                compressed_pixels_le,
+            });
+            chunks.write_chunk(index, exr::block::chunk::Chunk { layer_index: block.index.layer, compressed_block })?;
+        }
+        Ok(())
     })?;
     Ok(out.into_inner())
+}
+
+/// One block in OpenEXR's RLE, token for token as the exr crate writes it (`rle::compress_bytes`):
+/// the little-endian bytes split into the even ones then the odd ones, each made the difference
+/// to the one before (+128), then runs of 3–128 equal bytes as (length − 1, byte) and stretches
+/// of others, up to 127, as (−length, bytes…). The crate's loop costs about a nanosecond a byte
+/// on a frame's long runs of background; here runs are measured eight bytes at a time.
+fn rle_block(data: &[u8], scratch: &mut Vec<u8>) -> Vec<u8> {
+    let n = data.len();
+    scratch.clear();
+    scratch.extend(data.iter().step_by(2));
+    scratch.extend(data.iter().skip(1).step_by(2));
+    let mut previous = scratch.first().copied().unwrap_or(0);
+    for b in scratch.iter_mut().skip(1) {
+        let here = *b;
+        *b = here.wrapping_sub(previous).wrapping_add(128);
+        previous = here;
+    }
+    let d = &scratch[..];
+    let mut out = Vec::with_capacity(n / 16 + 16);
+    let mut start = 0;
+    while start < n {
+        let run = run_length(&d[start..n.min(start + 128)]);
+        if run >= 3 {
+            out.extend_from_slice(&[(run - 1) as u8, d[start]]);
+            start += run;
+            continue;
+        }
+        // A stretch: on until three equal bytes begin (or the end, or 127 bytes).
+        let mut end = start + run;
+        while end < n && end - start < 127 && !(end + 2 < n && d[end] == d[end + 1] && d[end + 1] == d[end + 2]) {
+            end += 1;
+        }
+        out.push((start as i64 - end as i64) as u8);
+        out.extend_from_slice(&d[start..end]);
+        start = end;
+    }
+    out
+}
+
+/// How many of `bytes` (non-empty) from the first are equal to it.
+fn run_length(bytes: &[u8]) -> usize {
+    let first = bytes[0];
+    let splat = u64::from_ne_bytes([first; 8]);
+    let mut i = 0;
+    while i + 8 <= bytes.len() {
+        let word = u64::from_ne_bytes(bytes[i..i + 8].try_into().expect("eight bytes"));
+        if word != splat {
+            break;
+        }
+        i += 8;
+    }
+    i + bytes[i..].iter().take_while(|&&b| b == first).count()
 }
 
 /// 8-bit greyscale PNG (semantic masks: 0 = background, k = category k).
@@ -285,33 +355,98 @@ mod tests {
 
     #[test]
     fn exr_lines_filled_directly_give_the_crates_own_bytes() {
-        // Runs of zeros, smooth ramps and noise, at sizes that leave a partial ZIP block.
-        let (w, h) = (37usize, 21usize);
-        let mut state = 7u32;
-        let mut noise = || {
-            state = state.wrapping_mul(1664525).wrapping_add(1013904223);
-            (state >> 8) as f32 / (1u32 << 24) as f32
-        };
-        let nocs: Vec<half::f16> = (0..w * h * 4)
-            .map(|i| {
-                let (x, y) = ((i / 4) % w, (i / 4) / w);
-                let v = if x < 5 || y > 17 {
-                    0.0
-                } else if y < 8 {
-                    x as f32 / w as f32
-                } else {
-                    noise()
-                };
-                half::f16::from_f32(v + (i % 4) as f32 * 0.01)
-            })
-            .collect();
-        let depth: Vec<f32> = (0..w * h).map(|i| if i % w < 9 { 0.0 } else { 0.4 + noise() }).collect();
-        for c in [ExrCompression::None, ExrCompression::Rle, ExrCompression::Zip] {
-            let (n, d) = encode_exr_generic(&nocs, &depth, w, h, c);
-            assert_eq!(encode_nocs(&nocs, w as u32, h as u32, c).unwrap(), n, "NOCS {c:?}");
-            assert_eq!(encode_depth(&depth, w as u32, h as u32, c).unwrap(), d, "depth {c:?}");
+        // Runs of zeros, smooth ramps and noise, at sizes that leave a partial ZIP block; the
+        // wide one has runs past RLE's 128 bytes, runs of one to three bytes, stretches past
+        // 127 and lines that do not compress (written raw).
+        for (w, h) in [(37usize, 21usize), (640, 12)] {
+            let mut state = 7u32;
+            let mut noise = || {
+                state = state.wrapping_mul(1664525).wrapping_add(1013904223);
+                (state >> 8) as f32 / (1u32 << 24) as f32
+            };
+            let value = |x: usize, y: usize, noise: &mut dyn FnMut() -> f32| match (x, y) {
+                (x, _) if x < 5 => 0.0,
+                (_, y) if y > 17 => 0.0,
+                (_, y) if y < 8 && w < 100 => x as f32 / w as f32,
+                (x, y) if w > 100 && y % 4 == 0 => ((x / (y + 1)) % 3) as f32 * 0.25,
+                (x, y) if w > 100 && y % 4 == 1 && x > 300 => 0.0,
+                (x, y) if w > 100 && y % 4 == 2 => (x % 2) as f32,
+                _ => noise(),
+            };
+            let nocs: Vec<half::f16> = (0..w * h * 4)
+                .map(|i| {
+                    let v = value((i / 4) % w, (i / 4) / w, &mut noise);
+                    half::f16::from_f32(v + (i % 4) as f32 * 0.01)
+                })
+                .collect();
+            let depth: Vec<f32> = (0..w * h).map(|i| if i % w < 9 || (w > 100 && i % w > 500) { 0.0 } else { 0.4 + noise() }).collect();
+            for c in [ExrCompression::None, ExrCompression::Rle, ExrCompression::Zip] {
+                let (n, d) = encode_exr_generic(&nocs, &depth, w, h, c);
+                assert_eq!(encode_nocs(&nocs, w as u32, h as u32, c).unwrap(), n, "NOCS {c:?} {w}×{h}");
+                assert_eq!(encode_depth(&depth, w as u32, h as u32, c).unwrap(), d, "depth {c:?} {w}×{h}");
+            }
         }
-        assert!(encode_depth(&depth[1..], w as u32, h as u32, ExrCompression::Rle).is_err());
+        let depth = vec![0.0f32; 37 * 21];
+        assert!(encode_depth(&depth[1..], 37, 21, ExrCompression::Rle).is_err());
+    }
+
+    /// The exr crate's RLE token loop (`rle::pack_rle_tokens`, private there), as the oracle.
+    fn crate_tokens(data: &[u8]) -> Vec<u8> {
+        let (mut out, mut run_start, mut run_end) = (Vec::new(), 0, 1);
+        while run_start < data.len() {
+            while run_end < data.len() && data[run_start] == data[run_end] && ((run_end - run_start) as i32) - 1 < 127 {
+                run_end += 1;
+            }
+            if run_end - run_start >= 3 {
+                out.push((((run_end - run_start) as i32) - 1) as u8);
+                out.push(data[run_start]);
+                run_start = run_end;
+            } else {
+                while run_end < data.len()
+                    && (run_end + 1 >= data.len()
+                        || data[run_end] != data[run_end + 1]
+                        || run_end + 2 >= data.len()
+                        || data[run_end + 1] != data[run_end + 2])
+                    && run_end - run_start < 127
+                {
+                    run_end += 1;
+                }
+                out.push(((run_start as i32) - (run_end as i32)) as u8);
+                out.extend_from_slice(&data[run_start..run_end]);
+                run_start = run_end;
+                run_end += 1;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn rle_tokens_are_the_crates_on_every_kind_of_run() {
+        let mut state = 11u32;
+        let mut next = move || {
+            state = state.wrapping_mul(1664525).wrapping_add(1013904223);
+            state >> 16
+        };
+        for case in 0..400 {
+            // Stretches of repeated bytes with lengths around the token limits, and noise.
+            let mut raw = Vec::new();
+            while raw.len() < 50 + case * 7 {
+                let len = [1, 2, 3, 4, 7, 8, 9, 126, 127, 128, 129, 200, 300][next() as usize % 13];
+                let byte = if next() % 3 == 0 { 0 } else { next() as u8 };
+                if next() % 4 == 0 {
+                    raw.extend((0..len).map(|_| next() as u8));
+                } else {
+                    raw.extend(std::iter::repeat_n(byte, len));
+                }
+            }
+            raw.truncate(raw.len() - (case % 3));
+            // What rle_block codes: the even then odd bytes, delta-coded.
+            let mut coded: Vec<u8> = raw.iter().step_by(2).chain(raw.iter().skip(1).step_by(2)).copied().collect();
+            for i in (1..coded.len()).rev() {
+                coded[i] = coded[i].wrapping_sub(coded[i - 1]).wrapping_add(128);
+            }
+            assert_eq!(rle_block(&raw, &mut Vec::new()), crate_tokens(&coded), "case {case}");
+        }
     }
 
     #[test]
