@@ -186,3 +186,34 @@ fn an_hdri_lights_the_scene_and_its_negative_values_are_reported() {
     assert!(!r.status.success());
     assert!(stderr(&r).contains("/nonexistent/env.exr"), "{}", stderr(&r));
 }
+
+/// The objects reach the RGB through both backends: their MSAA coverage is resolved by a compute
+/// pass on Vulkan and by the render pass on GL (`render/passes/coverage.rs`); either way the
+/// inside of every silhouette shows the object, not the background.
+#[test]
+fn both_backends_draw_the_objects_into_the_rgb() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scene_json();
+    let off = "[lighting.shadows]\nenabled = false\n[lighting.contact_shadow]\nenabled = false\n[camera]\nenabled = false";
+    for backend in ["vulkan", "gl"] {
+        let (_, frames) = run(dir.path(), backend, &format!("{off}\n[render]\nbackend = \"{backend}\""));
+        let (mut inside, mut drawn) = (0usize, 0usize);
+        for frame in &frames {
+            let (bg, img) = (background(&scene, &frame.labels), rgb(frame));
+            let (w, h) = (frame.width, frame.height);
+            for y in 1..h - 1 {
+                for x in 1..w - 1 {
+                    let i = y * w + x;
+                    // Pixels whose neighbours are the same object: fully covered.
+                    if frame.mask[i] == 0 || [i - 1, i + 1, i - w, i + w].iter().any(|&n| frame.mask[n] != frame.mask[i]) {
+                        continue;
+                    }
+                    inside += 1;
+                    drawn += (img[i * 3..i * 3 + 3] != bg[i * 3..i * 3 + 3]) as usize;
+                }
+            }
+        }
+        assert!(inside > 1000, "{backend}: {inside} inside pixels");
+        assert!(drawn as f64 > 0.95 * inside as f64, "{backend}: only {drawn} of {inside} object pixels differ from the background");
+    }
+}

@@ -110,7 +110,7 @@ fn write_scan_lines<T: bytemuck::Pod>(
                 let row = &pixels[(y * width + x0) * stride..(y * width + x0 + w) * stride];
                 for &k in &sources {
                     line.clear();
-                    line.extend(row.iter().skip(k).step_by(stride));
+                    line.extend(row.chunks_exact(stride).map(|pixel| pixel[k]));
                     data.extend_from_slice(bytemuck::cast_slice(&line));
                 }
             }
@@ -147,8 +147,14 @@ fn write_scan_lines<T: bytemuck::Pod>(
 fn rle_block(data: &[u8], scratch: &mut Vec<u8>) -> Vec<u8> {
     let n = data.len();
     scratch.clear();
-    scratch.extend(data.iter().step_by(2));
-    scratch.extend(data.iter().skip(1).step_by(2));
+    scratch.resize(n, 0);
+    let (even, odd) = scratch.split_at_mut(n.div_ceil(2));
+    for ((e, o), pair) in even.iter_mut().zip(odd.iter_mut()).zip(data.chunks_exact(2)) {
+        (*e, *o) = (pair[0], pair[1]);
+    }
+    if n % 2 == 1 {
+        even[even.len() - 1] = data[n - 1];
+    }
     let mut previous = scratch.first().copied().unwrap_or(0);
     for b in scratch.iter_mut().skip(1) {
         let here = *b;

@@ -218,6 +218,21 @@ fn merge_where_no_dearer(mut rects: Vec<[u32; 4]>) -> Vec<[u32; 4]> {
 /// The same pixels as `rects`, each in exactly one rectangle: every rectangle less the
 /// ones before it (a pixel shaded twice would cost twice). Rectangles can split into many
 /// pieces; past `MAX_SHADE_RECTS` (one draw each) their bounding rectangle is drawn instead.
+/// Where the objects' MSAA samples can be covered, for the coverage resolve: their screen
+/// rectangles widened to whole 4-pixel words (the resolve writes 4 pixels a word), made
+/// disjoint (no word written twice).
+pub fn coverage_rects(rects: &[[u32; 4]]) -> Vec<[u32; 4]> {
+    let words = rects
+        .iter()
+        .filter(|r| r[2] > 0 && r[3] > 0)
+        .map(|&[x, y, w, h]| {
+            let (x0, x1) = (x / 4 * 4, (x + w).div_ceil(4) * 4);
+            [x0, y, x1 - x0, h]
+        })
+        .collect();
+    disjoint(merge_where_no_dearer(words))
+}
+
 fn disjoint(rects: Vec<[u32; 4]>) -> Vec<[u32; 4]> {
     let mut out: Vec<[u32; 4]> = Vec::new();
     for r in &rects {
@@ -234,7 +249,7 @@ fn disjoint(rects: Vec<[u32; 4]>) -> Vec<[u32; 4]> {
 }
 
 /// Draws of the catcher plane a frame may take (see `disjoint`).
-const MAX_SHADE_RECTS: usize = 256;
+pub const MAX_SHADE_RECTS: usize = 256;
 
 /// The smallest rectangle holding `a` and `b`.
 fn bounding(a: &[u32; 4], b: &[u32; 4]) -> [u32; 4] {
@@ -627,5 +642,21 @@ mod tests {
         let at_camera =
             Placed { mesh: &mesh, world_from_object: v.camera_from_world.inverse() * DMat4::from_translation(DVec3::new(0.0, 0.0, -0.05)) };
         assert_eq!(at_camera.detail_level(&errors, &v.camera_from_world, &v.intrinsics, 4.0), 0);
+    }
+
+    #[test]
+    fn coverage_rects_are_whole_words_disjoint_and_hold_every_object_pixel() {
+        let rects = [[3, 2, 10, 5], [9, 4, 7, 9], [0, 30, 1, 1], [21, 0, 0, 4], [37, 10, 3, 3]];
+        let out = coverage_rects(&rects);
+        assert!(out.iter().all(|r| r[0] % 4 == 0 && r[2] % 4 == 0), "{out:?}");
+        for y in 0..45 {
+            for x in 0..45 {
+                assert!(covers(&out, x, y) <= 1, "pixel ({x}, {y}) twice in {out:?}");
+                if covers(&rects, x, y) > 0 {
+                    assert_eq!(covers(&out, x, y), 1, "pixel ({x}, {y}) of an object left out of {out:?}");
+                }
+            }
+        }
+        assert!(coverage_rects(&[[5, 5, 0, 3]]).is_empty(), "an empty rectangle resolves nothing");
     }
 }

@@ -17,6 +17,7 @@ pub struct GpuContext {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub adapter: AdapterReport,
+    pub backend: wgpu::Backend,
 }
 
 const INSTALL_HINT: &str = "install a driver: `apt-get install mesa-vulkan-drivers` (Vulkan, lavapipe) \
@@ -91,7 +92,7 @@ impl GpuContext {
                         driver_info: info.driver_info.clone(),
                     };
                     log::info!("GPU adapter: {} ({}, {}, {})", adapter.name, adapter.backend, adapter.device_type, adapter.driver_info);
-                    return Ok(GpuContext { device, queue, adapter });
+                    return Ok(GpuContext { device, queue, adapter, backend: info.backend });
                 }
                 Err(e) => errors.push(format!("{} ({:?}): {e}", info.name, info.backend)),
             }

@@ -92,9 +92,10 @@ impl Renderer {
         // name, rather than panicking later.
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let shared = Shared::new(device, shadow_map_size);
-        let targets = Targets::new(device, width, height, msaa);
+        // The coverage resolve in a compute pass within the objects' rectangles, except on GL (`passes::coverage`).
+        let targets = Targets::new(device, width, height, msaa, ctx.backend != wgpu::Backend::Gl);
         let (shadow, main, catcher) = (ShadowPass::new(device, &shared), MainPass::new(device, &shared), CatcherPass::new(device, &shared));
-        let (coverage, visibility) = (CoveragePass::new(device, &shared, msaa), VisibilityPass::new(device, &shared, &targets));
+        let (coverage, visibility) = (CoveragePass::new(device, &shared, &targets, msaa), VisibilityPass::new(device, &shared, &targets));
         let readback = Readback::new(device, width, height);
         let default_textures = uploads::default_textures(&ctx);
         let none = uploads::upload_environment(&ctx, &shared, &uploads::no_environment());
@@ -230,16 +231,17 @@ impl Renderer {
             _ => false,
         };
         mark(&mut encoder, 3);
-        let covered = self.coverage.record(&mut encoder, &self.shared, &self.targets, &list);
-        mark(&mut encoder, 4);
         let mesh_bounds: Vec<Option<[f64; 4]>> =
             placed.iter().map(|p| p.projected_bounds(&view.camera_from_world, &req.intrinsics)).collect();
         let rects: Vec<[u32; 4]> = mesh_bounds.iter().map(|b| view.screen_rect(*b)).collect();
+        let covered = self.coverage.record(&mut encoder, queue, &self.shared, &self.targets, &list, &geometry::coverage_rects(&rects));
+        mark(&mut encoder, 4);
         let needs_solo = geometry::may_be_occluded(&rects);
         let solo = Solo { needed: &needs_solo, rects: &rects };
         self.visibility.record(&mut encoder, queue, &self.shared, &self.targets, &list, &solo);
         mark(&mut encoder, 5);
-        let copies = Copies { coverage: covered, shade: shaded, stamps: timer.is_some() };
+        let copies =
+            Copies { coverage: covered, coverage_words: self.coverage.resolves_in_compute(), shade: shaded, stamps: timer.is_some() };
         let slot = self.readback.record(&mut encoder, &self.targets, &self.visibility.counts, copies)?;
         if let Some((t, h)) = timer {
             t.mark(&mut encoder, h, 6);

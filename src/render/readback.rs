@@ -34,7 +34,7 @@ impl Layout {
     fn new(width: u32, height: u32) -> Layout {
         let mut offset = 0u64;
         let mut region = |bytes_per_pixel: u32| {
-            let row = (width * bytes_per_pixel).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+            let row = super::targets::padded_row(width, bytes_per_pixel);
             let r = Region { offset, row, bytes_per_pixel };
             offset += row as u64 * height as u64;
             r
@@ -49,8 +49,10 @@ impl Layout {
 /// Which optional targets a frame copies.
 #[derive(Clone, Copy, Debug)]
 pub struct Copies {
-    /// The MSAA coverage resolve (without MSAA the colour's alpha is the coverage).
+    /// The MSAA coverage resolve (without MSAA the colour's alpha is the coverage) …
     pub coverage: bool,
+    /// … resolved by the compute pass into `Targets::coverage` (else by the render pass).
+    pub coverage_words: bool,
     /// The pass timestamps.
     pub stamps: bool,
     /// The shadow catcher's target, when its pass ran.
@@ -123,11 +125,16 @@ impl Readback {
             (&targets.id, l.ids, true),
             (&targets.nocs, l.nocs, true),
             (&targets.depth_out, l.depth, true),
-            (&targets.coverage, l.coverage, copies.coverage),
             (&targets.shade, l.shade, copies.shade),
         ];
         for (target, region, _) in all.into_iter().filter(|(_, _, copy)| *copy) {
             self.copy(encoder, slot, target, region);
+        }
+        if let Some(resolved) = targets.coverage_resolved.as_ref().filter(|_| copies.coverage && !copies.coverage_words) {
+            self.copy(encoder, slot, resolved, l.coverage);
+        } else if let Some(coverage) = targets.coverage.as_ref().filter(|_| copies.coverage) {
+            // Resolved in the readback's own row layout: one copy.
+            encoder.copy_buffer_to_buffer(coverage, 0, &self.buffers[slot], l.coverage.offset, coverage.size());
         }
         encoder.copy_buffer_to_buffer(counts, 0, &self.buffers[slot], l.counts, 4 * MAX_OBJECTS_PER_FRAME as u64);
         Ok(slot)

@@ -17,8 +17,13 @@ pub struct Targets {
     pub main_zbuffer: wgpu::TextureView,
     /// The MSAA silhouette (`None` without MSAA: the colour's alpha is the coverage) …
     pub coverage_msaa: Option<wgpu::TextureView>,
-    /// … and its resolve.
-    pub coverage: Target,
+    /// … and its resolve (`passes::coverage`): 8-bit coverage, 4 pixels a u32, rows
+    /// `coverage_row` bytes apart as the readback lays them out.
+    pub coverage: Option<wgpu::Buffer>,
+    pub coverage_row: u32,
+    /// On GL, the render pass's own resolve instead (see `passes::coverage`).
+    pub coverage_resolved: Option<Target>,
+    pub width: u32,
     /// Shadow catcher: how much the objects darken the background.
     pub shade: Target,
     /// One layer per object: its silhouette drawn alone (visibility's denominator).
@@ -27,7 +32,9 @@ pub struct Targets {
 }
 
 impl Targets {
-    pub fn new(device: &wgpu::Device, width: u32, height: u32, msaa: u32) -> Targets {
+    /// `compute_resolve`: the coverage is resolved by `passes::coverage`'s compute pass (not
+    /// on GL, where the multisampled target stays a plain attachment).
+    pub fn new(device: &wgpu::Device, width: u32, height: u32, msaa: u32, compute_resolve: bool) -> Targets {
         let size = wgpu::Extent3d { width, height, depth_or_array_layers: 1 };
         let make = |label: &str, format, samples: u32, usage: wgpu::TextureUsages, layers: u32| {
             device.create_texture(&wgpu::TextureDescriptor {
@@ -64,14 +71,32 @@ impl Targets {
             depth_out: target("depth", DEPTH_OUT_FORMAT),
             color: target("color", COLOR_FORMAT),
             main_zbuffer: make("main z", ZBUFFER_FORMAT, 1, rt, 1).create_view(&Default::default()),
-            coverage_msaa: (msaa > 1).then(|| make("coverage msaa", COVERAGE_FORMAT, msaa, rt, 1).create_view(&Default::default())),
-            coverage: target("coverage", COVERAGE_FORMAT),
+            coverage_msaa: (msaa > 1).then(|| {
+                let usage = if compute_resolve { rt | wgpu::TextureUsages::TEXTURE_BINDING } else { rt };
+                make("coverage msaa", COVERAGE_FORMAT, msaa, usage, 1).create_view(&Default::default())
+            }),
+            coverage: (msaa > 1 && compute_resolve).then(|| {
+                device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("coverage"),
+                    size: padded_row(width, 1) as u64 * height as u64,
+                    usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                })
+            }),
+            coverage_row: padded_row(width, 1),
+            coverage_resolved: (msaa > 1 && !compute_resolve).then(|| target("coverage", COVERAGE_FORMAT)),
+            width,
             shade: target("shade", SHADE_FORMAT),
             solo_array: solo
                 .create_view(&wgpu::TextureViewDescriptor { dimension: Some(wgpu::TextureViewDimension::D2Array), ..Default::default() }),
             solo_layers,
         }
     }
+}
+
+/// Bytes per row of a `width`-pixel image in a buffer, padded to wgpu's copy alignment.
+pub fn padded_row(width: u32, bytes_per_pixel: u32) -> u32 {
+    (width * bytes_per_pixel).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT
 }
 
 /// A colour attachment cleared to `clear` at the start of its pass.
