@@ -54,12 +54,12 @@ fn one() -> f64 {
     1.0
 }
 
-/// The file extensions a mesh may have.
 /// `render.lod_max_error_px` by default: a quarter of a pixel, below what the mask's and the
 /// coverage's sampling resolve.
 pub const DEFAULT_LOD_MAX_ERROR_PX: f32 = 0.25;
 /// Past a few pixels a level of detail would visibly change the shape.
 const MAX_LOD_ERROR_PX: f32 = 4.0;
+/// The file extensions a mesh may have.
 pub const MESH_EXTENSIONS: [&str; 3] = ["obj", "gltf", "glb"];
 
 fn is_mesh_file(path: &std::path::Path) -> bool {

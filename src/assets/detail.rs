@@ -69,7 +69,7 @@ pub fn detail_levels(mesh: &MeshAsset) -> Vec<DetailLevel> {
     let mut previous = indices.len();
     for level in simplified {
         // Where the simplifier cannot go much further, a level would cost without gaining.
-        if (level.len() as f64) <= MIN_REDUCTION * previous as f64 {
+        if !level.is_empty() && (level.len() as f64) <= MIN_REDUCTION * previous as f64 {
             previous = level.len();
             kept.push(level);
         }
@@ -123,7 +123,8 @@ impl Surface {
         let mean_edge = triangles.iter().map(|[a, b, c]| a.distance(*b) + b.distance(*c) + c.distance(*a)).sum::<f32>()
             / (3 * triangles.len().max(1)) as f32;
         let size = (hi - lo).max(Vec3::splat(1e-6));
-        let cell = mean_edge.max(size.max_element() / 256.0).max(1e-6);
+        // At most 129 cells along the longest side: the grid stays a few MiB whatever the mesh.
+        let cell = mean_edge.max(size.max_element() / 128.0).max(1e-6);
         let dims = [0, 1, 2].map(|a| ((size[a] / cell).floor() as usize + 1).min(512));
         let index_of = |c: [usize; 3]| c[0] + dims[0] * (c[1] + dims[1] * c[2]);
         let mut counts = vec![0u32; dims[0] * dims[1] * dims[2] + 1];
@@ -289,11 +290,15 @@ impl Surface {
     }
 }
 
-/// Where a full mesh is sampled against its levels: every vertex and centroid (its
-/// triangles are small: the levels' are what need a denser sampling).
+/// Where a full mesh is sampled against its levels: every vertex a triangle uses (a stray one
+/// is no part of the surface) and every centroid (its triangles are small: the levels' are
+/// what need a denser sampling).
 fn surface_samples(points: &[Vec3], indices: &[u32]) -> Vec<Vec3> {
+    let mut used = indices.to_vec();
+    used.sort_unstable();
+    used.dedup();
     let centroids = indices.chunks_exact(3).map(|t| (points[t[0] as usize] + points[t[1] as usize] + points[t[2] as usize]) / 3.0);
-    points.iter().copied().chain(centroids).collect()
+    used.iter().map(|&i| points[i as usize]).chain(centroids).collect()
 }
 
 fn cell_of(p: Vec3, origin: Vec3, cell: f32, dims: [usize; 3]) -> [usize; 3] {

@@ -205,10 +205,11 @@ impl MeshAsset {
         used
     }
 
-    /// What uploading `materials` puts on the GPU: vertices and indices (32 and 4 bytes
-    /// each, as uploaded), and the textures those materials sample with their full mip chains.
+    /// What uploading `materials` puts on the GPU: vertices and indices, every level of
+    /// detail's too (32 and 4 bytes each, as uploaded), and the textures those materials sample with their full mip chains.
     pub fn gpu_bytes(&self, materials: &[usize]) -> u64 {
-        let geometry: u64 = self.primitives.iter().map(|p| (p.vertices.len() * 32 + p.indices.len() * 4) as u64).sum();
+        let geometry: u64 = self.primitives.iter().map(|p| (p.vertices.len() * 32 + p.indices.len() * 4) as u64).sum::<u64>()
+            + self.detail.iter().flat_map(|l| &l.indices).map(|i| i.len() as u64 * 4).sum::<u64>();
         geometry + self.textures_of(materials).iter().map(|&t| self.textures[t].mip_chain_bytes()).sum::<u64>()
     }
 
@@ -486,6 +487,8 @@ mod tests {
         assert_eq!(mesh.gpu_bytes(&[0]) - geometry, 4 * 2731);
         assert_eq!(mesh.gpu_bytes(&[1]) - geometry, 4 * (2731 + 341));
         let vertices: usize = mesh.primitives.iter().map(|p| p.vertices.len()).sum();
-        assert_eq!(geometry as usize, vertices * std::mem::size_of::<Vertex>() + mesh.triangle_count() * 12);
+        let levels: usize = mesh.detail.iter().map(|l| l.triangles() * 12).sum();
+        assert!(levels > 0, "the bundled shoe has levels of detail");
+        assert_eq!(geometry as usize, vertices * std::mem::size_of::<Vertex>() + mesh.triangle_count() * 12 + levels);
     }
 }

@@ -59,8 +59,9 @@ impl Placed<'_> {
     }
 
     /// Which of the mesh's levels of detail to draw: the coarsest of `errors` (finest first,
-    /// 0 for the full mesh; canonical units) that moves no surface point by more than
-    /// `max_px` pixels on screen; the full mesh when the object reaches the near plane.
+    /// 0 for the full mesh; canonical units, as `assets::detail` measured them at sample
+    /// points) that, moved that far, moves no surface point by more than `max_px` pixels on
+    /// screen; the full mesh when the object reaches the near plane.
     ///
     /// A point at camera depth z and normalized image position ρ moved by d moves at most
     /// f·d/z·√(1 + |ρ|²) pixels (f the larger focal length); the bounding sphere bounds z
@@ -215,9 +216,6 @@ fn merge_where_no_dearer(mut rects: Vec<[u32; 4]>) -> Vec<[u32; 4]> {
     }
 }
 
-/// The same pixels as `rects`, each in exactly one rectangle: every rectangle less the
-/// ones before it (a pixel shaded twice would cost twice). Rectangles can split into many
-/// pieces; past `MAX_SHADE_RECTS` (one draw each) their bounding rectangle is drawn instead.
 /// Where the objects' MSAA samples can be covered, for the coverage resolve: their screen
 /// rectangles widened to whole 4-pixel words (the resolve writes 4 pixels a word), made
 /// disjoint (no word written twice).
@@ -233,6 +231,9 @@ pub fn coverage_rects(rects: &[[u32; 4]]) -> Vec<[u32; 4]> {
     disjoint(merge_where_no_dearer(words))
 }
 
+/// The same pixels as `rects`, each in exactly one rectangle: every rectangle less the
+/// ones before it (a pixel shaded twice would cost twice). Rectangles can split into many
+/// pieces; past `MAX_SHADE_RECTS` (one draw each) their bounding rectangle is drawn instead.
 fn disjoint(rects: Vec<[u32; 4]>) -> Vec<[u32; 4]> {
     let mut out: Vec<[u32; 4]> = Vec::new();
     for r in &rects {

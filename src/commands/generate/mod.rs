@@ -261,16 +261,26 @@ pub fn run(job: Job, out: &Path, progress: bool, time_passes: bool) -> Result<Su
     Ok(summary)
 }
 
-/// The GPU device being opened on its own thread.
-struct OpeningGpu(std::thread::JoinHandle<Result<GpuContext>>);
+/// The GPU device being opened on its own thread. Dropped unused (an input error, nothing
+/// to do), it still waits for the thread: a process must not exit inside the driver.
+struct OpeningGpu(Option<std::thread::JoinHandle<Result<GpuContext>>>);
 
 impl OpeningGpu {
     fn start(backends: wgpu::Backends) -> OpeningGpu {
-        OpeningGpu(std::thread::spawn(move || GpuContext::new(backends)))
+        OpeningGpu(Some(std::thread::spawn(move || GpuContext::new(backends))))
     }
 
-    fn wait(self) -> Result<GpuContext> {
-        self.0.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+    fn wait(mut self) -> Result<GpuContext> {
+        let thread = self.0.take().expect("waited for once");
+        thread.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+    }
+}
+
+impl Drop for OpeningGpu {
+    fn drop(&mut self) {
+        if let Some(thread) = self.0.take() {
+            let _ = thread.join();
+        }
     }
 }
 
