@@ -240,8 +240,7 @@ impl Renderer {
         let solo = Solo { needed: &needs_solo, rects: &rects };
         self.visibility.record(&mut encoder, queue, &self.shared, &self.targets, &list, &solo);
         mark(&mut encoder, 5);
-        let copies =
-            Copies { coverage: covered, coverage_words: self.coverage.resolves_in_compute(), shade: shaded, stamps: timer.is_some() };
+        let copies = Copies { coverage: covered, shade: shaded, stamps: timer.is_some() };
         let slot = self.readback.record(&mut encoder, &self.targets, &self.visibility.counts, copies)?;
         if let Some((t, h)) = timer {
             t.mark(&mut encoder, h, 6);

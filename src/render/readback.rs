@@ -49,10 +49,8 @@ impl Layout {
 /// Which optional targets a frame copies.
 #[derive(Clone, Copy, Debug)]
 pub struct Copies {
-    /// The MSAA coverage resolve (without MSAA the colour's alpha is the coverage) …
+    /// The MSAA coverage resolve (without MSAA the colour's alpha is the coverage).
     pub coverage: bool,
-    /// … resolved by the compute pass into `Targets::coverage` (else by the render pass).
-    pub coverage_words: bool,
     /// The pass timestamps.
     pub stamps: bool,
     /// The shadow catcher's target, when its pass ran.
@@ -130,7 +128,8 @@ impl Readback {
         for (target, region, _) in all.into_iter().filter(|(_, _, copy)| *copy) {
             self.copy(encoder, slot, target, region);
         }
-        if let Some(resolved) = targets.coverage_resolved.as_ref().filter(|_| copies.coverage && !copies.coverage_words) {
+        // The coverage is in one of two places, whichever its resolve wrote (`passes::coverage`).
+        if let Some(resolved) = targets.coverage_resolved.as_ref().filter(|_| copies.coverage) {
             self.copy(encoder, slot, resolved, l.coverage);
         } else if let Some(coverage) = targets.coverage.as_ref().filter(|_| copies.coverage) {
             // Resolved in the readback's own row layout: one copy.

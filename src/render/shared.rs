@@ -81,6 +81,49 @@ pub fn uniform_entry(binding: u32, visibility: wgpu::ShaderStages, dynamic: bool
     }
 }
 
+/// A compute pipeline of the shape both compute passes have (`main` in `source`): one bind
+/// group of a texture to read (binding 0, of type `texture`), a read-write storage buffer (1)
+/// and the jobs' uniform (2, at a dynamic offset when `dynamic_jobs`); with the group's layout.
+pub fn texture_storage_compute(
+    device: &wgpu::Device,
+    label: &str,
+    source: &str,
+    texture: wgpu::BindingType,
+    dynamic_jobs: bool,
+) -> (wgpu::BindGroupLayout, wgpu::ComputePipeline) {
+    let compute = wgpu::ShaderStages::COMPUTE;
+    let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some(label),
+        entries: &[
+            wgpu::BindGroupLayoutEntry { binding: 0, visibility: compute, ty: texture, count: None },
+            wgpu::BindGroupLayoutEntry {
+                binding: 1,
+                visibility: compute,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Storage { read_only: false },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            },
+            uniform_entry(2, compute, dynamic_jobs),
+        ],
+    });
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(label),
+        layout: Some(&device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some(label),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        })),
+        module: &shader(device, label, &[source]),
+        entry_point: Some("main"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    (layout, pipeline)
+}
+
 fn texture_entry(binding: u32, sample_type: wgpu::TextureSampleType) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,

@@ -10,7 +10,7 @@
 //! one-sample target.
 
 use super::{draw_meshes, DrawList};
-use crate::render::shared::{color_target, uniform_entry, Shared, COVERAGE_FORMAT};
+use crate::render::shared::{color_target, texture_storage_compute, Shared, COVERAGE_FORMAT};
 use crate::render::targets::Targets;
 use bytemuck::{Pod, Zeroable};
 
@@ -38,45 +38,13 @@ impl CoveragePass {
     pub fn new(device: &wgpu::Device, shared: &Shared, targets: &Targets, msaa: u32) -> CoveragePass {
         // The union of all objects: no depth test needed.
         let pipelines = shared.mesh_pipelines(device, "coverage", "fs_coverage", &[color_target(COVERAGE_FORMAT)], None, msaa);
-        let shader = crate::render::shared::shader(device, "resolve.wgsl", &[include_str!("../../../shaders/resolve.wgsl")]);
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("coverage resolve"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                        multisampled: true,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Storage { read_only: false },
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
-                uniform_entry(2, wgpu::ShaderStages::COMPUTE, true),
-            ],
-        });
-        let resolve = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("coverage resolve"),
-            layout: Some(&device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("coverage resolve"),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            })),
-            module: &shader,
-            entry_point: Some("main"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
+        let samples = wgpu::BindingType::Texture {
+            sample_type: wgpu::TextureSampleType::Float { filterable: false },
+            view_dimension: wgpu::TextureViewDimension::D2,
+            multisampled: true,
+        };
+        let (layout, resolve) =
+            texture_storage_compute(device, "coverage resolve", include_str!("../../../shaders/resolve.wgsl"), samples, true);
         let jobs = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("coverage resolve jobs"),
             size: JOB_STRIDE * MAX_JOBS as u64,
@@ -102,11 +70,6 @@ impl CoveragePass {
             })
         });
         CoveragePass { pipelines, resolve, jobs, bind_group }
-    }
-
-    /// Whether the resolve is the compute pass's (into `Targets::coverage`).
-    pub fn resolves_in_compute(&self) -> bool {
-        self.bind_group.is_some()
     }
 
     /// Records the pass and its resolve within `rects` (`geometry::coverage_rects`) when the

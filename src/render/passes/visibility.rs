@@ -5,7 +5,7 @@
 
 use super::{draw_meshes, DrawList};
 use crate::conventions::MAX_OBJECTS_PER_FRAME;
-use crate::render::shared::{color_target, shader, uniform_entry, Shared, SOLO_FORMAT};
+use crate::render::shared::{color_target, texture_storage_compute, Shared, SOLO_FORMAT};
 use crate::render::targets::{cleared, Targets};
 use bytemuck::{Pod, Zeroable};
 
@@ -35,50 +35,17 @@ pub struct Solo<'a> {
 impl VisibilityPass {
     pub fn new(device: &wgpu::Device, shared: &Shared, targets: &Targets) -> VisibilityPass {
         let solo_pipelines = shared.mesh_pipelines(device, "solo", "fs_solo", &[color_target(SOLO_FORMAT)], None, 1);
-        let count_shader = shader(device, "count.wgsl", &[include_str!("../../../shaders/count.wgsl")]);
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("count"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Uint,
-                        view_dimension: wgpu::TextureViewDimension::D2Array,
-                        multisampled: false,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Storage { read_only: false },
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
-                uniform_entry(2, wgpu::ShaderStages::COMPUTE, false),
-            ],
-        });
+        let layers = wgpu::BindingType::Texture {
+            sample_type: wgpu::TextureSampleType::Uint,
+            view_dimension: wgpu::TextureViewDimension::D2Array,
+            multisampled: false,
+        };
+        let (layout, count_pipeline) = texture_storage_compute(device, "count", include_str!("../../../shaders/count.wgsl"), layers, false);
         let jobs = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("count jobs"),
             size: (std::mem::size_of::<CountJob>() * MAX_OBJECTS_PER_FRAME) as u64,
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
-        });
-        let count_pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("count"),
-            layout: Some(&device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("count"),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            })),
-            module: &count_shader,
-            entry_point: Some("main"),
-            compilation_options: Default::default(),
-            cache: None,
         });
         let counts = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("solo counts"),
