@@ -92,7 +92,7 @@ impl Intrinsics {
 /// How a stored image is turned relative to the camera sensor. AR sessions report
 /// intrinsics and poses for the sensor's landscape image; a phone held upright stores
 /// portrait video, the sensor image turned a quarter turn.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ImageRotation {
     /// Stored as the sensor sees it.

@@ -2,12 +2,12 @@
 //! camera's view must leave the far one partly hidden (visibility < 1) and the near one whole.
 
 use arsynth::config::Config;
+use arsynth::gpu_job::PreparedRenderer;
 use arsynth::plan::placement::{lying_box, Lying, PlacedObject};
 use arsynth::plan::{load, FrameRef, Job, SequencePlan};
 use arsynth::products::labels::frame_labels;
 use arsynth::products::FrameContext;
 use arsynth::render::GpuContext;
-use arsynth::rendering::PreparedRenderer;
 use glam::{DVec2, DVec3};
 
 #[test]
@@ -57,7 +57,7 @@ fn an_occluded_object_has_visibility_below_one() {
         environment_warnings: vec![],
         placement_ms: 0.0,
     };
-    let ctx = GpuContext::new(config.render.backend.backends()).unwrap();
+    let ctx = GpuContext::new(config.render.backend).unwrap();
     let mut renderer = PreparedRenderer::new(ctx, &job, scene.width, scene.height).unwrap();
     let frame = FrameRef { sequence: 0, index: 0, scene_frame: 0 };
     let spec = job.frame_spec(frame);

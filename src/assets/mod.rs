@@ -131,6 +131,20 @@ impl Material {
     }
 }
 
+/// Random material variation of one object (multipliers; 1 = as authored).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MaterialJitter {
+    pub tint: [f32; 3],
+    pub roughness: f32,
+    pub specular: f32,
+}
+
+impl Default for MaterialJitter {
+    fn default() -> Self {
+        MaterialJitter { tint: [1.0; 3], roughness: 1.0, specular: 1.0 }
+    }
+}
+
 /// A triangle list with one material (and, with KHR_materials_variants, one per variant).
 #[derive(Clone, Debug)]
 pub struct Primitive {

@@ -409,8 +409,7 @@ pub fn dataset_frames(dataset: &Path) -> anyhow::Result<Vec<FramePaths>> {
     }
     let manifest = dataset.join(layout::MANIFEST_FILE);
     if manifest.exists() {
-        let text = std::fs::read_to_string(&manifest).with_context(|| format!("reading {}", manifest.display()))?;
-        let m: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", manifest.display()))?;
+        let m = crate::io::manifest_file::read_manifest_value(dataset)?;
         if m.get("cutouts").is_some() {
             bail!(
                 "{} is a Synthetic-2D dataset (arsynth composite); check reads Synthetic-3D datasets (arsynth generate)",
@@ -431,7 +430,7 @@ pub fn dataset_frames(dataset: &Path) -> anyhow::Result<Vec<FramePaths>> {
         }
         return Ok(frames);
     }
-    let journals = crate::io::journal::read_all(dataset)?.read;
+    let journals = crate::io::ledger::Ledger::read(dataset)?.journals;
     match journals.first().map(|j| j.header.kind.as_str()) {
         Some("generate") => {}
         Some(kind) => bail!("{} holds a {kind} dataset; check reads Synthetic-3D datasets (arsynth generate)", dataset.display()),

@@ -11,17 +11,29 @@ use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// `arsynth bench`: the command line's choices.
+#[derive(Clone, Debug, clap::Args)]
 pub struct BenchOptions {
+    /// Frames to generate and time.
+    #[arg(long, default_value_t = 120)]
     pub frames: usize,
     /// Shoes per frame (placement may fit fewer on the scene's planes: see the labelled count).
+    #[arg(long, default_value_t = 3)]
     pub objects: usize,
+    /// Mesh to use for the objects [default: the bundled ~23k-triangle shoe].
+    #[arg(long)]
     pub mesh: Option<PathBuf>,
+    /// Encoder threads, 0 = all cores.
+    #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// TOML config; `None`: the bundled defaults.
+    /// TOML config to time (its scene and settings) [default: the bundled defaults].
+    #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Then time `check` on the frames written …
+    /// Then time `check` on the frames written (self-consistency frames/s).
+    #[arg(long)]
     pub check: bool,
-    /// … and the reference model.
+    /// With --check: also time the reference model (crops/s).
+    #[arg(long, requires = "check")]
     pub model: Option<PathBuf>,
 }
 
@@ -102,7 +114,7 @@ fn pass_times(st: &crate::commands::generate::StageTimes) -> String {
     }
     let n = st.timed_frames as f64;
     let each: Vec<String> =
-        crate::render::timing::PASSES.iter().zip(&st.passes).map(|(name, ms)| format!("{name} {:.2}", ms / n)).collect();
+        crate::render::Pass::ALL.iter().zip(&st.passes).map(|(pass, ms)| format!("{} {:.2}", pass.name(), ms / n)).collect();
     format!("GPU ms per pass ({} frames timed): {} | sum {:.2}", st.timed_frames, each.join(" | "), st.passes.iter().sum::<f64>() / n)
 }
 

@@ -5,30 +5,32 @@ use crate::output::bop::export_dataset;
 use anyhow::Result;
 use std::path::PathBuf;
 
-/// The export's command line.
-#[derive(Clone, Debug)]
-pub struct ExportOptions {
-    /// A dataset folder written by `generate`.
+/// `arsynth export-bop`: the command line's choices.
+#[derive(Clone, Debug, clap::Args)]
+pub struct ExportBopOptions {
+    /// Dataset folder written by `generate`.
     pub dataset: PathBuf,
-    /// Replace an export already in the dataset.
+    /// Replace an export the dataset already holds.
+    #[arg(long)]
     pub overwrite: bool,
-    /// A progress bar on stderr.
-    pub progress: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 /// The export; what to print.
-pub fn export_command(opts: &ExportOptions) -> Result<String> {
-    let s = export_dataset(&opts.dataset, opts.overwrite, opts.progress)?;
+pub fn export_command(opts: &ExportBopOptions) -> Result<String> {
+    let s = export_dataset(&opts.dataset, opts.overwrite, !opts.quiet)?;
     for w in &s.warnings {
         eprintln!("warning: {w}");
     }
     let adapter = s.adapter.as_ref().map(|a| format!("; silhouettes drawn by {} ({})", a.name, a.backend)).unwrap_or_default();
     Ok(format!(
-        "exported {} images ({} object instances, {} models) as {} BOP scenes into {}{adapter}",
-        s.images,
+        "exported {} ({} object instances, {}) as {} into {}{adapter}",
+        super::shard_run::plural(s.images, "image"),
         s.instances,
-        s.models.len(),
-        s.scenes,
+        super::shard_run::plural(s.models.len(), "model"),
+        super::shard_run::plural(s.scenes, "BOP scene"),
         opts.dataset.join(BOP_DIR).display()
     ))
 }

@@ -12,12 +12,16 @@ use image::{Rgb, RgbImage};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+/// `arsynth inspect`: the command line's choices.
+#[derive(Clone, Debug, clap::Args)]
 pub struct InspectOptions {
-    /// Mesh files (their sidecars apply).
+    /// Mesh files (.obj, .gltf, .glb); their sidecars apply.
     pub meshes: Vec<PathBuf>,
-    /// Also every mesh of this config, with its `[[meshes]]` settings.
+    /// Also every mesh a config names (folders and globs expanded), with its settings.
+    #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Folder for the pictures.
+    /// Folder for the pictures (MESH_ID.inspect.png).
+    #[arg(long, default_value = "inspect")]
     pub out: PathBuf,
 }
 

@@ -8,7 +8,8 @@ use crate::config::{BackendChoice, LightingConfig};
 use crate::conventions::{mat4_to_rows, Axis, Intrinsics};
 use crate::io::fs::write_atomic;
 use crate::lighting::lighting_for;
-use crate::render::{DrawInstance, FrameRequest, GpuContext, Lighting, Renderer};
+use crate::lighting::Lighting;
+use crate::render::{DrawInstance, FrameRequest, GpuContext, Renderer};
 use crate::scene::{Alignment, DirectionalLight, FrameRecord, LightEstimate, PlaneRecord, SceneFile, SCENE_FILE, SCENE_FORMAT};
 use anyhow::{bail, Context, Result};
 use glam::{DMat3, DMat4, DVec3};
@@ -200,24 +201,43 @@ fn light_at(t: f64) -> LightEstimate {
     }
 }
 
-/// The command line's choices.
-#[derive(Clone, Debug)]
+/// `arsynth make-assets`: the command line's choices.
+#[derive(Clone, Debug, clap::Args)]
 pub struct MakeAssetsOptions {
-    /// Follow this ARKit trajectory instead of a generated handheld path …
+    /// Render the scene along this ARKit trajectory instead of a generated handheld path.
+    #[arg(long)]
     pub trajectory: Option<PathBuf>,
-    /// … from its `start`-th pose, every `step`-th pose.
+    /// First pose of the trajectory to use.
+    #[arg(long, default_value_t = 300)]
     pub start: usize,
+    /// Use every N-th pose (the ARKit logs are ~60 Hz).
+    #[arg(long, default_value_t = 2)]
     pub step: usize,
+    /// Frames of the scene.
+    #[arg(long, default_value_t = 60)]
     pub frames: usize,
+    /// Folder of the scene to write.
+    #[arg(long, default_value = DEFAULT_SCENE_DIR)]
     pub scene_dir: PathBuf,
-    /// Scene name (default: the scene folder's name).
+    /// Scene name [default: the scene folder's name].
+    #[arg(long)]
     pub name: Option<String>,
+    /// Folder of the procedural shoe to write.
+    #[arg(long, default_value = DEFAULT_MESH_DIR)]
     pub mesh_dir: PathBuf,
     /// Only the scene, not the shoe.
+    #[arg(long)]
     pub scene_only: bool,
-    /// Frame size (width, height); default 640×480, or 480×640 along a trajectory (portrait,
-    /// as ARKit logs are held). The field of view stays the same.
+    /// Frame size WIDTHxHEIGHT, the same field of view [default: 640x480; 480x640 along a trajectory, as ARKit logs are held].
+    #[arg(long, value_parser = parse_size)]
     pub size: Option<(u32, u32)>,
+}
+
+/// `WIDTHxHEIGHT`, e.g. `1920x1440`.
+pub fn parse_size(text: &str) -> std::result::Result<(u32, u32), String> {
+    let (w, h) = text.split_once(['x', '×']).ok_or_else(|| format!("{text:?}: expected WIDTHxHEIGHT, e.g. 1920x1440"))?;
+    let number = |s: &str| s.trim().parse::<u32>().map_err(|e| format!("{text:?}: {e}"));
+    Ok((number(w)?, number(h)?))
 }
 
 /// The whole command: the shoe (unless `scene_only`; said as soon as it is written), then
@@ -302,7 +322,7 @@ fn render_frames(dir: &Path, spec: &SceneSpec, k: Intrinsics, poses: &[(f64, DMa
     std::fs::create_dir_all(&frames_dir).with_context(|| format!("creating {}", frames_dir.display()))?;
     let (w, h) = (spec.width, spec.height);
     let floor = floor_mesh(6.0, DVec3::new(floor_centre.x, 0.0, floor_centre.z));
-    let mut renderer = Renderer::new(GpuContext::new(spec.backend.backends())?, w, h, 4, 64)?;
+    let mut renderer = Renderer::new(GpuContext::new(spec.backend)?, w, h, 4, 64)?;
     let handle = renderer.add_mesh(&floor, &floor.materials_drawn([None])).handle;
     let floor_pose = DMat4::from_translation(DVec3::new(0.0, FLOOR_Y, 0.0));
     // Above the floor's far edge: a plain wall.

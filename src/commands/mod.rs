@@ -1,15 +1,19 @@
-//! The Synthetic-3D commands on top of the pipeline: `generate` (the dataset), `inspect`
-//! (meshes before a run), `preview` (contact sheets), `bench` (timings), `make-assets` (the bundled scene and shoe) and the
-//! Objectron import and export, the WebDataset and the BOP exports. Each has an options struct and
-//! `command(&options) -> Result<String>`: it may print progress as it goes, and returns the
-//! summary the CLI prints last. (`composite::command` and `check::command` are the other jobs'.)
+//! Every command of the CLI, each with its options typed once (a `clap::Args` struct, its
+//! doc comments the help) and `command(&options) -> Result<String>`: it may print progress as
+//! it goes, and returns the summary the CLI prints last. `shard_run` is the lifecycle of the
+//! jobs that write datasets in units (`generate`, `composite`); `choices` the command line's
+//! names for the library's enums.
 
 pub mod bench;
 pub mod bop;
+pub mod check;
+pub mod choices;
+pub mod composite;
 pub mod generate;
 pub mod inspect;
 pub mod make_assets;
 pub mod merge;
 pub mod objectron;
 pub mod preview;
+pub mod shard_run;
 pub mod webdataset;

@@ -2,26 +2,62 @@
 //! `arsynth export-objectron` (a finished dataset as Objectron annotations and TFRecords).
 
 use crate::config::ObjectronExportConfig;
+use crate::conventions::ImageRotation;
 use crate::io::layout::OBJECTRON_DIR;
 use crate::output::objectron::export_dataset;
 use crate::scene::objectron::{import, ImportOptions};
 use anyhow::Result;
 use std::path::PathBuf;
 
-/// The export's command line.
-#[derive(Clone, Debug)]
-pub struct ExportOptions {
-    /// A dataset folder written by `generate`.
+/// `arsynth import-objectron`: the command line's choices.
+#[derive(Clone, Debug, clap::Args)]
+pub struct ImportObjectronOptions {
+    /// The session's `geometry.pbdata` (length-prefixed ARFrame records).
+    #[arg(long)]
+    pub geometry: PathBuf,
+    /// Folder of the video's frames, one image per record, in order (by number when the names are numbers)
+    /// (`ffmpeg -i video.MOV -start_number 0 -q:v 2 DIR/%06d.jpg`).
+    #[arg(long)]
+    pub frames: PathBuf,
+    /// Scene folder to write (scene.json + frames/).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Scene name [default: the folder's name].
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Keep every N-th record.
+    #[arg(long, default_value_t = 1)]
+    pub every: usize,
+    /// How the stored frames are turned from the sensor's image [default: detected from the size and gravity].
+    #[arg(long)]
+    pub rotate: Option<ImageRotation>,
+}
+
+/// `arsynth export-objectron`: the command line's choices.
+#[derive(Clone, Debug, clap::Args)]
+pub struct ExportObjectronOptions {
+    /// Dataset folder written by `generate`.
     pub dataset: PathBuf,
-    /// Frames per TFRecord shard, and whether to write SequenceExamples too.
-    pub settings: ObjectronExportConfig,
-    /// Replace an export already in the dataset.
+    /// Frames per TFRecord shard.
+    #[arg(long, default_value_t = 500)]
+    pub shard_frames: usize,
+    /// Also write one tf.train.SequenceExample per sequence, into DATASET/objectron/sequences/.
+    #[arg(long)]
+    pub sequence_examples: bool,
+    /// Replace an export the dataset already holds.
+    #[arg(long)]
     pub overwrite: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 /// `arsynth import-objectron`: the import, its warnings on stderr; what to print.
-pub fn import_command(opts: &ImportOptions) -> Result<String> {
-    let r = import(opts)?;
+pub fn import_command(opts: &ImportObjectronOptions) -> Result<String> {
+    let o = opts.clone();
+    let import_options =
+        ImportOptions { geometry: o.geometry, frames: o.frames, out: o.out, name: o.name, every: o.every, rotation: o.rotate };
+    let r = import(&import_options)?;
     for w in &r.warnings {
         eprintln!("warning: {w}");
     }
@@ -41,19 +77,20 @@ pub fn import_command(opts: &ImportOptions) -> Result<String> {
 }
 
 /// `arsynth export-objectron`: the export of a finished dataset; what to print.
-pub fn export_command(opts: &ExportOptions) -> Result<String> {
+pub fn export_command(opts: &ExportObjectronOptions) -> Result<String> {
     let dataset = &opts.dataset;
-    let s = export_dataset(dataset, &opts.settings, opts.overwrite)?;
+    let settings = ObjectronExportConfig { export: true, shard_frames: opts.shard_frames, sequence_examples: opts.sequence_examples };
+    let s = export_dataset(dataset, &settings, opts.overwrite, !opts.quiet)?;
     let sequence_records = match s.sequence_records.len() {
         0 => String::new(),
-        n => format!(", {n} SequenceExample shards"),
+        n => format!(", {}", super::shard_run::plural(n, "SequenceExample shard")),
     };
     Ok(format!(
-        "exported {} frames of {} sequences: {} annotation files, {} TFRecord shards{sequence_records} in {}",
-        s.frames,
-        s.sequences,
-        s.annotations.len(),
-        s.tfrecords.len(),
+        "exported {} of {}: {}, {}{sequence_records} in {}",
+        super::shard_run::plural(s.frames, "frame"),
+        super::shard_run::plural(s.sequences, "sequence"),
+        super::shard_run::plural(s.annotations.len(), "annotation file"),
+        super::shard_run::plural(s.tfrecords.len(), "TFRecord shard"),
         dataset.join(OBJECTRON_DIR).display()
     ))
 }

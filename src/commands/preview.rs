@@ -5,29 +5,43 @@
 use crate::config::{Config, SceneEntry};
 use crate::conventions::BOX_EDGES;
 use crate::draw::{draw_line, draw_number, id_color, put, turbo};
+use crate::gpu_job::PreparedRenderer;
 use crate::io::fs::write_atomic;
 use crate::plan::{self, load, FrameRef, Job};
 use crate::products::labels::FrameLabels;
 use crate::products::{background, produce, FrameContext, FrameProducts};
 use crate::render::{GpuContext, RenderOutput};
-use crate::rendering::PreparedRenderer;
 use anyhow::{bail, Context, Result};
 use image::{Rgb, RgbImage};
 use std::path::{Path, PathBuf};
 
-/// The command line's choices.
-#[derive(Clone, Debug)]
+/// `arsynth preview`: the command line's choices.
+#[derive(Clone, Debug, clap::Args)]
 pub struct PreviewOptions {
     /// A scene name from the config, or a scene folder.
+    #[arg(long)]
     pub scene: String,
+    /// TOML config whose settings the frames are made with [default: the bundled defaults].
+    #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Folder for the sheet (`<scene>.preview.png`).
+    #[arg(long, default_value = "preview")]
     pub out: PathBuf,
+    /// Frames on the sheet.
+    #[arg(long, default_value_t = 4)]
     pub frames: usize,
+    /// Master seed [default: the config's `seed`, 0].
+    #[arg(long)]
     pub seed: Option<u64>,
-    /// A sheet of the same frames with realism off and on instead.
+    /// Instead: a sheet of the same frames with realism off (left) and on (right).
+    #[arg(long)]
     pub compare_realism: bool,
-    /// Light the scene with this HDR environment.
+    /// Light the scene with this equirectangular HDR environment (sets lighting.environment).
+    #[arg(long)]
     pub environment: Option<PathBuf>,
+    /// Print nothing but the summary.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 /// What `preview` wrote.
@@ -150,7 +164,7 @@ fn write_sheet(sheet: &RgbImage, out_dir: &Path, name: &str) -> Result<PathBuf> 
 /// A renderer for the job's frames of scene `scene_index`.
 fn renderer_for(job: &Job, scene_index: usize) -> Result<PreparedRenderer> {
     let scene = &job.scenes[scene_index];
-    PreparedRenderer::new(GpuContext::new(job.config.render.backend.backends())?, job, scene.width, scene.height)
+    PreparedRenderer::new(GpuContext::new(job.config.render.backend)?, job, scene.width, scene.height)
 }
 
 /// Renders one frame and produces it as `generate` would (without training targets).

@@ -6,18 +6,30 @@ use crate::output::webdataset::export_dataset;
 use anyhow::Result;
 use std::path::PathBuf;
 
-/// The export's command line.
-#[derive(Clone, Debug)]
-pub struct ExportOptions {
-    /// A dataset folder written by `generate`.
+/// `arsynth export-webdataset`: the command line's choices.
+#[derive(Clone, Debug, clap::Args)]
+pub struct ExportWebdatasetOptions {
+    /// Dataset folder written by `generate`.
     pub dataset: PathBuf,
-    pub settings: WebDatasetConfig,
-    /// Replace an export already in the dataset.
+    /// Frames (samples) per tar shard.
+    #[arg(long, default_value_t = 1000)]
+    pub shard_frames: usize,
+    /// Replace an export the dataset already holds.
+    #[arg(long)]
     pub overwrite: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 /// The export; what to print.
-pub fn export_command(opts: &ExportOptions) -> Result<String> {
-    let s = export_dataset(&opts.dataset, &opts.settings, opts.overwrite)?;
-    Ok(format!("exported {} samples in {} tar shards into {}", s.samples, s.shards.len(), opts.dataset.join(WEBDATASET_DIR).display()))
+pub fn export_command(opts: &ExportWebdatasetOptions) -> Result<String> {
+    let settings = WebDatasetConfig { shard_frames: opts.shard_frames };
+    let s = export_dataset(&opts.dataset, &settings, opts.overwrite, !opts.quiet)?;
+    Ok(format!(
+        "exported {} in {} into {}",
+        super::shard_run::plural(s.samples, "sample"),
+        super::shard_run::plural(s.shards.len(), "tar shard"),
+        opts.dataset.join(WEBDATASET_DIR).display()
+    ))
 }

@@ -8,7 +8,7 @@
 //! the background as boundary (Pérez et al. 2003), by SOR sweeps.
 
 use super::config::{Blend, CompositeConfig};
-use super::layout::{Coverage, Paste};
+use super::paste::{Coverage, Paste};
 use crate::filter::{convolve_separable, gaussian_kernel};
 use glam::DVec2;
 

@@ -5,7 +5,7 @@
 //! metadata. A cache that cannot be read is judged anew.
 
 use crate::io::fs::write_atomic_shared;
-use crate::io::journal::STATE_DIR;
+use crate::io::layout::STATE_DIR;
 use anyhow::Result;
 use rayon::prelude::*;
 use serde::de::DeserializeOwned;

@@ -1,12 +1,12 @@
 //! The Synthetic-2D config (TOML). Every field has a default; README.md documents each.
 
-use crate::config::RgbFormat;
+use crate::io::codec::RgbFormat;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Blend {
     /// Binary alpha (threshold 0.5): hard edges.

@@ -84,9 +84,7 @@ impl Verdict {
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Rejected {
-    /// Which input it was in (`cutouts`, `distractors`, `backgrounds`) … (empty in the
-    /// journals of earlier versions, which a resumed run may read)
-    #[serde(default)]
+    /// Which input it was in (`cutouts`, `distractors`, `backgrounds`) …
     pub input: String,
     /// … and its path there (relative to that input's root, which the manifest records).
     pub file: String,

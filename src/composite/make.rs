@@ -2,7 +2,7 @@
 //! pastes), occlusion resolved, the labels and masks from the layout, one rendering per
 //! blending mode, every file written atomically (labels last) and recorded for the journal.
 
-use super::layout::{self, BackgroundCrop, Coverage, Paste};
+use super::paste::{self, BackgroundCrop, Coverage, Paste};
 use super::{blend, inputs, output_labels, CompositeJob, CompositeLabels, DistractorRecord, ObjectRecord};
 use crate::formats::coco;
 use crate::io::codec::{encode_grey8, encode_mask, encode_rgb};
@@ -188,11 +188,11 @@ fn draw_layout(job: &CompositeJob, index: usize, cutouts: &Cache<RgbaImage>, bac
         let pool = if distractor { &job.distractors } else { &job.cutouts };
         let source = rng.random_range(0..pool.len());
         let img = cutouts.get(&pool[source].file, |p| Ok(inputs::decode(p)?.to_rgba8()))?;
-        let mut paste = layout::sample_paste(&mut rng, cfg, source, distractor, img.width(), img.height());
+        let mut paste = paste::sample_paste(&mut rng, cfg, source, distractor, img.width(), img.height());
         paste.order = pastes.len();
         pastes.push((paste, img));
     }
-    let coverages: Vec<Coverage> = pastes.iter().map(|(p, img)| layout::coverage(img, &p.image_from_cutout, w, h)).collect();
+    let coverages: Vec<Coverage> = pastes.iter().map(|(p, img)| paste::coverage(img, &p.image_from_cutout, w, h)).collect();
     Ok(Drawn { bg_path: bg_path.clone(), bg, crop, pastes, coverages })
 }
 
@@ -212,7 +212,7 @@ fn occlude(drawn: &Drawn, min_visibility: f64, w: u32, h: u32) -> Occlusion {
         let kept: Vec<usize> = (0..pastes.len()).filter(|&i| keep[i]).collect();
         let covs: Vec<&Coverage> = kept.iter().map(|&i| &coverages[i]).collect();
         let kept_ids: Vec<Option<u16>> = kept.iter().map(|&i| ids[i]).collect();
-        let mask = layout::instance_mask(&covs, &kept_ids, w, h);
+        let mask = paste::instance_mask(&covs, &kept_ids, w, h);
         // Visible pixels per id, counted within each paste's own rectangle.
         let mut visible = vec![0u32; next as usize];
         for (i, id) in ids.iter().enumerate() {

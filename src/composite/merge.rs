@@ -4,11 +4,11 @@
 
 use super::inputs::Rejected;
 use super::run::{FragmentComposite, UnitCounts};
-use super::{config::CompositeConfig, KIND};
+use super::{config::CompositeConfig, JOB};
 use crate::formats::coco;
 use crate::io::fs::write_atomic;
-use crate::io::journal::Ledger;
 use crate::io::layout::{COCO_FILE, MANIFEST_FILE, REJECTED_FILE};
+use crate::io::ledger::Ledger;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -45,6 +45,8 @@ pub struct RunConfig {
 
 #[derive(Serialize)]
 struct Manifest<'a> {
+    /// The dataset format (`io::layout::DATASET_FORMAT_VERSION`).
+    format_version: u32,
     tool: String,
     config: &'a CompositeConfig,
     /// The input roots (absolute): the labels' `cutout` and `background` paths and
@@ -74,7 +76,7 @@ struct ManifestCounts {
 
 /// Merges the Synthetic-2D dataset in `dataset`; what it wrote.
 pub fn merge(dataset: &Path, hashes: bool) -> Result<String> {
-    let all = Ledger::read(dataset, KIND)?.assemble(dataset, hashes)?;
+    let all = Ledger::read_of(dataset, &JOB)?.assemble(dataset, &JOB, hashes)?;
     let run: RunConfig = serde_json::from_value(all.header.config.clone()).context("reading the config a journal recorded")?;
     let inputs: CompositeInputs = serde_json::from_value(all.header.inputs.clone()).context("reading the inputs a journal recorded")?;
     let (w, h) = (run.config.width, run.config.height);
@@ -111,6 +113,7 @@ pub fn merge(dataset: &Path, hashes: bool) -> Result<String> {
         *by_reason.entry(serde_json::to_value(r.reason)?.as_str().unwrap_or("").to_string()).or_default() += 1;
     }
     let manifest = Manifest {
+        format_version: crate::io::layout::DATASET_FORMAT_VERSION,
         tool: format!("arsynth {}", env!("CARGO_PKG_VERSION")),
         config: &run.config,
         cutouts: &inputs.cutouts_root,

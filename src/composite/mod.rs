@@ -13,140 +13,27 @@ pub mod blend;
 mod cache;
 pub mod config;
 pub mod inputs;
-pub mod layout;
 mod make;
 mod merge;
-mod run;
+pub mod paste;
+pub mod run;
 
-use crate::io::fs::ensure_writable_dir;
-use crate::io::journal::Header;
-use crate::io::layout::{MANIFEST_FILE, REJECTED_FILE};
-use crate::io::prior::{self, ThisRun};
-use crate::shard::{self, Shard};
-use crate::signals::StopFlag;
+use crate::io::layout::{COCO_FILE, MANIFEST_FILE, REJECTED_FILE};
+use crate::io::ledger::JobKind;
 use anyhow::{bail, Context, Result};
 use config::CompositeConfig;
 use inputs::{Cutout, Rejected};
-use layout::{BackgroundCrop, Paste};
 pub use merge::merge;
 use merge::{CompositeInputs, RunConfig};
+use paste::{BackgroundCrop, Paste};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
-/// The journal kind of a Synthetic-2D dataset.
-pub const KIND: &str = crate::io::journal::COMPOSITE_KIND;
-
-/// The command line's choices; each `Some` overrides the config.
-#[derive(Clone, Debug)]
-pub struct CommandOptions {
-    pub cutouts: PathBuf,
-    pub backgrounds: PathBuf,
-    pub distractors: Option<PathBuf>,
-    pub count: Option<usize>,
-    pub out: PathBuf,
-    pub config: Option<PathBuf>,
-    pub seed: Option<u64>,
-    pub blend: Option<config::Blend>,
-    /// Worker threads, 0 = all cores.
-    pub threads: usize,
-    pub progress: bool,
-    /// This process's shard; `None`: from the environment, else the whole dataset.
-    pub shard: Option<Shard>,
-    pub shards: Option<usize>,
-    /// Judge the inputs (filling the cache) and say how many units and composites there are.
-    pub dry_run: bool,
-    /// Replace a dataset made with another config in the folder.
-    pub overwrite: bool,
-}
-
-impl CommandOptions {
-    fn config(&self) -> Result<CompositeConfig> {
-        let mut cfg = match &self.config {
-            Some(p) => CompositeConfig::load(p)?,
-            None => CompositeConfig::default(),
-        };
-        cfg.count = self.count.unwrap_or(cfg.count);
-        cfg.seed = self.seed.unwrap_or(cfg.seed);
-        cfg.blend = self.blend.unwrap_or(cfg.blend);
-        cfg.validate()?;
-        Ok(cfg)
-    }
-}
-
-/// The whole command: config, shard, inputs judged (rejected ones on stderr), what earlier
-/// runs finished, this shard's units, and for a one-process run the merge; what to print.
-pub fn command(c: &CommandOptions) -> Result<String> {
-    if c.threads > 0 {
-        rayon::ThreadPoolBuilder::new().num_threads(c.threads).build_global().context("starting the thread pool")?;
-    }
-    let cfg = c.config()?;
-    let resolved = shard::resolve(c.shard, c.shards, |k| std::env::var(k).ok())?;
-    eprintln!("shard {} ({})", resolved.shard, resolved.source);
-    ensure_writable_dir(&c.out)?;
-    let job = prepare(cfg, &c.out, &c.cutouts, &c.backgrounds, c.distractors.as_deref())?;
-    for r in &job.rejected {
-        eprintln!("rejected {}: {:?}, {}", r.file, r.reason, r.detail);
-    }
-    let units = run::units(job.config.count, job.config.unit_composites);
-    let mine: Vec<usize> = (0..units.len()).filter(|&u| resolved.shard.owns(u)).collect();
-    if c.dry_run {
-        let composites: usize = mine.iter().map(|&u| units[u].len()).sum();
-        return Ok(format!(
-            "{} units of up to {} composites, {} composites ({} images); shard {}: {} units, {composites} composites; inputs judged ({} verdicts from the cache)",
-            units.len(),
-            job.config.unit_composites,
-            job.config.count,
-            job.config.count * job.config.blend.modes().len(),
-            resolved.shard,
-            mine.len(),
-            job.cached
-        ));
-    }
-    let stop = StopFlag::on_signals().context("installing the SIGTERM handler")?;
-    let run_config = serde_json::to_value(job.run_config()).context("recording the config in the journal (are the paths valid UTF-8?)")?;
-    let inputs = serde_json::to_value(job.inputs()).context("recording the inputs in the journal")?;
-    let this_run =
-        ThisRun { kind: KIND, config: &run_config, inputs: &inputs, shard: resolved.shard, overwrite: c.overwrite, merged: &MERGED };
-    let prior = prior::read(&c.out, &this_run)?;
-    for n in &prior.notes {
-        eprintln!("note: {n}");
-    }
-    let todo: Vec<usize> = mine.iter().copied().filter(|u| !prior.done.contains(u)).collect();
-    if mine.is_empty() {
-        eprintln!("note: shard {} has no units (the dataset has {}); nothing to do", resolved.shard, units.len());
-    }
-    if !todo.is_empty() {
-        prior::invalidate_merged(&c.out, &MERGED)?;
-        let stems: std::collections::BTreeSet<String> =
-            todo.iter().flat_map(|&u| units[u].clone()).map(crate::io::layout::frame_stem).collect();
-        prior::remove_partial_files(&c.out, |file| file.split('.').next().is_some_and(|stem| stems.contains(stem)))?;
-    }
-    let header = Header::new(KIND, resolved.shard, units.len(), run_config, inputs);
-    let s = run::run_shard(&job, &c.out, header, &todo, prior.kept, c.progress, &stop)?;
-    let mut text = format!(
-        "wrote {} composites ({} images, {} objects, {} dropped as covered) to {} in {:.1} s ({:.1} images/s); {} of {} inputs rejected (see {REJECTED_FILE})",
-        s.composites,
-        s.images,
-        s.objects,
-        s.dropped,
-        c.out.display(),
-        s.seconds,
-        s.images_per_second(),
-        s.rejected,
-        s.rejected + job.cutouts.len() + job.distractors.len() + job.backgrounds.len()
-    );
-    if mine.len() > todo.len() {
-        text += &format!("; {} units were already finished and checked, so skipped", mine.len() - todo.len());
-    }
-    text += &match resolved.shard.count {
-        1 => format!("\n{}", merge(&c.out, false)?),
-        _ => format!("\nshard {} done; run `arsynth merge {}` once every shard has finished", resolved.shard, c.out.display()),
-    };
-    Ok(text)
-}
+/// How a Synthetic-2D dataset identifies itself to its journals.
+pub const JOB: JobKind = JobKind { name: "composite", config_ignored: &["out"], inputs_ignored: &[] };
 
 /// The dataset-wide files of a Synthetic-2D dataset: written by the merge only.
-const MERGED: [&str; 3] = [MANIFEST_FILE, crate::io::layout::COCO_FILE, REJECTED_FILE];
+pub const MERGED: [&str; 3] = [MANIFEST_FILE, COCO_FILE, REJECTED_FILE];
 
 /// Everything validated before the first composite is made.
 pub struct CompositeJob {
@@ -169,7 +56,7 @@ pub struct CompositeJob {
 
 impl CompositeJob {
     /// What a journal records as the run's config.
-    fn run_config(&self) -> RunConfig {
+    pub fn run_config(&self) -> RunConfig {
         RunConfig {
             config: self.config.clone(),
             cutouts: self.cutouts_root.display().to_string(),
@@ -194,7 +81,7 @@ impl CompositeJob {
     }
 
     /// What a journal records of the inputs, for the merge.
-    fn inputs(&self) -> CompositeInputs {
+    pub fn inputs(&self) -> CompositeInputs {
         CompositeInputs {
             cutouts_root: self.cutouts_root.display().to_string(),
             backgrounds_root: self.backgrounds_root.display().to_string(),

@@ -4,10 +4,11 @@
 //! numbers the fragments' images and annotations in unit order.
 
 use super::make::{make_annotated, Annotated, Cache, Made};
-use super::{CompositeJob, Summary, KIND};
+use super::{CompositeJob, Summary, JOB};
 use crate::formats::coco;
 use crate::io::fs::write_atomic;
-use crate::io::journal::{FileRecord, Header, Journal, UnitRecord, STATE_DIR};
+use crate::io::journal::{FileRecord, Header, Journal, UnitRecord};
+use crate::io::layout::STATE_DIR;
 use crate::signals::{StopFlag, Stopped};
 use anyhow::{anyhow, Context, Result};
 use rayon::prelude::*;
@@ -61,7 +62,7 @@ pub fn run_shard(
     progress: bool,
     stop: &StopFlag,
 ) -> Result<Summary> {
-    debug_assert_eq!(header.kind, KIND);
+    debug_assert_eq!(header.kind, JOB.name);
     let all = units(job.config.count, job.config.unit_composites);
     let total: usize = todo.iter().map(|&u| all[u].len()).sum();
     let bar = crate::progress::bar(progress, total, "compositing", "");

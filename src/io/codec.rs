@@ -1,12 +1,28 @@
 //! Pixel codecs of the dataset's files: JPEG/PNG RGB, 16-bit mask PNG, half NOCS and float
 //! depth EXR, 8-bit PNG, NumPy `.npy`; and the readers that load them (and HDR maps) back.
 
-use crate::config::{ExrCompression, RgbFormat};
 use anyhow::{Context, Result};
 use exr::prelude::*;
 use npyz::WriterBuilder;
 use std::io::Cursor;
 use std::path::Path;
+
+/// How a frame's RGB is stored.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RgbFormat {
+    Jpeg,
+    Png,
+}
+
+/// How NOCS and depth EXRs are compressed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ExrCompression {
+    None,
+    Rle,
+    Zip,
+}
 
 /// RGB8 as JPEG at `jpeg_quality` (1–100) or as PNG.
 pub fn encode_rgb(rgb: &[u8], width: u32, height: u32, format: RgbFormat, jpeg_quality: u8) -> Result<Vec<u8>> {

@@ -1,29 +1,22 @@
 //! Journals: what each process of a dataset finished. A process (one shard) appends one line
 //! per finished unit to its own journal, `<dataset>/.arsynth/journal/shard-IIIII-of-NNNNN.jsonl`,
 //! after every file of the unit is in place: its files' sizes and BLAKE3 hashes and what the
-//! merge needs of the unit. The first line is the header: tool version, the resolved config,
-//! the shard, the unit count, and what the merge needs of the inputs.
+//! merge needs of the unit. The first line is the header: the dataset format version, tool
+//! version, job kind, the resolved config, the shard, the unit count, and what the merge
+//! needs of the inputs. `ledger` reads every journal of a dataset together.
 //!
 //! Appends are flushed and synced line by line, so a process killed at any point leaves every
 //! earlier line whole; a torn or corrupt line is dropped on reading (its unit counts as not
 //! done). When a shard finishes, its journal is rewritten sorted by unit, so a resumed run
 //! ends with the same journal as an uninterrupted one. Shards never write each other's journals.
 
+use super::layout::{DATASET_FORMAT_VERSION, STATE_DIR};
 use crate::shard::Shard;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-
-pub const JOURNAL_FORMAT: &str = "arsynth-journal/1";
-
-/// The journal kinds: which job made a dataset (the header's `kind`).
-pub const GENERATE_KIND: &str = "generate";
-pub const COMPOSITE_KIND: &str = "composite";
-
-/// The dataset's bookkeeping folder (journals, caches), relative to the dataset.
-pub const STATE_DIR: &str = ".arsynth";
 
 /// Where the journals of a dataset live.
 pub fn journal_dir(dataset: &Path) -> PathBuf {
@@ -37,10 +30,11 @@ pub fn journal_path(dataset: &Path, shard: Shard) -> PathBuf {
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Header {
-    pub format: String,
+    /// The dataset format this journal belongs to (`io::layout::DATASET_FORMAT_VERSION`).
+    pub format_version: u32,
     pub tool: String,
     pub version: String,
-    /// Which job made the dataset: "generate" or "composite".
+    /// Which job made the dataset (`ledger::JobKind::name`).
     pub kind: String,
     pub shard: Shard,
     /// Units in the whole dataset.
@@ -54,7 +48,7 @@ pub struct Header {
 impl Header {
     pub fn new(kind: &str, shard: Shard, units: usize, config: Value, inputs: Value) -> Header {
         Header {
-            format: JOURNAL_FORMAT.into(),
+            format_version: DATASET_FORMAT_VERSION,
             tool: "arsynth".into(),
             version: env!("CARGO_PKG_VERSION").into(),
             kind: kind.into(),
@@ -100,60 +94,33 @@ pub struct ReadJournal {
     pub dropped: Vec<String>,
 }
 
-/// The journals of a dataset, in path order, and those that could not be read at all.
-#[derive(Clone, Debug, Default)]
-pub struct Journals {
-    pub read: Vec<ReadJournal>,
-    /// Journals whose header is missing or unreadable (a machine that lost power mid-write, a
-    /// hand edit): path and why. Their units count as not done.
-    pub unreadable: Vec<(PathBuf, String)>,
+/// Why a journal could not be read.
+#[derive(Debug)]
+pub enum Unreadable {
+    /// Written by an arsynth of another dataset format (an older one: `format_version` 1 had no field).
+    OtherFormat(u32),
+    /// Its header is missing or unreadable (a machine that lost power mid-write, a hand edit).
+    Damaged(String),
 }
 
-impl Journals {
-    /// Notes for the user on what was found wanting: unreadable journals, dropped lines.
-    pub fn notes(&self) -> Vec<String> {
-        let mut notes: Vec<String> =
-            self.unreadable.iter().map(|(p, why)| format!("journal {}: {why}; its units count as not done", p.display())).collect();
-        for j in &self.read {
-            notes.extend(j.dropped.iter().map(|d| format!("journal {}: {d}; that unit is redone", j.path.display())));
-        }
-        notes
-    }
-}
-
-/// Every journal in the dataset. Only an unlistable journal folder is an error: a journal that
-/// cannot be read is listed in `unreadable`, unreadable unit lines in its `dropped`.
-pub fn read_all(dataset: &Path) -> Result<Journals> {
-    let dir = journal_dir(dataset);
-    if !dir.is_dir() {
-        return Ok(Journals::default());
-    }
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .with_context(|| format!("listing {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "jsonl"))
-        .collect();
-    paths.sort();
-    let mut all = Journals::default();
-    for p in paths {
-        match read(&p) {
-            Ok(j) => all.read.push(j),
-            Err(e) => all.unreadable.push((p, format!("{e:#}"))),
+impl std::fmt::Display for Unreadable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Unreadable::OtherFormat(v) => write!(
+                f,
+                "written by an arsynth of dataset format {v}; this arsynth reads format {DATASET_FORMAT_VERSION} (finish that dataset with the arsynth that began it, or make a new one)"
+            ),
+            Unreadable::Damaged(why) => f.write_str(why),
         }
     }
-    Ok(all)
 }
 
-/// Reads one journal: an error when its header cannot be read.
-pub fn read(path: &Path) -> Result<ReadJournal> {
-    let text = std::fs::read(path).with_context(|| format!("reading journal {}", path.display()))?;
+/// Reads one journal; an error when its header cannot be read or is of another format.
+pub fn read(path: &Path) -> std::result::Result<ReadJournal, Unreadable> {
+    let text = std::fs::read(path).map_err(|e| Unreadable::Damaged(format!("reading journal {}: {e}", path.display())))?;
     let text = String::from_utf8_lossy(&text);
     let mut lines = text.split('\n');
-    let first = lines.next().unwrap_or("");
-    let header: Header = serde_json::from_str(first).context("its header (first line) is not readable")?;
-    if header.format != JOURNAL_FORMAT {
-        bail!("format {:?}, this arsynth reads {JOURNAL_FORMAT:?}", header.format);
-    }
+    let header = parse_header(lines.next().unwrap_or(""))?;
     let (mut units, mut dropped) = (Vec::new(), Vec::new());
     let rest: Vec<&str> = lines.collect();
     for (i, line) in rest.iter().enumerate() {
@@ -173,6 +140,22 @@ pub fn read(path: &Path) -> Result<ReadJournal> {
         }
     }
     Ok(ReadJournal { path: path.to_path_buf(), header, units, dropped })
+}
+
+/// The header line: its format version first, so that another format is named as such.
+fn parse_header(line: &str) -> std::result::Result<Header, Unreadable> {
+    let damaged = |e: serde_json::Error| Unreadable::Damaged(format!("its header (first line) is not readable: {e}"));
+    let value: Value = serde_json::from_str(line).map_err(damaged)?;
+    // Format 1 journals said `"format": "arsynth-journal/1"` and had no version field.
+    let version = match value.get("format_version") {
+        Some(v) => v.as_u64().map_or(0, |v| v as u32),
+        None if value.get("format").is_some() => 1,
+        None => 0,
+    };
+    if version != DATASET_FORMAT_VERSION {
+        return Err(Unreadable::OtherFormat(version));
+    }
+    serde_json::from_value(value).map_err(damaged)
 }
 
 /// A path relative to the dataset that stays inside it (no root, no `..`).
@@ -218,7 +201,7 @@ impl Journal {
     /// Rewrites the journal sorted by unit: the same bytes however the run was interrupted.
     pub fn finish(self) -> Result<()> {
         drop(self.file);
-        let mut read = read(&self.path).with_context(|| format!("reading back journal {}", self.path.display()))?;
+        let mut read = read(&self.path).map_err(|e| anyhow::anyhow!("reading back journal {}: {e}", self.path.display()))?;
         if let Some(d) = read.dropped.first() {
             bail!("journal {}: {d}, although this process wrote it", self.path.display());
         }
@@ -237,302 +220,16 @@ fn write_whole(path: &Path, header: &Header, units: &[UnitRecord]) -> Result<()>
     super::fs::write_atomic_durable(path, &text)
 }
 
-/// Every journal of a dataset, read together: what has been done, and by which shard.
-#[derive(Clone, Debug)]
-pub struct Ledger {
-    pub journals: Vec<ReadJournal>,
-    /// Journals that could not be read (path, why): their units count as not done.
-    pub unreadable: Vec<(PathBuf, String)>,
-}
-
-/// The units of a dataset, each exactly once, as the merge needs them.
-#[derive(Clone, Debug)]
-pub struct Assembled {
-    /// The journals' shared header (the first journal's).
-    pub header: Header,
-    /// Every journal's header, in journal order (their adapters may differ).
-    pub headers: Vec<Header>,
-    /// Unit 0, 1, … in order.
-    pub units: Vec<UnitRecord>,
-}
-
-impl Ledger {
-    /// Reads the dataset's journals; an error when one of them is not of job `kind`.
-    pub fn read(dataset: &Path, kind: &str) -> Result<Ledger> {
-        let ledger = Ledger::read_any(dataset)?;
-        if let Some(j) = ledger.journals.iter().find(|j| j.header.kind != kind) {
-            bail!("{} holds a {} dataset (journal {}), not a {kind} one", dataset.display(), j.header.kind, j.path.display());
-        }
-        Ok(ledger)
-    }
-
-    /// Reads the dataset's journals, whatever job wrote them.
-    pub fn read_any(dataset: &Path) -> Result<Ledger> {
-        let all = read_all(dataset)?;
-        Ok(Ledger { journals: all.read, unreadable: all.unreadable })
-    }
-
-    /// Notes on unreadable journals and dropped lines.
-    pub fn notes(&self) -> Vec<String> {
-        Journals { read: self.journals.clone(), unreadable: self.unreadable.clone() }.notes()
-    }
-
-    /// Why the folder's journals are not of this run (`kind`, this tool version, `config` and
-    /// `inputs` as the header holds them), naming what differs; `None` when they all are.
-    pub fn differs(&self, dataset: &Path, kind: &str, config: &Value, inputs: &Value) -> Option<String> {
-        let version = env!("CARGO_PKG_VERSION");
-        self.journals.iter().find_map(|j| {
-            let at = format!("{} holds a dataset ({})", dataset.display(), j.path.display());
-            if j.header.kind != kind {
-                return Some(format!("{at} made by arsynth {}, not by arsynth {kind}", j.header.kind));
-            }
-            if j.header.version != version {
-                return Some(format!("{at} made by arsynth {}; this is arsynth {version}", j.header.version));
-            }
-            let d = config_differences(&j.header.config, config);
-            if !d.is_empty() {
-                return Some(format!("{at} made with another config; these fields differ (there → here): {}", shorten(&d)));
-            }
-            let d = input_differences(&j.header.inputs, inputs);
-            (!d.is_empty()).then(|| format!("{at} made from other inputs (a changed file?); these differ (there → here): {}", shorten(&d)))
-        })
-    }
-
-    /// The units some journal records as finished whose files are on disk as recorded
-    /// (sizes; with `hashes`, contents too); notes on what was found wanting.
-    pub fn done(&self, dataset: &Path, hashes: bool) -> (std::collections::BTreeMap<usize, UnitRecord>, Vec<String>) {
-        let mut done = std::collections::BTreeMap::new();
-        let mut notes = self.notes();
-        for j in &self.journals {
-            for u in &j.units {
-                if done.contains_key(&u.unit) {
-                    continue;
-                }
-                match verify(dataset, u, hashes) {
-                    Ok(()) => {
-                        done.insert(u.unit, u.clone());
-                    }
-                    Err(e) => notes.push(format!("unit {} is redone: {e}", u.unit)),
-                }
-            }
-        }
-        (done, notes)
-    }
-
-    /// Every unit of the dataset exactly once, checked: one tool version and one config for
-    /// all journals, each unit present, a unit in two journals only with the same bytes, its
-    /// files on disk as recorded (with `hashes`, contents too). Missing units are listed with
-    /// the shard to re-run.
-    pub fn assemble(&self, dataset: &Path, hashes: bool) -> Result<Assembled> {
-        let Some(first) = self.journals.first() else {
-            bail!(
-                "{} has no journal ({}): no shard of an arsynth run has finished a unit there",
-                dataset.display(),
-                journal_dir(dataset).display()
-            );
-        };
-        for j in &self.journals[1..] {
-            if j.header.version != first.header.version {
-                bail!(
-                    "the shards ran different arsynth versions: {} by arsynth {}, {} by arsynth {}",
-                    first.path.display(),
-                    first.header.version,
-                    j.path.display(),
-                    j.header.version
-                );
-            }
-            let d = config_differences(&j.header.config, &first.header.config);
-            if !d.is_empty() {
-                bail!("the shards ran different configs: {} and {} differ in {}", j.path.display(), first.path.display(), shorten(&d));
-            }
-            let d = input_differences(&j.header.inputs, &first.header.inputs);
-            if !d.is_empty() {
-                bail!(
-                    "the shards read different inputs (a file changed between them?): {} and {} differ in {}",
-                    j.path.display(),
-                    first.path.display(),
-                    shorten(&d)
-                );
-            }
-        }
-        if first.header.version != env!("CARGO_PKG_VERSION") {
-            bail!(
-                "{} was made by arsynth {}; this is arsynth {}: merge it with that version",
-                dataset.display(),
-                first.header.version,
-                env!("CARGO_PKG_VERSION")
-            );
-        }
-        let total = first.header.units;
-        if let Some(j) = self.journals.iter().find(|j| j.header.units != total) {
-            bail!(
-                "journals disagree on the number of units: {} has {total}, {} has {}",
-                first.path.display(),
-                j.path.display(),
-                j.header.units
-            );
-        }
-        let mut units = Vec::with_capacity(total);
-        let mut missing = Vec::new();
-        for unit in 0..total {
-            let claims: Vec<(&ReadJournal, &UnitRecord)> =
-                self.journals.iter().flat_map(|j| j.units.iter().filter(move |u| u.unit == unit).map(move |u| (j, u))).collect();
-            let Some(&(_, record)) = claims.first() else {
-                missing.push(unit);
-                continue;
-            };
-            if let Some((j, other)) = claims.iter().find(|(_, u)| u.files != record.files) {
-                let differs = record
-                    .files
-                    .iter()
-                    .zip(&other.files)
-                    .find(|(a, b)| a != b)
-                    .map_or_else(|| "its file list".to_string(), |(a, _)| a.path.clone());
-                bail!(
-                    "unit {unit} was made twice with different bytes ({differs}): {} and {} disagree (another adapter, or a changed file?); remove one of the journals and re-run its shard",
-                    claims[0].0.path.display(),
-                    j.path.display()
-                );
-            }
-            verify(dataset, record, hashes).map_err(|e| anyhow::anyhow!("unit {unit}: {e}; re-run its shard to redo it"))?;
-            units.push(record.clone());
-        }
-        if !missing.is_empty() {
-            bail!("{}", missing_report(&missing, total, &self.journals));
-        }
-        Ok(Assembled { header: first.header.clone(), headers: self.journals.iter().map(|j| j.header.clone()).collect(), units })
-    }
-}
-
-/// "N of M units are missing: …; re-run shards …".
-fn missing_report(missing: &[usize], total: usize, journals: &[ReadJournal]) -> String {
-    let list = |v: &[usize]| {
-        let shown: Vec<String> = v.iter().take(20).map(|u| u.to_string()).collect();
-        if v.len() > 20 {
-            format!("{}, … ({} in all)", shown.join(", "), v.len())
-        } else {
-            shown.join(", ")
-        }
-    };
-    let mut counts: Vec<usize> = journals.iter().map(|j| j.header.shard.count).collect();
-    counts.sort();
-    counts.dedup();
-    let rerun = match counts.as_slice() {
-        [n] => {
-            let mut shards: Vec<usize> = missing.iter().map(|&u| Shard::owner(u, *n)).collect();
-            shards.sort();
-            shards.dedup();
-            format!(
-                "re-run shard{} {} of {n} (the same command with --shard I/{n}, or that shard's array task)",
-                if shards.len() > 1 { "s" } else { "" },
-                list(&shards)
-            )
-        }
-        _ => "re-run any shard count over the same folder: finished units are skipped".to_string(),
-    };
-    format!("{} of {total} units are missing (units {}): {rerun}; then merge again", missing.len(), list(missing))
-}
-
-/// Whether a unit's files are on disk as recorded (sizes; with `hashes`, contents too);
-/// the first difference otherwise.
-pub fn verify(dataset: &Path, unit: &UnitRecord, hashes: bool) -> std::result::Result<(), String> {
-    for f in &unit.files {
-        let path = dataset.join(&f.path);
-        let size = std::fs::metadata(&path).map_err(|e| format!("{}: {e}", path.display()))?.len();
-        if size != f.size {
-            return Err(format!("{} is {size} bytes, the journal says {}", path.display(), f.size));
-        }
-        if hashes {
-            let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-            let h = blake3::hash(&bytes).to_hex().to_string();
-            if h != f.blake3 {
-                return Err(format!("{} has changed since it was written (BLAKE3 {h}, the journal says {})", path.display(), f.blake3));
-            }
-        }
-    }
-    Ok(())
-}
-
-/// The fields in which two configs differ, as `path: old → new` (dotted paths into the
-/// config; `out` is the dataset folder itself, so it is left out).
-pub fn config_differences(old: &Value, new: &Value) -> Vec<String> {
-    let mut out = Vec::new();
-    diff("", old, new, &mut out);
-    out.retain(|d| !d.starts_with("out:"));
-    out
-}
-
-/// What a run finds while it runs rather than reads: left out when two runs' inputs are
-/// compared (shards on different machines may render on different adapters; a unit made
-/// differently shows in its hashes; environment maps' warnings are known once they load).
-pub const FOUND_WHILE_RUNNING: [&str; 2] = ["adapter", "environment_warnings"];
-
-/// The fields in which two runs' inputs differ, but for [`FOUND_WHILE_RUNNING`].
-pub fn input_differences(old: &Value, new: &Value) -> Vec<String> {
-    let without_adapter = |v: &Value| {
-        let mut v = v.clone();
-        if let Some(o) = v.as_object_mut() {
-            for key in FOUND_WHILE_RUNNING {
-                o.remove(key);
-            }
-        }
-        v
-    };
-    let mut out = Vec::new();
-    diff("", &without_adapter(old), &without_adapter(new), &mut out);
-    out
-}
-
-/// A value as JSON, or for a long one its kind and size (a list of 75K cut-outs).
-fn brief(v: &Value) -> String {
-    let text = v.to_string();
-    match v {
-        _ if text.chars().count() <= 120 => text,
-        Value::Array(a) => format!("[{} items]", a.len()),
-        Value::Object(o) => format!("{{{} fields}}", o.len()),
-        _ => format!("{}…", text.chars().take(117).collect::<String>()),
-    }
-}
-
-/// At most ten differences, then how many there are.
-fn shorten(d: &[String]) -> String {
-    match d.len() {
-        0..=10 => d.join("; "),
-        n => format!("{}; … ({n} in all)", d[..10].join("; ")),
-    }
-}
-
-fn diff(at: &str, a: &Value, b: &Value, out: &mut Vec<String>) {
-    let join = |k: &str| if at.is_empty() { k.to_string() } else { format!("{at}.{k}") };
-    match (a, b) {
-        (Value::Object(x), Value::Object(y)) => {
-            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
-            keys.sort();
-            keys.dedup();
-            for k in keys {
-                diff(&join(k), x.get(k).unwrap_or(&Value::Null), y.get(k).unwrap_or(&Value::Null), out);
-            }
-        }
-        (Value::Array(x), Value::Array(y)) if x.len() == y.len() && x.iter().all(|v| v.is_object()) => {
-            for (i, (p, q)) in x.iter().zip(y).enumerate() {
-                diff(&format!("{at}[{i}]"), p, q, out);
-            }
-        }
-        _ if a != b => out.push(format!("{at}: {} → {}", brief(a), brief(b))),
-        _ => {}
-    }
-}
-
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use serde_json::json;
 
-    fn header(shard: Shard) -> Header {
+    pub(crate) fn header(shard: Shard) -> Header {
         Header::new("generate", shard, 4, json!({"seed": 1, "out": "a"}), json!({}))
     }
 
-    fn unit(u: usize, data: &[u8]) -> UnitRecord {
+    pub(crate) fn unit(u: usize, data: &[u8]) -> UnitRecord {
         UnitRecord { unit: u, files: vec![FileRecord::of(format!("s/u{u}.bin"), data)], data: json!({"n": u}) }
     }
 
@@ -543,12 +240,11 @@ mod tests {
         let mut j = Journal::start(dir.path(), header(shard), vec![unit(3, b"x")]).unwrap();
         j.append(unit(1, b"yy")).unwrap();
         drop(j);
-        let all = read_all(dir.path()).unwrap().read;
-        assert_eq!(all.len(), 1);
-        assert_eq!(all[0].header, header(shard));
-        assert_eq!(all[0].units.iter().map(|u| u.unit).collect::<Vec<_>>(), [3, 1]);
-        // A process killed mid-line: the torn line is dropped, the rest kept.
         let path = journal_path(dir.path(), shard);
+        let r = read(&path).unwrap();
+        assert_eq!(r.header, header(shard));
+        assert_eq!(r.units.iter().map(|u| u.unit).collect::<Vec<_>>(), [3, 1]);
+        // A process killed mid-line: the torn line is dropped, the rest kept.
         let mut bytes = std::fs::read(&path).unwrap();
         bytes.extend_from_slice(b"{\"unit\": 5, \"fil");
         std::fs::write(&path, &bytes).unwrap();
@@ -565,11 +261,21 @@ mod tests {
         std::fs::write(&path, [&bytes[..bytes.len() - 16], line.as_bytes(), b"\n"].concat()).unwrap();
         let r = read(&path).unwrap();
         assert!(r.units.iter().all(|u| u.unit != 7) && r.dropped.iter().any(|d| d.contains("outside the dataset")), "{:?}", r.dropped);
-        // A bad header: the journal is listed as unreadable, its units as not done.
+    }
+
+    #[test]
+    fn a_journal_of_another_format_is_named_as_such() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("j.jsonl");
+        let mut old = serde_json::to_value(header(Shard::WHOLE)).unwrap();
+        old.as_object_mut().unwrap().remove("format_version");
+        old["format"] = json!("arsynth-journal/1");
+        std::fs::write(&path, format!("{old}\n")).unwrap();
+        let e = read(&path).unwrap_err();
+        assert!(matches!(e, Unreadable::OtherFormat(1)), "{e}");
+        assert!(e.to_string().contains("dataset format 1") && e.to_string().contains(&format!("format {DATASET_FORMAT_VERSION}")), "{e}");
         std::fs::write(&path, b"not json\n").unwrap();
-        let all = read_all(dir.path()).unwrap();
-        assert!(all.read.is_empty() && all.unreadable.len() == 1);
-        assert!(all.notes()[0].contains(&path.display().to_string()) && all.notes()[0].contains("not done"), "{:?}", all.notes());
+        assert!(matches!(read(&path).unwrap_err(), Unreadable::Damaged(_)));
     }
 
     #[test]
@@ -588,31 +294,5 @@ mod tests {
         j.append(unit(2, &[2])).unwrap();
         j.finish().unwrap();
         assert_eq!(a, std::fs::read(journal_path(dir.path(), shard)).unwrap());
-    }
-
-    #[test]
-    fn verify_checks_sizes_and_hashes() {
-        let dir = tempfile::tempdir().unwrap();
-        let u = unit(0, b"abc");
-        std::fs::create_dir_all(dir.path().join("s")).unwrap();
-        assert!(verify(dir.path(), &u, false).unwrap_err().contains("u0.bin"));
-        std::fs::write(dir.path().join("s/u0.bin"), b"abc").unwrap();
-        verify(dir.path(), &u, true).unwrap();
-        std::fs::write(dir.path().join("s/u0.bin"), b"abd").unwrap();
-        verify(dir.path(), &u, false).unwrap();
-        assert!(verify(dir.path(), &u, true).unwrap_err().contains("changed"));
-        std::fs::write(dir.path().join("s/u0.bin"), b"ab").unwrap();
-        assert!(verify(dir.path(), &u, false).unwrap_err().contains("2 bytes"));
-    }
-
-    #[test]
-    fn config_differences_name_the_fields() {
-        let a =
-            json!({"seed": 1, "out": "x", "sequences": {"frames": 24, "objects": [1, 3]}, "meshes": [{"path": "a.obj", "weight": 1.0}]});
-        let b =
-            json!({"seed": 2, "out": "y", "sequences": {"frames": 24, "objects": [2, 3]}, "meshes": [{"path": "b.obj", "weight": 1.0}]});
-        let d = config_differences(&a, &b);
-        assert_eq!(d, ["meshes[0].path: \"a.obj\" → \"b.obj\"", "seed: 1 → 2", "sequences.objects: [1,3] → [2,3]"]);
-        assert!(config_differences(&a, &a).is_empty());
     }
 }

@@ -16,11 +16,19 @@
 //!              coco.json, rejected.json, manifest.json
 //! ```
 
-use crate::config::RgbFormat;
+use super::codec::RgbFormat;
 use std::path::{Path, PathBuf};
+
+/// The dataset format, in every manifest and journal header: a reader refuses another one
+/// with a clear message instead of guessing what an older writer meant. 1: before the field
+/// existed; 2: the format versioned.
+pub const DATASET_FORMAT_VERSION: u32 = 2;
 
 /// Written last: a dataset without one did not finish.
 pub const MANIFEST_FILE: &str = "manifest.json";
+
+/// The dataset's bookkeeping folder (journals, caches), relative to the dataset.
+pub const STATE_DIR: &str = ".arsynth";
 
 /// Suffix of a frame's labels file; its presence means every other file of the frame is there.
 pub const LABELS_SUFFIX: &str = ".labels.json";

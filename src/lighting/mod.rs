@@ -17,12 +17,32 @@ pub mod sh;
 
 use crate::color::kelvin_to_linear_rgb;
 use crate::config::LightingConfig;
-use crate::render::request::Lighting;
 use crate::scene::LightEstimate;
 use environment::Environment;
 use glam::{DVec3, Vec3};
 use sh::{Sh9, LUMINANCE};
 use std::f64::consts::PI;
+
+/// Lighting for one frame, already in linear RGB (made by [`to_render`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Lighting {
+    /// World direction the directional light travels in.
+    pub direction: glam::Vec3,
+    /// Its irradiance on a surface facing it.
+    pub directional: glam::Vec3,
+    /// Ambient irradiance SH divided by π (diffuse = albedo × Σ cₖ Yₖ(n)).
+    pub irradiance_sh: [glam::Vec3; 9],
+    /// Radiance scale of the frame's environment map (0: reflect the SH instead).
+    pub environment_scale: f32,
+    /// Render the shadow map (objects shadow each other and the planes).
+    pub shadows: bool,
+    /// 0–1: share of the directional light a shadow removes.
+    pub shadow_strength: f32,
+    /// Spacing of the shadow filter taps, texels.
+    pub shadow_softness: f32,
+    /// Environment map rotation about +y, radians.
+    pub environment_rotation: f32,
+}
 
 /// The lights of one frame, world frame, linear RGB.
 #[derive(Clone, Copy, Debug)]

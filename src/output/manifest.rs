@@ -14,11 +14,12 @@ use serde::{Deserialize, Serialize};
 
 #[derive(Serialize, Deserialize)]
 pub struct Manifest {
+    /// The dataset format (`io::layout::DATASET_FORMAT_VERSION`); readers refuse another.
+    pub format_version: u32,
     pub tool: String,
     pub version: String,
     /// The folder every input path in the manifest (scenes, meshes, environment maps, in the
     /// config too, and in warnings) is relative to: the only absolute path a dataset records.
-    #[serde(default)]
     pub input_root: String,
     pub seed: u64,
     pub config: Config,
@@ -46,7 +47,6 @@ pub struct Manifest {
 /// pixels the silhouettes drawn alone lacked (0 when the adapter is the one that drew the
 /// frames; a few along edges from another), and the adapter that drew the silhouettes.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
-#[serde(default)]
 pub struct BopSummary {
     pub scenes: usize,
     pub images: usize,
@@ -90,7 +90,6 @@ pub struct Counts {
     /// Distinct placed objects over all sequences.
     pub placed_objects: usize,
     /// Meshes the config names (folders and globs expanded); `meshes` lists those used.
-    #[serde(default)]
     pub catalog_meshes: usize,
 }
 
@@ -138,8 +137,7 @@ pub struct PlacedInfo {
     pub world_translation: [f64; 3],
     pub scale: [f64; 3],
     /// Its material variation (base-colour tint, roughness and specular multipliers).
-    #[serde(default)]
-    pub material: crate::render::MaterialJitter,
+    pub material: crate::assets::MaterialJitter,
 }
 
 /// What every shard knows of a run's inputs (each loads them all), in its journal's header.
@@ -215,6 +213,7 @@ impl Manifest {
         let used: std::collections::BTreeSet<&str> =
             units.iter().flat_map(|u| u.sequence.objects.iter().map(|o| o.mesh.as_str())).collect();
         let manifest = Manifest {
+            format_version: crate::io::layout::DATASET_FORMAT_VERSION,
             tool: "arsynth".into(),
             version: env!("CARGO_PKG_VERSION").into(),
             input_root: String::new(),

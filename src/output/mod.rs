@@ -13,14 +13,7 @@ use crate::io::layout::{EXPORT_STAGING_DIR, MANIFEST_FILE};
 use anyhow::{bail, Context, Result};
 use std::path::Path;
 
-/// The parts of a finished dataset's `manifest.json` an export reads (`T`); a dataset without
-/// one did not finish, and is refused.
-pub(crate) fn read_manifest<T: serde::de::DeserializeOwned>(dataset: &Path) -> Result<T> {
-    let path = dataset.join(MANIFEST_FILE);
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("reading {} (a dataset without a manifest did not finish)", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
-}
+pub(crate) use crate::io::manifest_file::read_manifest;
 
 /// A finished frame's labels, read from the sequence folder `dir` (what every export reads a
 /// frame by).

@@ -42,11 +42,11 @@ struct MeshCategory {
 
 /// Exports a dataset folder written by `generate` (its manifest says what it holds). An
 /// earlier export there is replaced only when `overwrite`.
-pub fn export_dataset(dataset: &Path, settings: &ObjectronExportConfig, overwrite: bool) -> Result<ObjectronSummary> {
+pub fn export_dataset(dataset: &Path, settings: &ObjectronExportConfig, overwrite: bool, progress: bool) -> Result<ObjectronSummary> {
     let m: ManifestView = read_manifest(dataset)?;
     refuse_existing(dataset, OBJECTRON_DIR, "an Objectron export", overwrite)?;
     let categories = m.meshes.into_iter().map(|c| (c.id, c.category)).collect();
-    let summary = export(dataset, &m.sequences, &categories, settings)?;
+    let summary = export(dataset, &m.sequences, &categories, settings, progress)?;
     update_manifest(dataset, |m| m.objectron = Some(summary.clone()))?;
     Ok(summary)
 }
@@ -57,11 +57,15 @@ pub fn export(
     sequences: &[SequenceInfo],
     categories: &BTreeMap<String, String>,
     settings: &ObjectronExportConfig,
+    progress: bool,
 ) -> Result<ObjectronSummary> {
     if settings.shard_frames == 0 {
         bail!("frames per TFRecord shard must be at least 1");
     }
-    staged_export(dataset, OBJECTRON_DIR, |root| write_export(dataset, root, sequences, categories, settings))
+    let bar = crate::progress::bar(progress, sequences.iter().map(|s| s.frames).sum(), "Objectron export", "frames");
+    let summary = staged_export(dataset, OBJECTRON_DIR, |root| write_export(dataset, root, sequences, categories, settings, &bar));
+    bar.finish_and_clear();
+    summary
 }
 
 /// Shards of whole sequences: a new one starts when the next sequence would take the current
@@ -86,6 +90,7 @@ fn write_export(
     sequences: &[SequenceInfo],
     categories: &BTreeMap<String, String>,
     settings: &ObjectronExportConfig,
+    bar: &indicatif::ProgressBar,
 ) -> Result<ObjectronSummary> {
     let shard_frames = settings.shard_frames;
     let total: usize = sequences.iter().map(|s| s.frames).sum();
@@ -121,6 +126,7 @@ fn write_export(
                 frames.push(example.features.expect("made from features").feature);
             }
             summary.frames += 1;
+            bar.inc(1);
         }
         if settings.sequence_examples {
             if sequence_writer.as_ref().is_none_or(|(s, _)| *s != seq_shard) {

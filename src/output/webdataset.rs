@@ -22,16 +22,16 @@ struct ManifestView {
 
 /// Exports a dataset folder written by `generate`; an earlier export there is replaced only
 /// when `overwrite`.
-pub fn export_dataset(dataset: &Path, settings: &WebDatasetConfig, overwrite: bool) -> Result<WebDatasetSummary> {
+pub fn export_dataset(dataset: &Path, settings: &WebDatasetConfig, overwrite: bool, progress: bool) -> Result<WebDatasetSummary> {
     let m: ManifestView = read_manifest(dataset)?;
     refuse_existing(dataset, WEBDATASET_DIR, "a WebDataset export", overwrite)?;
-    let summary = export(dataset, &m.sequences, settings)?;
+    let summary = export(dataset, &m.sequences, settings, progress)?;
     update_manifest(dataset, |m| m.webdataset = Some(summary.clone()))?;
     Ok(summary)
 }
 
-/// Staged, then moved into place over any earlier export.
-pub fn export(dataset: &Path, sequences: &[SequenceInfo], settings: &WebDatasetConfig) -> Result<WebDatasetSummary> {
+/// Staged, then moved into place over any earlier export; `progress` shows a bar on stderr.
+pub fn export(dataset: &Path, sequences: &[SequenceInfo], settings: &WebDatasetConfig, progress: bool) -> Result<WebDatasetSummary> {
     if settings.shard_frames == 0 {
         bail!("frames per WebDataset shard must be at least 1");
     }
@@ -42,10 +42,19 @@ pub fn export(dataset: &Path, sequences: &[SequenceInfo], settings: &WebDatasetC
             bail!("sequences {other} and {}/{} would share the WebDataset key {key} (dots become underscores)", s.scene, s.sequence);
         }
     }
-    staged_export(dataset, WEBDATASET_DIR, |root| write_shards(dataset, root, sequences, settings.shard_frames))
+    let bar = crate::progress::bar(progress, sequences.iter().map(|s| s.frames).sum(), "WebDataset export", "frames");
+    let summary = staged_export(dataset, WEBDATASET_DIR, |root| write_shards(dataset, root, sequences, settings.shard_frames, &bar));
+    bar.finish_and_clear();
+    summary
 }
 
-fn write_shards(dataset: &Path, root: &Path, sequences: &[SequenceInfo], shard_frames: usize) -> Result<WebDatasetSummary> {
+fn write_shards(
+    dataset: &Path,
+    root: &Path,
+    sequences: &[SequenceInfo],
+    shard_frames: usize,
+    bar: &indicatif::ProgressBar,
+) -> Result<WebDatasetSummary> {
     std::fs::create_dir_all(root.join(WEBDATASET_DIR)).with_context(|| format!("creating {}", root.join(WEBDATASET_DIR).display()))?;
     let mut summary = WebDatasetSummary::default();
     let mut shard: Option<Shard> = None;
@@ -68,6 +77,7 @@ fn write_shards(dataset: &Path, root: &Path, sequences: &[SequenceInfo], shard_f
                 s.append(&format!("{key}.{suffix}"), &data)?;
             }
             summary.samples += 1;
+            bar.inc(1);
         }
     }
     if let Some(s) = shard.take() {

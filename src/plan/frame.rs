@@ -4,9 +4,10 @@
 
 use super::camera::{draw as draw_camera, CameraDraw};
 use super::{FrameRef, Job};
+use crate::assets::MaterialJitter;
 use crate::conventions::Intrinsics;
+use crate::lighting::Lighting;
 use crate::lighting::{frame_lights, plane_light, to_render, PreparedEnvironment};
-use crate::render::request::{Lighting, MaterialJitter};
 use crate::rng;
 use glam::{DMat4, DVec2, DVec3};
 use rand_chacha::ChaCha12Rng;

@@ -9,11 +9,11 @@ pub mod frame;
 pub mod load;
 pub mod placement;
 
+use crate::assets::MaterialJitter;
 use crate::assets::MeshAsset;
 use crate::config::{Config, MaterialConfig};
 use crate::io::layout::sequence_name;
 use crate::lighting::PreparedEnvironment;
-use crate::render::request::MaterialJitter;
 use crate::rng;
 use crate::scene::Scene;
 use anyhow::{Context, Result};

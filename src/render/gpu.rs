@@ -1,5 +1,6 @@
 //! The wgpu device: every backend requested, Vulkan preferred, a clear error when none exists.
 
+use crate::config::BackendChoice;
 use anyhow::{anyhow, bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
@@ -11,6 +12,35 @@ pub struct AdapterReport {
     pub device_type: String,
     pub driver: String,
     pub driver_info: String,
+}
+
+impl std::fmt::Display for AdapterReport {
+    /// "name (backend, device type)", as logs and summaries print it.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} ({}, {})", self.name, self.backend, self.device_type)
+    }
+}
+
+/// The wgpu backends to request for a config's choice.
+fn backends(choice: BackendChoice) -> wgpu::Backends {
+    match choice {
+        BackendChoice::Auto => wgpu::Backends::all(),
+        BackendChoice::Vulkan => wgpu::Backends::VULKAN,
+        BackendChoice::Gl => wgpu::Backends::GL,
+    }
+}
+
+/// Keeps Mesa's Vulkan device-select layer from probing the window systems: with no
+/// display it prints "error: XDG_RUNTIME_DIR is invalid or not set in the environment." twice
+/// (libwayland's, from the layer's `wl_display_connect`) and then works, which reads like a
+/// failure in a headless tool. The layer only orders devices, and arsynth ranks adapters
+/// itself, so it is turned off (`NODEVICE_SELECT=1`) unless the user set it or chose a device
+/// with `MESA_VK_DEVICE_SELECT`. Setting the environment is only sound before other threads
+/// run, so the CLI calls this first thing in `main`.
+pub fn skip_window_system_probe() {
+    if std::env::var_os("NODEVICE_SELECT").is_none() && std::env::var_os("MESA_VK_DEVICE_SELECT").is_none() {
+        std::env::set_var("NODEVICE_SELECT", "1");
+    }
 }
 
 pub struct GpuContext {
@@ -36,8 +66,9 @@ fn describe(backends: wgpu::Backends) -> String {
 }
 
 impl GpuContext {
-    /// Opens the best adapter among `backends` (`config::BackendChoice::backends`).
-    pub fn new(backends: wgpu::Backends) -> Result<GpuContext> {
+    /// Opens the best adapter of the backends `choice` allows.
+    pub fn new(choice: BackendChoice) -> Result<GpuContext> {
+        let backends = backends(choice);
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
         desc.backends = backends;
         let instance = wgpu::Instance::new(desc);

@@ -1,23 +1,16 @@
 //! Headless wgpu renderer. Pipelines, targets and staging buffers are built once per image
 //! size; meshes, planes and environment maps are uploaded once; each frame only writes
-//! uniforms and records its passes (`passes/`, in this order):
-//!
-//! 1. shadow: the objects' depth from the directional light (when shadows are on);
-//! 2. main, one sample at pixel centres: instance id, NOCS, depth and shaded colour;
-//! 3. shadow catcher: how much the objects darken the scene's planes (when asked for);
-//! 4. coverage (MSAA): the silhouette's anti-aliasing weight of the colour;
-//! 5. visibility: solo silhouettes of objects others may hide, and their pixel counts;
-//!
-//! then one copy of every target into a staging buffer (`readback`). Where the passes may
-//! touch pixels is CPU geometry (`geometry`), tested without a GPU. This module is the
-//! facade: what a caller uploads, submits and collects.
+//! uniforms and records its passes, in the order of [`Pass`] (`passes/`), the last one a
+//! copy of every target into a staging buffer (`readback`). Where the passes may touch
+//! pixels is CPU geometry (`extents`), tested without a GPU. This module is the facade:
+//! what a caller uploads, submits and collects.
 
-pub mod geometry;
+pub mod extents;
 pub mod gpu;
 mod passes;
+mod pipelines;
 mod readback;
 pub mod request;
-mod shared;
 mod targets;
 pub mod timing;
 mod uploads;
@@ -25,20 +18,20 @@ mod uploads;
 use crate::assets::MeshAsset;
 use crate::conventions::MAX_OBJECTS_PER_FRAME;
 use anyhow::{bail, Result};
-use geometry::{Placed, View};
+use extents::{Placed, View};
 use glam::Vec3;
 pub use gpu::{AdapterReport, GpuContext};
-use passes::DrawList;
+pub use passes::Pass;
 use passes::{
     catcher::CatcherFrame, catcher::CatcherPass, coverage::CoveragePass, main_pass::MainPass, shadow::ShadowPass, visibility::Solo,
     visibility::VisibilityPass,
 };
+use passes::{DrawList, PassContext};
+use pipelines::{EnvironmentBinding, Pipelines};
 use readback::{Copies, InFlight, Readback};
 pub use request::{
-    DrawInstance, EnvironmentHandle, FrameRequest, Lighting, MaterialJitter, MeshHandle, MeshUpload, PlaneHandle, RenderOutput,
-    RenderedObject, ShadowCatcher,
+    DrawInstance, EnvironmentHandle, FrameRequest, MeshHandle, MeshUpload, PlaneHandle, RenderOutput, RenderedObject, ShadowCatcher,
 };
-use shared::{EnvironmentBinding, Shared};
 use std::time::Instant;
 use targets::Targets;
 use uploads::{GpuEnvironment, GpuMeshes, GpuPlane};
@@ -47,7 +40,7 @@ pub struct Renderer {
     ctx: GpuContext,
     width: u32,
     height: u32,
-    shared: Shared,
+    shared: Pipelines,
     default_textures: [wgpu::TextureView; 2],
     shadow: ShadowPass,
     main: MainPass,
@@ -61,6 +54,16 @@ pub struct Renderer {
     planes: Vec<GpuPlane>,
     /// Index 0: none (a black 1×1 map), so every frame binds the same layout.
     environments: Vec<GpuEnvironment>,
+}
+
+/// What the CPU works out of a frame before its passes are recorded: each object's screen
+/// rectangle and level of detail, the catcher's frame, the shadow map's key, the environment.
+struct FrameGeometry<'a> {
+    rects: Vec<extents::Rect>,
+    levels: Vec<usize>,
+    catcher: Option<CatcherFrame<'a>>,
+    shadow: Option<passes::shadow::ShadowKey>,
+    env: usize,
 }
 
 /// A submitted frame, to hand to [`Renderer::collect`].
@@ -91,7 +94,7 @@ impl Renderer {
         // An adapter that lacks a format or feature the pipelines need fails here, with its
         // name, rather than panicking later.
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let shared = Shared::new(device, shadow_map_size);
+        let shared = Pipelines::new(device, shadow_map_size);
         // The coverage resolve in a compute pass within the objects' rectangles, except on GL (`passes::coverage`).
         let targets = Targets::new(device, width, height, msaa, ctx.backend != wgpu::Backend::Gl);
         let (shadow, main, catcher) = (ShadowPass::new(device, &shared), MainPass::new(device, &shared), CatcherPass::new(device, &shared));
@@ -186,72 +189,88 @@ impl Renderer {
             .iter()
             .map(|i| Placed { mesh: &self.meshes.get(i.mesh.0).bounds, world_from_object: i.world_from_object })
             .collect();
-        let shadow_fit =
-            if req.lighting.shadows { geometry::fit_shadow_map(&placed, light_dir, self.shared.shadow_map_size) } else { None };
+        let shadow_fit = if req.lighting.shadows { extents::fit_shadow_map(&placed, light_dir, self.shared.shadow_map_size) } else { None };
         let env = req.environment.map_or(0, |e| e.0);
-        let queue = &self.ctx.queue;
-        self.shared.write_camera(
-            queue,
-            req,
-            &view,
-            light_dir,
-            shadow_fit,
-            &EnvironmentBinding { index: env, levels: self.environments[env].levels },
-        );
+        let binding = EnvironmentBinding { index: env, levels: self.environments[env].levels };
+        self.shared.write_camera(&self.ctx.queue, req, &view, light_dir, shadow_fit, &binding);
         let nocs_scales: Vec<f32> = req.instances.iter().map(|i| self.meshes.get(i.mesh.0).inv_diagonal).collect();
-        self.shared.write_instances(queue, req.instances, &nocs_scales);
-
-        let levels = self.detail_levels(req, &placed, &view);
-        let list = DrawList {
-            camera_group: &self.environments[env].camera_group,
-            meshes: &self.meshes,
-            instances: req.instances,
-            levels: &levels,
-        };
-        let mut encoder = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
-        let half = self.timer.as_mut().map(timing::PassTimer::begin);
-        let timer = self.timer.as_ref().zip(half);
-        let mark = |e: &mut wgpu::CommandEncoder, k| timer.inspect(|(t, h)| t.mark(e, *h, k));
-        mark(&mut encoder, 0);
-        if let Some(fit) = shadow_fit {
-            let casters = req.instances.iter().map(|i| (i.mesh.0, i.world_from_object)).collect();
-            let key = passes::shadow::ShadowKey { fit, light_dir, casters };
-            self.shadow.record(&mut encoder, &self.shared, &self.meshes, req.instances, key);
-        }
-        mark(&mut encoder, 1);
-        self.main.record(&mut encoder, &self.shared, &self.targets, &list);
-        mark(&mut encoder, 2);
-        let shaded = match &req.shadow_catcher {
-            Some(catcher) if !catcher.planes.is_empty() => {
-                let shadow = shadow_fit.map(|f| geometry::ShadowReach::new(light_dir, f.texel_m, req.lighting.shadow_softness));
-                let frame = self.catcher_frame(catcher, &placed, &view, shadow);
-                self.catcher.record(&mut encoder, queue, &self.targets, list.camera_group, &frame)?;
-                true
-            }
-            _ => false,
-        };
-        mark(&mut encoder, 3);
+        self.shared.write_instances(&self.ctx.queue, req.instances, &nocs_scales);
         let mesh_bounds: Vec<Option<[f64; 4]>> =
             placed.iter().map(|p| p.projected_bounds(&view.camera_from_world, &req.intrinsics)).collect();
-        let rects: Vec<[u32; 4]> = mesh_bounds.iter().map(|b| view.screen_rect(*b)).collect();
-        let covered = self.coverage.record(&mut encoder, queue, &self.shared, &self.targets, &list, &geometry::coverage_rects(&rects));
-        mark(&mut encoder, 4);
-        let needs_solo = geometry::may_be_occluded(&rects);
-        let solo = Solo { needed: &needs_solo, rects: &rects };
-        self.visibility.record(&mut encoder, queue, &self.shared, &self.targets, &list, &solo);
-        mark(&mut encoder, 5);
-        let copies = Copies { coverage: covered, shade: shaded, stamps: timer.is_some() };
-        let slot = self.readback.record(&mut encoder, &self.targets, &self.visibility.counts, copies)?;
-        if let Some((t, h)) = timer {
-            t.mark(&mut encoder, h, 6);
-            let offset = t.resolve(&mut encoder, h);
-            self.readback.record_stamps(&mut encoder, slot, &t.resolved, offset);
-        }
-        let submission = queue.submit([encoder.finish()]);
+        let frame = FrameGeometry {
+            rects: mesh_bounds.iter().map(|b| view.screen_rect(*b)).collect(),
+            levels: self.detail_levels(req, &placed, &view),
+            catcher: catcher_frame(req, &placed, &view, shadow_fit.map(|f| (f.texel_m, light_dir))),
+            shadow: shadow_fit.map(|fit| passes::shadow::ShadowKey {
+                fit,
+                light_dir,
+                casters: req.instances.iter().map(|i| (i.mesh.0, i.world_from_object)).collect(),
+            }),
+            env,
+        };
+        let mut encoder = self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
+        let (slot, copies, needs_solo) = self.record_passes(&mut encoder, req, &frame)?;
+        let submission = self.ctx.queue.submit([encoder.finish()]);
         let in_flight = self.readback.map(slot, submission, copies);
         let ids = req.instances.iter().map(|i| i.id).collect();
-        let triangles = req.instances.iter().zip(&levels).map(|(i, &l)| self.meshes.get(i.mesh.0).triangles_at(l)).collect();
+        let triangles = req.instances.iter().zip(&frame.levels).map(|(i, &l)| self.meshes.get(i.mesh.0).triangles_at(l)).collect();
         Ok(Ticket { in_flight, ids, triangles, needs_solo, mesh_bounds, submit_ms: started.elapsed().as_secs_f64() * 1e3 })
+    }
+
+    /// Records every [`Pass`] of the frame in order, a timestamp after each when timed;
+    /// the staging slot, what it copies, and which objects got a solo silhouette.
+    fn record_passes(
+        &mut self,
+        encoder: &mut wgpu::CommandEncoder,
+        req: &FrameRequest,
+        frame: &FrameGeometry,
+    ) -> Result<(usize, Copies, Vec<bool>)> {
+        let Renderer {
+            ctx,
+            shared,
+            shadow,
+            main,
+            catcher,
+            coverage,
+            visibility,
+            targets,
+            readback,
+            timer,
+            meshes,
+            planes,
+            environments,
+            ..
+        } = self;
+        let half = timer.as_mut().map(timing::PassTimer::begin);
+        let timer = timer.as_ref().zip(half);
+        let stamp = |e: &mut wgpu::CommandEncoder, after| timer.inspect(|(t, h)| t.mark(e, *h, after));
+        stamp(encoder, None);
+        let camera_group = &environments[frame.env].camera_group;
+        let draw = DrawList { camera_group, meshes, planes, instances: req.instances, levels: &frame.levels };
+        let mut cx = PassContext { encoder, queue: &ctx.queue, pipelines: shared, targets, draw };
+        if let Some(key) = &frame.shadow {
+            shadow.record(&mut cx, key.clone());
+        }
+        stamp(cx.encoder, Some(Pass::Shadow));
+        main.record(&mut cx);
+        stamp(cx.encoder, Some(Pass::Main));
+        if let Some(c) = &frame.catcher {
+            catcher.record(&mut cx, c)?;
+        }
+        stamp(cx.encoder, Some(Pass::Catcher));
+        let covered = coverage.record(&mut cx, &extents::coverage_rects(&frame.rects));
+        stamp(cx.encoder, Some(Pass::Coverage));
+        let needs_solo = extents::may_be_occluded(&frame.rects);
+        visibility.record(&mut cx, &Solo { needed: &needs_solo, rects: &frame.rects });
+        stamp(cx.encoder, Some(Pass::Visibility));
+        let copies = Copies { coverage: covered, shade: frame.catcher.is_some(), stamps: timer.is_some() };
+        let slot = readback.record(cx.encoder, targets, &visibility.counts, copies)?;
+        if let Some((t, h)) = timer {
+            t.mark(cx.encoder, h, Some(Pass::Readback));
+            let offset = t.resolve(cx.encoder, h);
+            readback.record_stamps(cx.encoder, slot, &t.resolved, offset);
+        }
+        Ok((slot, copies, needs_solo))
     }
 
     /// Per instance, the level of detail every pass draws it at.
@@ -264,22 +283,6 @@ impl Renderer {
                 p.detail_level(&errors, &view.camera_from_world, &req.intrinsics, req.lod_max_error_px as f64)
             })
             .collect()
-    }
-
-    /// The catcher pass's frame: contact footprints (when contact shadows are on) and the
-    /// rectangles where the objects can darken their planes.
-    fn catcher_frame<'a>(
-        &'a self,
-        catcher: &'a ShadowCatcher,
-        placed: &[Placed],
-        view: &View,
-        shadow: Option<geometry::ShadowReach>,
-    ) -> CatcherFrame<'a> {
-        let feet = geometry::footprints(placed, &catcher.support, catcher.contact_radius);
-        let rects = view.shade_rects(placed, &catcher.support, &feet, catcher.planes.len(), shadow);
-        // The shader's contact term loops over the footprints it is given: none when off.
-        let footprints = if catcher.contact_strength <= 0.0 { Vec::new() } else { feet };
-        CatcherFrame { catcher, footprints, planes: &self.planes, rects }
     }
 
     fn validate(&self, req: &FrameRequest) -> Result<()> {
@@ -328,4 +331,17 @@ impl Renderer {
             readback_ms: gpu_done.elapsed().as_secs_f64() * 1e3,
         })
     }
+}
+
+/// The catcher pass's frame, when the request has one with planes: contact footprints
+/// (when contact shadows are on) and the rectangles where the objects can darken their
+/// planes; `shadow`: the shadow map's texel size and the light's direction, when it has one.
+fn catcher_frame<'a>(req: &'a FrameRequest, placed: &[Placed], view: &View, shadow: Option<(f32, Vec3)>) -> Option<CatcherFrame<'a>> {
+    let catcher = req.shadow_catcher.as_ref().filter(|c| !c.planes.is_empty())?;
+    let reach = shadow.map(|(texel_m, dir)| extents::ShadowReach::new(dir, texel_m, req.lighting.shadow_softness));
+    let feet = extents::footprints(placed, &catcher.support, catcher.contact_radius);
+    let rects = view.shade_rects(placed, &catcher.support, &feet, catcher.planes.len(), reach);
+    // The shader's contact term loops over the footprints it is given: none when off.
+    let footprints = if catcher.contact_strength <= 0.0 { Vec::new() } else { feet };
+    Some(CatcherFrame { catcher, footprints, rects })
 }

@@ -1,43 +1,12 @@
 //! The renderer's plain input and output types: what a frame asks for and what it gives
-//! back. No GPU types here, so the lighting and the plan can build requests without a device.
+//! back, with the handles of what was uploaded. No GPU types. The frame's lights
+//! (`lighting::Lighting`) and each object's material variation (`assets::MaterialJitter`)
+//! are made upstream, by the lighting and the plan, in their own types.
 
+use crate::assets::MaterialJitter;
 use crate::conventions::Intrinsics;
-use glam::{DMat4, Vec3};
-
-/// Lighting for one frame, already in linear RGB (see `lighting`).
-#[derive(Clone, Copy, Debug)]
-pub struct Lighting {
-    /// World direction the directional light travels in.
-    pub direction: Vec3,
-    /// Its irradiance on a surface facing it.
-    pub directional: Vec3,
-    /// Ambient irradiance SH divided by π (diffuse = albedo × Σ cₖ Yₖ(n)).
-    pub irradiance_sh: [Vec3; 9],
-    /// Radiance scale of the frame's environment map (0: reflect the SH instead).
-    pub environment_scale: f32,
-    /// Render the shadow map (objects shadow each other and the planes).
-    pub shadows: bool,
-    /// 0–1: share of the directional light a shadow removes.
-    pub shadow_strength: f32,
-    /// Spacing of the shadow filter taps, texels.
-    pub shadow_softness: f32,
-    /// Environment map rotation about +y, radians.
-    pub environment_rotation: f32,
-}
-
-/// Random material variation of one object (multipliers; 1 = as authored).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct MaterialJitter {
-    pub tint: [f32; 3],
-    pub roughness: f32,
-    pub specular: f32,
-}
-
-impl Default for MaterialJitter {
-    fn default() -> Self {
-        MaterialJitter { tint: [1.0; 3], roughness: 1.0, specular: 1.0 }
-    }
-}
+use crate::lighting::Lighting;
+use glam::DMat4;
 
 /// The plane pass's settings for one frame.
 #[derive(Clone, Debug)]
@@ -135,7 +104,7 @@ pub struct RenderOutput {
     pub gpu_ms: f64,
     /// Time to copy the mapped targets out (readback stage).
     pub readback_ms: f64,
-    /// GPU time of each of [`crate::render::timing::PASSES`], where the adapter writes
+    /// GPU time of each of [`crate::render::Pass::ALL`], where the adapter writes
     /// timestamps between passes.
     pub pass_ms: Option<Vec<f64>>,
 }

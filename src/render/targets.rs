@@ -1,6 +1,8 @@
 //! The per-frame render targets, created once per image size, and their views.
 
-use super::shared::{COLOR_FORMAT, COVERAGE_FORMAT, DEPTH_OUT_FORMAT, ID_FORMAT, NOCS_FORMAT, SHADE_FORMAT, SOLO_FORMAT, ZBUFFER_FORMAT};
+use super::pipelines::{
+    COLOR_FORMAT, COVERAGE_FORMAT, DEPTH_OUT_FORMAT, ID_FORMAT, NOCS_FORMAT, SHADE_FORMAT, SOLO_FORMAT, ZBUFFER_FORMAT,
+};
 use crate::conventions::MAX_OBJECTS_PER_FRAME;
 
 pub struct Target {

@@ -1,13 +1,13 @@
 //! GPU time per pass, where the adapter can write timestamps between passes
 //! (`TIMESTAMP_QUERY` and `TIMESTAMP_QUERY_INSIDE_ENCODERS`: lavapipe and GL through llvmpipe
 //! can). A frame writes `STAMPS` timestamps, one before its first pass and one after each
-//! stage, into its own half of the query set (two frames may be in flight); they are resolved
-//! and copied out with the frame's targets, so timing adds no wait.
+//! [`Pass`], into its own half of the query set (two frames may be in flight); they are
+//! resolved and copied out with the frame's targets, so timing adds no wait.
 
-/// The stages between consecutive timestamps, in frame order.
-pub const PASSES: [&str; 6] = ["shadow", "main", "catcher", "coverage", "visibility", "readback copies"];
+use super::passes::Pass;
+
 /// Timestamps per frame.
-pub const STAMPS: u32 = PASSES.len() as u32 + 1;
+pub const STAMPS: u32 = Pass::ALL.len() as u32 + 1;
 
 pub struct PassTimer {
     set: wgpu::QuerySet,
@@ -50,8 +50,10 @@ impl PassTimer {
         half
     }
 
-    /// Timestamp `k` (0 ..= PASSES.len()) of the frame writing `half`.
-    pub fn mark(&self, encoder: &mut wgpu::CommandEncoder, half: u32, k: u32) {
+    /// The frame's first timestamp (`after` = `None`), or the one after `after`, of the
+    /// frame writing `half`.
+    pub fn mark(&self, encoder: &mut wgpu::CommandEncoder, half: u32, after: Option<Pass>) {
+        let k = after.map_or(0, |p| Pass::ALL.iter().position(|&q| q == p).expect("a pass of the list") as u32 + 1);
         encoder.write_timestamp(&self.set, half * STAMPS + k);
     }
 
@@ -62,7 +64,7 @@ impl PassTimer {
         offset
     }
 
-    /// Milliseconds of each stage from a frame's raw timestamps.
+    /// Milliseconds of each pass ([`Pass::ALL`] order) from a frame's raw timestamps.
     pub fn pass_ms(&self, stamps: &[u64]) -> Vec<f64> {
         stamps.windows(2).map(|w| w[1].saturating_sub(w[0]) as f64 * self.period_ns * 1e-6).collect()
     }

@@ -1,8 +1,8 @@
 //! What lives on the GPU between frames: meshes (buffers, textures with mipmaps, material
 //! bind groups, the shadow-casting proxy), shadow-catcher planes and environment maps.
 
-use super::geometry::MeshBounds;
-use super::shared::Shared;
+use super::extents::MeshBounds;
+use super::pipelines::Pipelines;
 use super::GpuContext;
 use crate::assets::{MeshAsset, Texture, Vertex};
 use bytemuck::{Pod, Zeroable};
@@ -128,7 +128,7 @@ fn buffer(device: &wgpu::Device, label: &str, contents: &[u8], usage: wgpu::Buff
 /// variants pays for the ones drawn.
 pub fn upload_mesh(
     ctx: &GpuContext,
-    shared: &Shared,
+    shared: &Pipelines,
     defaults: &[wgpu::TextureView; 2],
     mesh: &MeshAsset,
     materials: &[usize],
@@ -194,7 +194,7 @@ pub fn upload_mesh(
 /// base colour, and it is not tried again) and named in the returned warnings.
 pub fn add_materials(
     ctx: &GpuContext,
-    shared: &Shared,
+    shared: &Pipelines,
     defaults: &[wgpu::TextureView; 2],
     gpu: &mut GpuMesh,
     mesh: &MeshAsset,
@@ -227,7 +227,7 @@ pub fn add_materials(
 
 fn material_bind_group(
     device: &wgpu::Device,
-    shared: &Shared,
+    shared: &Pipelines,
     defaults: &[wgpu::TextureView; 2],
     textures: &[Option<wgpu::TextureView>],
     m: &crate::assets::Material,
@@ -281,31 +281,9 @@ pub fn upload_plane(ctx: &GpuContext, positions: &[glam::DVec3], normal: glam::D
 
 /// Uploads an environment map (RGBA half mip chain, level 0 first) with the camera bind
 /// group that samples it.
-pub fn upload_environment(ctx: &GpuContext, shared: &Shared, levels: &[(u32, u32, Vec<half::f16>)]) -> GpuEnvironment {
-    let (w, h, _) = levels[0];
-    let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
-        label: Some("environment"),
-        size: wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
-        mip_level_count: levels.len() as u32,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D2,
-        format: ENV_FORMAT,
-        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-        view_formats: &[],
-    });
-    for (mip, (lw, lh, data)) in levels.iter().enumerate() {
-        ctx.queue.write_texture(
-            wgpu::TexelCopyTextureInfo {
-                texture: &texture,
-                mip_level: mip as u32,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            bytemuck::cast_slice(data),
-            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(8 * lw), rows_per_image: Some(*lh) },
-            wgpu::Extent3d { width: *lw, height: *lh, depth_or_array_layers: 1 },
-        );
-    }
+pub fn upload_environment(ctx: &GpuContext, shared: &Pipelines, levels: &[(u32, u32, Vec<half::f16>)]) -> GpuEnvironment {
+    let chain: Vec<(u32, u32, &[u8])> = levels.iter().map(|(w, h, data)| (*w, *h, bytemuck::cast_slice(data))).collect();
+    let texture = upload_mip_chain(ctx, "environment", ENV_FORMAT, 8, &chain);
     let view = texture.create_view(&Default::default());
     let camera_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("camera"),
@@ -344,8 +322,21 @@ fn mip_chain(texture: &Texture, rgba: Vec<u8>) -> MipChain {
 /// Uploads a texture with its mip chain.
 fn upload_texture(ctx: &GpuContext, tex: &Texture, chain: &[(u32, u32, Vec<u8>)]) -> wgpu::TextureView {
     let format = if tex.srgb { wgpu::TextureFormat::Rgba8UnormSrgb } else { wgpu::TextureFormat::Rgba8Unorm };
+    let chain: Vec<(u32, u32, &[u8])> = chain.iter().map(|(w, h, data)| (*w, *h, data.as_slice())).collect();
+    upload_mip_chain(ctx, &tex.name, format, 4, &chain).create_view(&Default::default())
+}
+
+/// A sampled 2D texture of `format` (`texel_bytes` a texel) with every level of `chain`
+/// (width, height, texels; full size first) written.
+fn upload_mip_chain(
+    ctx: &GpuContext,
+    label: &str,
+    format: wgpu::TextureFormat,
+    texel_bytes: u32,
+    chain: &[(u32, u32, &[u8])],
+) -> wgpu::Texture {
     let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
-        label: Some(&tex.name),
+        label: Some(label),
         size: wgpu::Extent3d { width: chain[0].0, height: chain[0].1, depth_or_array_layers: 1 },
         mip_level_count: chain.len() as u32,
         sample_count: 1,
@@ -354,7 +345,7 @@ fn upload_texture(ctx: &GpuContext, tex: &Texture, chain: &[(u32, u32, Vec<u8>)]
         usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
         view_formats: &[],
     });
-    for (mip, (w, h, data)) in chain.iter().enumerate() {
+    for (mip, &(w, h, data)) in chain.iter().enumerate() {
         ctx.queue.write_texture(
             wgpu::TexelCopyTextureInfo {
                 texture: &texture,
@@ -363,11 +354,11 @@ fn upload_texture(ctx: &GpuContext, tex: &Texture, chain: &[(u32, u32, Vec<u8>)]
                 aspect: wgpu::TextureAspect::All,
             },
             data,
-            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(4 * w), rows_per_image: Some(*h) },
-            wgpu::Extent3d { width: *w, height: *h, depth_or_array_layers: 1 },
+            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(texel_bytes * w), rows_per_image: Some(h) },
+            wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 },
         );
     }
-    texture.create_view(&Default::default())
+    texture
 }
 
 /// The next mip level: a 2×2 box filter, averaged in linear light for sRGB colour channels

@@ -7,72 +7,104 @@
 mod dataset;
 mod scheduler;
 
-use crate::config::{Config, TargetsKind};
+use super::shard_run::{self, plural, BatchArgs, DatasetRun};
+use crate::config::{BackendChoice, Config, TargetsKind, WebDatasetConfig};
+use crate::gpu_job::{Renderers, UploadStats};
+use crate::io::earlier_runs;
 use crate::io::fs::{ensure_writable_dir, folder_size};
 use crate::io::journal::{Header, Journal, UnitRecord};
 use crate::io::layout::{sequence_dir, MANIFEST_FILE};
-use crate::io::prior::{self, ThisRun};
+use crate::io::ledger::JobKind;
 use crate::output::manifest::RunInputs;
 use crate::plan::{self, load, Job, UnitRef};
 use crate::render::GpuContext;
-use crate::rendering::{Renderers, UploadStats};
 use crate::scene::Scene;
-use crate::shard::{self, Shard};
+use crate::shard::Shard;
 use crate::signals::StopFlag;
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-/// The journal kind of a Synthetic-3D dataset.
-pub const KIND: &str = crate::io::journal::GENERATE_KIND;
+/// How a Synthetic-3D dataset identifies itself to its journals. Shards on different machines
+/// may render on different adapters (a unit made differently shows in its hashes), and
+/// environment maps' warnings are known once they load: neither makes two runs different.
+pub const JOB: JobKind = JobKind { name: "generate", config_ignored: &["out"], inputs_ignored: &["adapter", "environment_warnings"] };
 
-/// The command line's choices; each `Some` overrides the config.
-#[derive(Clone, Debug, Default)]
+/// `arsynth generate`: the command line's choices; each one given overrides the config.
+#[derive(Clone, Debug, Default, clap::Args)]
 pub struct GenerateOptions {
-    /// TOML config; `None`: the bundled defaults.
+    /// TOML config; every field has a default (docs/config.md) [default: the bundled scene and shoe].
+    #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Dataset folder [default: the config's `out`, "out"].
+    #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Master seed [default: the config's `seed`, 0].
+    #[arg(long)]
     pub seed: Option<u64>,
+    /// Sequences per scene [default: the config's `sequences.per_scene`, 2].
+    #[arg(long)]
+    pub sequences: Option<usize>,
+    /// Frames per sequence, 0 = every frame of the scene [default: the config's `sequences.frames`, 24].
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Objects per sequence, N or MIN-MAX [default: the config's `sequences.objects`, 1-3].
+    #[arg(long, value_parser = parse_objects)]
+    pub objects: Option<[usize; 2]>,
+    /// Encoder threads, 0 = all cores; outputs do not depend on it [default: the config's `threads`, 0].
+    #[arg(long)]
     pub threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Also write training targets (sets `output.targets`).
+    #[arg(long)]
     pub targets: Option<TargetsKind>,
-    /// Also write the Objectron export.
+    /// Also export Objectron annotations and TFRecords (sets `output.objectron.export`).
+    #[arg(long)]
     pub objectron: bool,
-    /// Also write the BOP export.
+    /// Also export WebDataset tar shards (sets `output.webdataset`, 1000 samples a shard unless the config says).
+    #[arg(long)]
+    pub webdataset: bool,
+    /// Also export the dataset in the BOP-scenewise layout (sets `output.bop`).
+    #[arg(long)]
     pub bop: bool,
-    pub progress: bool,
-    /// This process's shard; `None`: from the environment, else the whole dataset.
-    pub shard: Option<Shard>,
-    /// The shard count for engines that give only an index (Kubernetes Indexed Jobs).
-    pub shards: Option<usize>,
-    /// Only say how many units and frames the dataset and this shard have.
-    pub dry_run: bool,
-    /// Replace a dataset made with another config (or tool version) in the folder.
-    pub overwrite: bool,
+    #[command(flatten)]
+    pub batch: BatchArgs,
+}
+
+/// `N` or `MIN-MAX`.
+fn parse_objects(text: &str) -> std::result::Result<[usize; 2], String> {
+    let number = |s: &str| s.trim().parse::<usize>().map_err(|e| format!("{text:?}: {e} (expected N or MIN-MAX, e.g. 2-4)"));
+    match text.split_once('-') {
+        Some((lo, hi)) => Ok([number(lo)?, number(hi)?]),
+        None => number(text).map(|n| [n, n]),
+    }
 }
 
 impl GenerateOptions {
-    /// The config with the command line's overrides applied.
+    /// The config with the command line's overrides applied, validated.
     pub fn config(&self) -> Result<Config> {
         let mut config = Config::load_or_bundled(self.config.as_deref())?;
         if let Some(t) = self.targets {
             config.output.targets = t;
         }
-        if self.objectron {
-            config.output.objectron.export = true;
+        config.output.objectron.export |= self.objectron;
+        config.output.bop |= self.bop;
+        if self.webdataset && config.output.webdataset.is_none() {
+            config.output.webdataset = Some(WebDatasetConfig::default());
         }
-        if self.bop {
-            config.output.bop = true;
-        }
-        if let Some(s) = self.seed {
-            config.seed = s;
-        }
-        if let Some(t) = self.threads {
-            config.threads = t;
-        }
+        let s = &mut config.sequences;
+        s.per_scene = self.sequences.unwrap_or(s.per_scene);
+        s.frames = self.frames.unwrap_or(s.frames);
+        s.objects = self.objects.unwrap_or(s.objects);
+        config.seed = self.seed.unwrap_or(config.seed);
+        config.threads = self.threads.unwrap_or(config.threads);
         if let Some(out) = &self.out {
             config.out = out.clone();
         }
+        config.validate().context("the config with the command line's overrides")?;
         Ok(config)
     }
 }
@@ -83,7 +115,7 @@ pub struct StageTimes {
     pub decode: f64,
     pub render: f64,
     pub readback: f64,
-    /// GPU ms per pass ([`crate::render::timing::PASSES`]) summed over the frames that
+    /// GPU ms per pass ([`crate::render::Pass::ALL`]) summed over the frames that
     /// were timed, and how many were (none where the adapter cannot time passes).
     pub passes: Vec<f64>,
     pub timed_frames: usize,
@@ -113,7 +145,7 @@ pub struct Summary {
     pub stages: StageTimes,
     /// Mesh uploads and frees within `render.mesh_memory_mb`.
     pub uploads: UploadStats,
-    /// What the merge said, when this run merged.
+    /// The run's last line: what the merge said, or what to do once every shard has finished.
     pub merged: Option<String>,
 }
 
@@ -148,18 +180,18 @@ impl std::fmt::Display for Summary {
         let size = if mb >= 1024.0 { format!("{:.2} GiB", mb / 1024.0) } else { format!("{mb:.1} MiB") };
         write!(
             f,
-            "wrote {} frames ({} sequence{}), {} labelled objects to {} in {:.1} s ({:.1} frames/s), {size}; adapter {}",
-            self.frames,
-            self.sequences,
-            if self.sequences == 1 { "" } else { "s" },
-            self.objects,
+            "wrote {} ({}), {} to {} in {:.1} s ({:.1} frames/s), {size}; adapter {}",
+            plural(self.frames, "frame"),
+            plural(self.sequences, "sequence"),
+            plural(self.objects, "labelled object"),
             self.out.display(),
             self.seconds,
             self.fps(),
             self.adapter
         )?;
         if self.skipped > 0 {
-            write!(f, "; {} sequences were already finished and checked, so skipped", self.skipped)?;
+            let was = if self.skipped == 1 { "was" } else { "were" };
+            write!(f, "; {} {was} already finished and checked, so skipped", plural(self.skipped, "sequence"))?;
         }
         let u = &self.uploads;
         if u.evictions > 0 {
@@ -171,7 +203,7 @@ impl std::fmt::Display for Summary {
         }
         match &self.merged {
             Some(m) => write!(f, "\n{m}"),
-            None => write!(f, "\nshard {} done; run `arsynth merge {}` once every shard has finished", self.shard, self.out.display()),
+            None => Ok(()),
         }
     }
 }
@@ -180,59 +212,33 @@ impl std::fmt::Display for Summary {
 /// finished, plan, run, and for a one-process run the merge; the summary.
 pub fn command(opts: &GenerateOptions) -> Result<String> {
     let config = opts.config()?;
-    let resolved = shard::resolve(opts.shard, opts.shards, |k| std::env::var(k).ok())?;
-    eprintln!("shard {} ({})", resolved.shard, resolved.source);
+    let shard = opts.batch.shard()?;
     // Opening the GPU takes as long as loading a mesh: one beside the other.
-    let gpu = (!opts.dry_run).then(|| OpeningGpu::start(config.render.backend.backends()));
+    let gpu = (!opts.batch.dry_run).then(|| OpeningGpu::start(config.render.backend));
     let inputs = load::inputs(&config)?;
     for w in &inputs.warnings {
         eprintln!("warning: {w}");
     }
     let units = plan::units(&config, &inputs.scenes);
-    if opts.dry_run {
-        return Ok(dry_run(&config, &inputs.scenes, &units, resolved.shard));
+    if opts.batch.dry_run {
+        return Ok(dry_run(&config, &inputs.scenes, &units, shard));
     }
     let out = config.out.clone();
     ensure_writable_dir(&out)?;
     let stop = StopFlag::on_signals().context("installing the SIGTERM handler")?;
     let (config_value, read_inputs) = (dataset::config_value(&config)?, dataset::read_inputs(&config, &inputs)?);
-    let this_run = ThisRun {
-        kind: KIND,
-        config: &config_value,
-        inputs: &read_inputs,
-        shard: resolved.shard,
-        overwrite: opts.overwrite,
-        merged: &dataset::MERGED,
-    };
-    let prior = prior::read(&out, &this_run)?;
-    for note in &prior.notes {
-        eprintln!("note: {note}");
-    }
-    let todo: Vec<usize> = (0..units.len()).filter(|&u| resolved.shard.owns(u) && !prior.done.contains(&u)).collect();
-    if todo.is_empty() && !(0..units.len()).any(|u| resolved.shard.owns(u)) {
-        eprintln!("note: shard {} has no units (the dataset has {}); nothing to do", resolved.shard, units.len());
-    }
-    let skipped = (0..units.len()).filter(|&u| resolved.shard.owns(u)).count() - todo.len();
-    if !todo.is_empty() {
-        prior::invalidate_merged(&out, &dataset::MERGED)?;
-    }
-    let mut summary = if todo.is_empty() {
-        Summary::nothing(&out, resolved.shard)
+    let run = DatasetRun { out: &out, kind: &JOB, config: &config_value, inputs: &read_inputs, merged: &dataset::MERGED };
+    let work = run.begin(shard, units.len(), opts.batch.overwrite)?;
+    let mut summary = if work.todo.is_empty() {
+        Summary::nothing(&out, shard)
     } else {
-        let job = plan::plan_units(config, inputs.scenes, inputs.meshes, inputs.warnings, &todo)?;
+        let job = plan::plan_units(config, inputs.scenes, inputs.meshes, inputs.warnings, &work.todo)?;
         let gpu = gpu.expect("opened unless a dry run");
-        run_shard(
-            job,
-            gpu,
-            &out,
-            ShardRun { shard: resolved.shard, units: units.len(), kept: prior.kept, progress: opts.progress, time_passes: false },
-            &stop,
-        )?
+        let shard_run = ShardRun { shard, units: work.units, kept: work.kept, progress: !opts.quiet, time_passes: false };
+        run_shard(job, gpu, &out, shard_run, &stop)?
     };
-    summary.skipped = skipped;
-    if resolved.shard.count == 1 {
-        summary.merged = Some(super::merge::merge_generate(&out, false, opts.progress)?);
-    }
+    summary.skipped = work.skipped;
+    summary.merged = Some(shard_run::finish(shard, &out, || super::merge::merge_generate(&out, false, !opts.quiet))?);
     Ok(summary.to_string())
 }
 
@@ -255,7 +261,7 @@ fn dry_run(config: &Config, scenes: &[Scene], units: &[UnitRef], shard: Shard) -
 /// `progress` shows a bar on stderr; `time_passes` times each GPU pass (`bench`).
 pub fn run(job: Job, out: &Path, progress: bool, time_passes: bool) -> Result<Summary> {
     let run = ShardRun { shard: Shard::WHOLE, units: job.sequences.len(), kept: Vec::new(), progress, time_passes };
-    let gpu = OpeningGpu::start(job.config.render.backend.backends());
+    let gpu = OpeningGpu::start(job.config.render.backend);
     let mut summary = run_shard(job, gpu, out, run, &StopFlag::default())?;
     summary.merged = Some(super::merge::merge_generate(out, false, progress)?);
     Ok(summary)
@@ -266,8 +272,8 @@ pub fn run(job: Job, out: &Path, progress: bool, time_passes: bool) -> Result<Su
 struct OpeningGpu(Option<std::thread::JoinHandle<Result<GpuContext>>>);
 
 impl OpeningGpu {
-    fn start(backends: wgpu::Backends) -> OpeningGpu {
-        OpeningGpu(Some(std::thread::spawn(move || GpuContext::new(backends))))
+    fn start(backend: BackendChoice) -> OpeningGpu {
+        OpeningGpu(Some(std::thread::spawn(move || GpuContext::new(backend))))
     }
 
     fn wait(mut self) -> Result<GpuContext> {
@@ -299,19 +305,19 @@ struct ShardRun {
 fn run_shard(job: Job, gpu: OpeningGpu, out: &Path, run: ShardRun, stop: &StopFlag) -> Result<Summary> {
     let start = Instant::now();
     let job = Arc::new(job);
-    let mut renderers = Renderers::new(gpu.wait()?, job.config.render.backend.backends());
+    let mut renderers = Renderers::new(gpu.wait()?, job.config.render.backend);
     renderers.time_passes = run.time_passes;
     let adapter = renderers.adapter.clone();
     let inputs = serde_json::to_value(RunInputs::of(&job, adapter.clone())).context("serializing the run's inputs")?;
-    let header = Header::new(KIND, run.shard, run.units, dataset::config_value(&job.config)?, inputs);
+    let header = Header::new(JOB.name, run.shard, run.units, dataset::config_value(&job.config)?, inputs);
     let mut journal = Journal::start(out, header, run.kept)?;
     for plan in &job.sequences {
         let dir = sequence_dir(out, &job.scene_of(plan).name, &plan.name);
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-        prior::remove_partial_files(&dir, |_| true)?;
+        earlier_runs::remove_partial_files(&dir, |_| true)?;
     }
     let bar = progress_bar(job.frame_count(), run.progress);
-    bar.println(format!("adapter: {} ({}, {})", adapter.name, adapter.backend, adapter.device_type));
+    bar.println(format!("adapter: {adapter}"));
     let streamed = scheduler::stream(&job, out, &mut renderers, &bar, &mut journal, stop);
     bar.finish_and_clear();
     let streamed = streamed.map_err(|e| {
@@ -330,7 +336,7 @@ fn run_shard(job: Job, gpu: OpeningGpu, out: &Path, run: ShardRun, stop: &StopFl
         objects: streamed.objects,
         seconds: start.elapsed().as_secs_f64(),
         bytes: folder_size(out),
-        adapter: format!("{} ({}, {})", adapter.name, adapter.backend, adapter.device_type),
+        adapter: adapter.to_string(),
         placement_ms: job.placement_ms,
         stages: streamed.stages,
         uploads: renderers.upload_stats(),

@@ -7,6 +7,7 @@
 //! frames, after the frames in flight.
 
 use super::StageTimes;
+use crate::gpu_job::Renderers;
 use crate::io::journal::{FileRecord, Journal, UnitRecord};
 use crate::io::layout::{sequence_path, FrameFiles};
 use crate::output::frame_writer::write_frame;
@@ -15,7 +16,6 @@ use crate::plan::{FrameRef, FrameSpec, Job};
 use crate::products::background::{self, Background};
 use crate::products::{produce, FrameContext};
 use crate::render::{RenderOutput, Ticket};
-use crate::rendering::Renderers;
 use crate::signals::{StopFlag, Stopped};
 use anyhow::{Context, Result};
 use crossbeam_channel::{Receiver, Sender};

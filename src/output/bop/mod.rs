@@ -38,13 +38,7 @@ pub const DEPTH_SCALE: f64 = 0.1;
 /// Exports a dataset folder written by `generate`; an earlier export there is replaced only
 /// when `overwrite`.
 pub fn export_dataset(dataset: &Path, overwrite: bool, progress: bool) -> Result<BopSummary> {
-    let mut m: Manifest = read_manifest(dataset).context("the BOP export reads datasets written by `generate`")?;
-    // A dataset written before levels of detail existed has no such key (the config's default
-    // filled it in): its frames were drawn in full, so are its silhouettes.
-    let raw: serde_json::Value = read_manifest(dataset)?;
-    if raw["config"]["render"].get("lod_max_error_px").is_none() {
-        m.config.render.lod_max_error_px = 0.0;
-    }
+    let m: Manifest = read_manifest(dataset).context("the BOP export reads datasets written by `generate`")?;
     refuse_existing(dataset, BOP_DIR, "a BOP export", overwrite)?;
     let summary = export(dataset, &m, progress)?;
     update_manifest(dataset, |m| m.bop = Some(summary.clone()))?;

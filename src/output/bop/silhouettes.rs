@@ -9,8 +9,9 @@
 use crate::assets::{Material, MeshAsset};
 use crate::config::BackendChoice;
 use crate::conventions::{mat3_from_rows, mat4_from_rows, Intrinsics};
+use crate::lighting::Lighting;
 use crate::products::labels::{FrameLabels, ObjectLabel};
-use crate::render::{AdapterReport, DrawInstance, FrameRequest, GpuContext, Lighting, MeshHandle, Renderer};
+use crate::render::{AdapterReport, DrawInstance, FrameRequest, GpuContext, MeshHandle, Renderer};
 use anyhow::Result;
 use glam::{DMat4, DVec3, Vec3};
 use std::collections::HashMap;
@@ -113,7 +114,7 @@ impl Silhouettes {
         mesh: usize,
     ) -> Result<Vec<u16>> {
         if !self.renderers.contains_key(&size) {
-            let ctx = GpuContext::new(self.backend.backends())?;
+            let ctx = GpuContext::new(self.backend)?;
             self.adapter.get_or_insert_with(|| ctx.adapter.clone());
             self.renderers.insert(size, (Renderer::new(ctx, size.0, size.1, 1, 64)?, HashMap::new()));
         }

@@ -2,11 +2,11 @@
 //! says how much the objects darken the real plane there (their shadow and contact
 //! occlusion), 1 where there is no plane. Scissored to where that can happen.
 
-use crate::render::geometry::{Footprint, MAX_FOOTPRINTS};
+use super::{color_pass, PassContext};
+use crate::render::extents::{Footprint, Rect, MAX_FOOTPRINTS};
+use crate::render::pipelines::{color_target, uniform_entry, vertex_layout, Pipelines, LIGHTING_WGSL, SHADE_FORMAT};
 use crate::render::request::ShadowCatcher;
-use crate::render::shared::{color_target, uniform_entry, vertex_layout, Shared, LIGHTING_WGSL, SHADE_FORMAT};
-use crate::render::targets::{cleared, Targets};
-use crate::render::uploads::GpuPlane;
+use crate::render::targets::cleared;
 use anyhow::{Context, Result};
 use bytemuck::{Pod, Zeroable};
 
@@ -24,18 +24,16 @@ pub struct CatcherPass {
     bind_group: wgpu::BindGroup,
 }
 
-/// One frame's catcher: its settings, the footprints, the planes and the disjoint scissor
-/// rectangles it shades.
+/// One frame's catcher: its settings, the footprints and the disjoint scissor rectangles it shades.
 pub struct CatcherFrame<'a> {
     pub catcher: &'a ShadowCatcher<'a>,
     pub footprints: Vec<Footprint>,
-    pub planes: &'a [GpuPlane],
-    pub rects: Vec<[u32; 4]>,
+    pub rects: Vec<Rect>,
 }
 
 impl CatcherPass {
-    pub fn new(device: &wgpu::Device, shared: &Shared) -> CatcherPass {
-        let shader = crate::render::shared::shader(device, "plane.wgsl", &[LIGHTING_WGSL, include_str!("../../../shaders/plane.wgsl")]);
+    pub fn new(device: &wgpu::Device, shared: &Pipelines) -> CatcherPass {
+        let shader = crate::render::pipelines::shader(device, "plane.wgsl", &[LIGHTING_WGSL, include_str!("../../../shaders/plane.wgsl")]);
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("plane"),
             entries: &[uniform_entry(0, wgpu::ShaderStages::FRAGMENT, false)],
@@ -79,37 +77,23 @@ impl CatcherPass {
         CatcherPass { pipeline, buffer, bind_group }
     }
 
-    pub fn record(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        queue: &wgpu::Queue,
-        targets: &Targets,
-        camera_group: &wgpu::BindGroup,
-        frame: &CatcherFrame,
-    ) -> Result<()> {
+    pub fn record(&self, cx: &mut PassContext, frame: &CatcherFrame) -> Result<()> {
         let mut params = PlaneUniform::zeroed();
         params.info = [frame.footprints.len() as f32, frame.catcher.contact_strength, frame.catcher.ambient, frame.catcher.sun];
         for (slot, f) in params.footprints.iter_mut().zip(&frame.footprints) {
             *slot = *f;
         }
-        queue.write_buffer(&self.buffer, 0, bytemuck::bytes_of(&params));
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("shadow catcher"),
-            color_attachments: &[cleared(&targets.shade.view, wgpu::Color::WHITE)],
-            depth_stencil_attachment: None,
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        cx.queue.write_buffer(&self.buffer, 0, bytemuck::bytes_of(&params));
+        let mut pass = color_pass(cx.encoder, "shadow catcher", &[cleared(&cx.targets.shade.view, wgpu::Color::WHITE)]);
         pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, camera_group, &[]);
+        pass.set_bind_group(0, cx.draw.camera_group, &[]);
         pass.set_bind_group(1, &self.bind_group, &[]);
         // Shadows and contact occlusion can only fall near the objects: the rest of the
         // target stays 1 without running the fragment shader there.
-        for &[x, y, w, h] in frame.rects.iter().filter(|r| r[2] > 0 && r[3] > 0) {
-            pass.set_scissor_rect(x, y, w, h);
+        for r in frame.rects.iter().filter(|r| !r.is_empty()) {
+            pass.set_scissor_rect(r.x, r.y, r.w, r.h);
             for handle in frame.catcher.planes {
-                let plane = frame.planes.get(handle.0).context("plane handle was never uploaded")?;
+                let plane = cx.draw.planes.get(handle.0).context("plane handle was never uploaded")?;
                 pass.set_vertex_buffer(0, plane.vertex_buffer.slice(..));
                 pass.set_index_buffer(plane.index_buffer.slice(..), wgpu::IndexFormat::Uint32);
                 pass.draw_indexed(0..plane.count, 0, 0..1);

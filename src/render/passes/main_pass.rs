@@ -2,16 +2,16 @@
 //! depth −Z (f32 bits in R32Uint) and the shaded colour, never blended. Labels are read
 //! from these targets, so they are exact at pixel centres.
 
-use super::{draw_meshes, DrawList};
-use crate::render::shared::{color_target, Shared, COLOR_FORMAT, DEPTH_OUT_FORMAT, ID_FORMAT, NOCS_FORMAT, ZBUFFER_FORMAT};
-use crate::render::targets::{cleared, Targets};
+use super::{draw_meshes, PassContext};
+use crate::render::pipelines::{color_target, Pipelines, COLOR_FORMAT, DEPTH_OUT_FORMAT, ID_FORMAT, NOCS_FORMAT, ZBUFFER_FORMAT};
+use crate::render::targets::cleared;
 
 pub struct MainPass {
     pipelines: [wgpu::RenderPipeline; 2],
 }
 
 impl MainPass {
-    pub fn new(device: &wgpu::Device, shared: &Shared) -> MainPass {
+    pub fn new(device: &wgpu::Device, shared: &Pipelines) -> MainPass {
         let targets = [color_target(ID_FORMAT), color_target(NOCS_FORMAT), color_target(DEPTH_OUT_FORMAT), color_target(COLOR_FORMAT)];
         let depth = wgpu::DepthStencilState {
             format: ZBUFFER_FORMAT,
@@ -23,9 +23,9 @@ impl MainPass {
         MainPass { pipelines: shared.mesh_pipelines(device, "main", "fs_main", &targets, Some(depth), 1) }
     }
 
-    pub fn record(&self, encoder: &mut wgpu::CommandEncoder, shared: &Shared, targets: &Targets, list: &DrawList) {
-        let clear = wgpu::Color::TRANSPARENT;
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+    pub fn record(&self, cx: &mut PassContext) {
+        let (clear, targets) = (wgpu::Color::TRANSPARENT, cx.targets);
+        let mut pass = cx.encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("main"),
             color_attachments: &[
                 cleared(&targets.id.view, clear),
@@ -42,6 +42,6 @@ impl MainPass {
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        draw_meshes(&mut pass, shared, list, &self.pipelines, None);
+        draw_meshes(&mut pass, cx.pipelines, &cx.draw, &self.pipelines, None);
     }
 }

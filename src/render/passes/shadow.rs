@@ -1,11 +1,10 @@
 //! Shadow pass: the objects' shadow proxies drawn into the directional light's depth map
-//! (orthographic, fitted around them by `geometry::fit_shadow_map`); the main and
+//! (orthographic, fitted around them by `extents::fit_shadow_map`); the main and
 //! shadow-catcher passes look it up.
 
-use crate::render::geometry::ShadowFit;
-use crate::render::request::DrawInstance;
-use crate::render::shared::{uniform_entry, vertex_layout, Shared, SHADOW_FORMAT};
-use crate::render::uploads::GpuMeshes;
+use super::PassContext;
+use crate::render::extents::ShadowFit;
+use crate::render::pipelines::{uniform_entry, vertex_layout, Pipelines, SHADOW_FORMAT};
 
 pub struct ShadowPass {
     pipeline: wgpu::RenderPipeline,
@@ -26,7 +25,7 @@ pub struct ShadowKey {
 }
 
 impl ShadowPass {
-    pub fn new(device: &wgpu::Device, shared: &Shared) -> ShadowPass {
+    pub fn new(device: &wgpu::Device, shared: &Pipelines) -> ShadowPass {
         let camera_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("shadow camera"),
             entries: &[uniform_entry(0, wgpu::ShaderStages::VERTEX, false)],
@@ -68,23 +67,16 @@ impl ShadowPass {
 
     /// Draws the shadow map for `key` unless it already holds it (mesh handles are never
     /// reused, so a caster uploaded again has another key).
-    pub fn record(
-        &mut self,
-        encoder: &mut wgpu::CommandEncoder,
-        shared: &Shared,
-        meshes: &GpuMeshes,
-        instances: &[DrawInstance],
-        key: ShadowKey,
-    ) {
+    pub fn record(&mut self, cx: &mut PassContext, key: ShadowKey) {
         if self.drawn.as_ref() == Some(&key) {
             return;
         }
         self.drawn = Some(key);
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+        let mut pass = cx.encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("shadow"),
             color_attachments: &[],
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &shared.shadow_view,
+                view: &cx.pipelines.shadow_view,
                 depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
                 stencil_ops: None,
             }),
@@ -94,9 +86,9 @@ impl ShadowPass {
         });
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, &self.camera_group, &[]);
-        for (i, inst) in instances.iter().enumerate() {
-            let proxy = &meshes.get(inst.mesh.0).shadow_proxy;
-            pass.set_bind_group(1, &shared.instance_bind_group, &[Shared::instance_offset(i)]);
+        for (i, inst) in cx.draw.instances.iter().enumerate() {
+            let proxy = &cx.draw.meshes.get(inst.mesh.0).shadow_proxy;
+            pass.set_bind_group(1, &cx.pipelines.instance_bind_group, &[Pipelines::instance_offset(i)]);
             pass.set_vertex_buffer(0, proxy.vertex_buffer.slice(..));
             pass.set_index_buffer(proxy.index_buffer.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..proxy.count, 0, 0..1);

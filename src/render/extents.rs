@@ -18,6 +18,73 @@ pub const MAX_FOOTPRINTS: usize = 32;
 // Every object of a frame has a footprint (`View::shade_rects` pairs them up).
 const _: () = assert!(MAX_FOOTPRINTS >= crate::conventions::MAX_OBJECTS_PER_FRAME);
 
+/// A pixel rectangle: `w` × `h` pixels from column `x`, row `y` (a scissor, a compute job's
+/// extent). Empty when either side is 0.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Rect {
+    pub x: u32,
+    pub y: u32,
+    pub w: u32,
+    pub h: u32,
+}
+
+impl Rect {
+    pub const fn new(x: u32, y: u32, w: u32, h: u32) -> Rect {
+        Rect { x, y, w, h }
+    }
+
+    /// The whole of a `width` × `height` image.
+    pub const fn full(width: u32, height: u32) -> Rect {
+        Rect { x: 0, y: 0, w: width, h: height }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.w == 0 || self.h == 0
+    }
+
+    pub fn area(&self) -> u64 {
+        u64::from(self.w) * u64::from(self.h)
+    }
+
+    /// One past the last column and row.
+    pub fn right(&self) -> u32 {
+        self.x + self.w
+    }
+
+    pub fn bottom(&self) -> u32 {
+        self.y + self.h
+    }
+
+    pub fn contains(&self, x: u32, y: u32) -> bool {
+        x >= self.x && x < self.right() && y >= self.y && y < self.bottom()
+    }
+
+    pub fn overlaps(&self, o: &Rect) -> bool {
+        self.x < o.right() && o.x < self.right() && self.y < o.bottom() && o.y < self.bottom()
+    }
+
+    /// The smallest rectangle holding both.
+    pub fn bounding(&self, o: &Rect) -> Rect {
+        let (x0, y0) = (self.x.min(o.x), self.y.min(o.y));
+        Rect::new(x0, y0, self.right().max(o.right()) - x0, self.bottom().max(o.bottom()) - y0)
+    }
+
+    /// This less `o`: up to four rectangles (the bands above and below `o`, then left and right).
+    fn subtract(self, o: Rect) -> Vec<Rect> {
+        if !self.overlaps(&o) {
+            return vec![self];
+        }
+        let (y0, y1) = (self.y.max(o.y), self.bottom().min(o.bottom()));
+        let pieces = [
+            Rect::new(self.x, self.y, self.w, y0 - self.y),
+            Rect::new(self.x, y1, self.w, self.bottom() - y1),
+            Rect::new(self.x, y0, o.x.saturating_sub(self.x), y1 - y0),
+            Rect::new(o.right().max(self.x), y0, self.right().saturating_sub(o.right()), y1 - y0),
+        ];
+        pieces.into_iter().filter(|p| !p.is_empty()).collect()
+    }
+}
+
 /// What the CPU keeps of a mesh's shape at upload (canonical frame).
 pub struct MeshBounds {
     /// Vertex positions, for tight screen rectangles.
@@ -143,21 +210,21 @@ pub struct View {
 }
 
 impl View {
-    /// The pixel rectangle [x, y, w, h] around projected bounds (a pixel of margin), clipped
-    /// to the image; the whole image when the mesh reaches behind the camera.
-    pub fn screen_rect(&self, bounds: Option<[f64; 4]>) -> [u32; 4] {
+    /// The pixel rectangle around projected bounds (a pixel of margin), clipped to the image;
+    /// the whole image when the mesh reaches behind the camera.
+    pub fn screen_rect(&self, bounds: Option<[f64; 4]>) -> Rect {
         let Some([u0, v0, u1, v1]) = bounds else {
-            return [0, 0, self.width, self.height];
+            return Rect::full(self.width, self.height);
         };
         let (u0, v0) = (u0 - 1.0, v0 - 1.0);
         let x0 = u0.floor().clamp(0.0, self.width as f64) as u32;
         let y0 = v0.floor().clamp(0.0, self.height as f64) as u32;
         let x1 = (u1.ceil() + 1.0).clamp(0.0, self.width as f64) as u32;
         let y1 = (v1.ceil() + 1.0).clamp(0.0, self.height as f64) as u32;
-        [x0, y0, x1.saturating_sub(x0), y1.saturating_sub(y0)]
+        Rect::new(x0, y0, x1.saturating_sub(x0), y1.saturating_sub(y0))
     }
 
-    /// Disjoint pixel rectangles [x, y, w, h] that hold every pixel where the objects can
+    /// Disjoint pixel rectangles that hold every pixel where the objects can
     /// darken their planes: around each object's footprint (contact reach) and its shadow
     /// cast along the light onto its plane. The catcher runs its fragment shader only there,
     /// so it costs what the shadows cover, not the span between objects. `support`: the
@@ -172,8 +239,8 @@ impl View {
         feet: &[Footprint],
         planes: usize,
         shadow: Option<ShadowReach>,
-    ) -> Vec<[u32; 4]> {
-        let full = vec![[0, 0, self.width, self.height]];
+    ) -> Vec<Rect> {
+        let full = vec![Rect::full(self.width, self.height)];
         if planes != 1 {
             return full;
         }
@@ -198,14 +265,13 @@ impl View {
 
 /// Rectangles whose bounding box costs no more pixels than they do apart are merged (fewer
 /// draws, no more fragments); the empty ones are dropped.
-fn merge_where_no_dearer(mut rects: Vec<[u32; 4]>) -> Vec<[u32; 4]> {
-    let area = |r: &[u32; 4]| r[2] as u64 * r[3] as u64;
-    rects.retain(|r| area(r) > 0);
+fn merge_where_no_dearer(mut rects: Vec<Rect>) -> Vec<Rect> {
+    rects.retain(|r| !r.is_empty());
     'again: loop {
         for i in 0..rects.len() {
             for j in i + 1..rects.len() {
-                let u = bounding(&rects[i], &rects[j]);
-                if area(&u) <= area(&rects[i]) + area(&rects[j]) {
+                let u = rects[i].bounding(&rects[j]);
+                if u.area() <= rects[i].area() + rects[j].area() {
                     rects[i] = u;
                     rects.swap_remove(j);
                     continue 'again;
@@ -219,13 +285,13 @@ fn merge_where_no_dearer(mut rects: Vec<[u32; 4]>) -> Vec<[u32; 4]> {
 /// Where the objects' MSAA samples can be covered, for the coverage resolve: their screen
 /// rectangles widened to whole 4-pixel words (the resolve writes 4 pixels a word), made
 /// disjoint (no word written twice).
-pub fn coverage_rects(rects: &[[u32; 4]]) -> Vec<[u32; 4]> {
+pub fn coverage_rects(rects: &[Rect]) -> Vec<Rect> {
     let words = rects
         .iter()
-        .filter(|r| r[2] > 0 && r[3] > 0)
-        .map(|&[x, y, w, h]| {
-            let (x0, x1) = (x / 4 * 4, (x + w).div_ceil(4) * 4);
-            [x0, y, x1 - x0, h]
+        .filter(|r| !r.is_empty())
+        .map(|r| {
+            let (x0, x1) = (r.x / 4 * 4, r.right().div_ceil(4) * 4);
+            Rect::new(x0, r.y, x1 - x0, r.h)
         })
         .collect();
     disjoint(merge_where_no_dearer(words))
@@ -234,16 +300,16 @@ pub fn coverage_rects(rects: &[[u32; 4]]) -> Vec<[u32; 4]> {
 /// The same pixels as `rects`, each in exactly one rectangle: every rectangle less the
 /// ones before it (a pixel shaded twice would cost twice). Rectangles can split into many
 /// pieces; past `MAX_SHADE_RECTS` (one draw each) their bounding rectangle is drawn instead.
-fn disjoint(rects: Vec<[u32; 4]>) -> Vec<[u32; 4]> {
-    let mut out: Vec<[u32; 4]> = Vec::new();
+fn disjoint(rects: Vec<Rect>) -> Vec<Rect> {
+    let mut out: Vec<Rect> = Vec::new();
     for r in &rects {
         let mut pieces = vec![*r];
         for taken in &out {
-            pieces = pieces.into_iter().flat_map(|p| subtract(p, *taken)).collect();
+            pieces = pieces.into_iter().flat_map(|p| p.subtract(*taken)).collect();
         }
         out.extend(pieces);
         if out.len() > MAX_SHADE_RECTS {
-            return rects.into_iter().reduce(|a, b| bounding(&a, &b)).into_iter().collect();
+            return rects.into_iter().reduce(|a, b| a.bounding(&b)).into_iter().collect();
         }
     }
     out
@@ -251,29 +317,6 @@ fn disjoint(rects: Vec<[u32; 4]>) -> Vec<[u32; 4]> {
 
 /// Draws of the catcher plane a frame may take (see `disjoint`).
 pub const MAX_SHADE_RECTS: usize = 256;
-
-/// The smallest rectangle holding `a` and `b`.
-fn bounding(a: &[u32; 4], b: &[u32; 4]) -> [u32; 4] {
-    let (x0, y0) = (a[0].min(b[0]), a[1].min(b[1]));
-    let (x1, y1) = ((a[0] + a[2]).max(b[0] + b[2]), (a[1] + a[3]).max(b[1] + b[3]));
-    [x0, y0, x1 - x0, y1 - y0]
-}
-
-/// `a` less `b`: up to four rectangles (the bands above and below `b`, then left and right).
-fn subtract(a: [u32; 4], b: [u32; 4]) -> Vec<[u32; 4]> {
-    let (ax1, ay1, bx1, by1) = (a[0] + a[2], a[1] + a[3], b[0] + b[2], b[1] + b[3]);
-    if b[0] >= ax1 || bx1 <= a[0] || b[1] >= ay1 || by1 <= a[1] {
-        return vec![a];
-    }
-    let (y0, y1) = (a[1].max(b[1]), ay1.min(by1));
-    let pieces = [
-        [a[0], a[1], a[2], y0 - a[1]],
-        [a[0], y1, a[2], ay1 - y1],
-        [a[0], y0, b[0].saturating_sub(a[0]), y1 - y0],
-        [bx1.max(a[0]), y0, ax1.saturating_sub(bx1), y1 - y0],
-    ];
-    pieces.into_iter().filter(|p| p[2] > 0 && p[3] > 0).collect()
-}
 
 /// Contact occlusion this many falloff radii outside a footprint is exp(−3.2²) < 1/27000 of
 /// the contact strength, so even 32 objects together stay under half a step of the 8-bit
@@ -384,11 +427,8 @@ fn footprint_axes(m: &DMat4, half: DVec3, normal: DVec3) -> (DVec3, f64, DVec3, 
 
 /// Which objects another object's screen rectangle reaches: only those can be occluded, so
 /// only they need their unoccluded pixels counted by a pass of their own.
-pub fn may_be_occluded(rects: &[[u32; 4]]) -> Vec<bool> {
-    let overlaps = |a: [u32; 4], b: [u32; 4]| a[0] < b[0] + b[2] && b[0] < a[0] + a[2] && a[1] < b[1] + b[3] && b[1] < a[1] + a[3];
-    (0..rects.len())
-        .map(|i| rects[i][2] > 0 && rects[i][3] > 0 && (0..rects.len()).any(|j| j != i && overlaps(rects[i], rects[j])))
-        .collect()
+pub fn may_be_occluded(rects: &[Rect]) -> Vec<bool> {
+    (0..rects.len()).map(|i| !rects[i].is_empty() && (0..rects.len()).any(|j| j != i && rects[i].overlaps(&rects[j]))).collect()
 }
 
 #[cfg(test)]
@@ -441,7 +481,7 @@ mod tests {
             let uv = v.intrinsics.project(v.camera_from_world.transform_point3(p.as_dvec3())).unwrap();
             assert!(uv.x >= bounds[0] - 1e-4 && uv.x <= bounds[2] + 1e-4 && uv.y >= bounds[1] - 1e-4 && uv.y <= bounds[3] + 1e-4);
         }
-        let [x, y, w, h] = v.screen_rect(Some(bounds));
+        let Rect { x, y, w, h } = v.screen_rect(Some(bounds));
         // A pixel of margin on every side.
         assert!(
             x as f64 <= bounds[0] - 1.0
@@ -450,9 +490,9 @@ mod tests {
                 && (y + h) as f64 >= bounds[3] + 1.0
         );
         // Clipped to the image, and the whole image for a mesh behind the camera.
-        assert_eq!(v.screen_rect(Some([-50.0, -50.0, 10.0, 10.0])), [0, 0, 11, 11]);
-        assert_eq!(v.screen_rect(Some([700.0, 10.0, 800.0, 20.0]))[2], 0);
-        assert_eq!(v.screen_rect(None), [0, 0, 640, 480]);
+        assert_eq!(v.screen_rect(Some([-50.0, -50.0, 10.0, 10.0])), Rect::new(0, 0, 11, 11));
+        assert_eq!(v.screen_rect(Some([700.0, 10.0, 800.0, 20.0])).w, 0);
+        assert_eq!(v.screen_rect(None), Rect::new(0, 0, 640, 480));
         let behind = Placed { mesh: &b, world_from_object: DMat4::from_translation(DVec3::new(0.0, 1.0, 1.5)) };
         assert_eq!(behind.projected_bounds(&v.camera_from_world, &v.intrinsics), None);
     }
@@ -476,8 +516,8 @@ mod tests {
         assert_eq!(fit_shadow_map(&[], light, 1024), None);
     }
 
-    fn covers(rects: &[[u32; 4]], x: u32, y: u32) -> usize {
-        rects.iter().filter(|r| x >= r[0] && x < r[0] + r[2] && y >= r[1] && y < r[1] + r[3]).count()
+    fn covers(rects: &[Rect], x: u32, y: u32) -> usize {
+        rects.iter().filter(|r| r.contains(x, y)).count()
     }
 
     #[test]
@@ -532,19 +572,27 @@ mod tests {
         // Three objects, two of them close: far fewer pixels than their bounding rectangle.
         assert!(inside > 0 && outside > 0);
         assert!(rects.len() > 1, "{rects:?}");
-        let span = |r: &[[u32; 4]]| {
-            let (x0, y0) = (r.iter().map(|r| r[0]).min().unwrap(), r.iter().map(|r| r[1]).min().unwrap());
-            let (x1, y1) = (r.iter().map(|r| r[0] + r[2]).max().unwrap(), r.iter().map(|r| r[1] + r[3]).max().unwrap());
+        let span = |r: &[Rect]| {
+            let (x0, y0) = (r.iter().map(|r| r.x).min().unwrap(), r.iter().map(|r| r.y).min().unwrap());
+            let (x1, y1) = (r.iter().map(Rect::right).max().unwrap(), r.iter().map(Rect::bottom).max().unwrap());
             (x1 - x0) as usize * (y1 - y0) as usize
         };
         assert!(inside * 10 < span(&rects) * 9, "{inside} pixels of {}", span(&rects));
         // Several planes: the whole image.
-        assert_eq!(v.shade_rects(&objects, &support, &feet, 2, None), vec![[0, 0, 640, 480]]);
+        assert_eq!(v.shade_rects(&objects, &support, &feet, 2, None), vec![Rect::new(0, 0, 640, 480)]);
     }
 
     #[test]
     fn disjoint_rects_cover_the_same_pixels_once() {
-        let rects = vec![[0, 0, 10, 10], [5, 5, 10, 10], [2, 2, 3, 3], [20, 0, 5, 30], [0, 8, 40, 2], [7, 0, 1, 1], [3, 3, 0, 9]];
+        let rects = vec![
+            Rect::new(0, 0, 10, 10),
+            Rect::new(5, 5, 10, 10),
+            Rect::new(2, 2, 3, 3),
+            Rect::new(20, 0, 5, 30),
+            Rect::new(0, 8, 40, 2),
+            Rect::new(7, 0, 1, 1),
+            Rect::new(3, 3, 0, 9),
+        ];
         let out = disjoint(merge_where_no_dearer(rects.clone()));
         for y in 0..40 {
             for x in 0..50 {
@@ -554,11 +602,11 @@ mod tests {
         }
         // A staircase of overlapping rectangles splits into many pieces: past the cap, one
         // bounding rectangle holds them all.
-        let stairs: Vec<[u32; 4]> = (0..200).map(|i| [i, i, 40, 40]).collect();
-        assert_eq!(disjoint(stairs), vec![[0, 0, 239, 239]]);
+        let stairs: Vec<Rect> = (0..200).map(|i| Rect::new(i, i, 40, 40)).collect();
+        assert_eq!(disjoint(stairs), vec![Rect::new(0, 0, 239, 239)]);
         // One inside another merges; apart they stay apart.
-        assert_eq!(merge_where_no_dearer(vec![[0, 0, 10, 10], [2, 2, 3, 3]]), vec![[0, 0, 10, 10]]);
-        assert_eq!(merge_where_no_dearer(vec![[0, 0, 10, 10], [20, 20, 3, 3]]).len(), 2);
+        assert_eq!(merge_where_no_dearer(vec![Rect::new(0, 0, 10, 10), Rect::new(2, 2, 3, 3)]), vec![Rect::new(0, 0, 10, 10)]);
+        assert_eq!(merge_where_no_dearer(vec![Rect::new(0, 0, 10, 10), Rect::new(20, 20, 3, 3)]).len(), 2);
     }
 
     #[test]
@@ -597,7 +645,7 @@ mod tests {
 
     #[test]
     fn only_objects_others_reach_may_be_occluded() {
-        let rects = [[0, 0, 10, 10], [5, 5, 10, 10], [100, 100, 5, 5], [0, 0, 0, 0]];
+        let rects = [Rect::new(0, 0, 10, 10), Rect::new(5, 5, 10, 10), Rect::new(100, 100, 5, 5), Rect::new(0, 0, 0, 0)];
         assert_eq!(may_be_occluded(&rects), vec![true, true, false, false]);
     }
 
@@ -647,9 +695,10 @@ mod tests {
 
     #[test]
     fn coverage_rects_are_whole_words_disjoint_and_hold_every_object_pixel() {
-        let rects = [[3, 2, 10, 5], [9, 4, 7, 9], [0, 30, 1, 1], [21, 0, 0, 4], [37, 10, 3, 3]];
+        let rects =
+            [Rect::new(3, 2, 10, 5), Rect::new(9, 4, 7, 9), Rect::new(0, 30, 1, 1), Rect::new(21, 0, 0, 4), Rect::new(37, 10, 3, 3)];
         let out = coverage_rects(&rects);
-        assert!(out.iter().all(|r| r[0] % 4 == 0 && r[2] % 4 == 0), "{out:?}");
+        assert!(out.iter().all(|r| r.x % 4 == 0 && r.w % 4 == 0), "{out:?}");
         for y in 0..45 {
             for x in 0..45 {
                 assert!(covers(&out, x, y) <= 1, "pixel ({x}, {y}) twice in {out:?}");
@@ -658,6 +707,6 @@ mod tests {
                 }
             }
         }
-        assert!(coverage_rects(&[[5, 5, 0, 3]]).is_empty(), "an empty rectangle resolves nothing");
+        assert!(coverage_rects(&[Rect::new(5, 5, 0, 3)]).is_empty(), "an empty rectangle resolves nothing");
     }
 }

@@ -5,7 +5,8 @@
 //! without shards, which removes what that run wrote. `generate` and `composite` share it.
 
 use super::fs::remove_if_present;
-use super::journal::{journal_dir, journal_path, Ledger, UnitRecord};
+use super::journal::{journal_dir, journal_path, UnitRecord};
+use super::ledger::{JobKind, Ledger};
 use crate::shard::Shard;
 use anyhow::{bail, Context, Result};
 use serde_json::Value;
@@ -14,7 +15,7 @@ use std::path::Path;
 
 /// This run, as its journal header will record it.
 pub struct ThisRun<'a> {
-    pub kind: &'a str,
+    pub kind: &'a JobKind,
     pub config: &'a Value,
     pub inputs: &'a Value,
     pub shard: Shard,
@@ -37,7 +38,7 @@ pub struct Prior {
 
 /// Reads the folder's journals for `run`.
 pub fn read(out: &Path, run: &ThisRun) -> Result<Prior> {
-    let ledger = Ledger::read_any(out)?;
+    let ledger = Ledger::read(out)?;
     if let Some(why) = ledger.differs(out, run.kind, run.config, run.inputs) {
         if !run.overwrite {
             bail!("{why}. Pass --overwrite to replace it, or choose another folder");
@@ -122,8 +123,10 @@ mod tests {
     use crate::io::journal::{FileRecord, Header, Journal};
     use serde_json::json;
 
+    const KIND: JobKind = JobKind { name: "generate", config_ignored: &["out"], inputs_ignored: &["adapter"] };
+
     fn run<'a>(config: &'a Value, inputs: &'a Value, shard: Shard, overwrite: bool) -> ThisRun<'a> {
-        ThisRun { kind: "generate", config, inputs, shard, overwrite, merged: &["manifest.json"] }
+        ThisRun { kind: &KIND, config, inputs, shard, overwrite, merged: &["manifest.json"] }
     }
 
     /// A dataset of one finished unit (file `a/u0.bin`) made with `config`.

@@ -1,8 +1,9 @@
-//! What the passes share: bind-group layouts, the frame's camera/light and per-instance
-//! uniforms, samplers, the shadow map, the mesh shader with its pipeline layout, and the
-//! draw loop over a frame's meshes. Built once per renderer.
+//! The pipeline state every pass shares: bind-group layouts, the frame's camera/light and
+//! per-instance uniforms, samplers, the shadow map, the mesh shader with its pipeline layout
+//! and the mesh pipelines built from it, and the texture formats of the targets. Built once
+//! per renderer. (The draw loop over a frame's meshes is `passes::draw_meshes`.)
 
-use super::geometry::{ShadowFit, View};
+use super::extents::{ShadowFit, View};
 use super::request::{DrawInstance, FrameRequest};
 use crate::assets::Vertex;
 use bytemuck::{Pod, Zeroable};
@@ -55,7 +56,7 @@ pub struct EnvironmentBinding {
     pub levels: u32,
 }
 
-pub struct Shared {
+pub struct Pipelines {
     pub camera_layout: wgpu::BindGroupLayout,
     pub instance_layout: wgpu::BindGroupLayout,
     pub material_layout: wgpu::BindGroupLayout,
@@ -163,8 +164,8 @@ pub fn shader(device: &wgpu::Device, label: &str, sources: &[&str]) -> wgpu::Sha
 /// The shaders' shared prelude: camera, lights, shadow and environment lookups.
 pub const LIGHTING_WGSL: &str = include_str!("../../shaders/lighting.wgsl");
 
-impl Shared {
-    pub fn new(device: &wgpu::Device, shadow_map_size: u32) -> Shared {
+impl Pipelines {
+    pub fn new(device: &wgpu::Device, shadow_map_size: u32) -> Pipelines {
         let vf = wgpu::ShaderStages::VERTEX_FRAGMENT;
         let filterable = wgpu::TextureSampleType::Float { filterable: true };
         let camera_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -219,7 +220,7 @@ impl Shared {
         });
         let (shadow_view, shadow_sampler) = shadow_map(device, shadow_map_size);
         let (env_sampler, material_sampler) = samplers(device);
-        Shared {
+        Pipelines {
             mesh_shader: shader(device, "mesh.wgsl", &[LIGHTING_WGSL, include_str!("../../shaders/mesh.wgsl")]),
             camera_layout,
             instance_layout,
@@ -292,7 +293,7 @@ impl Shared {
         let (camera_from_world, size) = (view.camera_from_world, (view.width, view.height));
         let eye = req.world_from_camera.transform_point3(glam::DVec3::ZERO).as_vec3();
         let fit = shadow.unwrap_or(ShadowFit { light_view_proj: Mat4::IDENTITY, texel_m: 0.0, bias: 0.0 });
-        let near_far = (super::geometry::NEAR, super::geometry::FAR);
+        let near_far = (super::extents::NEAR, super::extents::FAR);
         let cam = CameraUniform {
             view: camera_from_world.as_mat4().to_cols_array_2d(),
             proj: req.intrinsics.clip_from_camera(size.0, size.1, near_far.0, near_far.1).as_mat4().to_cols_array_2d(),

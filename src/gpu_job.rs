@@ -201,15 +201,15 @@ pub struct Renderers {
     by_size: Vec<((u32, u32), PreparedRenderer)>,
     /// The context opened up front (to report the adapter), for the first renderer.
     spare: Option<GpuContext>,
-    backends: wgpu::Backends,
+    backend: crate::config::BackendChoice,
     pub adapter: AdapterReport,
     /// Renderers made from now on time their passes (`Renderer::time_passes`).
     pub time_passes: bool,
 }
 
 impl Renderers {
-    pub fn new(ctx: GpuContext, backends: wgpu::Backends) -> Renderers {
-        Renderers { adapter: ctx.adapter.clone(), by_size: Vec::new(), spare: Some(ctx), backends, time_passes: false }
+    pub fn new(ctx: GpuContext, backend: crate::config::BackendChoice) -> Renderers {
+        Renderers { adapter: ctx.adapter.clone(), by_size: Vec::new(), spare: Some(ctx), backend, time_passes: false }
     }
 
     /// The index of the renderer for `size` frames, made now if needed.
@@ -219,7 +219,7 @@ impl Renderers {
         }
         let ctx = match self.spare.take() {
             Some(c) => c,
-            None => GpuContext::new(self.backends)?,
+            None => GpuContext::new(self.backend)?,
         };
         let mut prepared = PreparedRenderer::new(ctx, job, size.0, size.1)?;
         if self.time_passes {
