@@ -5,7 +5,7 @@ use std::sync::OnceLock;
 
 /// The index of a neighbour of (x, y) whose centre an object covers (colour alpha 255):
 /// where an edge pixel whose own centre missed takes its colour from.
-pub fn covered_neighbour(color: &[u8], width: usize, height: usize, x: usize, y: usize) -> Option<usize> {
+pub(crate) fn covered_neighbour(color: &[u8], width: usize, height: usize, x: usize, y: usize) -> Option<usize> {
     const NEIGHBOURS: [(isize, isize); 8] = [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)];
     NEIGHBOURS.iter().find_map(|(dx, dy)| {
         let (nx, ny) = (x as isize + dx, y as isize + dy);
@@ -16,7 +16,7 @@ pub fn covered_neighbour(color: &[u8], width: usize, height: usize, x: usize, y:
 }
 
 /// Darkens an RGB8 frame by a per-pixel factor (255 = untouched, bytes kept exactly), in linear light.
-pub fn darken(rgb: &mut [u8], shade: &[u8]) {
+pub(crate) fn darken(rgb: &mut [u8], shade: &[u8]) {
     let to_lin = lut_to_linear();
     for (px, &s) in rgb.chunks_exact_mut(3).zip(shade) {
         if s < 255 {
@@ -28,7 +28,7 @@ pub fn darken(rgb: &mut [u8], shade: &[u8]) {
     }
 }
 
-pub fn srgb_to_linear(v: u8) -> f32 {
+pub(crate) fn srgb_to_linear(v: u8) -> f32 {
     lut_to_linear()[v as usize]
 }
 
@@ -48,13 +48,13 @@ fn srgb_encode(l: f32) -> f32 {
     }
 }
 
-pub fn linear_to_srgb(l: f32) -> u8 {
+pub(crate) fn linear_to_srgb(l: f32) -> u8 {
     (srgb_encode(l.clamp(0.0, 1.0)) * 255.0 + 0.5) as u8
 }
 
 /// `linear_to_srgb(l)`, exactly, without `powf`: the number of its steps at or below `l`,
 /// found by binary search (for mip chains, where millions of pixels are encoded per texture).
-pub fn linear_to_srgb_exact(l: f32) -> u8 {
+pub(crate) fn linear_to_srgb_exact(l: f32) -> u8 {
     let steps = srgb_steps();
     steps.partition_point(|&t| t <= l) as u8
 }
@@ -99,7 +99,7 @@ fn lut_to_srgb() -> &'static [u8; ENCODE_STEPS + 1] {
     })
 }
 
-pub fn encode_fast(l: f32) -> u8 {
+pub(crate) fn encode_fast(l: f32) -> u8 {
     let s = l.clamp(0.0, 1.0).sqrt();
     lut_to_srgb()[(s * ENCODE_STEPS as f32 + 0.5) as usize]
 }
@@ -108,7 +108,7 @@ pub fn encode_fast(l: f32) -> u8 {
 /// colour (sRGB RGBA) where a pixel centre is covered (alpha 255); `coverage` is the share of
 /// each pixel the objects cover (MSAA samples). An edge pixel whose centre is not covered takes
 /// its colour from a covered neighbour. Pixels with zero coverage keep the frame's bytes exactly.
-pub fn composite_covered(color: &[u8], coverage: &[u8], width: usize, background_rgb: &[u8], out_rgb: &mut [u8]) {
+pub(crate) fn composite_covered(color: &[u8], coverage: &[u8], width: usize, background_rgb: &[u8], out_rgb: &mut [u8]) {
     let to_lin = lut_to_linear();
     let height = coverage.len() / width.max(1);
     for (i, &a) in coverage.iter().enumerate() {
@@ -137,7 +137,7 @@ pub fn composite_covered(color: &[u8], coverage: &[u8], width: usize, background
 
 /// Linear-sRGB colour of a black body at `kelvin`, normalised so that 6500 K is (1, 1, 1).
 /// Planckian locus chromaticity by Kim et al.'s cubic fits (1667–25000 K).
-pub fn kelvin_to_linear_rgb(kelvin: f64) -> DVec3 {
+pub(crate) fn kelvin_to_linear_rgb(kelvin: f64) -> DVec3 {
     let raw = |k: f64| {
         let (x, y) = planckian_xy(k.clamp(1667.0, 25000.0));
         let xyz = DVec3::new(x / y, 1.0, (1.0 - x - y) / y);

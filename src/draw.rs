@@ -18,14 +18,14 @@ const DIGITS: [[u8; 5]; 10] = [
 ];
 
 /// One pixel, ignored outside the image.
-pub fn put(img: &mut RgbImage, x: i64, y: i64, c: [u8; 3]) {
+pub(crate) fn put(img: &mut RgbImage, x: i64, y: i64, c: [u8; 3]) {
     if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
         img.put_pixel(x as u32, y as u32, Rgb(c));
     }
 }
 
 /// A line from a to b (pixel coordinates, continuous), `thickness` pixels wide.
-pub fn draw_line(img: &mut RgbImage, a: [f64; 2], b: [f64; 2], c: [u8; 3], thickness: i64) {
+pub(crate) fn draw_line(img: &mut RgbImage, a: [f64; 2], b: [f64; 2], c: [u8; 3], thickness: i64) {
     let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
     if !len.is_finite() || len > 1e5 {
         return;
@@ -44,7 +44,7 @@ pub fn draw_line(img: &mut RgbImage, a: [f64; 2], b: [f64; 2], c: [u8; 3], thick
 }
 
 /// A decimal number in 3×5 glyphs, `scale` pixels per glyph cell, top-left at (x, y).
-pub fn draw_number(img: &mut RgbImage, n: usize, x: i64, y: i64, c: [u8; 3], scale: i64) {
+pub(crate) fn draw_number(img: &mut RgbImage, n: usize, x: i64, y: i64, c: [u8; 3], scale: i64) {
     let digits: Vec<usize> = n.to_string().bytes().map(|b| (b - b'0') as usize).collect();
     for (k, d) in digits.iter().enumerate() {
         for (row, bits) in DIGITS[*d].iter().enumerate() {
@@ -62,13 +62,13 @@ pub fn draw_number(img: &mut RgbImage, n: usize, x: i64, y: i64, c: [u8; 3], sca
 }
 
 /// The colour of instance `id` (1-based) in previews.
-pub fn id_color(id: u16) -> [u8; 3] {
+pub(crate) fn id_color(id: u16) -> [u8; 3] {
     const PALETTE: [[u8; 3]; 8] =
         [[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48], [145, 30, 180], [70, 240, 240], [240, 50, 230]];
     PALETTE[(id as usize - 1) % PALETTE.len()]
 }
 
-pub fn turbo(t: f32) -> [u8; 3] {
+pub(crate) fn turbo(t: f32) -> [u8; 3] {
     // A compact approximation of the Turbo colour map.
     let t = t.clamp(0.0, 1.0);
     let r = 0.1357 + t * (4.5974 - t * (42.3277 - t * (130.5887 - t * (150.5666 - t * 58.1375))));

@@ -2,7 +2,7 @@
 //! Synthetic-2D blend modes and the Synthetic-3D camera effects.
 
 /// A normalized Gaussian kernel of standard deviation `sigma`, radius ⌈3σ⌉.
-pub fn gaussian_kernel(sigma: f64) -> Vec<f32> {
+pub(crate) fn gaussian_kernel(sigma: f64) -> Vec<f32> {
     let r = (3.0 * sigma).ceil() as i64;
     let k: Vec<f32> = (-r..=r).map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp() as f32).collect();
     let s: f32 = k.iter().sum();
@@ -13,7 +13,7 @@ pub fn gaussian_kernel(sigma: f64) -> Vec<f32> {
 /// zero outside the layer. With `active`, only those pixels are computed and the others are
 /// left as they are: the caller vouches that the result is zero there (no non-zero pixel
 /// within the kernel's reach).
-pub fn convolve_separable(layer: &mut [[f32; 4]], w: usize, h: usize, kernel: &[f32], active: Option<&[bool]>) {
+pub(crate) fn convolve_separable(layer: &mut [[f32; 4]], w: usize, h: usize, kernel: &[f32], active: Option<&[bool]>) {
     let r = kernel.len() / 2;
     let mut tmp = vec![[0f32; 4]; layer.len()];
     for pass in 0..2 {

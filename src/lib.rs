@@ -1,41 +1,50 @@
 //! arsynth: synthetic training data for real-time 3D object detection and pose estimation
-//! of unseen objects (the MobilePose setting). ARCHITECTURE.md is the map; in short, data
-//! flows one way:
+//! of unseen objects (the MobilePose setting). ARCHITECTURE.md is the map of the modules
+//! below: where each step of the data flow lives, and what may import what.
 //!
-//! ```text
-//! scene/ + assets/ + lighting/  →  plan/  →  render/  →  products/  →  output/
-//!   (inputs)                       (job,     (GPU)       (RGB, labels,  (frame files,
-//!                                  frame specs)           targets)       manifest, Objectron)
-//! ```
-//!
-//! `commands/` drives it (`generate`, `preview`, `bench`, `make-assets`); `composite/` is the
-//! Synthetic-2D job and `check/` reads datasets back. The leaves at the bottom
-//! (`conventions`, `config`, `io`, `formats`, `geometry`, `color`, `filter`, `rng`, `draw`,
-//! `progress`)
-//! import nothing above them.
+//! The public facade is what the CLI (and the Python package) call: [`commands`] (every
+//! command, its options and its run), [`dataset`] (reading a dataset's files back), and the
+//! shared contracts [`conventions`], [`geometry`] and [`formats`]. Everything else is private
+//! to the crate.
 
 #![warn(clippy::too_many_lines)]
+#![warn(unreachable_pub)]
 
-pub mod assets;
-pub mod check;
-pub mod color;
+mod assets;
+mod check;
+mod color;
 pub mod commands;
-pub mod composite;
-pub mod config;
+mod composite;
+mod config;
 pub mod conventions;
-pub mod draw;
-pub mod filter;
+mod draw;
+mod filter;
 pub mod formats;
 pub mod geometry;
-pub mod gpu_job;
-pub mod io;
-pub mod lighting;
-pub mod output;
-pub mod plan;
-pub mod products;
-pub mod progress;
-pub mod render;
-pub mod rng;
-pub mod scene;
-pub mod shard;
-pub mod signals;
+mod gpu_job;
+mod io;
+mod lighting;
+mod output;
+mod plan;
+mod products;
+mod progress;
+mod render;
+mod rng;
+mod scene;
+mod shard;
+mod signals;
+#[cfg(test)]
+mod testing;
+mod words;
+
+pub use render::gpu::skip_window_system_probe;
+pub use signals::Stopped;
+
+/// Reading a dataset back: a frame's files as arrays and its labels, the MobilePose targets'
+/// decoder, and the config a dataset records.
+pub mod dataset {
+    pub use crate::config::Config;
+    pub use crate::io::codec::{read_depth, read_mask, read_nocs};
+    pub use crate::products::labels::{CameraInfo, FrameInfo, FrameLabels, ImageInfo, ObjectLabel, PlaneInfo};
+    pub use crate::products::mobilepose::{decode, DecoderConfig, Detection, Heads};
+}

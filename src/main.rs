@@ -51,14 +51,14 @@ enum Command {
 
 fn main() {
     // Before any thread starts: it sets an environment variable (see its comment).
-    arsynth::render::gpu::skip_window_system_probe();
+    arsynth::skip_window_system_probe();
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     match run(Cli::parse().command) {
         Ok(report) => println!("{report}"),
         Err(e) => {
             eprintln!("error: {e:#}");
             // Stopped by SIGTERM/SIGINT: the shell's status for it, so a batch system requeues.
-            let code = e.chain().find_map(|c| c.downcast_ref::<arsynth::signals::Stopped>()).map_or(1, |s| s.exit_code());
+            let code = e.chain().find_map(|c| c.downcast_ref::<arsynth::Stopped>()).map_or(1, |s| s.exit_code());
             std::process::exit(code);
         }
     }

@@ -5,7 +5,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 /// A bar of `len` steps, `label` before it and `unit` after the count ("frames", or "" for
 /// none); hidden unless `shown`.
-pub fn bar(shown: bool, len: usize, label: &str, unit: &str) -> ProgressBar {
+pub(crate) fn bar(shown: bool, len: usize, label: &str, unit: &str) -> ProgressBar {
     if !shown {
         return ProgressBar::hidden();
     }

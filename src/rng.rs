@@ -21,7 +21,7 @@ fn fnv1a(parts: &[&[u8]]) -> u64 {
 
 /// A uniform draw from the inclusive range `[lo, hi]` of a config; `lo` when the range is
 /// empty (a config turns a randomization off with `[v, v]`).
-pub fn in_range(rng: &mut impl rand::Rng, [lo, hi]: [f64; 2]) -> f64 {
+pub(crate) fn in_range(rng: &mut impl rand::Rng, [lo, hi]: [f64; 2]) -> f64 {
     if hi > lo {
         rng.random_range(lo..=hi)
     } else {
@@ -30,7 +30,7 @@ pub fn in_range(rng: &mut impl rand::Rng, [lo, hi]: [f64; 2]) -> f64 {
 }
 
 /// The stream for one purpose. `frame` is `None` for per-sequence choices.
-pub fn stream(seed: u64, scene: &str, sequence: usize, frame: Option<usize>, purpose: &str) -> ChaCha12Rng {
+pub(crate) fn stream(seed: u64, scene: &str, sequence: usize, frame: Option<usize>, purpose: &str) -> ChaCha12Rng {
     let mut key = [0u8; 32];
     key[..8].copy_from_slice(&seed.to_le_bytes());
     key[8..16].copy_from_slice(b"arsynth1");

@@ -58,7 +58,7 @@ impl std::str::FromStr for Shard {
 
 /// This process's shard and where it came from, for the run to print.
 #[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Resolved {
+pub(crate) struct Resolved {
     pub shard: Shard,
     pub source: String,
 }
@@ -66,13 +66,13 @@ pub struct Resolved {
 /// The environment variable that gives the shard count where the engine does not (a Kubernetes
 /// Indexed Job sets only `JOB_COMPLETION_INDEX`; a resubmitted Slurm task is an array of one);
 /// `--shards N` wins over it.
-pub const SHARDS_VARIABLE: &str = "ARSYNTH_SHARDS";
+pub(crate) const SHARDS_VARIABLE: &str = "ARSYNTH_SHARDS";
 
 /// The shard from `--shard` (`flag`), else from the environment (`env` looks a variable up),
 /// else the whole dataset. The count given by `--shards` (`shards`), else by `ARSYNTH_SHARDS`,
 /// wins over the engine's own: Kubernetes gives none, and a resubmitted Slurm task is an
 /// array of one.
-pub fn resolve(flag: Option<Shard>, shards: Option<usize>, env: impl Fn(&str) -> Option<String>) -> Result<Resolved> {
+pub(crate) fn resolve(flag: Option<Shard>, shards: Option<usize>, env: impl Fn(&str) -> Option<String>) -> Result<Resolved> {
     if let Some(shard) = flag {
         return Ok(Resolved { shard, source: "--shard".into() });
     }

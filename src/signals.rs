@@ -9,12 +9,12 @@ use std::sync::Arc;
 
 /// The signal that asked the run to stop (0: none yet).
 #[derive(Clone, Debug, Default)]
-pub struct StopFlag(Arc<AtomicUsize>);
+pub(crate) struct StopFlag(Arc<AtomicUsize>);
 
 impl StopFlag {
     /// A flag set by SIGTERM and SIGINT from now on; a second SIGINT ends the process at
     /// once (exit status 130).
-    pub fn on_signals() -> std::io::Result<StopFlag> {
+    pub(crate) fn on_signals() -> std::io::Result<StopFlag> {
         use signal_hook::consts::{SIGINT, SIGTERM};
         let flag = StopFlag::default();
         let stopping = Arc::new(AtomicBool::new(false));
@@ -28,16 +28,11 @@ impl StopFlag {
     }
 
     /// The signal received, if any.
-    pub fn signal(&self) -> Option<i32> {
+    pub(crate) fn signal(&self) -> Option<i32> {
         match self.0.load(Ordering::SeqCst) {
             0 => None,
             s => Some(s as i32),
         }
-    }
-
-    /// Sets the flag as if `signal` had arrived (tests, and callers that stop on their own).
-    pub fn raise(&self, signal: i32) {
-        self.0.store(signal as usize, Ordering::SeqCst);
     }
 }
 

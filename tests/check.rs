@@ -216,29 +216,6 @@ fn bad_datasets_and_models_fail_clearly() {
 
 /// The reference model's official test vectors: tract with the float16 weights folded
 /// must reproduce the TFLite runtime within 0.01 px and 0.001 score.
-#[test]
-#[ignore = "needs ../shared"]
-fn reference_model_reproduces_the_official_test_vectors() {
-    let shared = shared();
-    let model_path = shared.join("models/object_detection_3d_sneakers.tflite");
-    let model = arsynth::check::model::TwoStageModel::from_tflite(std::fs::read(&model_path).unwrap()).unwrap();
-    let dir = shared.join("models/sneakers-reference");
-    let expected: Value = serde_json::from_slice(&std::fs::read(dir.join("expected.json")).unwrap()).unwrap();
-    let cases = expected["cases"].as_array().unwrap();
-    assert_eq!(cases.len(), 5);
-    for case in cases {
-        let img = image::open(dir.join(case["input_png"].as_str().unwrap())).unwrap().to_rgb8();
-        let input: Vec<f32> = img.pixels().flat_map(|p| p.0.map(|v| v as f32 / 255.0)).collect();
-        let p = model.infer(&input).unwrap();
-        let want: Vec<f64> = case["keypoints_224px"].as_array().unwrap().iter().map(f).collect();
-        for (i, kp) in p.keypoints.iter().enumerate() {
-            let d = (kp.x - want[2 * i]).abs().max((kp.y - want[2 * i + 1]).abs());
-            assert!(d < 0.01, "{} keypoint {i}: off by {d} px", case["input_png"]);
-        }
-        let ds = (p.score - f(&case["score"])).abs();
-        assert!(ds < 0.001, "{} score off by {ds}", case["input_png"]);
-    }
-}
 
 #[test]
 #[ignore = "needs ../shared"]

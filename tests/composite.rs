@@ -80,7 +80,7 @@ fn masks_and_occlusion_match_an_independent_recomputation() {
         let labels = json(&out.join(format!("{i:06}.labels.json")));
         let (w, h) = (f(&labels["image"]["width"]) as usize, f(&labels["image"]["height"]) as usize);
         assert_eq!((w, h), (640, 480));
-        let (mw, mh, mask) = arsynth::io::codec::read_mask(&out.join(format!("{i:06}.mask.png"))).unwrap();
+        let (mw, mh, mask) = arsynth::dataset::read_mask(&out.join(format!("{i:06}.mask.png"))).unwrap();
         assert_eq!((mw as usize, mh as usize), (w, h));
         // Every paste in its recorded order; later ones cover earlier ones, distractors are 0.
         let mut layers: Vec<(u64, Option<u64>, Value, std::path::PathBuf)> = vec![];
@@ -197,7 +197,7 @@ print("ok", len(coco.getAnnIds()))
     for ann in coco["annotations"].as_array().unwrap() {
         let file = &images[&ann["image_id"].as_u64().unwrap()];
         let stem = &file[..6];
-        let (_, _, mask) = arsynth::io::codec::read_mask(&out.join(format!("{stem}.mask.png"))).unwrap();
+        let (_, _, mask) = arsynth::dataset::read_mask(&out.join(format!("{stem}.mask.png"))).unwrap();
         let labels = json(&out.join(format!("{stem}.labels.json")));
         // Annotations of an image are its objects in id order.
         let ids: Vec<u64> = labels["objects"].as_array().unwrap().iter().map(|o| o["id"].as_u64().unwrap()).collect();

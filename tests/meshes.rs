@@ -3,10 +3,14 @@
 //! folder, catalogs by glob, resting poses through `generate` and `check`, and bad input.
 
 mod common;
-use arsynth::assets::shoe_kinds::{obj_text, ShoeKind};
+// The procedural shoe kinds the crate's own frame tests use, compiled here too.
+#[allow(dead_code)]
+#[path = "../src/assets/shoe_kinds.rs"]
+mod shoe_kinds;
 use common::*;
 use glam::DVec3;
 use serde_json::Value;
+use shoe_kinds::{obj_text, ShoeKind};
 use std::path::Path;
 
 /// Stores a kind the way GSO scans are: z up, toe toward −y.

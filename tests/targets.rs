@@ -4,8 +4,8 @@
 
 mod common;
 use arsynth::conventions::{mat3_from_rows, Intrinsics, OrientedBox};
+use arsynth::dataset::{self as mobilepose, DecoderConfig};
 use arsynth::geometry::{epnp, iou};
-use arsynth::products::mobilepose::{self, DecoderConfig};
 use common::*;
 use glam::DVec3;
 use serde_json::Value;
@@ -65,6 +65,9 @@ fn targets_match_the_labels_and_decode_back_to_the_labelled_boxes() {
     let out = dataset(dir.path());
     let mut decoded_objects = 0;
     let mut displacement_cells = 0;
+    let manifest = json(&out.join("manifest.json"));
+    let targets = &manifest["config"]["output"]["mobilepose"];
+    let (sigma_scale, sigma_min) = (f(&targets["sigma_scale"]), f(&targets["sigma_min"]));
     for fr in frames(&out) {
         let stem = fr.labels["image"]["file"].as_str().unwrap().trim_end_matches(".rgb.jpg").to_string();
         let (hs, heat) = npy(&fr.dir.join(format!("{stem}.heatmap.npy")));
@@ -91,7 +94,7 @@ fn targets_match_the_labels_and_decode_back_to_the_labelled_boxes() {
                 continue;
             }
             let cell = row as usize * 40 + col as usize;
-            let expected = (-((col - gx).powi(2) + (row - gy).powi(2)) / (2.0 * sigma(o).powi(2))).exp();
+            let expected = (-((col - gx).powi(2) + (row - gy).powi(2)) / (2.0 * sigma(o, sigma_scale, sigma_min).powi(2))).exp();
             if (heat[cell] as f64 - expected).abs() < 1e-5 {
                 displacement_cells += 1;
                 for kpi in 1..9 {
@@ -125,12 +128,11 @@ fn targets_match_the_labels_and_decode_back_to_the_labelled_boxes() {
     eprintln!("{decoded_objects} objects decoded, displacements checked at {displacement_cells} peak cells");
 }
 
-/// σ of an object's Gaussian with the default target settings, in cells.
-fn sigma(o: &Value) -> f64 {
+/// σ of an object's Gaussian with the dataset's target settings, in cells.
+fn sigma(o: &Value, sigma_scale: f64, sigma_min: f64) -> f64 {
     let b = &o["bbox_projected"];
     let long = ((f(&b[2]) - f(&b[0])) / 16.0).max((f(&b[3]) - f(&b[1])) / 16.0);
-    let cfg = arsynth::config::MobilePoseTargetConfig::default();
-    (cfg.sigma_scale * long).max(cfg.sigma_min)
+    (sigma_scale * long).max(sigma_min)
 }
 
 /// An ONNX model that ignores its image and returns fixed heatmap and displacements.

@@ -43,7 +43,7 @@ impl DetailLevel {
 /// The mesh's coarser levels, finest first, each with fewer triangles than the one before
 /// (empty for a mesh too small to gain from one). Deterministic: the same mesh gives the
 /// same levels, whatever the number of threads.
-pub fn detail_levels(mesh: &MeshAsset) -> Vec<DetailLevel> {
+pub(crate) fn detail_levels(mesh: &MeshAsset) -> Vec<DetailLevel> {
     let mut positions: Vec<[f32; 3]> = Vec::new();
     let mut indices: Vec<u32> = Vec::new();
     let mut starts = Vec::with_capacity(mesh.primitives.len() + 1);

@@ -201,4 +201,54 @@ mod tests {
         assert_eq!(super::percent_decode("plain.jpg"), "plain.jpg");
         assert_eq!(super::percent_decode("bad%zz"), "bad%zz");
     }
+
+    /// Packs a .gltf with one external buffer into a .glb (the buffer becomes the BIN chunk).
+    fn pack_glb(gltf: &std::path::Path, glb: &std::path::Path) {
+        let mut json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(gltf).unwrap()).unwrap();
+        let uri = json["buffers"][0]["uri"].as_str().unwrap().to_string();
+        let mut bin = std::fs::read(gltf.with_file_name(uri)).unwrap();
+        json["buffers"][0].as_object_mut().unwrap().remove("uri");
+        let mut text = serde_json::to_vec(&json).unwrap();
+        while !text.len().is_multiple_of(4) {
+            text.push(b' ');
+        }
+        while !bin.len().is_multiple_of(4) {
+            bin.push(0);
+        }
+        let total = 12 + 8 + text.len() + 8 + bin.len();
+        let mut out = Vec::with_capacity(total);
+        out.extend_from_slice(b"glTF");
+        out.extend_from_slice(&2u32.to_le_bytes());
+        out.extend_from_slice(&(total as u32).to_le_bytes());
+        out.extend_from_slice(&(text.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"JSON");
+        out.extend_from_slice(&text);
+        out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"BIN\0");
+        out.extend_from_slice(&bin);
+        std::fs::write(glb, out).unwrap();
+    }
+
+    #[test]
+    #[ignore = "needs ../shared"]
+    fn glb_loads_like_its_gltf() {
+        let shared = crate::testing::shared();
+        let src = shared.join("assets/meshes/materials-variants-shoe");
+        let dir = tempfile::tempdir().unwrap();
+        for e in std::fs::read_dir(&src).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "jpg") {
+                std::fs::copy(&p, dir.path().join(p.file_name().unwrap())).unwrap();
+            }
+        }
+        let glb = dir.path().join("shoe.glb");
+        pack_glb(&src.join("MaterialsVariantsShoe.gltf"), &glb);
+        let a = crate::assets::load_mesh(&src.join("MaterialsVariantsShoe.gltf"), &Default::default()).unwrap();
+        let b = crate::assets::load_mesh(&glb, &Default::default()).unwrap();
+        assert_eq!(a.triangle_count(), b.triangle_count());
+        assert_eq!(a.variants, b.variants);
+        assert_eq!(a.textures.len(), b.textures.len());
+        assert!(b.warnings.is_empty(), "{:?}", b.warnings);
+        assert!((a.box_size - b.box_size).length() < 1e-9);
+    }
 }

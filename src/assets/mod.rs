@@ -2,16 +2,17 @@
 //! (+y up out of the sole, +z toward the toe, metres, box centred on the origin).
 
 mod canonical;
-pub mod detail;
+pub(crate) mod detail;
 mod gltf_loader;
 mod obj_loader;
-pub mod procedural_shoe;
-pub mod resting;
-pub mod shoe_kinds;
+pub(crate) mod procedural_shoe;
+pub(crate) mod resting;
+#[cfg(test)]
+pub(crate) mod shoe_kinds;
 
 use crate::config::MeshOverrides;
 use crate::conventions::Axis;
-pub use canonical::{category_length_prior, find_sidecar, is_gso_model, sidecar_path, CanonicalFrame};
+pub(crate) use canonical::{category_length_prior, find_sidecar, CanonicalFrame};
 
 use anyhow::{bail, Context, Result};
 use glam::{DVec3, Vec3};
@@ -167,7 +168,7 @@ impl Primitive {
 
 /// The one rule for which material a primitive draws with under a KHR_materials_variants
 /// variant, shared by the renderer's draw ranges and the upload that decodes only what is drawn.
-pub fn material_for(material: usize, variant_materials: &[Option<usize>], variant: Option<usize>) -> usize {
+pub(crate) fn material_for(material: usize, variant_materials: &[Option<usize>], variant: Option<usize>) -> usize {
     variant.and_then(|v| variant_materials.get(v).copied().flatten()).unwrap_or(material)
 }
 
@@ -287,13 +288,13 @@ pub(crate) struct RawMesh {
 
 /// Loads a glTF (.gltf/.glb) or OBJ mesh and moves it into the canonical frame, with its
 /// resting poses. `overrides` (from the config) win over a sidecar, which wins over the guess.
-pub fn load_mesh(path: &Path, overrides: &MeshOverrides) -> Result<MeshAsset> {
+pub(crate) fn load_mesh(path: &Path, overrides: &MeshOverrides) -> Result<MeshAsset> {
     load_mesh_with(path, overrides, true)
 }
 
 /// `load_mesh`, finding the resting poses only when `find_resting` (a convex hull per mesh:
 /// a job that places everything upright leaves it out, so a large catalog loads sooner).
-pub fn load_mesh_with(path: &Path, overrides: &MeshOverrides, find_resting: bool) -> Result<MeshAsset> {
+pub(crate) fn load_mesh_with(path: &Path, overrides: &MeshOverrides, find_resting: bool) -> Result<MeshAsset> {
     let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
     let raw = match ext.as_str() {
         "gltf" | "glb" => gltf_loader::load(path),
@@ -383,7 +384,7 @@ pub(crate) fn probe_texture(name: &str, bytes: &[u8], srgb: bool, source: Textur
 /// How a mesh's triangles are wound, found from its welded edges.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Winding {
+pub(crate) enum Winding {
     /// Closed, consistent, counter-clockwise seen from outside.
     Outward,
     /// Closed and consistent, but clockwise seen from outside.
@@ -395,7 +396,7 @@ pub enum Winding {
 /// Welds vertices by position and checks that every edge is shared by exactly two triangles
 /// that run it in opposite directions (a closed, consistently wound surface); the sign of
 /// the enclosed volume then says whether the winding faces out.
-pub fn analyze_winding(primitives: &[Primitive]) -> Winding {
+pub(crate) fn analyze_winding(primitives: &[Primitive]) -> Winding {
     use std::collections::HashMap;
     let mut lo = Vec3::splat(f32::INFINITY);
     let mut hi = Vec3::splat(f32::NEG_INFINITY);

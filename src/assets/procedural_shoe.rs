@@ -7,7 +7,7 @@ use std::f64::consts::PI;
 use std::fmt::Write as _;
 use std::path::Path;
 
-pub const LENGTH: f64 = 0.27;
+pub(crate) const LENGTH: f64 = 0.27;
 const SOLE_TOP: f64 = 0.024;
 const TEXTURE_SIZE: u32 = 512;
 
@@ -49,7 +49,7 @@ impl ObjBuilder {
 }
 
 /// Builds the mesh; returns OBJ text (positions in the canonical frame, metres).
-pub fn build_obj(along: usize, around: usize) -> (String, usize) {
+pub(crate) fn build_obj(along: usize, around: usize) -> (String, usize) {
     let mut b = ObjBuilder { v: vec![], vt: vec![], faces: vec![] };
     // Upper: a closed loft over the footprint. θ runs from the left bottom edge over the
     // top to the right (`around` steps), then back under a flat floor hidden in the sole.
@@ -129,7 +129,7 @@ pub fn build_obj(along: usize, around: usize) -> (String, usize) {
 }
 
 /// Canvas upper with a side stripe and toe cap, a dark collar, a white rubber sole with tread.
-pub fn build_texture() -> image::RgbImage {
+pub(crate) fn build_texture() -> image::RgbImage {
     let n = TEXTURE_SIZE;
     image::RgbImage::from_fn(n, n, |x, y| {
         let u = (x as f64 + 0.5) / n as f64;
@@ -167,7 +167,7 @@ pub fn build_texture() -> image::RgbImage {
 }
 
 /// Writes `shoe.obj`, `shoe.mtl`, `texture.png` and the sidecar into `dir`.
-pub fn write(dir: &Path) -> Result<usize> {
+pub(crate) fn write(dir: &Path) -> Result<usize> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let (obj, triangles) = build_obj(140, 64);
     let write = |name: &str, data: &[u8]| {

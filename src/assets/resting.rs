@@ -33,7 +33,7 @@ impl RestingPose {
 }
 
 /// The stable poses of the solid with these vertices and centre of mass, most likely first.
-pub fn resting_poses(positions: impl Iterator<Item = Vec3>, centre_of_mass: DVec3) -> Result<Vec<RestingPose>> {
+pub(crate) fn resting_poses(positions: impl Iterator<Item = Vec3>, centre_of_mass: DVec3) -> Result<Vec<RestingPose>> {
     let points: Vec<glam_hull::Vec3A> = positions.map(|p| glam_hull::Vec3A::from_array(p.to_array())).collect();
     let hull = quickhull::ConvexTriangleMesh::try_from_points(&points, None).map_err(|e| anyhow::anyhow!("convex hull: {e:?}"))?;
     let vertices: Vec<DVec3> = hull.vertices().iter().map(|v| DVec3::new(v.x as f64, v.y as f64, v.z as f64)).collect();

@@ -8,7 +8,7 @@ use glam::DVec3;
 
 /// The kinds, each with the trait that makes it hard.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ShoeKind {
+pub(crate) enum ShoeKind {
     /// Collar taller than the toe box: the easy case.
     Sneaker,
     /// A shaft of flat sides taller than the foot is long, over the heel (the sides outweigh
@@ -25,7 +25,7 @@ pub enum ShoeKind {
 }
 
 impl ShoeKind {
-    pub const ALL: [ShoeKind; 6] =
+    pub(crate) const ALL: [ShoeKind; 6] =
         [ShoeKind::Sneaker, ShoeKind::TallBoot, ShoeKind::AnkleBoot, ShoeKind::HighHeel, ShoeKind::Flat, ShoeKind::Sandal];
 }
 
@@ -112,7 +112,7 @@ impl Solid {
 }
 
 /// The kind's surface in the canonical frame: positions and counter-clockwise triangles.
-pub fn shape(kind: ShoeKind) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+pub(crate) fn shape(kind: ShoeKind) -> (Vec<DVec3>, Vec<[u32; 3]>) {
     let mut solid = Solid::default();
     let full = |t: f64| half_width(t);
     let inset = |t: f64| half_width(t) * 0.92;
@@ -156,7 +156,7 @@ pub fn shape(kind: ShoeKind) -> (Vec<DVec3>, Vec<[u32; 3]>) {
 }
 
 /// The kind as an OBJ file, its positions mapped by `rotate` (e.g. into a z-up source frame).
-pub fn obj_text(kind: ShoeKind, rotate: impl Fn(DVec3) -> DVec3) -> String {
+pub(crate) fn obj_text(kind: ShoeKind, rotate: impl Fn(DVec3) -> DVec3) -> String {
     let (positions, triangles) = shape(kind);
     let mut text = format!("# arsynth procedural {kind:?}\n");
     for p in positions {

@@ -13,18 +13,18 @@ use std::path::{Path, PathBuf};
 
 /// Tolerances. Labels are f64 JSON, so pose arithmetic agrees to far below these; NOCS is
 /// stored as half floats (about 0.1 mm on a shoe) and rasterized at pixel centres.
-pub const KEYPOINT_3D_TOL: f64 = 1e-6;
-pub const KEYPOINT_2D_TOL: f64 = 1e-3;
-pub const HULL_TOL_PX: f64 = 0.01;
-pub const NOCS_REPROJECTION_PX: f64 = 1.0;
-pub const DEPTH_TOL_M: f64 = 1e-3;
+pub(crate) const KEYPOINT_3D_TOL: f64 = 1e-6;
+pub(crate) const KEYPOINT_2D_TOL: f64 = 1e-3;
+pub(crate) const HULL_TOL_PX: f64 = 0.01;
+pub(crate) const NOCS_REPROJECTION_PX: f64 = 1.0;
+pub(crate) const DEPTH_TOL_M: f64 = 1e-3;
 /// Fraction of an object's mask pixels that must pass the NOCS and depth checks.
-pub const NOCS_PASS_FRACTION: f64 = 0.99;
-pub const EPNP_MIN_IOU: f64 = 0.99;
+pub(crate) const NOCS_PASS_FRACTION: f64 = 0.99;
+pub(crate) const EPNP_MIN_IOU: f64 = 0.99;
 
 /// The files of one frame, found from the labels file they belong to.
 #[derive(Clone, Debug)]
-pub struct FramePaths {
+pub(crate) struct FramePaths {
     pub labels: PathBuf,
     pub dir: PathBuf,
     /// The frame's file names (the RGB's is the one its labels name).
@@ -32,7 +32,7 @@ pub struct FramePaths {
 }
 
 impl FramePaths {
-    pub fn from_labels(labels: PathBuf) -> Option<Self> {
+    pub(crate) fn from_labels(labels: PathBuf) -> Option<Self> {
         let names = layout::FrameFiles::of_labels(labels.file_name()?.to_str()?)?;
         Some(Self { dir: labels.parent()?.to_path_buf(), labels, names })
     }
@@ -40,7 +40,7 @@ impl FramePaths {
 
 /// Per-object results of the geometric checks.
 #[derive(Clone, Debug, Serialize)]
-pub struct ObjectCheck {
+pub(crate) struct ObjectCheck {
     pub id: u16,
     pub pixels: u32,
     pub visibility: f64,
@@ -55,13 +55,13 @@ pub struct ObjectCheck {
     pub epnp_iou: Option<f64>,
 }
 
-pub struct FrameCheck {
+pub(crate) struct FrameCheck {
     pub labels: Option<FrameLabels>,
     pub objects: Vec<ObjectCheck>,
     pub flags: Vec<Flag>,
 }
 
-pub fn camera_box(o: &ObjectLabel) -> OrientedBox {
+pub(crate) fn camera_box(o: &ObjectLabel) -> OrientedBox {
     OrientedBox { rotation: mat3_from_rows(&o.rotation), translation: DVec3::from_array(o.translation), scale: DVec3::from_array(o.scale) }
 }
 
@@ -144,7 +144,7 @@ struct FrameFacts<'a> {
 }
 
 /// Reads and checks one frame.
-pub fn check_frame(files: &FramePaths) -> FrameCheck {
+pub(crate) fn check_frame(files: &FramePaths) -> FrameCheck {
     let mut flags = Flags { frame: files.labels.display().to_string(), list: Vec::new() };
     if !files.labels.exists() {
         flags.add(None, Reason::MissingFile, format!("{} is missing (the dataset lists the frame)", files.labels.display()));
@@ -402,7 +402,7 @@ fn check_mask(
 /// The frames of the Synthetic-3D dataset in `dataset`, in order: those its manifest lists,
 /// or, for a dataset still being made (no manifest yet), those its journals record. Anything
 /// else is an error saying what was found: `check` never walks an arbitrary folder.
-pub fn dataset_frames(dataset: &Path) -> anyhow::Result<Vec<FramePaths>> {
+pub(crate) fn dataset_frames(dataset: &Path) -> anyhow::Result<Vec<FramePaths>> {
     use anyhow::{bail, Context};
     if !dataset.is_dir() {
         bail!("dataset {} is not a directory", dataset.display());

@@ -2,10 +2,10 @@
 //! trip) and, with `--model`, agreement with a reference model. Writes `report.json`
 //! and `report.html`; any self-consistency violation makes the run fail.
 
-pub mod consistency;
-pub mod model;
-pub mod reference;
-pub mod report;
+pub(crate) mod consistency;
+pub(crate) mod model;
+pub(crate) mod reference;
+pub(crate) mod report;
 
 use crate::geometry::metrics::{self, ApSummary, ScoredMatch};
 use crate::products::labels::FrameLabels;
@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 /// Why an item was flagged. The codes are stable: scripts may match on them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "snake_case")]
-pub enum Reason {
+pub(crate) enum Reason {
     MissingFile,
     BadFile,
     SizeMismatch,
@@ -41,27 +41,27 @@ pub enum Reason {
 }
 
 impl Reason {
-    pub fn code(self) -> String {
+    pub(crate) fn code(self) -> String {
         serde_json::to_value(self).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default()
     }
 }
 
 #[derive(Clone, Debug, Serialize)]
-pub struct Flag {
+pub(crate) struct Flag {
     pub frame: String,
     pub object: Option<u16>,
     pub reason: Reason,
     pub detail: String,
 }
 
-pub struct CheckOptions {
+pub(crate) struct CheckOptions {
     pub model: Option<PathBuf>,
     pub report_dir: PathBuf,
     pub reference: reference::Options,
 }
 
 #[derive(Clone, Debug, Serialize)]
-pub struct ObjectReport {
+pub(crate) struct ObjectReport {
     pub frame: String,
     pub id: u16,
     pub mesh: String,
@@ -70,7 +70,7 @@ pub struct ObjectReport {
 }
 
 #[derive(Clone, Debug, Serialize)]
-pub struct ModelSummary {
+pub(crate) struct ModelSummary {
     pub model: String,
     pub kind: String,
     pub evaluated: usize,
@@ -86,7 +86,7 @@ pub struct ModelSummary {
 }
 
 #[derive(Clone, Debug, Serialize)]
-pub struct Summary {
+pub(crate) struct Summary {
     pub dataset: String,
     pub frames: usize,
     pub objects: usize,
@@ -100,7 +100,7 @@ pub struct Summary {
 }
 
 #[derive(Clone, Debug, Serialize)]
-pub struct Report {
+pub(crate) struct Report {
     pub summary: Summary,
     pub flags: Vec<Flag>,
     pub objects: Vec<ObjectReport>,
@@ -109,7 +109,7 @@ pub struct Report {
 /// Frames checked at once: bounds memory (decoded masks, NOCS, depth) on long datasets.
 const CHUNK: usize = 64;
 
-pub fn run(dataset: &Path, opts: &CheckOptions, progress: bool) -> Result<Report> {
+pub(crate) fn run(dataset: &Path, opts: &CheckOptions, progress: bool) -> Result<Report> {
     if !dataset.is_dir() {
         bail!("dataset {} is not a directory", dataset.display());
     }

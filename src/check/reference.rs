@@ -15,7 +15,7 @@ use serde::Serialize;
 
 /// What the model says about one labelled object.
 #[derive(Clone, Debug, Serialize)]
-pub struct Prediction {
+pub(crate) struct Prediction {
     pub score: f64,
     /// Predicted keypoints in image pixels.
     pub keypoints_2d: Vec<[f64; 2]>,
@@ -33,7 +33,7 @@ pub struct Prediction {
     pub crop: Option<[f64; 3]>,
 }
 
-pub struct Options {
+pub(crate) struct Options {
     /// Objects with fewer visible pixels are not evaluated.
     pub min_pixels: u32,
     pub decoder: DecoderConfig,
@@ -70,7 +70,7 @@ fn evaluate(keypoints: [DVec2; 9], score: f64, o: &ObjectLabel, labels: &FrameLa
 /// Predictions for every evaluated object of a frame, in label order (`None`: not
 /// evaluated or, for a one-stage model, not detected), plus unmatched detections'
 /// scores (false positives for AP).
-pub fn predict_frame(
+pub(crate) fn predict_frame(
     model: &ReferenceModel,
     labels: &FrameLabels,
     rgb: &RgbImage,

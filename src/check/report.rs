@@ -20,8 +20,8 @@ const LABEL_COLOUR: [u8; 3] = [40, 220, 60];
 const PREDICTION_COLOUR: [u8; 3] = [240, 40, 200];
 
 /// The report's files in its folder.
-pub const JSON_FILE: &str = "report.json";
-pub const HTML_FILE: &str = "report.html";
+pub(crate) const JSON_FILE: &str = "report.json";
+pub(crate) const HTML_FILE: &str = "report.html";
 
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
@@ -122,7 +122,7 @@ fn fmt_opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("—".into(), |v| format!("{v:.digits$}"))
 }
 
-pub fn write(report: &Report, dataset: &Path, dir: &Path) -> Result<()> {
+pub(crate) fn write(report: &Report, dataset: &Path, dir: &Path) -> Result<()> {
     let json = serde_json::to_vec_pretty(report).context("serializing the report")?;
     write_atomic(&dir.join(JSON_FILE), &json)?;
     let s = &report.summary;

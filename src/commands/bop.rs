@@ -27,10 +27,10 @@ pub fn export_command(opts: &ExportBopOptions) -> Result<String> {
     let adapter = s.adapter.as_ref().map(|a| format!("; silhouettes drawn by {} ({})", a.name, a.backend)).unwrap_or_default();
     Ok(format!(
         "exported {} ({} object instances, {}) as {} into {}{adapter}",
-        super::shard_run::plural(s.images, "image"),
+        crate::words::plural(s.images, "image"),
         s.instances,
-        super::shard_run::plural(s.models.len(), "model"),
-        super::shard_run::plural(s.scenes, "BOP scene"),
+        crate::words::plural(s.models.len(), "model"),
+        crate::words::plural(s.scenes, "BOP scene"),
         opts.dataset.join(BOP_DIR).display()
     ))
 }

@@ -2,13 +2,14 @@
 //! (rejected ones on stderr), this shard's units through the shard-run lifecycle, and for a
 //! one-process run the merge (`coco.json`, `rejected.json`, the manifest).
 
-use super::shard_run::{self, plural, BatchArgs, DatasetRun};
+use super::shard_run::{self, BatchArgs, DatasetRun};
 use crate::composite::config::{Blend, CompositeConfig};
 use crate::composite::{self, CompositeJob, JOB, MERGED};
 use crate::io::fs::ensure_writable_dir;
 use crate::io::journal::Header;
 use crate::io::layout::REJECTED_FILE;
 use crate::signals::StopFlag;
+use crate::words::{plural, were};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 
@@ -110,8 +111,7 @@ pub fn command(c: &CompositeOptions) -> Result<String> {
         s.rejected + job.cutouts.len() + job.distractors.len() + job.backgrounds.len()
     );
     if work.skipped > 0 {
-        let were = if work.skipped == 1 { "was" } else { "were" };
-        text += &format!("; {} {were} already finished and checked, so skipped", plural(work.skipped, "unit"));
+        text += &format!("; {} {} already finished and checked, so skipped", plural(work.skipped, "unit"), were(work.skipped));
     }
     let last = shard_run::finish(shard, &c.out, || composite::merge(&c.out, false))?;
     Ok(format!("{text}\n{last}"))

@@ -4,16 +4,11 @@
 //! for), for Synthetic-2D `coco.json`, `rejected.json` and the manifest. Running it twice
 //! changes nothing.
 
-use super::generate::JOB as GENERATE;
+use super::generate::{self, JOB as GENERATE};
 use crate::composite::{self, JOB as COMPOSITE};
-use crate::config::Config;
-use crate::io::fs::write_atomic;
-use crate::io::layout::{DATASET_FORMAT_VERSION, MANIFEST_FILE};
 use crate::io::ledger::Ledger;
-use crate::output::manifest::{Manifest, RunInputs, SequenceUnit};
-use crate::output::{bop, objectron, webdataset};
-use anyhow::{bail, Context, Result};
-use std::path::{Path, PathBuf};
+use anyhow::{bail, Result};
+use std::path::PathBuf;
 
 /// `arsynth merge`: the command line's choices.
 #[derive(Clone, Debug, clap::Args)]
@@ -45,53 +40,8 @@ pub fn command(opts: &MergeOptions) -> Result<String> {
             "{} has no journal: it is not a dataset made by arsynth generate or composite (or none of its shards has finished a unit yet)",
             opts.dataset.display()
         ),
-        Some(k) if k == GENERATE.name => merge_generate(&opts.dataset, opts.verify_hashes, !opts.quiet),
+        Some(k) if k == GENERATE.name => generate::merge(&opts.dataset, opts.verify_hashes, !opts.quiet),
         Some(k) if k == COMPOSITE.name => composite::merge(&opts.dataset, opts.verify_hashes),
         Some(other) => bail!("{}: journals of an unknown kind {other:?}", opts.dataset.display()),
     }
-}
-
-/// Merges a Synthetic-3D dataset: the manifest from the journals, the exports.
-pub fn merge_generate(dataset: &Path, hashes: bool, progress: bool) -> Result<String> {
-    let all = Ledger::read_of(dataset, &GENERATE)?.assemble(dataset, &GENERATE, hashes)?;
-    let config: Config = serde_json::from_value(all.header.config.clone()).context("reading the config a journal recorded")?;
-    let shards: Vec<RunInputs> = all
-        .headers
-        .iter()
-        .map(|h| serde_json::from_value(h.inputs.clone()))
-        .collect::<std::result::Result<_, _>>()
-        .context("reading the inputs a journal recorded")?;
-    let units: Vec<SequenceUnit> = all
-        .units
-        .iter()
-        .map(|u| serde_json::from_value(u.data.clone()).with_context(|| format!("reading unit {} of a journal", u.unit)))
-        .collect::<Result<_>>()?;
-    let mut manifest = Manifest::assemble(config, &shards, &units);
-    debug_assert_eq!(manifest.format_version, DATASET_FORMAT_VERSION);
-    let export = manifest.config.output.objectron.clone();
-    if export.export {
-        let categories = manifest.meshes.iter().map(|m| (m.id.clone(), m.category.clone())).collect();
-        let s = objectron::export(dataset, &manifest.sequences, &categories, &export, progress)
-            .with_context(|| format!("Objectron export into {}; {MANIFEST_FILE} was not written", dataset.display()))?;
-        manifest.objectron = Some(s);
-    }
-    if let Some(settings) = manifest.config.output.webdataset.clone() {
-        let s = webdataset::export(dataset, &manifest.sequences, &settings, progress)
-            .with_context(|| format!("WebDataset export into {}; {MANIFEST_FILE} was not written", dataset.display()))?;
-        manifest.webdataset = Some(s);
-    }
-    if manifest.config.output.bop {
-        let s = bop::export(dataset, &manifest, progress)
-            .with_context(|| format!("BOP export into {}; {MANIFEST_FILE} was not written", dataset.display()))?;
-        manifest.bop = Some(s);
-    }
-    let json = serde_json::to_vec_pretty(&manifest).context("serializing the manifest")?;
-    write_atomic(&dataset.join(MANIFEST_FILE), &json)?;
-    let journals = super::shard_run::plural(all.headers.len(), "journal");
-    Ok(format!(
-        "merged {} ({}) from {journals} into {}",
-        super::shard_run::plural(manifest.counts.sequences, "sequence"),
-        super::shard_run::plural(manifest.counts.frames, "frame"),
-        dataset.join(MANIFEST_FILE).display()
-    ))
 }

@@ -83,14 +83,14 @@ pub fn export_command(opts: &ExportObjectronOptions) -> Result<String> {
     let s = export_dataset(dataset, &settings, opts.overwrite, !opts.quiet)?;
     let sequence_records = match s.sequence_records.len() {
         0 => String::new(),
-        n => format!(", {}", super::shard_run::plural(n, "SequenceExample shard")),
+        n => format!(", {}", crate::words::plural(n, "SequenceExample shard")),
     };
     Ok(format!(
         "exported {} of {}: {}, {}{sequence_records} in {}",
-        super::shard_run::plural(s.frames, "frame"),
-        super::shard_run::plural(s.sequences, "sequence"),
-        super::shard_run::plural(s.annotations.len(), "annotation file"),
-        super::shard_run::plural(s.tfrecords.len(), "TFRecord shard"),
+        crate::words::plural(s.frames, "frame"),
+        crate::words::plural(s.sequences, "sequence"),
+        crate::words::plural(s.annotations.len(), "annotation file"),
+        crate::words::plural(s.tfrecords.len(), "TFRecord shard"),
         dataset.join(OBJECTRON_DIR).display()
     ))
 }

@@ -99,8 +99,3 @@ pub fn finish(shard: Shard, out: &Path, merge: impl FnOnce() -> Result<String>) 
         Ok(format!("shard {shard} done; run `arsynth merge {}` once every shard has finished", out.display()))
     }
 }
-
-/// "N thing" or "N things".
-pub fn plural(n: usize, thing: &str) -> String {
-    format!("{n} {thing}{}", if n == 1 { "" } else { "s" })
-}

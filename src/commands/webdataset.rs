@@ -28,8 +28,8 @@ pub fn export_command(opts: &ExportWebdatasetOptions) -> Result<String> {
     let s = export_dataset(&opts.dataset, &settings, opts.overwrite, !opts.quiet)?;
     Ok(format!(
         "exported {} in {} into {}",
-        super::shard_run::plural(s.samples, "sample"),
-        super::shard_run::plural(s.shards.len(), "tar shard"),
+        crate::words::plural(s.samples, "sample"),
+        crate::words::plural(s.shards.len(), "tar shard"),
         opts.dataset.join(WEBDATASET_DIR).display()
     ))
 }

@@ -13,14 +13,14 @@ use crate::filter::{convolve_separable, gaussian_kernel};
 use glam::DVec2;
 
 /// An 8-bit RGB image (sRGB-encoded, as the photos are); blending math is float.
-pub struct Canvas {
+pub(crate) struct Canvas {
     pub width: usize,
     pub height: usize,
     pub rgb: Vec<[u8; 3]>,
 }
 
 impl Canvas {
-    pub fn as_bytes(&self) -> &[u8] {
+    pub(crate) fn as_bytes(&self) -> &[u8] {
         bytemuck::cast_slice(&self.rgb)
     }
     fn mean_std(&self) -> ([f32; 3], [f32; 3]) {
@@ -208,7 +208,7 @@ fn poisson(canvas: &mut Canvas, l: &Layer, iterations: usize) {
 }
 
 /// Draws every paste, in order, onto the background with `mode`.
-pub fn render(background: &Canvas, pastes: &[(&Paste, &Coverage)], mode: Blend, cfg: &CompositeConfig) -> Canvas {
+pub(crate) fn render(background: &Canvas, pastes: &[(&Paste, &Coverage)], mode: Blend, cfg: &CompositeConfig) -> Canvas {
     let mut canvas = Canvas { width: background.width, height: background.height, rgb: background.rgb.clone() };
     let stats = (cfg.color_transfer > 0.0).then(|| background.mean_std());
     for (paste, cov) in pastes {

@@ -32,7 +32,7 @@ struct CacheFile<V> {
 }
 
 /// Judges files through the cache.
-pub struct Judged<V> {
+pub(super) struct Judged<V> {
     pub verdicts: Vec<(PathBuf, V)>,
     /// How many verdicts came from the cache.
     pub cached: usize,
@@ -49,7 +49,7 @@ fn cache_path(dataset: &Path, kind: &str, root: &Path) -> PathBuf {
 /// A verdict `V` is whatever the caller's judge returns (serialized into the cache as it is);
 /// only those `lasting` accepts are kept (not a read error that may pass), and only for
 /// files whose size and time could be read.
-pub fn judge_all<V: Clone + Send + Sync + Serialize + DeserializeOwned>(
+pub(super) fn judge_all<V: Clone + Send + Sync + Serialize + DeserializeOwned>(
     dataset: &Path,
     kind: &str,
     root: &Path,

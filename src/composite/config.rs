@@ -47,7 +47,7 @@ impl Blend {
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
-pub struct FilterConfig {
+pub(crate) struct FilterConfig {
     /// Cut-outs with a side below this (pixels) are rejected.
     pub min_size: u32,
     /// Share of pixels that must be object (alpha ≥ 0.5).
@@ -80,7 +80,7 @@ impl Default for FilterConfig {
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
-pub struct CompositeConfig {
+pub(crate) struct CompositeConfig {
     pub seed: u64,
     pub count: usize,
     pub width: u32,
@@ -155,14 +155,14 @@ impl Default for CompositeConfig {
 }
 
 impl CompositeConfig {
-    pub fn load(path: &Path) -> Result<Self> {
+    pub(crate) fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading config {}", path.display()))?;
         let c: Self = toml::from_str(&text).with_context(|| format!("parsing config {}", path.display()))?;
         c.validate().with_context(|| format!("config {}", path.display()))?;
         Ok(c)
     }
 
-    pub fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         let range = |name: &str, r: [f64; 2], lo: f64| -> Result<()> {
             if !(r[0].is_finite() && r[1].is_finite() && r[0] >= lo && r[0] <= r[1]) {
                 bail!("{name} = {r:?} must be an increasing range from {lo}");

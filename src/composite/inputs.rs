@@ -16,7 +16,7 @@ const CUTOUT_EXTENSIONS: [&str; 2] = ["png", "webp"];
 const BACKGROUND_EXTENSIONS: [&str; 4] = ["jpg", "jpeg", "png", "webp"];
 
 /// Files under `root` with one of `extensions` (case-insensitive), sorted.
-pub fn find_images(root: &Path, extensions: &[&str]) -> Result<Vec<PathBuf>> {
+pub(crate) fn find_images(root: &Path, extensions: &[&str]) -> Result<Vec<PathBuf>> {
     if !root.is_dir() {
         bail!("{} is not a directory", root.display());
     }
@@ -26,7 +26,7 @@ pub fn find_images(root: &Path, extensions: &[&str]) -> Result<Vec<PathBuf>> {
 }
 
 /// Decodes by the file's content: a JPEG renamed `.png` is still read (and then judged).
-pub fn decode(path: &Path) -> Result<DynamicImage> {
+pub(crate) fn decode(path: &Path) -> Result<DynamicImage> {
     let img = image::ImageReader::open(path)
         .with_context(|| format!("opening {}", path.display()))?
         .with_guessed_format()
@@ -42,7 +42,7 @@ pub fn decode(path: &Path) -> Result<DynamicImage> {
 /// Why a cut-out or background was not used. Codes are stable (they appear in `rejected.json`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-pub enum Rejection {
+pub(crate) enum Rejection {
     Unreadable,
     /// No alpha channel at all (e.g. a JPEG saved as .png).
     NoAlpha,
@@ -62,7 +62,7 @@ pub enum Rejection {
 
 /// What judging an input found (cached per file in the dataset, `cache`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub enum Verdict {
+pub(crate) enum Verdict {
     /// Usable; its size.
     Accepted {
         width: u32,
@@ -83,7 +83,7 @@ impl Verdict {
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Rejected {
+pub(crate) struct Rejected {
     /// Which input it was in (`cutouts`, `distractors`, `backgrounds`) …
     pub input: String,
     /// … and its path there (relative to that input's root, which the manifest records).
@@ -94,7 +94,7 @@ pub struct Rejected {
 
 /// A usable cut-out: where it is and its category.
 #[derive(Clone, Debug, Serialize)]
-pub struct Cutout {
+pub(crate) struct Cutout {
     pub file: PathBuf,
     pub category: String,
     pub width: u32,
@@ -102,7 +102,7 @@ pub struct Cutout {
 }
 
 /// Judges one decoded image; `Ok` with the RGBA pixels when usable.
-pub fn judge(img: DynamicImage, f: &FilterConfig) -> std::result::Result<RgbaImage, (Rejection, String)> {
+pub(crate) fn judge(img: DynamicImage, f: &FilterConfig) -> std::result::Result<RgbaImage, (Rejection, String)> {
     let (w, h) = (img.width(), img.height());
     if !img.color().has_alpha() {
         return Err((Rejection::NoAlpha, format!("{:?} has no alpha channel", img.color())));
@@ -188,7 +188,7 @@ fn largest_component(alpha: &[u8], w: usize, h: usize) -> usize {
 
 /// The category of a cut-out: its folder below the root (mapped through `categories`),
 /// `default_category` for files directly in the root.
-pub fn category(root: &Path, file: &Path, categories: &BTreeMap<String, String>, default_category: &str) -> String {
+pub(crate) fn category(root: &Path, file: &Path, categories: &BTreeMap<String, String>, default_category: &str) -> String {
     let folder =
         file.parent().and_then(|p| p.strip_prefix(root).ok()).and_then(|p| p.components().next()).and_then(|c| c.as_os_str().to_str());
     match folder {
@@ -199,7 +199,7 @@ pub fn category(root: &Path, file: &Path, categories: &BTreeMap<String, String>,
 
 /// Every cut-out under `root`, judged in parallel (in path order), through the cache in
 /// `dataset`; also how many verdicts came from the cache.
-pub fn load_cutouts(
+pub(crate) fn load_cutouts(
     dataset: &Path,
     input: &str,
     root: &Path,
@@ -245,7 +245,7 @@ pub fn load_cutouts(
 /// Every background under `root`, checked without decoding: a readable header, a non-zero
 /// size no larger than `filter.max_background_megapixels`, a complete file. Through the cache
 /// in `dataset`; the usable ones, the rejected ones, how many verdicts came from the cache.
-pub fn load_backgrounds(dataset: &Path, root: &Path, f: &FilterConfig) -> Result<(Vec<PathBuf>, Vec<Rejected>, usize)> {
+pub(crate) fn load_backgrounds(dataset: &Path, root: &Path, f: &FilterConfig) -> Result<(Vec<PathBuf>, Vec<Rejected>, usize)> {
     let files = find_images(root, &BACKGROUND_EXTENSIONS)?;
     if files.is_empty() {
         bail!("no background photos (.jpg, .png, .webp) under {}", root.display());
@@ -299,7 +299,7 @@ fn judge_background(p: &Path, max_megapixels: f64) -> Verdict {
 }
 
 /// A background decoded to RGB.
-pub fn decode_background(p: &Path) -> Result<RgbImage> {
+pub(crate) fn decode_background(p: &Path) -> Result<RgbImage> {
     Ok(decode(p).with_context(|| format!("background {}", p.display()))?.to_rgb8())
 }
 

@@ -21,16 +21,16 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 /// Decoded images shared by the workers; bounded, so memory stays flat on big inputs.
-pub struct Cache<T> {
+pub(super) struct Cache<T> {
     map: Mutex<HashMap<PathBuf, Arc<T>>>,
     capacity: usize,
 }
 
 impl<T> Cache<T> {
-    pub fn new(capacity: usize) -> Self {
+    pub(super) fn new(capacity: usize) -> Self {
         Self { map: Mutex::new(HashMap::new()), capacity }
     }
-    pub fn get(&self, path: &Path, load: impl FnOnce(&Path) -> Result<T>) -> Result<Arc<T>> {
+    pub(super) fn get(&self, path: &Path, load: impl FnOnce(&Path) -> Result<T>) -> Result<Arc<T>> {
         if let Some(v) = self.map.lock().unwrap().get(path) {
             return Ok(v.clone());
         }
@@ -45,7 +45,7 @@ impl<T> Cache<T> {
 }
 
 /// One composite made: its images, labelled objects, mask, dropped objects, files written.
-pub struct Made {
+pub(super) struct Made {
     pub images: Vec<String>,
     /// (id, COCO category id, visible bounds).
     pub objects: Vec<(u16, u32, [f64; 4])>,
@@ -101,7 +101,13 @@ struct Occlusion {
     keep: Vec<bool>,
 }
 
-pub fn make_one(job: &CompositeJob, index: usize, out: &Path, cutouts: &Cache<RgbaImage>, backgrounds: &Cache<RgbImage>) -> Result<Made> {
+pub(super) fn make_one(
+    job: &CompositeJob,
+    index: usize,
+    out: &Path,
+    cutouts: &Cache<RgbaImage>,
+    backgrounds: &Cache<RgbImage>,
+) -> Result<Made> {
     let cfg = &job.config;
     let (w, h) = (cfg.width, cfg.height);
     let drawn = draw_layout(job, index, cutouts, backgrounds)?;
@@ -276,10 +282,10 @@ fn object_records(job: &CompositeJob, drawn: &Drawn, occ: &Occlusion, w: u32) ->
 }
 
 /// One labelled object's COCO annotation: id, RLE, area, box.
-pub type Annotated = (u16, coco::Rle, u64, [f64; 4]);
+pub(super) type Annotated = (u16, coco::Rle, u64, [f64; 4]);
 
 /// Makes composite `index` and its objects' COCO annotations.
-pub fn make_annotated(
+pub(super) fn make_annotated(
     job: &CompositeJob,
     index: usize,
     out: &Path,

@@ -16,7 +16,7 @@ use std::path::Path;
 
 /// What every shard knows of the composite run's inputs, in its journal's header.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct CompositeInputs {
+pub(crate) struct CompositeInputs {
     pub cutouts_root: String,
     pub backgrounds_root: String,
     pub cutouts: usize,
@@ -36,7 +36,7 @@ pub struct CompositeInputs {
 
 /// A journal header's config: the composite config and the input roots it ran on.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct RunConfig {
+pub(crate) struct RunConfig {
     pub config: CompositeConfig,
     pub cutouts: String,
     pub backgrounds: String,
@@ -75,7 +75,7 @@ struct ManifestCounts {
 }
 
 /// Merges the Synthetic-2D dataset in `dataset`; what it wrote.
-pub fn merge(dataset: &Path, hashes: bool) -> Result<String> {
+pub(crate) fn merge(dataset: &Path, hashes: bool) -> Result<String> {
     let all = Ledger::read_of(dataset, &JOB)?.assemble(dataset, &JOB, hashes)?;
     let run: RunConfig = serde_json::from_value(all.header.config.clone()).context("reading the config a journal recorded")?;
     let inputs: CompositeInputs = serde_json::from_value(all.header.inputs.clone()).context("reading the inputs a journal recorded")?;

@@ -9,34 +9,34 @@
 //! composites come in units (`run`) that shards make and journal; `merge` then writes
 //! `coco.json`, `rejected.json` and `manifest.json` (a one-process run merges at its end).
 
-pub mod blend;
+pub(crate) mod blend;
 mod cache;
-pub mod config;
-pub mod inputs;
+pub(crate) mod config;
+pub(crate) mod inputs;
 mod make;
 mod merge;
-pub mod paste;
-pub mod run;
+pub(crate) mod paste;
+pub(crate) mod run;
 
 use crate::io::layout::{COCO_FILE, MANIFEST_FILE, REJECTED_FILE};
 use crate::io::ledger::JobKind;
 use anyhow::{bail, Context, Result};
 use config::CompositeConfig;
 use inputs::{Cutout, Rejected};
-pub use merge::merge;
+pub(crate) use merge::merge;
 use merge::{CompositeInputs, RunConfig};
 use paste::{BackgroundCrop, Paste};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
 /// How a Synthetic-2D dataset identifies itself to its journals.
-pub const JOB: JobKind = JobKind { name: "composite", config_ignored: &["out"], inputs_ignored: &[] };
+pub(crate) const JOB: JobKind = JobKind { name: "composite", config_ignored: &["out"], inputs_ignored: &[] };
 
 /// The dataset-wide files of a Synthetic-2D dataset: written by the merge only.
-pub const MERGED: [&str; 3] = [MANIFEST_FILE, COCO_FILE, REJECTED_FILE];
+pub(crate) const MERGED: [&str; 3] = [MANIFEST_FILE, COCO_FILE, REJECTED_FILE];
 
 /// Everything validated before the first composite is made.
-pub struct CompositeJob {
+pub(crate) struct CompositeJob {
     pub config: CompositeConfig,
     pub cutouts_root: PathBuf,
     pub backgrounds_root: PathBuf,
@@ -56,7 +56,7 @@ pub struct CompositeJob {
 
 impl CompositeJob {
     /// What a journal records as the run's config.
-    pub fn run_config(&self) -> RunConfig {
+    pub(crate) fn run_config(&self) -> RunConfig {
         RunConfig {
             config: self.config.clone(),
             cutouts: self.cutouts_root.display().to_string(),
@@ -81,7 +81,7 @@ impl CompositeJob {
     }
 
     /// What a journal records of the inputs, for the merge.
-    pub fn inputs(&self) -> CompositeInputs {
+    pub(crate) fn inputs(&self) -> CompositeInputs {
         CompositeInputs {
             cutouts_root: self.cutouts_root.display().to_string(),
             backgrounds_root: self.backgrounds_root.display().to_string(),
@@ -112,7 +112,7 @@ fn attributions(roots: &[&Path]) -> Vec<String> {
 }
 
 /// Judges the inputs (through the cache in `dataset`) and lists the categories.
-pub fn prepare(
+pub(crate) fn prepare(
     config: CompositeConfig,
     dataset: &Path,
     cutouts_root: &Path,
@@ -173,7 +173,7 @@ pub fn prepare(
 }
 
 #[derive(Clone, Debug, Serialize)]
-pub struct ObjectRecord {
+pub(crate) struct ObjectRecord {
     pub id: u16,
     pub category: String,
     pub cutout: String,
@@ -189,13 +189,13 @@ pub struct ObjectRecord {
 
 /// An unlabelled distractor: it covers objects but is background in the masks.
 #[derive(Clone, Debug, Serialize)]
-pub struct DistractorRecord {
+pub(crate) struct DistractorRecord {
     pub cutout: String,
     pub paste: Paste,
 }
 
 #[derive(Clone, Debug, Serialize)]
-pub struct CompositeLabels {
+pub(crate) struct CompositeLabels {
     pub image: output_labels::ImageRef,
     /// Every rendering of this layout, one per blending mode.
     pub images: Vec<output_labels::BlendImage>,
@@ -207,21 +207,21 @@ pub struct CompositeLabels {
 }
 
 /// The parts of the Synthetic-3D label layout that apply here.
-pub mod output_labels {
+pub(crate) mod output_labels {
     use serde::Serialize;
     #[derive(Clone, Debug, Serialize)]
-    pub struct ImageRef {
+    pub(crate) struct ImageRef {
         pub width: u32,
         pub height: u32,
         pub file: String,
     }
     #[derive(Clone, Debug, Serialize)]
-    pub struct BlendImage {
+    pub(crate) struct BlendImage {
         pub blend: String,
         pub file: String,
     }
     #[derive(Clone, Debug, Serialize)]
-    pub struct FrameRef {
+    pub(crate) struct FrameRef {
         pub index: usize,
         pub background: String,
         pub background_crop: super::BackgroundCrop,
@@ -231,7 +231,7 @@ pub mod output_labels {
 }
 
 #[derive(Clone, Debug, Serialize)]
-pub struct Summary {
+pub(crate) struct Summary {
     pub composites: usize,
     pub images: usize,
     pub objects: usize,
@@ -241,7 +241,7 @@ pub struct Summary {
 }
 
 impl Summary {
-    pub fn images_per_second(&self) -> f64 {
+    pub(crate) fn images_per_second(&self) -> f64 {
         self.images as f64 / self.seconds.max(1e-9)
     }
 }

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 /// `image = linear · cutout + offset`, in continuous pixel coordinates (pixel centres at
 /// i + 0.5) of the cut-out and of the output image.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Affine {
+pub(crate) struct Affine {
     /// Row-major 2×2.
     pub linear: [[f64; 2]; 2],
     pub offset: [f64; 2],
@@ -20,18 +20,19 @@ impl Affine {
     fn mat(&self) -> DMat2 {
         DMat2::from_cols_array_2d(&self.linear).transpose()
     }
-    pub fn apply(&self, p: DVec2) -> DVec2 {
+    pub(crate) fn apply(&self, p: DVec2) -> DVec2 {
         self.mat() * p + DVec2::from_array(self.offset)
     }
     /// The cut-out point that lands on image point `q`.
-    pub fn invert(&self, q: DVec2) -> DVec2 {
+    #[cfg(test)]
+    pub(crate) fn invert(&self, q: DVec2) -> DVec2 {
         self.mat().inverse() * (q - DVec2::from_array(self.offset))
     }
 }
 
 /// A pasted cut-out: which, how, and (for labelled objects) what it became.
 #[derive(Clone, Debug, Serialize)]
-pub struct Paste {
+pub(crate) struct Paste {
     /// Position in the paste order (0 first, at the bottom): later pastes cover earlier ones.
     pub order: usize,
     /// Index into the cut-out (or distractor) list.
@@ -46,11 +47,11 @@ pub struct Paste {
 }
 
 /// Pixel rectangle [x0, y0, x1, y1) clipped to the image.
-pub type Rect = [usize; 4];
+pub(crate) type Rect = [usize; 4];
 
 /// Where a paste covers the image (alpha ≥ 0.5) when drawn alone.
 #[derive(Clone, Debug)]
-pub struct Coverage {
+pub(crate) struct Coverage {
     pub rect: Rect,
     /// Row-major over `rect`.
     pub inside: Vec<bool>,
@@ -64,16 +65,10 @@ pub struct Coverage {
 /// Background choice and crop: output pixel (x, y) samples background point
 /// `origin + (x + 0.5, y + 0.5) · step`.
 #[derive(Clone, Copy, Debug, Serialize)]
-pub struct BackgroundCrop {
+pub(crate) struct BackgroundCrop {
     pub source: usize,
     pub origin: [f64; 2],
     pub step: f64,
-}
-
-#[derive(Clone, Debug)]
-pub struct Layout {
-    pub background: BackgroundCrop,
-    pub pastes: Vec<Paste>,
 }
 
 /// The four bilinear taps at cut-out point `p` (pixel centres at i + 0.5): byte offsets
@@ -97,7 +92,7 @@ fn taps(img: &RgbaImage, p: DVec2) -> Option<([Option<usize>; 4], [f32; 4])> {
 
 /// Bilinear sample at cut-out point `p`: alpha in [0, 1] and, where it is at least
 /// `min_alpha`, the premultiplied colour (0–255); transparent outside the cut-out.
-pub fn sample(img: &RgbaImage, p: DVec2, min_alpha: f32) -> ([f32; 3], f32) {
+pub(crate) fn sample(img: &RgbaImage, p: DVec2, min_alpha: f32) -> ([f32; 3], f32) {
     let Some((idx, wts)) = taps(img, p) else { return ([0.0; 3], 0.0) };
     let raw = img.as_raw();
     let alpha: [f32; 4] = std::array::from_fn(|k| idx[k].map_or(0.0, |i| raw[i + 3] as f32 / 255.0));
@@ -118,7 +113,7 @@ pub fn sample(img: &RgbaImage, p: DVec2, min_alpha: f32) -> ([f32; 3], f32) {
 }
 
 /// Image-space bounds of the transformed cut-out rectangle (unclipped).
-pub fn transformed_bounds(t: &Affine, w: u32, h: u32) -> [f64; 4] {
+pub(crate) fn transformed_bounds(t: &Affine, w: u32, h: u32) -> [f64; 4] {
     let corners = [DVec2::ZERO, DVec2::new(w as f64, 0.0), DVec2::new(0.0, h as f64), DVec2::new(w as f64, h as f64)].map(|c| t.apply(c));
     let (mut x0, mut y0, mut x1, mut y1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
     for c in corners {
@@ -128,7 +123,7 @@ pub fn transformed_bounds(t: &Affine, w: u32, h: u32) -> [f64; 4] {
 }
 
 /// Pixels whose centre the cut-out covers with alpha ≥ 0.5.
-pub fn coverage(cutout: &RgbaImage, t: &Affine, width: u32, height: u32) -> Coverage {
+pub(crate) fn coverage(cutout: &RgbaImage, t: &Affine, width: u32, height: u32) -> Coverage {
     let [bx0, by0, bx1, by1] = transformed_bounds(t, cutout.width(), cutout.height());
     let truncated = bx0 < 0.0 || by0 < 0.0 || bx1 > width as f64 || by1 > height as f64;
     let clip = |v: f64, max: u32| v.clamp(0.0, max as f64) as usize;
@@ -156,7 +151,7 @@ pub fn coverage(cutout: &RgbaImage, t: &Affine, width: u32, height: u32) -> Cove
 
 /// Samples a paste of a `w`×`h` cut-out: scale jitter, rotation, flip and a position whose
 /// box lies outside the image by at most `max_truncation` of its area.
-pub fn sample_paste(rng: &mut impl Rng, cfg: &CompositeConfig, source: usize, distractor: bool, w: u32, h: u32) -> Paste {
+pub(crate) fn sample_paste(rng: &mut impl Rng, cfg: &CompositeConfig, source: usize, distractor: bool, w: u32, h: u32) -> Paste {
     let (iw, ih) = (cfg.width as f64, cfg.height as f64);
     let jitter = rng.random_range(cfg.scale[0]..=cfg.scale[1]);
     let scale = jitter * cfg.nominal_size * iw.min(ih) / (w.max(h) as f64);
@@ -189,7 +184,7 @@ pub fn sample_paste(rng: &mut impl Rng, cfg: &CompositeConfig, source: usize, di
 
 /// The instance mask of pastes drawn in order (later on top): the index of the top
 /// labelled paste + 1 per pixel, 0 for background and distractors.
-pub fn instance_mask(coverages: &[&Coverage], labelled: &[Option<u16>], width: u32, height: u32) -> Vec<u16> {
+pub(crate) fn instance_mask(coverages: &[&Coverage], labelled: &[Option<u16>], width: u32, height: u32) -> Vec<u16> {
     let mut mask = vec![0u16; (width * height) as usize];
     for (c, id) in coverages.iter().zip(labelled) {
         let rw = c.rect[2] - c.rect[0];

@@ -17,24 +17,24 @@ use std::ops::Range;
 use std::path::Path;
 
 /// The composites of every unit, in order.
-pub fn units(count: usize, unit_composites: usize) -> Vec<Range<usize>> {
+pub(crate) fn units(count: usize, unit_composites: usize) -> Vec<Range<usize>> {
     (0..count.div_ceil(unit_composites)).map(|u| u * unit_composites..((u + 1) * unit_composites).min(count)).collect()
 }
 
 /// Where unit `unit`'s COCO fragment lives, relative to the dataset.
-pub fn fragment_path(unit: usize) -> String {
+pub(crate) fn fragment_path(unit: usize) -> String {
     format!("{STATE_DIR}/coco/unit-{unit:06}.json")
 }
 
 /// One composite in a COCO fragment: its renderings, and every labelled object's annotation.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct FragmentComposite {
+pub(crate) struct FragmentComposite {
     pub images: Vec<String>,
     pub annotations: Vec<FragmentAnnotation>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct FragmentAnnotation {
+pub(crate) struct FragmentAnnotation {
     pub category_id: u32,
     pub segmentation: coco::Rle,
     pub area: u64,
@@ -43,7 +43,7 @@ pub struct FragmentAnnotation {
 
 /// What a journal line holds of a finished unit.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
-pub struct UnitCounts {
+pub(crate) struct UnitCounts {
     pub composites: usize,
     pub images: usize,
     pub objects: usize,
@@ -53,7 +53,7 @@ pub struct UnitCounts {
 /// Makes units `todo` of the dataset (`header` describes it) into `out`, keeping `kept`
 /// (this shard's units an earlier run finished) in the journal; stops between composites when
 /// `stop` is raised.
-pub fn run_shard(
+pub(crate) fn run_shard(
     job: &CompositeJob,
     out: &Path,
     header: Header,

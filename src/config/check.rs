@@ -4,7 +4,7 @@
 use anyhow::{bail, Result};
 
 /// `value` within [lo, hi] (finite).
-pub fn within(key: &str, value: f64, lo: f64, hi: f64) -> Result<()> {
+pub(super) fn within(key: &str, value: f64, lo: f64, hi: f64) -> Result<()> {
     if !(value.is_finite() && lo <= value && value <= hi) {
         bail!("{key} must lie in [{lo}, {hi}], got {value}");
     }
@@ -12,7 +12,7 @@ pub fn within(key: &str, value: f64, lo: f64, hi: f64) -> Result<()> {
 }
 
 /// `value` finite and ≥ `min`.
-pub fn at_least(key: &str, value: f64, min: f64) -> Result<()> {
+pub(super) fn at_least(key: &str, value: f64, min: f64) -> Result<()> {
     if !(value.is_finite() && value >= min) {
         bail!("{key} must be finite and at least {min}, got {value}");
     }
@@ -20,7 +20,7 @@ pub fn at_least(key: &str, value: f64, min: f64) -> Result<()> {
 }
 
 /// `value` finite and > 0.
-pub fn positive(key: &str, value: f64) -> Result<()> {
+pub(super) fn positive(key: &str, value: f64) -> Result<()> {
     if !(value.is_finite() && value > 0.0) {
         bail!("{key} must be finite and positive, got {value}");
     }
@@ -28,7 +28,7 @@ pub fn positive(key: &str, value: f64) -> Result<()> {
 }
 
 /// A count ≥ `min`.
-pub fn count_at_least(key: &str, value: usize, min: usize) -> Result<()> {
+pub(super) fn count_at_least(key: &str, value: usize, min: usize) -> Result<()> {
     if value < min {
         bail!("{key} must be at least {min}, got {value}");
     }
@@ -36,7 +36,7 @@ pub fn count_at_least(key: &str, value: usize, min: usize) -> Result<()> {
 }
 
 /// A range [min, max] within [lo, hi].
-pub fn range(key: &str, r: [f64; 2], lo: f64, hi: f64) -> Result<()> {
+pub(super) fn range(key: &str, r: [f64; 2], lo: f64, hi: f64) -> Result<()> {
     if !(r[0].is_finite() && r[1].is_finite() && lo <= r[0] && r[0] <= r[1] && r[1] <= hi) {
         bail!("{key} = {r:?} must be a range [min, max] within [{lo}, {hi}]");
     }

@@ -14,15 +14,14 @@ mod placement;
 mod render;
 mod sequences;
 
-pub use camera::CameraConfig;
-pub use inputs::{MeshEntry, MeshOverrides, SceneEntry};
-pub use lighting::{ContactShadowConfig, LightingConfig, ShadowConfig};
-pub use materials::MaterialConfig;
-pub use output::{MobilePoseTargetConfig, ObjectronExportConfig, OutputConfig, TargetsKind, WebDatasetConfig};
-pub use paths::MESH_EXTENSIONS;
-pub use placement::{PlacementConfig, PoseShares, SizeSource};
-pub use render::{BackendChoice, RenderConfig, DEFAULT_LOD_MAX_ERROR_PX};
-pub use sequences::SequenceConfig;
+pub(crate) use camera::CameraConfig;
+pub(crate) use inputs::{MeshEntry, MeshOverrides, SceneEntry};
+pub(crate) use lighting::LightingConfig;
+pub(crate) use materials::MaterialConfig;
+pub(crate) use output::{MobilePoseTargetConfig, ObjectronExportConfig, OutputConfig, TargetsKind, WebDatasetConfig};
+pub(crate) use placement::{PlacementConfig, PoseShares, SizeSource};
+pub(crate) use render::{BackendChoice, RenderConfig};
+pub(crate) use sequences::SequenceConfig;
 
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};

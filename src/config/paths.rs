@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
 /// The file extensions a mesh may have.
-pub const MESH_EXTENSIONS: [&str; 3] = ["obj", "gltf", "glb"];
+pub(crate) const MESH_EXTENSIONS: [&str; 3] = ["obj", "gltf", "glb"];
 
 fn is_mesh_file(path: &Path) -> bool {
     path.is_file() && path.extension().and_then(|e| e.to_str()).is_some_and(|e| MESH_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
@@ -14,7 +14,7 @@ fn is_mesh_file(path: &Path) -> bool {
 
 /// The mesh files a `[[meshes]]` path names, sorted: the file itself, every mesh file below a
 /// folder, or every mesh file a glob matches. A folder or glob that names none is an error.
-pub fn expand_mesh_entry(path: &Path) -> Result<Vec<PathBuf>> {
+pub(super) fn expand_mesh_entry(path: &Path) -> Result<Vec<PathBuf>> {
     let text = path.to_string_lossy();
     // A path that exists is taken as it is, even with glob characters in its name.
     let mut found: Vec<PathBuf> = if !path.exists() && is_glob(&text) {
@@ -43,7 +43,7 @@ pub fn expand_mesh_entry(path: &Path) -> Result<Vec<PathBuf>> {
 /// A path written in a config file in folder `base`, made absolute (so that a dataset's
 /// manifest can name its inputs relative to one folder whatever folder a later merge runs
 /// in); a glob pattern stays a pattern.
-pub fn from_config_file(base: &Path, p: &Path) -> PathBuf {
+pub(super) fn from_config_file(base: &Path, p: &Path) -> PathBuf {
     if !p.is_relative() {
         return p.to_path_buf();
     }
@@ -58,7 +58,7 @@ pub fn from_config_file(base: &Path, p: &Path) -> PathBuf {
 /// Bundled assets (`scenes/`, `meshes/` of this repository), for a default path: from the
 /// current folder when it holds them, else up to two folders above the binary's
 /// (`target/release/arsynth` in a clone), else in the source tree the binary was built from.
-pub fn locate_bundled(rel: &Path) -> PathBuf {
+pub(super) fn locate_bundled(rel: &Path) -> PathBuf {
     if rel.exists() {
         return absolute_path(rel);
     }

@@ -22,7 +22,7 @@ pub struct RenderConfig {
 
 /// `render.lod_max_error_px` by default: a quarter of a pixel, below what the mask's and the
 /// coverage's sampling resolve.
-pub const DEFAULT_LOD_MAX_ERROR_PX: f32 = 0.25;
+pub(crate) const DEFAULT_LOD_MAX_ERROR_PX: f32 = 0.25;
 /// Past a few pixels a level of detail would visibly change the shape.
 const MAX_LOD_ERROR_PX: f32 = 4.0;
 

@@ -25,7 +25,7 @@ pub enum ExrCompression {
 }
 
 /// RGB8 as JPEG at `jpeg_quality` (1–100) or as PNG.
-pub fn encode_rgb(rgb: &[u8], width: u32, height: u32, format: RgbFormat, jpeg_quality: u8) -> Result<Vec<u8>> {
+pub(crate) fn encode_rgb(rgb: &[u8], width: u32, height: u32, format: RgbFormat, jpeg_quality: u8) -> Result<Vec<u8>> {
     let mut out = Vec::with_capacity(rgb.len() / 4);
     match format {
         RgbFormat::Jpeg => {
@@ -46,7 +46,7 @@ pub fn encode_rgb(rgb: &[u8], width: u32, height: u32, format: RgbFormat, jpeg_q
 }
 
 /// 16-bit greyscale PNG: 0 = background, k = object k.
-pub fn encode_mask(ids: &[u16], width: u32, height: u32) -> Result<Vec<u8>> {
+pub(crate) fn encode_mask(ids: &[u16], width: u32, height: u32) -> Result<Vec<u8>> {
     let mut out = Vec::new();
     // The encoder takes native-endian samples and writes PNG's big-endian itself.
     let bytes: &[u8] = bytemuck::cast_slice(ids);
@@ -69,7 +69,7 @@ fn encoding(c: ExrCompression) -> Encoding {
 }
 
 /// NOCS as half-float R, G, B; `nocs` is RGBA half from the renderer, zero where uncovered.
-pub fn encode_nocs(nocs: &[half::f16], width: u32, height: u32, c: ExrCompression) -> Result<Vec<u8>> {
+pub(crate) fn encode_nocs(nocs: &[half::f16], width: u32, height: u32, c: ExrCompression) -> Result<Vec<u8>> {
     let w = width as usize;
     let channels = SpecificChannels::build().with_channel("R").with_channel("G").with_channel("B").with_pixel_fn(|p: Vec2<usize>| {
         let i = (p.y() * w + p.x()) * 4;
@@ -81,7 +81,7 @@ pub fn encode_nocs(nocs: &[half::f16], width: u32, height: u32, c: ExrCompressio
 }
 
 /// Depth as float channel Z: −Z metres, 0 where nothing was rendered.
-pub fn encode_depth(depth: &[f32], width: u32, height: u32, c: ExrCompression) -> Result<Vec<u8>> {
+pub(crate) fn encode_depth(depth: &[f32], width: u32, height: u32, c: ExrCompression) -> Result<Vec<u8>> {
     let w = width as usize;
     let channels = SpecificChannels::build().with_channel("Z").with_pixel_fn(|p: Vec2<usize>| (depth[p.y() * w + p.x()],));
     let image = Image::from_encoded_channels((w, height as usize), encoding(c), channels);
@@ -215,7 +215,7 @@ fn run_length(bytes: &[u8]) -> usize {
 }
 
 /// 8-bit greyscale PNG (semantic masks: 0 = background, k = category k).
-pub fn encode_grey8(values: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
+pub(crate) fn encode_grey8(values: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
     let mut out = Vec::new();
     let enc = image::codecs::png::PngEncoder::new_with_quality(
         &mut out,
@@ -227,7 +227,7 @@ pub fn encode_grey8(values: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
 }
 
 /// A float32 array as NumPy's `.npy` (C order), for training targets.
-pub fn encode_npy(data: &[f32], shape: &[u64]) -> Result<Vec<u8>> {
+pub(crate) fn encode_npy(data: &[f32], shape: &[u64]) -> Result<Vec<u8>> {
     anyhow::ensure!(shape.iter().product::<u64>() == data.len() as u64, "npy shape {shape:?} does not hold {} values", data.len());
     let mut out = Vec::with_capacity(data.len() * 4 + 128);
     let mut writer =
@@ -243,7 +243,7 @@ pub fn read_nocs(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>)> {
 }
 
 /// The R, G, B channels of an EXR's first valid layer, row-major.
-pub fn read_exr_rgb(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>)> {
+pub(crate) fn read_exr_rgb(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>)> {
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
@@ -299,7 +299,7 @@ pub fn read_mask(path: &Path) -> Result<(u32, u32, Vec<u16>)> {
 /// without its IEND chunk, a WebP shorter than its RIFF header says. Decoders fill what is
 /// missing of such files with grey without a word, so they are caught here, by the bytes.
 /// Other formats: `None`.
-pub fn truncation(path: &Path) -> Result<Option<String>> {
+pub(crate) fn truncation(path: &Path) -> Result<Option<String>> {
     use std::io::{Read, Seek, SeekFrom};
     let mut f = std::fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let len = f.metadata().with_context(|| format!("reading {}", path.display()))?.len();

@@ -14,7 +14,7 @@ use std::collections::BTreeSet;
 use std::path::Path;
 
 /// This run, as its journal header will record it.
-pub struct ThisRun<'a> {
+pub(crate) struct ThisRun<'a> {
     pub kind: &'a JobKind,
     pub config: &'a Value,
     pub inputs: &'a Value,
@@ -27,7 +27,7 @@ pub struct ThisRun<'a> {
 
 /// What earlier runs left in the folder.
 #[derive(Debug, Default)]
-pub struct Prior {
+pub(crate) struct Prior {
     /// Units finished by any earlier run, with their files as recorded.
     pub done: BTreeSet<usize>,
     /// Those of them this shard's own journal holds (kept in it).
@@ -37,7 +37,7 @@ pub struct Prior {
 }
 
 /// Reads the folder's journals for `run`.
-pub fn read(out: &Path, run: &ThisRun) -> Result<Prior> {
+pub(crate) fn read(out: &Path, run: &ThisRun) -> Result<Prior> {
     let ledger = Ledger::read(out)?;
     if let Some(why) = ledger.differs(out, run.kind, run.config, run.inputs) {
         if !run.overwrite {
@@ -71,7 +71,7 @@ pub fn read(out: &Path, run: &ThisRun) -> Result<Prior> {
 
 /// Removes the dataset-wide files before units are (re)made: the dataset is incomplete from
 /// then until it is merged again. Another shard removing them first is no error.
-pub fn invalidate_merged(out: &Path, merged: &[&str]) -> Result<()> {
+pub(crate) fn invalidate_merged(out: &Path, merged: &[&str]) -> Result<()> {
     for name in merged {
         let p = out.join(name);
         if !p.is_dir() {
@@ -104,7 +104,7 @@ fn remove_dataset(out: &Path, ledger: &Ledger, merged: &[&str]) -> Result<()> {
 
 /// Removes the temporary files (`.<name>.partial`) a killed writer left in `dir` among the
 /// files of `owned` (this shard's to write; others' writers may be at work beside them).
-pub fn remove_partial_files(dir: &Path, owned: impl Fn(&str) -> bool) -> Result<()> {
+pub(crate) fn remove_partial_files(dir: &Path, owned: impl Fn(&str) -> bool) -> Result<()> {
     for entry in std::fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))? {
         let p = entry.with_context(|| format!("listing {}", dir.display()))?.path();
         let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");

@@ -9,21 +9,21 @@ use std::path::{Path, PathBuf};
 /// Writes `data` to `path` atomically (temp file in the same folder, renamed; not synced, see
 /// [`sync_filesystem`]). Each dataset file has one writer, so its temp name is fixed, and a
 /// redone unit overwrites what a killed writer left.
-pub fn write_atomic(path: &Path, data: &[u8]) -> Result<()> {
+pub(crate) fn write_atomic(path: &Path, data: &[u8]) -> Result<()> {
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
     write_via(path, &path.with_file_name(format!(".{name}.partial")), data, false)
 }
 
 /// [`write_atomic`] for a file that several processes may write at once (a cache shared by
 /// the shards): a temp name of this process's own, and synced before the rename.
-pub fn write_atomic_shared(path: &Path, data: &[u8]) -> Result<()> {
+pub(crate) fn write_atomic_shared(path: &Path, data: &[u8]) -> Result<()> {
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
     write_via(path, &path.with_file_name(format!(".{name}.{}.partial", std::process::id())), data, true)
 }
 
 /// [`write_atomic`] that also syncs the file before the rename (and the folder after), so a
 /// machine that loses power keeps the old file or the new one: for the journals.
-pub fn write_atomic_durable(path: &Path, data: &[u8]) -> Result<()> {
+pub(crate) fn write_atomic_durable(path: &Path, data: &[u8]) -> Result<()> {
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
     write_via(path, &path.with_file_name(format!(".{name}.partial")), data, true)?;
     if let Some(dir) = path.parent() {
@@ -53,7 +53,7 @@ fn write_via(path: &Path, tmp: &Path, data: &[u8], sync: bool) -> Result<()> {
 /// Flushes everything written so far to the filesystem holding `dir` to its disk: called once
 /// per unit before its journal line, so a journal never records a unit that a power loss
 /// could take back (one call per unit, not one fsync per file).
-pub fn sync_filesystem(dir: &Path) -> Result<()> {
+pub(crate) fn sync_filesystem(dir: &Path) -> Result<()> {
     let d = std::fs::File::open(dir).with_context(|| format!("opening {} to sync it", dir.display()))?;
     #[cfg(target_os = "linux")]
     let synced = rustix::fs::syncfs(&d).map_err(std::io::Error::from);
@@ -69,7 +69,7 @@ pub fn sync_filesystem(dir: &Path) -> Result<()> {
 /// `path` as a dataset records it: relative to `root` and `/`-separated, so that the dataset
 /// stays valid when it moves to another machine (`root` is recorded once, in the manifest).
 /// A path outside `root` is kept as it is.
-pub fn portable_path(root: &Path, path: &Path) -> String {
+pub(crate) fn portable_path(root: &Path, path: &Path) -> String {
     match path.strip_prefix(root) {
         Ok(rel) if rel.as_os_str().is_empty() => ".".to_string(),
         Ok(rel) => rel.components().map(|c| c.as_os_str().to_string_lossy()).collect::<Vec<_>>().join("/"),
@@ -80,7 +80,7 @@ pub fn portable_path(root: &Path, path: &Path) -> String {
 /// `text` (a message) with each path in it that starts `root/` made relative to `root`: only
 /// where a path starts (at the start, or after a space, quote or bracket), so `/data/w/x` keeps
 /// its bytes when the root is `/w`. With root `/` nothing changes.
-pub fn portable_message(root: &Path, text: &str) -> String {
+pub(crate) fn portable_message(root: &Path, text: &str) -> String {
     if root == Path::new("/") {
         return text.to_string();
     }
@@ -101,14 +101,14 @@ pub fn portable_message(root: &Path, text: &str) -> String {
 }
 
 /// Whether `text` (a path as written) has glob wildcards in it.
-pub fn is_glob(text: &str) -> bool {
+pub(crate) fn is_glob(text: &str) -> bool {
     text.contains(['*', '?', '['])
 }
 
 /// `p` from the current folder with `.` and `..` taken out lexically (links are not
 /// resolved: a linked folder keeps the name it was given, and mesh ids come from names); as
 /// it is if the current folder cannot be found.
-pub fn absolute_path(p: &Path) -> PathBuf {
+pub(crate) fn absolute_path(p: &Path) -> PathBuf {
     use std::path::Component;
     let whole = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
     let mut out = PathBuf::new();
@@ -126,7 +126,7 @@ pub fn absolute_path(p: &Path) -> PathBuf {
 
 /// The deepest folder that holds every one of `paths` (absolute), reading a glob pattern only
 /// up to its first component with a wildcard; `/` when they share nothing else.
-pub fn common_folder<'a>(paths: impl IntoIterator<Item = &'a Path>) -> PathBuf {
+pub(crate) fn common_folder<'a>(paths: impl IntoIterator<Item = &'a Path>) -> PathBuf {
     let mut common: Option<Vec<std::path::Component>> = None;
     for p in paths {
         let literal: Vec<std::path::Component> = p.components().take_while(|c| !is_glob(&c.as_os_str().to_string_lossy())).collect();
@@ -144,7 +144,7 @@ pub fn common_folder<'a>(paths: impl IntoIterator<Item = &'a Path>) -> PathBuf {
 }
 
 /// Removes `path` if it is there: another process removing it first is no error.
-pub fn remove_if_present(path: &Path) -> Result<()> {
+pub(crate) fn remove_if_present(path: &Path) -> Result<()> {
     match std::fs::remove_file(path) {
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e).with_context(|| format!("removing {}", path.display())),
         _ => Ok(()),
@@ -153,7 +153,7 @@ pub fn remove_if_present(path: &Path) -> Result<()> {
 
 /// Creates `dir` and proves it is writable, before any long work starts. The probe's name is
 /// this process's, so shards starting together into one folder do not trip over each other.
-pub fn ensure_writable_dir(dir: &Path) -> Result<()> {
+pub(crate) fn ensure_writable_dir(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating output folder {}", dir.display()))?;
     let probe = dir.join(format!(".arsynth-write-test-{}", std::process::id()));
     std::fs::write(&probe, b"ok").with_context(|| format!("output folder {} is not writable", dir.display()))?;
@@ -162,7 +162,7 @@ pub fn ensure_writable_dir(dir: &Path) -> Result<()> {
 }
 
 /// Every file below `root` (recursively) that `keep` accepts, in path order.
-pub fn files_below(root: &Path, keep: impl Fn(&Path) -> bool) -> Result<Vec<PathBuf>> {
+pub(crate) fn files_below(root: &Path, keep: impl Fn(&Path) -> bool) -> Result<Vec<PathBuf>> {
     let mut out = vec![];
     let mut stack = vec![root.to_path_buf()];
     while let Some(dir) = stack.pop() {
@@ -180,7 +180,7 @@ pub fn files_below(root: &Path, keep: impl Fn(&Path) -> bool) -> Result<Vec<Path
 }
 
 /// Total size of the files under `dir`.
-pub fn folder_size(dir: &Path) -> u64 {
+pub(crate) fn folder_size(dir: &Path) -> u64 {
     let mut total = 0;
     let mut stack: Vec<PathBuf> = vec![dir.to_path_buf()];
     while let Some(d) = stack.pop() {

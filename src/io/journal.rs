@@ -19,17 +19,17 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Where the journals of a dataset live.
-pub fn journal_dir(dataset: &Path) -> PathBuf {
+pub(crate) fn journal_dir(dataset: &Path) -> PathBuf {
     dataset.join(STATE_DIR).join("journal")
 }
 
 /// The journal of one shard.
-pub fn journal_path(dataset: &Path, shard: Shard) -> PathBuf {
+pub(crate) fn journal_path(dataset: &Path, shard: Shard) -> PathBuf {
     journal_dir(dataset).join(format!("shard-{:05}-of-{:05}.jsonl", shard.index, shard.count))
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Header {
+pub(crate) struct Header {
     /// The dataset format this journal belongs to (`io::layout::DATASET_FORMAT_VERSION`).
     pub format_version: u32,
     pub tool: String,
@@ -46,7 +46,7 @@ pub struct Header {
 }
 
 impl Header {
-    pub fn new(kind: &str, shard: Shard, units: usize, config: Value, inputs: Value) -> Header {
+    pub(crate) fn new(kind: &str, shard: Shard, units: usize, config: Value, inputs: Value) -> Header {
         Header {
             format_version: DATASET_FORMAT_VERSION,
             tool: "arsynth".into(),
@@ -87,7 +87,7 @@ pub struct UnitRecord {
 
 /// A journal as read back: its header and its whole unit lines; what was dropped and why.
 #[derive(Clone, Debug)]
-pub struct ReadJournal {
+pub(crate) struct ReadJournal {
     pub path: PathBuf,
     pub header: Header,
     pub units: Vec<UnitRecord>,
@@ -96,7 +96,7 @@ pub struct ReadJournal {
 
 /// Why a journal could not be read.
 #[derive(Debug)]
-pub enum Unreadable {
+pub(crate) enum Unreadable {
     /// Written by an arsynth of another dataset format (an older one: `format_version` 1 had no field).
     OtherFormat(u32),
     /// Its header is missing or unreadable (a machine that lost power mid-write, a hand edit).
@@ -116,7 +116,7 @@ impl std::fmt::Display for Unreadable {
 }
 
 /// Reads one journal; an error when its header cannot be read or is of another format.
-pub fn read(path: &Path) -> std::result::Result<ReadJournal, Unreadable> {
+pub(crate) fn read(path: &Path) -> std::result::Result<ReadJournal, Unreadable> {
     let text = std::fs::read(path).map_err(|e| Unreadable::Damaged(format!("reading journal {}: {e}", path.display())))?;
     let text = String::from_utf8_lossy(&text);
     let mut lines = text.split('\n');
@@ -166,7 +166,7 @@ fn is_inside(path: &str) -> bool {
 
 /// The writer of this process's journal.
 /// It holds no unit in memory (a shard may journal thousands); `finish` reads them back.
-pub struct Journal {
+pub(crate) struct Journal {
     dataset: PathBuf,
     path: PathBuf,
     file: std::fs::File,
@@ -176,7 +176,7 @@ pub struct Journal {
 impl Journal {
     /// Starts this shard's journal: the header, then `kept` (units of an earlier run of this
     /// shard that are still whole), written atomically; then open for appending.
-    pub fn start(dataset: &Path, header: Header, kept: Vec<UnitRecord>) -> Result<Journal> {
+    pub(crate) fn start(dataset: &Path, header: Header, kept: Vec<UnitRecord>) -> Result<Journal> {
         let path = journal_path(dataset, header.shard);
         let dir = journal_dir(dataset);
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
@@ -187,7 +187,7 @@ impl Journal {
 
     /// Records a finished unit (after all its files are in place): its files are flushed to
     /// disk first, then the line is appended and synced.
-    pub fn append(&mut self, mut unit: UnitRecord) -> Result<()> {
+    pub(crate) fn append(&mut self, mut unit: UnitRecord) -> Result<()> {
         super::fs::sync_filesystem(&self.dataset)?;
         unit.files.sort_by(|a, b| a.path.cmp(&b.path));
         let mut line = serde_json::to_vec(&unit).context("serializing a journal line")?;
@@ -199,7 +199,7 @@ impl Journal {
     }
 
     /// Rewrites the journal sorted by unit: the same bytes however the run was interrupted.
-    pub fn finish(self) -> Result<()> {
+    pub(crate) fn finish(self) -> Result<()> {
         drop(self.file);
         let mut read = read(&self.path).map_err(|e| anyhow::anyhow!("reading back journal {}: {e}", self.path.display()))?;
         if let Some(d) = read.dropped.first() {

@@ -6,7 +6,7 @@ use serde_json::Value;
 /// The fields in which `old` and `new` differ, as `path: old → new` (dotted paths; arrays
 /// of objects of the same length compared element by element), leaving out the top-level
 /// keys in `ignored`.
-pub fn differences(old: &Value, new: &Value, ignored: &[&str]) -> Vec<String> {
+pub(crate) fn differences(old: &Value, new: &Value, ignored: &[&str]) -> Vec<String> {
     let without = |v: &Value| {
         let mut v = v.clone();
         if let Some(o) = v.as_object_mut() {
@@ -22,7 +22,7 @@ pub fn differences(old: &Value, new: &Value, ignored: &[&str]) -> Vec<String> {
 }
 
 /// At most ten differences, then how many there are.
-pub fn shorten(d: &[String]) -> String {
+pub(crate) fn shorten(d: &[String]) -> String {
     match d.len() {
         0..=10 => d.join("; "),
         n => format!("{}; … ({n} in all)", d[..10].join("; ")),

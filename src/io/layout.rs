@@ -22,46 +22,46 @@ use std::path::{Path, PathBuf};
 /// The dataset format, in every manifest and journal header: a reader refuses another one
 /// with a clear message instead of guessing what an older writer meant. 1: before the field
 /// existed; 2: the format versioned.
-pub const DATASET_FORMAT_VERSION: u32 = 2;
+pub(crate) const DATASET_FORMAT_VERSION: u32 = 2;
 
 /// Written last: a dataset without one did not finish.
-pub const MANIFEST_FILE: &str = "manifest.json";
+pub(crate) const MANIFEST_FILE: &str = "manifest.json";
 
 /// The dataset's bookkeeping folder (journals, caches), relative to the dataset.
-pub const STATE_DIR: &str = ".arsynth";
+pub(crate) const STATE_DIR: &str = ".arsynth";
 
 /// Suffix of a frame's labels file; its presence means every other file of the frame is there.
-pub const LABELS_SUFFIX: &str = ".labels.json";
-pub const MASK_SUFFIX: &str = ".mask.png";
-pub const NOCS_SUFFIX: &str = ".nocs.exr";
-pub const DEPTH_SUFFIX: &str = ".depth.exr";
+pub(crate) const LABELS_SUFFIX: &str = ".labels.json";
+pub(crate) const MASK_SUFFIX: &str = ".mask.png";
+pub(crate) const NOCS_SUFFIX: &str = ".nocs.exr";
+pub(crate) const DEPTH_SUFFIX: &str = ".depth.exr";
 
 /// Folder of the Objectron export, relative to the dataset.
-pub const OBJECTRON_DIR: &str = "objectron";
+pub(crate) const OBJECTRON_DIR: &str = "objectron";
 
 /// The folder of one sequence's frames, relative to the dataset (`/`-separated, as journals
 /// and labels record paths).
-pub fn sequence_path(scene: &str, sequence: &str) -> String {
+pub(crate) fn sequence_path(scene: &str, sequence: &str) -> String {
     format!("{scene}/{sequence}")
 }
 
 /// The folder of one sequence's frames.
-pub fn sequence_dir(dataset: &Path, scene: &str, sequence: &str) -> PathBuf {
+pub(crate) fn sequence_dir(dataset: &Path, scene: &str, sequence: &str) -> PathBuf {
     dataset.join(sequence_path(scene, sequence))
 }
 
 /// The stem every file of frame (or composite) `index` starts with: the index, zero-padded to 6 digits.
-pub fn frame_stem(index: usize) -> String {
+pub(crate) fn frame_stem(index: usize) -> String {
     format!("{index:06}")
 }
 
 /// The name of a sequence (`seq000`, …) from its index within its scene.
-pub fn sequence_name(index: usize) -> String {
+pub(crate) fn sequence_name(index: usize) -> String {
     format!("seq{index:03}")
 }
 
 /// The file extension of an RGB format.
-pub fn rgb_extension(format: RgbFormat) -> &'static str {
+pub(crate) fn rgb_extension(format: RgbFormat) -> &'static str {
     match format {
         RgbFormat::Jpeg => "jpg",
         RgbFormat::Png => "png",
@@ -70,7 +70,7 @@ pub fn rgb_extension(format: RgbFormat) -> &'static str {
 
 /// The file names of one frame.
 #[derive(Clone, Debug, PartialEq, Eq)]
-pub struct FrameFiles {
+pub(crate) struct FrameFiles {
     stem: String,
     pub mask: String,
     pub nocs: String,
@@ -82,13 +82,13 @@ pub struct FrameFiles {
 }
 
 impl FrameFiles {
-    pub fn new(index: usize) -> Self {
+    pub(crate) fn new(index: usize) -> Self {
         Self::with_stem(&frame_stem(index))
     }
 
     /// The files of the frame whose labels file is named `labels_name`; `None` when that is
     /// not a labels file.
-    pub fn of_labels(labels_name: &str) -> Option<Self> {
+    pub(crate) fn of_labels(labels_name: &str) -> Option<Self> {
         labels_name.strip_suffix(LABELS_SUFFIX).map(Self::with_stem)
     }
 
@@ -106,82 +106,82 @@ impl FrameFiles {
     }
 
     /// The RGB image's name in `format` (the labels name the one written).
-    pub fn rgb(&self, format: RgbFormat) -> String {
+    pub(crate) fn rgb(&self, format: RgbFormat) -> String {
         format!("{}.rgb.{}", self.stem, rgb_extension(format))
     }
 }
 
 /// The Objectron export's annotation file of a sequence, relative to the dataset.
-pub fn objectron_annotation(scene: &str, sequence: &str) -> String {
+pub(crate) fn objectron_annotation(scene: &str, sequence: &str) -> String {
     format!("{OBJECTRON_DIR}/annotations/{scene}/{sequence}.pbdata")
 }
 
 /// The folder of the Objectron export's TFRecord shards, relative to the dataset.
-pub fn objectron_records_dir() -> String {
+pub(crate) fn objectron_records_dir() -> String {
     format!("{OBJECTRON_DIR}/tfrecords")
 }
 
 /// TFRecord shard `shard` of `shards`, relative to the dataset.
-pub fn objectron_records(shard: usize, shards: usize) -> String {
+pub(crate) fn objectron_records(shard: usize, shards: usize) -> String {
     format!("{}/records-{shard:05}-of-{shards:05}.tfrecord", objectron_records_dir())
 }
 
 /// SequenceExample shard `shard` of `shards` (whole sequences), relative to the dataset.
-pub fn objectron_sequence_records(shard: usize, shards: usize) -> String {
+pub(crate) fn objectron_sequence_records(shard: usize, shards: usize) -> String {
     format!("{OBJECTRON_DIR}/sequences/records-{shard:05}-of-{shards:05}.tfrecord")
 }
 
 /// Folder of the WebDataset export, relative to the dataset.
-pub const WEBDATASET_DIR: &str = "webdataset";
+pub(crate) const WEBDATASET_DIR: &str = "webdataset";
 
 /// WebDataset shard `shard`, relative to the dataset.
-pub fn webdataset_shard(shard: usize) -> String {
+pub(crate) fn webdataset_shard(shard: usize) -> String {
     format!("{WEBDATASET_DIR}/shard-{shard:06}.tar")
 }
 
 /// A frame's sample key in the WebDataset export: `<scene>/<sequence>/<frame stem>` with any
 /// dot made an underscore (WebDataset takes a member's key up to its name's first dot).
-pub fn webdataset_key(scene: &str, sequence: &str, index: usize) -> String {
+pub(crate) fn webdataset_key(scene: &str, sequence: &str, index: usize) -> String {
     format!("{}/{}/{}", scene.replace('.', "_"), sequence.replace('.', "_"), frame_stem(index))
 }
 
 /// Folder of the BOP export (a BOP dataset root), relative to the dataset.
-pub const BOP_DIR: &str = "bop";
+pub(crate) const BOP_DIR: &str = "bop";
 
 /// The BOP split arsynth's scenes go in: BlenderProc's name for rendered training images.
-pub const BOP_SPLIT: &str = "train_pbr";
+pub(crate) const BOP_SPLIT: &str = "train_pbr";
 
 /// The BOP export's model of object `obj_id`, relative to the BOP root.
-pub fn bop_model(obj_id: u32) -> String {
+pub(crate) fn bop_model(obj_id: u32) -> String {
     format!("models/obj_{obj_id:06}.ply")
 }
 
 /// The folder of BOP scene `scene_id`, relative to the BOP root.
-pub fn bop_scene(scene_id: usize) -> String {
+pub(crate) fn bop_scene(scene_id: usize) -> String {
     format!("{BOP_SPLIT}/{scene_id:06}")
 }
 
 /// An image's file name in a BOP scene's `rgb/` or `depth/` folder.
-pub fn bop_image(image_id: usize, extension: &str) -> String {
+pub(crate) fn bop_image(image_id: usize, extension: &str) -> String {
     format!("{image_id:06}.{extension}")
 }
 
 /// A ground-truth instance's file name in a BOP scene's `mask/` or `mask_visib/` folder.
-pub fn bop_mask(image_id: usize, gt_id: usize) -> String {
+pub(crate) fn bop_mask(image_id: usize, gt_id: usize) -> String {
     format!("{image_id:06}_{gt_id:06}.png")
 }
 
 /// Where exports are written before they replace the dataset's (nothing half-written is left
 /// where a reader looks), one folder per export in progress, relative to the dataset.
-pub const EXPORT_STAGING_DIR: &str = ".arsynth/staging";
+pub(crate) const EXPORT_STAGING_DIR: &str = ".arsynth/staging";
 
 /// Synthetic-2D: the COCO instances file and the list of rejected inputs, beside the composites.
-pub const COCO_FILE: &str = "coco.json";
-pub const REJECTED_FILE: &str = "rejected.json";
+pub(crate) const COCO_FILE: &str = "coco.json";
+pub(crate) const REJECTED_FILE: &str = "rejected.json";
 
 /// The file names of one composite.
 #[derive(Clone, Debug, PartialEq, Eq)]
-pub struct CompositeFiles {
+pub(crate) struct CompositeFiles {
     stem: String,
     pub mask: String,
     /// 8-bit category index per pixel.
@@ -190,7 +190,7 @@ pub struct CompositeFiles {
 }
 
 impl CompositeFiles {
-    pub fn new(index: usize) -> Self {
+    pub(crate) fn new(index: usize) -> Self {
         let stem = frame_stem(index);
         CompositeFiles {
             mask: format!("{stem}{MASK_SUFFIX}"),
@@ -201,7 +201,7 @@ impl CompositeFiles {
     }
 
     /// The composite rendered with blending mode `blend`, in `format`.
-    pub fn rgb(&self, blend: &str, format: RgbFormat) -> String {
+    pub(crate) fn rgb(&self, blend: &str, format: RgbFormat) -> String {
         format!("{}.{blend}.rgb.{}", self.stem, rgb_extension(format))
     }
 }

@@ -34,7 +34,7 @@ impl JobKind {
 
 /// Every journal of a dataset, in path order, and those that could not be read at all.
 #[derive(Debug, Default)]
-pub struct Ledger {
+pub(crate) struct Ledger {
     pub journals: Vec<ReadJournal>,
     /// Journals whose header is missing, unreadable or of another dataset format: path and
     /// why. Their units count as not done.
@@ -43,7 +43,7 @@ pub struct Ledger {
 
 /// The units of a dataset, each exactly once, as the merge needs them.
 #[derive(Clone, Debug)]
-pub struct Assembled {
+pub(crate) struct Assembled {
     /// The journals' shared header (the first journal's).
     pub header: Header,
     /// Every journal's header, in journal order (their adapters may differ).
@@ -56,7 +56,7 @@ impl Ledger {
     /// Every journal in the dataset, whatever job wrote them. Only an unlistable journal folder
     /// is an error: a journal that cannot be read is listed in `unreadable`, unreadable unit
     /// lines in its `dropped`.
-    pub fn read(dataset: &Path) -> Result<Ledger> {
+    pub(crate) fn read(dataset: &Path) -> Result<Ledger> {
         let dir = journal_dir(dataset);
         if !dir.is_dir() {
             return Ok(Ledger::default());
@@ -78,7 +78,7 @@ impl Ledger {
     }
 
     /// Reads the dataset's journals; an error when one of them is not of job `kind`.
-    pub fn read_of(dataset: &Path, kind: &JobKind) -> Result<Ledger> {
+    pub(crate) fn read_of(dataset: &Path, kind: &JobKind) -> Result<Ledger> {
         let ledger = Ledger::read(dataset)?;
         if let Some(j) = ledger.journals.iter().find(|j| j.header.kind != kind.name) {
             bail!("{} holds a {} dataset (journal {}), not a {} one", dataset.display(), j.header.kind, j.path.display(), kind.name);
@@ -87,12 +87,12 @@ impl Ledger {
     }
 
     /// The job whose journals these are (the first readable one's), if any.
-    pub fn kind(&self) -> Option<&str> {
+    pub(crate) fn kind(&self) -> Option<&str> {
         self.journals.first().map(|j| j.header.kind.as_str())
     }
 
     /// The first journal of another dataset format, as an error message.
-    pub fn other_format(&self, dataset: &Path) -> Option<String> {
+    pub(crate) fn other_format(&self, dataset: &Path) -> Option<String> {
         self.unreadable
             .iter()
             .find(|(_, why)| matches!(why, Unreadable::OtherFormat(_)))
@@ -100,7 +100,7 @@ impl Ledger {
     }
 
     /// Notes for the user on what was found wanting: unreadable journals, dropped lines.
-    pub fn notes(&self) -> Vec<String> {
+    pub(crate) fn notes(&self) -> Vec<String> {
         let mut notes: Vec<String> =
             self.unreadable.iter().map(|(p, why)| format!("journal {}: {why}; its units count as not done", p.display())).collect();
         for j in &self.journals {
@@ -112,7 +112,7 @@ impl Ledger {
     /// Why the folder's journals are not of this run (`kind`, this tool version and dataset
     /// format, `config` and `inputs` as the header holds them), naming what differs; `None`
     /// when they all are.
-    pub fn differs(&self, dataset: &Path, kind: &JobKind, config: &Value, inputs: &Value) -> Option<String> {
+    pub(crate) fn differs(&self, dataset: &Path, kind: &JobKind, config: &Value, inputs: &Value) -> Option<String> {
         if let Some(why) = self.other_format(dataset) {
             return Some(why);
         }
@@ -136,7 +136,7 @@ impl Ledger {
 
     /// The units some journal records as finished whose files are on disk as recorded
     /// (sizes; with `hashes`, contents too); notes on what was found wanting.
-    pub fn done(&self, dataset: &Path, hashes: bool) -> (BTreeMap<usize, UnitRecord>, Vec<String>) {
+    pub(crate) fn done(&self, dataset: &Path, hashes: bool) -> (BTreeMap<usize, UnitRecord>, Vec<String>) {
         let mut done = BTreeMap::new();
         let mut notes = self.notes();
         for j in &self.journals {
@@ -159,7 +159,7 @@ impl Ledger {
     /// all journals, each unit present, a unit in two journals only with the same bytes, its
     /// files on disk as recorded (with `hashes`, contents too). Missing units are listed with
     /// what to re-run.
-    pub fn assemble(&self, dataset: &Path, kind: &JobKind, hashes: bool) -> Result<Assembled> {
+    pub(crate) fn assemble(&self, dataset: &Path, kind: &JobKind, hashes: bool) -> Result<Assembled> {
         if let Some(why) = self.other_format(dataset) {
             bail!("{why}");
         }
@@ -290,7 +290,7 @@ fn missing_report(missing: &[usize], total: usize, journals: &[ReadJournal]) -> 
 
 /// Whether a unit's files are on disk as recorded (sizes; with `hashes`, contents too);
 /// the first difference otherwise.
-pub fn verify(dataset: &Path, unit: &UnitRecord, hashes: bool) -> std::result::Result<(), String> {
+pub(crate) fn verify(dataset: &Path, unit: &UnitRecord, hashes: bool) -> std::result::Result<(), String> {
     for f in &unit.files {
         let path = dataset.join(&f.path);
         let size = std::fs::metadata(&path).map_err(|e| format!("{}: {e}", path.display()))?.len();

@@ -7,7 +7,7 @@ use serde_json::Value;
 use std::path::Path;
 
 /// The manifest of the finished dataset in `dataset`, as JSON, checked to be of this format.
-pub fn read_manifest_value(dataset: &Path) -> Result<Value> {
+pub(crate) fn read_manifest_value(dataset: &Path) -> Result<Value> {
     if !dataset.is_dir() {
         bail!("{}: no such dataset folder", dataset.display());
     }
@@ -33,7 +33,7 @@ pub fn read_manifest_value(dataset: &Path) -> Result<Value> {
 }
 
 /// The parts of a finished dataset's manifest a reader needs (`T`).
-pub fn read_manifest<T: serde::de::DeserializeOwned>(dataset: &Path) -> Result<T> {
+pub(crate) fn read_manifest<T: serde::de::DeserializeOwned>(dataset: &Path) -> Result<T> {
     let value = read_manifest_value(dataset)?;
     serde_json::from_value(value).with_context(|| format!("reading {}", dataset.join(MANIFEST_FILE).display()))
 }

@@ -3,11 +3,11 @@
 //! and the ledger that reads them together, what earlier runs left in a folder. A leaf: it
 //! imports nothing of the crate but the shard type.
 
-pub mod codec;
-pub mod earlier_runs;
-pub mod fs;
-pub mod journal;
-pub mod json_diff;
-pub mod layout;
-pub mod ledger;
-pub mod manifest_file;
+pub(crate) mod codec;
+pub(crate) mod earlier_runs;
+pub(crate) mod fs;
+pub(crate) mod journal;
+pub(crate) mod json_diff;
+pub(crate) mod layout;
+pub(crate) mod ledger;
+pub(crate) mod manifest_file;

@@ -12,8 +12,8 @@
 //! 3. neither: a uniform ambient and a directional light from the config, tinted by the
 //!    estimate's colour temperature and scaled by its intensity (1000 lm = neutral).
 
-pub mod environment;
-pub mod sh;
+pub(crate) mod environment;
+pub(crate) mod sh;
 
 use crate::color::kelvin_to_linear_rgb;
 use crate::config::LightingConfig;
@@ -46,7 +46,7 @@ pub struct Lighting {
 
 /// The lights of one frame, world frame, linear RGB.
 #[derive(Clone, Copy, Debug)]
-pub struct FrameLights {
+pub(crate) struct FrameLights {
     /// Ambient radiance (the directional light taken out).
     pub ambient: Sh9,
     /// World direction the directional light travels in (from the light toward the scene).
@@ -90,7 +90,7 @@ impl PreparedEnvironment {
 
 /// The lights for a frame with light estimate `estimate` (see the module doc for the order
 /// of sources).
-pub fn frame_lights(estimate: &LightEstimate, cfg: &LightingConfig, env: Option<&PreparedEnvironment>) -> FrameLights {
+pub(crate) fn frame_lights(estimate: &LightEstimate, cfg: &LightingConfig, env: Option<&PreparedEnvironment>) -> FrameLights {
     let scale = estimate.ambient_intensity / 1000.0;
     let estimate_toward = estimate.primary_light.as_ref().map(|p| -DVec3::from_array(p.direction).normalize());
     let env_scale = env.map_or(0.0, |e| e.normalization * scale * cfg.environment_exposure);
@@ -122,12 +122,12 @@ pub fn frame_lights(estimate: &LightEstimate, cfg: &LightingConfig, env: Option<
 }
 
 /// The renderer's form of a frame's lights.
-pub fn lighting_for(estimate: &LightEstimate, cfg: &LightingConfig, env: Option<&PreparedEnvironment>) -> Lighting {
+pub(crate) fn lighting_for(estimate: &LightEstimate, cfg: &LightingConfig, env: Option<&PreparedEnvironment>) -> Lighting {
     to_render(&frame_lights(estimate, cfg, env), cfg)
 }
 
 /// Irradiance SH pre-divided by π (diffuse = albedo × Σ cₖ Yₖ(n)), shadow settings.
-pub fn to_render(l: &FrameLights, cfg: &LightingConfig) -> Lighting {
+pub(crate) fn to_render(l: &FrameLights, cfg: &LightingConfig) -> Lighting {
     let e = l.ambient.irradiance().scaled(1.0 / PI);
     Lighting {
         direction: l.direction.normalize().as_vec3(),
@@ -144,7 +144,7 @@ pub fn to_render(l: &FrameLights, cfg: &LightingConfig) -> Lighting {
 /// What the shadow catcher takes away on a plane with unit normal `normal`: the luminance of
 /// the ambient irradiance there, and of the directional light's irradiance ÷ π (the shaders'
 /// `ambient_irradiance` and sun terms, computed once per frame on the CPU).
-pub fn plane_light(l: &Lighting, normal: DVec3) -> (f32, f32) {
+pub(crate) fn plane_light(l: &Lighting, normal: DVec3) -> (f32, f32) {
     let n = normal.as_vec3();
     let y = sh::basis(n.as_dvec3());
     let ambient = (0..9).map(|k| l.irradiance_sh[k] * y[k] as f32).sum::<Vec3>().max(Vec3::ZERO);

@@ -13,10 +13,10 @@ use glam::DVec3;
 pub struct Sh9(pub [DVec3; 9]);
 
 /// Cosine-lobe convolution weights per band: π, 2π/3, π/4.
-pub const IRRADIANCE_BAND: [f64; 3] = [std::f64::consts::PI, 2.0 * std::f64::consts::PI / 3.0, std::f64::consts::PI / 4.0];
+pub(crate) const IRRADIANCE_BAND: [f64; 3] = [std::f64::consts::PI, 2.0 * std::f64::consts::PI / 3.0, std::f64::consts::PI / 4.0];
 const BAND: [usize; 9] = [0, 1, 1, 1, 2, 2, 2, 2, 2];
 
-pub fn basis(d: DVec3) -> [f64; 9] {
+pub(crate) fn basis(d: DVec3) -> [f64; 9] {
     // 1/(2√π), √3/(2√π), √15/(2√π), √5/(4√π), √15/(4√π)
     const C0: f64 = 0.282_094_791_773_878_14;
     const C1: f64 = 0.488_602_511_902_919_9;
@@ -130,7 +130,7 @@ impl Sh9 {
 
 /// The 26 unit directions from the centre of a 3×3×3 grid to its other cells: a coarse
 /// even sampling of the sphere, for checking lights in every direction.
-pub fn grid_directions() -> Vec<DVec3> {
+pub(crate) fn grid_directions() -> Vec<DVec3> {
     (0..27)
         .map(|i| DVec3::new((i % 3) as f64 - 1.0, ((i / 3) % 3) as f64 - 1.0, (i / 9) as f64 - 1.0))
         .filter(|v| v.length() > 0.5)
@@ -139,7 +139,7 @@ pub fn grid_directions() -> Vec<DVec3> {
 }
 
 /// Rec. 709 / sRGB luminance weights of linear RGB.
-pub const LUMINANCE: DVec3 = DVec3::new(0.2126, 0.7152, 0.0722);
+pub(crate) const LUMINANCE: DVec3 = DVec3::new(0.2126, 0.7152, 0.0722);
 
 #[cfg(test)]
 mod tests {

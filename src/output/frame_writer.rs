@@ -15,14 +15,14 @@ use std::time::Instant;
 
 /// Milliseconds spent encoding and writing one frame.
 #[derive(Clone, Copy, Debug, Default)]
-pub struct WriteTimes {
+pub(crate) struct WriteTimes {
     pub encode_ms: f64,
     pub write_ms: f64,
 }
 
 /// Encodes and writes the frame into its sequence folder `dataset/rel_dir`; the records of
 /// the files written (paths relative to the dataset), for the journal.
-pub fn write_frame(
+pub(crate) fn write_frame(
     dataset: &Path,
     rel_dir: &str,
     files: &FrameFiles,

@@ -13,7 +13,7 @@ use crate::scene::Scene;
 use serde::{Deserialize, Serialize};
 
 #[derive(Serialize, Deserialize)]
-pub struct Manifest {
+pub(crate) struct Manifest {
     /// The dataset format (`io::layout::DATASET_FORMAT_VERSION`); readers refuse another.
     pub format_version: u32,
     pub tool: String,
@@ -47,7 +47,7 @@ pub struct Manifest {
 /// pixels the silhouettes drawn alone lacked (0 when the adapter is the one that drew the
 /// frames; a few along edges from another), and the adapter that drew the silhouettes.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
-pub struct BopSummary {
+pub(crate) struct BopSummary {
     pub scenes: usize,
     pub images: usize,
     pub instances: usize,
@@ -64,14 +64,14 @@ pub struct BopSummary {
 
 /// What the WebDataset export wrote: samples (frames) and shards (relative to the dataset).
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
-pub struct WebDatasetSummary {
+pub(crate) struct WebDatasetSummary {
     pub samples: usize,
     pub shards: Vec<String>,
 }
 
 /// What the Objectron export wrote (paths relative to the dataset).
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
-pub struct ObjectronSummary {
+pub(crate) struct ObjectronSummary {
     pub sequences: usize,
     pub frames: usize,
     pub annotations: Vec<String>,
@@ -82,7 +82,7 @@ pub struct ObjectronSummary {
 }
 
 #[derive(Serialize, Deserialize, Default, Clone, Copy)]
-pub struct Counts {
+pub(crate) struct Counts {
     pub sequences: usize,
     pub frames: usize,
     /// Labelled object instances over all frames.
@@ -94,7 +94,7 @@ pub struct Counts {
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct SceneInfo {
+pub(crate) struct SceneInfo {
     pub name: String,
     pub path: String,
     pub frames: usize,
@@ -106,7 +106,7 @@ pub struct SceneInfo {
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct MeshInfo {
+pub(crate) struct MeshInfo {
     pub id: String,
     pub path: String,
     pub category: String,
@@ -119,7 +119,7 @@ pub struct MeshInfo {
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct SequenceInfo {
+pub(crate) struct SequenceInfo {
     pub scene: String,
     pub sequence: String,
     pub frames: usize,
@@ -129,7 +129,7 @@ pub struct SequenceInfo {
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct PlacedInfo {
+pub(crate) struct PlacedInfo {
     pub id: u16,
     pub mesh: String,
     pub variant: Option<String>,
@@ -142,7 +142,7 @@ pub struct PlacedInfo {
 
 /// What every shard knows of a run's inputs (each loads them all), in its journal's header.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct RunInputs {
+pub(crate) struct RunInputs {
     pub adapter: AdapterReport,
     pub scenes: Vec<SceneInfo>,
     pub meshes: Vec<MeshInfo>,
@@ -154,7 +154,7 @@ pub struct RunInputs {
 }
 
 impl RunInputs {
-    pub fn of(job: &Job, adapter: AdapterReport) -> RunInputs {
+    pub(crate) fn of(job: &Job, adapter: AdapterReport) -> RunInputs {
         RunInputs {
             adapter,
             environment_warnings: job.environment_warnings.clone(),
@@ -165,7 +165,7 @@ impl RunInputs {
     /// What a run reads (known before planning or rendering): every field but the adapter and
     /// the environment maps' warnings, which [`crate::io::journal::input_differences`] leaves
     /// out when it compares two runs.
-    pub fn read(config: &Config, scenes: &[Scene], meshes: &[MeshAsset], warnings: &[String]) -> RunInputs {
+    pub(crate) fn read(config: &Config, scenes: &[Scene], meshes: &[MeshAsset], warnings: &[String]) -> RunInputs {
         RunInputs {
             adapter: AdapterReport::default(),
             scenes: scenes.iter().map(|s| SceneInfo::of(s, crate::plan::load::environment_path(config, s).as_deref())).collect(),
@@ -179,7 +179,7 @@ impl RunInputs {
 
 /// What a journal line holds of a finished sequence.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct SequenceUnit {
+pub(crate) struct SequenceUnit {
     pub sequence: SequenceInfo,
     /// Labelled object instances over its frames.
     pub objects: usize,
@@ -188,7 +188,7 @@ pub struct SequenceUnit {
 }
 
 impl SequenceUnit {
-    pub fn of(job: &Job, plan: &SequencePlan, objects: usize) -> SequenceUnit {
+    pub(crate) fn of(job: &Job, plan: &SequencePlan, objects: usize) -> SequenceUnit {
         SequenceUnit { sequence: SequenceInfo::of(job, plan), objects, warnings: plan.warnings.clone() }
     }
 }
@@ -196,7 +196,7 @@ impl SequenceUnit {
 impl Manifest {
     /// The manifest of a finished dataset: its config, the inputs as `shards[0]` saw them
     /// (`shards`: every shard's, in journal order), its units in order.
-    pub fn assemble(config: Config, shards: &[RunInputs], units: &[SequenceUnit]) -> Manifest {
+    pub(crate) fn assemble(config: Config, shards: &[RunInputs], units: &[SequenceUnit]) -> Manifest {
         let inputs = &shards[0];
         let mut warnings = inputs.warnings.clone();
         warnings.extend(units.iter().flat_map(|u| u.warnings.iter().cloned()));
@@ -287,7 +287,7 @@ impl Manifest {
 }
 
 impl SequenceInfo {
-    pub fn of(job: &Job, p: &SequencePlan) -> SequenceInfo {
+    pub(crate) fn of(job: &Job, p: &SequencePlan) -> SequenceInfo {
         SequenceInfo {
             scene: job.scene_of(p).name.clone(),
             sequence: p.name.clone(),
@@ -312,7 +312,7 @@ impl SequenceInfo {
 }
 
 impl SceneInfo {
-    pub fn of(scene: &Scene, environment: Option<&std::path::Path>) -> Self {
+    pub(crate) fn of(scene: &Scene, environment: Option<&std::path::Path>) -> Self {
         SceneInfo {
             environment: environment.map(|p| p.display().to_string()),
             name: scene.name.clone(),
@@ -326,7 +326,7 @@ impl SceneInfo {
 }
 
 impl MeshInfo {
-    pub fn of(mesh: &MeshAsset) -> Self {
+    pub(crate) fn of(mesh: &MeshAsset) -> Self {
         MeshInfo {
             id: mesh.id.clone(),
             path: mesh.path.display().to_string(),
@@ -343,7 +343,7 @@ impl MeshInfo {
 
 /// Attribution lines for every third-party asset used (meshes with a SOURCE/LICENSE file,
 /// scenes that name a source).
-pub fn attributions(scenes: &[Scene], meshes: &[MeshAsset]) -> Vec<String> {
+pub(crate) fn attributions(scenes: &[Scene], meshes: &[MeshAsset]) -> Vec<String> {
     let mut out: Vec<String> = Vec::new();
     for m in meshes {
         if let Some(a) = &m.attribution {

@@ -3,11 +3,11 @@
 //! [`webdataset`], [`bop`]), each staged and moved into place whole. Names come from `io::layout`,
 //! encodings from `io::codec`.
 
-pub mod bop;
-pub mod frame_writer;
-pub mod manifest;
-pub mod objectron;
-pub mod webdataset;
+pub(crate) mod bop;
+pub(crate) mod frame_writer;
+pub(crate) mod manifest;
+pub(crate) mod objectron;
+pub(crate) mod webdataset;
 
 use crate::io::layout::{EXPORT_STAGING_DIR, MANIFEST_FILE};
 use anyhow::{bail, Context, Result};

@@ -42,7 +42,12 @@ struct MeshCategory {
 
 /// Exports a dataset folder written by `generate` (its manifest says what it holds). An
 /// earlier export there is replaced only when `overwrite`.
-pub fn export_dataset(dataset: &Path, settings: &ObjectronExportConfig, overwrite: bool, progress: bool) -> Result<ObjectronSummary> {
+pub(crate) fn export_dataset(
+    dataset: &Path,
+    settings: &ObjectronExportConfig,
+    overwrite: bool,
+    progress: bool,
+) -> Result<ObjectronSummary> {
     let m: ManifestView = read_manifest(dataset)?;
     refuse_existing(dataset, OBJECTRON_DIR, "an Objectron export", overwrite)?;
     let categories = m.meshes.into_iter().map(|c| (c.id, c.category)).collect();
@@ -52,7 +57,7 @@ pub fn export_dataset(dataset: &Path, settings: &ObjectronExportConfig, overwrit
 }
 
 /// `categories`: mesh id → category. Staged, then moved into place over any earlier export.
-pub fn export(
+pub(crate) fn export(
     dataset: &Path,
     sequences: &[SequenceInfo],
     categories: &BTreeMap<String, String>,

@@ -22,7 +22,7 @@ struct ManifestView {
 
 /// Exports a dataset folder written by `generate`; an earlier export there is replaced only
 /// when `overwrite`.
-pub fn export_dataset(dataset: &Path, settings: &WebDatasetConfig, overwrite: bool, progress: bool) -> Result<WebDatasetSummary> {
+pub(crate) fn export_dataset(dataset: &Path, settings: &WebDatasetConfig, overwrite: bool, progress: bool) -> Result<WebDatasetSummary> {
     let m: ManifestView = read_manifest(dataset)?;
     refuse_existing(dataset, WEBDATASET_DIR, "a WebDataset export", overwrite)?;
     let summary = export(dataset, &m.sequences, settings, progress)?;
@@ -31,7 +31,7 @@ pub fn export_dataset(dataset: &Path, settings: &WebDatasetConfig, overwrite: bo
 }
 
 /// Staged, then moved into place over any earlier export; `progress` shows a bar on stderr.
-pub fn export(dataset: &Path, sequences: &[SequenceInfo], settings: &WebDatasetConfig, progress: bool) -> Result<WebDatasetSummary> {
+pub(crate) fn export(dataset: &Path, sequences: &[SequenceInfo], settings: &WebDatasetConfig, progress: bool) -> Result<WebDatasetSummary> {
     if settings.shard_frames == 0 {
         bail!("frames per WebDataset shard must be at least 1");
     }

@@ -24,7 +24,7 @@ pub struct CameraDraw {
 /// Draws one frame's effects. `light_tint`: the colour the frame's lights were tinted with
 /// (a colour temperature), which the camera's white balance partly removes; `None` when
 /// the lights came from SH or an environment, already in the camera's colours.
-pub fn draw(
+pub(crate) fn draw(
     cfg: &CameraConfig,
     scene: &Scene,
     scene_frame: usize,
@@ -57,7 +57,7 @@ pub fn draw(
 
 /// Image motion of the objects over `shutter` seconds, from the camera poses of the
 /// neighbouring scene frames (central difference), mean over the objects.
-pub fn motion(scene: &Scene, f: usize, centres: &[DVec3], shutter: f64) -> DVec2 {
+pub(crate) fn motion(scene: &Scene, f: usize, centres: &[DVec3], shutter: f64) -> DVec2 {
     let n = scene.frames.len();
     if n < 2 || centres.is_empty() || shutter <= 0.0 {
         return DVec2::ZERO;

@@ -14,14 +14,14 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 /// The config's scenes and meshes, validated, with the warnings loading them gave.
-pub struct Inputs {
+pub(crate) struct Inputs {
     pub scenes: Vec<Scene>,
     pub meshes: Vec<MeshAsset>,
     pub warnings: Vec<String>,
 }
 
 /// Loads scenes and meshes.
-pub fn inputs(config: &Config) -> Result<Inputs> {
+pub(crate) fn inputs(config: &Config) -> Result<Inputs> {
     config.validate()?;
     let mut warnings = Vec::new();
     let mut scenes = Vec::new();
@@ -58,12 +58,12 @@ pub fn inputs(config: &Config) -> Result<Inputs> {
 
 /// The environment map that lights `scene`: the config's for every scene, else the scene's own
 /// (none when `lighting.use_environment` is off).
-pub fn environment_path(config: &Config, scene: &Scene) -> Option<PathBuf> {
+pub(crate) fn environment_path(config: &Config, scene: &Scene) -> Option<PathBuf> {
     config.lighting.environment.clone().or_else(|| scene.environment.clone()).filter(|_| config.lighting.use_environment)
 }
 
 /// Loads each environment map once (the config's for every scene, else each scene's own).
-pub fn environments(config: &Config, scenes: &[Scene], warnings: &mut Vec<String>) -> Result<Vec<Option<Arc<PreparedEnvironment>>>> {
+pub(crate) fn environments(config: &Config, scenes: &[Scene], warnings: &mut Vec<String>) -> Result<Vec<Option<Arc<PreparedEnvironment>>>> {
     let mut loaded: HashMap<PathBuf, Arc<PreparedEnvironment>> = HashMap::new();
     let mut out = Vec::new();
     for scene in scenes {

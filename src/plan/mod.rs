@@ -4,10 +4,10 @@
 //! Every random choice draws from a stream keyed by (seed, scene, sequence, frame, purpose),
 //! so no choice depends on the order frames are made in.
 
-pub mod camera;
-pub mod frame;
-pub mod load;
-pub mod placement;
+pub(crate) mod camera;
+pub(crate) mod frame;
+pub(crate) mod load;
+pub(crate) mod placement;
 
 use crate::assets::MaterialJitter;
 use crate::assets::MeshAsset;
@@ -17,7 +17,7 @@ use crate::lighting::PreparedEnvironment;
 use crate::rng;
 use crate::scene::Scene;
 use anyhow::{Context, Result};
-pub use frame::{CameraSpec, CatcherSpec, FrameSpec, InstanceSpec};
+pub(crate) use frame::FrameSpec;
 use placement::{place, PlacedObject, PlacementRequest};
 use rand::Rng;
 use std::sync::Arc;
@@ -41,14 +41,14 @@ pub struct Job {
 
 /// One unit of work, a sequence: scene `scene`'s sequence number `sequence`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct UnitRef {
+pub(crate) struct UnitRef {
     pub scene: usize,
     pub sequence: usize,
 }
 
 /// The dataset's units in order: every scene's sequences, scene by scene. A unit's files
 /// depend only on the config, the seed and the unit.
-pub fn units(config: &Config, scenes: &[Scene]) -> Vec<UnitRef> {
+pub(crate) fn units(config: &Config, scenes: &[Scene]) -> Vec<UnitRef> {
     (0..scenes.len()).flat_map(|scene| (0..config.sequences.per_scene).map(move |sequence| UnitRef { scene, sequence })).collect()
 }
 
@@ -100,14 +100,20 @@ impl Job {
 }
 
 /// Chooses the frames and places the objects of every sequence.
-pub fn plan(config: Config, scenes: Vec<Scene>, meshes: Vec<MeshAsset>, warnings: Vec<String>) -> Result<Job> {
+pub(crate) fn plan(config: Config, scenes: Vec<Scene>, meshes: Vec<MeshAsset>, warnings: Vec<String>) -> Result<Job> {
     let all: Vec<usize> = (0..units(&config, &scenes).len()).collect();
     plan_units(config, scenes, meshes, warnings, &all)
 }
 
 /// Chooses the frames and places the objects of the sequences `selected` (unit indices, in
 /// order), as [`plan`] would have for them.
-pub fn plan_units(config: Config, scenes: Vec<Scene>, meshes: Vec<MeshAsset>, warnings: Vec<String>, selected: &[usize]) -> Result<Job> {
+pub(crate) fn plan_units(
+    config: Config,
+    scenes: Vec<Scene>,
+    meshes: Vec<MeshAsset>,
+    warnings: Vec<String>,
+    selected: &[usize],
+) -> Result<Job> {
     let t0 = Instant::now();
     let all = units(&config, &scenes);
     let mut sequences = Vec::new();
@@ -122,7 +128,7 @@ pub fn plan_units(config: Config, scenes: Vec<Scene>, meshes: Vec<MeshAsset>, wa
 }
 
 /// The scene frames sequence `s` of `scene` renders: a run of its (strided) frames.
-pub fn sequence_frames(config: &Config, scene: &Scene, s: usize) -> Vec<usize> {
+pub(crate) fn sequence_frames(config: &Config, scene: &Scene, s: usize) -> Vec<usize> {
     let strided: Vec<usize> = (0..scene.frames.len()).step_by(config.sequences.stride).collect();
     let mut frame_rng = rng::stream(config.seed, &scene.name, s, None, "frames");
     let n = config.sequences.frames;

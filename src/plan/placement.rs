@@ -79,7 +79,7 @@ impl Lying {
 
 /// A 2D oriented rectangle in plane coordinates.
 #[derive(Clone, Copy, Debug)]
-pub struct Footprint {
+pub(crate) struct Footprint {
     pub centre: DVec2,
     /// Unit axes (object x and z in plane coordinates).
     pub axes: [DVec2; 2],
@@ -87,13 +87,13 @@ pub struct Footprint {
 }
 
 impl Footprint {
-    pub fn corners(&self) -> [DVec2; 4] {
+    pub(crate) fn corners(&self) -> [DVec2; 4] {
         let (a, b) = (self.axes[0] * self.half.x, self.axes[1] * self.half.y);
         [self.centre - a - b, self.centre + a - b, self.centre + a + b, self.centre - a + b]
     }
 
     /// Separating-axis test.
-    pub fn overlaps(&self, other: &Footprint) -> bool {
+    pub(crate) fn overlaps(&self, other: &Footprint) -> bool {
         for axis in self.axes.iter().chain(other.axes.iter()) {
             let project = |f: &Footprint| {
                 let c = f.centre.dot(*axis);
@@ -118,7 +118,7 @@ fn footprint(xz: DVec2, yaw: f64, half: DVec3, margin: f64) -> Footprint {
 }
 
 /// The box of an object of `size` lying on `plane` at `xz` with `yaw`.
-pub fn lying_box(plane: &Plane, xz: DVec2, yaw: f64, size: DVec3, lying: &Lying) -> OrientedBox {
+pub(crate) fn lying_box(plane: &Plane, xz: DVec2, yaw: f64, size: DVec3, lying: &Lying) -> OrientedBox {
     let plane_rot = DMat3::from_mat4(plane.world_from_plane);
     let turned = plane_rot * DMat3::from_rotation_y(yaw);
     let (rotation, lift) = match lying {
@@ -130,7 +130,7 @@ pub fn lying_box(plane: &Plane, xz: DVec2, yaw: f64, size: DVec3, lying: &Lying)
 }
 
 /// Share of `frames` in which the box centre projects inside the image, in front of the camera.
-pub fn visible_fraction(scene: &Scene, frames: &[usize], b: &OrientedBox) -> f64 {
+pub(crate) fn visible_fraction(scene: &Scene, frames: &[usize], b: &OrientedBox) -> f64 {
     let seen = frames
         .iter()
         .filter(|&&f| {
@@ -145,7 +145,7 @@ pub fn visible_fraction(scene: &Scene, frames: &[usize], b: &OrientedBox) -> f64
     seen as f64 / frames.len().max(1) as f64
 }
 
-pub struct PlacementRequest<'a> {
+pub(crate) struct PlacementRequest<'a> {
     pub scene: &'a Scene,
     pub frames: &'a [usize],
     pub meshes: &'a [MeshAsset],
@@ -155,7 +155,7 @@ pub struct PlacementRequest<'a> {
 }
 
 /// Places up to `count` objects; fewer when the plane is full (a warning says so), at least one.
-pub fn place(req: &PlacementRequest, rng: &mut ChaCha12Rng, warnings: &mut Vec<String>) -> Result<Vec<PlacedObject>> {
+pub(crate) fn place(req: &PlacementRequest, rng: &mut ChaCha12Rng, warnings: &mut Vec<String>) -> Result<Vec<PlacedObject>> {
     let planes: Vec<(usize, &Plane)> =
         req.scene.planes.iter().enumerate().filter(|(_, p)| p.alignment == crate::scene::Alignment::Horizontal).collect();
     if planes.is_empty() {

@@ -4,7 +4,7 @@ use anyhow::{bail, Context, Result};
 use std::path::Path;
 
 /// A decoded background frame and what the camera effects need to know about it.
-pub struct Background {
+pub(crate) struct Background {
     pub image: image::RgbImage,
     /// Its noise level (8-bit σ), when camera effects are on.
     pub noise_sigma: f32,
@@ -13,7 +13,7 @@ pub struct Background {
 }
 
 /// Reads and decodes a scene frame's image, which must be `width × height`.
-pub fn decode(path: &Path, width: u32, height: u32, camera_effects: bool) -> Result<Background> {
+pub(crate) fn decode(path: &Path, width: u32, height: u32, camera_effects: bool) -> Result<Background> {
     let bytes = std::fs::read(path).with_context(|| format!("reading frame image {}", path.display()))?;
     let img = image::load_from_memory(&bytes).with_context(|| format!("decoding frame image {}", path.display()))?.to_rgb8();
     if img.dimensions() != (width, height) {

@@ -11,7 +11,7 @@ use rand_distr::{Distribution, Normal};
 
 /// The effects drawn for one frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FrameEffects {
+pub(crate) struct FrameEffects {
     /// Linear gain per channel (exposure × white balance).
     pub gain: [f32; 3],
     /// Image motion over the exposure, pixels (the blur is a line this long, centred).
@@ -23,11 +23,12 @@ pub struct FrameEffects {
 }
 
 impl FrameEffects {
-    pub const NONE: FrameEffects = FrameEffects { gain: [1.0; 3], motion_px: [0.0; 2], defocus_sigma: 0.0, noise_sigma: 0.0 };
+    #[cfg(test)]
+    pub(crate) const NONE: FrameEffects = FrameEffects { gain: [1.0; 3], motion_px: [0.0; 2], defocus_sigma: 0.0, noise_sigma: 0.0 };
 
     /// The effects the plan drew for a frame, with the noise at `frame_noise_sigma` (the
     /// background's own level, 8-bit σ) times the drawn multiple.
-    pub fn of(drawn: &CameraDraw, frame_noise_sigma: f32) -> FrameEffects {
+    pub(crate) fn of(drawn: &CameraDraw, frame_noise_sigma: f32) -> FrameEffects {
         FrameEffects {
             gain: drawn.gain,
             motion_px: drawn.motion_px,
@@ -39,7 +40,7 @@ impl FrameEffects {
 
 /// Noise level of an RGB8 frame, σ in 8-bit units (Immerkær 1996: the mean absolute
 /// response of a Laplacian difference mask, which cancels smooth image structure).
-pub fn noise_sigma(rgb: &[u8], width: usize, height: usize) -> f32 {
+pub(crate) fn noise_sigma(rgb: &[u8], width: usize, height: usize) -> f32 {
     if width < 3 || height < 3 {
         return 0.0;
     }
@@ -66,7 +67,7 @@ pub fn noise_sigma(rgb: &[u8], width: usize, height: usize) -> f32 {
 
 /// The IJG quality (1–100) a JPEG's luminance quantization table corresponds to; `None`
 /// for other files. Uses the ratio of table sums, so the zigzag order does not matter.
-pub fn jpeg_quality(bytes: &[u8]) -> Option<u8> {
+pub(crate) fn jpeg_quality(bytes: &[u8]) -> Option<u8> {
     // Sum of the JPEG standard (Annex K) luminance table.
     const STD_LUMINANCE_SUM: f64 = 3688.0;
     if bytes.len() < 4 || bytes[0] != 0xFF || bytes[1] != 0xD8 {
@@ -103,7 +104,7 @@ pub fn jpeg_quality(bytes: &[u8]) -> Option<u8> {
 
 /// Composites the rendered objects over `background` (RGB8, already darkened by the shadow
 /// catcher) with the frame's effects. `color`/`coverage` as [`crate::color::composite_covered`].
-pub fn composite(color: &[u8], coverage: &[u8], width: usize, background: &[u8], fx: &FrameEffects, rng: &mut impl Rng) -> Vec<u8> {
+pub(crate) fn composite(color: &[u8], coverage: &[u8], width: usize, background: &[u8], fx: &FrameEffects, rng: &mut impl Rng) -> Vec<u8> {
     let height = coverage.len() / width.max(1);
     let mut out = background.to_vec();
     // The objects' rectangle, grown by the blur's reach.

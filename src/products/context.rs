@@ -7,7 +7,7 @@ use crate::plan::{FrameRef, Job, SequencePlan};
 use crate::scene::Scene;
 /// A frame's scene, sequence, meshes and settings, borrowed from its job.
 #[derive(Clone, Copy)]
-pub struct FrameContext<'a> {
+pub(crate) struct FrameContext<'a> {
     pub scene: &'a Scene,
     pub sequence: &'a SequencePlan,
     pub meshes: &'a [MeshAsset],
@@ -17,7 +17,7 @@ pub struct FrameContext<'a> {
 }
 
 impl<'a> FrameContext<'a> {
-    pub fn of(job: &'a Job, frame: FrameRef) -> FrameContext<'a> {
+    pub(crate) fn of(job: &'a Job, frame: FrameRef) -> FrameContext<'a> {
         let sequence = &job.sequences[frame.sequence];
         let output = &job.config.output;
         FrameContext {

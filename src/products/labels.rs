@@ -110,7 +110,7 @@ fn mask_stats(ids: &[u16], width: u32, max_id: usize) -> Vec<Option<MaskStats>> 
 }
 
 /// The frame's labels from what was rendered (`render`) for its spec, naming `image_file`.
-pub fn frame_labels(ctx: &FrameContext, spec: &FrameSpec, render: &RenderOutput, image_file: String) -> FrameLabels {
+pub(crate) fn frame_labels(ctx: &FrameContext, spec: &FrameSpec, render: &RenderOutput, image_file: String) -> FrameLabels {
     let scene = ctx.scene;
     let k: Intrinsics = spec.intrinsics;
     let camera_from_world = spec.world_from_camera.inverse();

@@ -25,14 +25,14 @@ use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 /// Heatmap and displacement stride in pixels (MediaPipe: 30 × 40 for 640 × 480).
-pub const HEATMAP_STRIDE: u32 = 16;
+pub(crate) const HEATMAP_STRIDE: u32 = 16;
 /// Shape target stride in pixels.
-pub const SHAPE_STRIDE: u32 = 4;
-pub const NUM_OFFSETS: usize = 16;
+pub(crate) const SHAPE_STRIDE: u32 = 4;
+pub(crate) const NUM_OFFSETS: usize = 16;
 
 /// The three targets of one frame, row-major, channels last.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Targets {
+pub(crate) struct Targets {
     pub rows: usize,
     pub cols: usize,
     pub heatmap: Vec<f32>,
@@ -42,12 +42,12 @@ pub struct Targets {
     pub shape: Vec<f32>,
 }
 
-pub fn grid_size(width: u32, height: u32) -> (usize, usize) {
+pub(crate) fn grid_size(width: u32, height: u32) -> (usize, usize) {
     ((height / HEATMAP_STRIDE) as usize, (width / HEATMAP_STRIDE) as usize)
 }
 
 /// Targets from one frame's labels, mask and NOCS (as written by `generate`).
-pub fn targets(
+pub(crate) fn targets(
     objects: &[ObjectLabel],
     width: u32,
     height: u32,
@@ -181,7 +181,7 @@ pub struct Detection {
 }
 
 /// Peaks: cells that are the maximum of their window and at least the threshold.
-pub fn peaks(heatmap: &[f32], rows: usize, cols: usize, cfg: &DecoderConfig) -> Vec<(usize, usize)> {
+pub(crate) fn peaks(heatmap: &[f32], rows: usize, cols: usize, cfg: &DecoderConfig) -> Vec<(usize, usize)> {
     let r = cfg.local_max_distance;
     let mut out = vec![];
     for row in 0..rows {

@@ -4,22 +4,22 @@
 //! alike by `generate`, `preview` and `bench`. Only RGB depends on realism: labels, masks,
 //! NOCS and depth are the renderer's, exact.
 
-pub mod background;
-pub mod camera_effects;
+pub(crate) mod background;
+pub(crate) mod camera_effects;
 mod context;
-pub mod labels;
-pub mod mobilepose;
+pub(crate) mod labels;
+pub(crate) mod mobilepose;
 mod rgb;
 
 use crate::plan::FrameSpec;
 use crate::render::RenderOutput;
 use anyhow::Result;
 use background::Background;
-pub use context::FrameContext;
+pub(crate) use context::FrameContext;
 use labels::{frame_labels, FrameLabels};
 
 /// Everything a frame writes besides the renderer's own mask, NOCS and depth.
-pub struct FrameProducts {
+pub(crate) struct FrameProducts {
     /// RGB8, row-major.
     pub rgb: Vec<u8>,
     /// Encode at this JPEG quality (the background's own) instead of the config's.
@@ -29,7 +29,7 @@ pub struct FrameProducts {
 }
 
 /// The frame's RGB, labels (naming `image_file`) and targets.
-pub fn produce(
+pub(crate) fn produce(
     ctx: &FrameContext,
     spec: FrameSpec,
     background: Background,

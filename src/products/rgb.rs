@@ -9,7 +9,7 @@ use crate::plan::FrameSpec;
 use crate::render::RenderOutput;
 
 /// The RGB bytes, and the JPEG quality to encode them with when it must match the background's.
-pub fn compose(ctx: &FrameContext, spec: FrameSpec, background: Background, render: &RenderOutput) -> (Vec<u8>, Option<u8>) {
+pub(super) fn compose(ctx: &FrameContext, spec: FrameSpec, background: Background, render: &RenderOutput) -> (Vec<u8>, Option<u8>) {
     let (w, h) = (render.width, render.height);
     let noise_sigma = background.noise_sigma;
     let jpeg = background.jpeg_quality;

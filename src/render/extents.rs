@@ -7,21 +7,21 @@ use bytemuck::{Pod, Zeroable};
 use glam::{DMat4, DVec3, Mat4, Vec3};
 
 /// Near and far planes of the camera's clip space, metres.
-pub const NEAR: f64 = 0.02;
-pub const FAR: f64 = 100.0;
+pub(crate) const NEAR: f64 = 0.02;
+pub(crate) const FAR: f64 = 100.0;
 /// How far behind the objects (along the light) the shadow map still sees receivers, metres.
 const SHADOW_REACH_M: f32 = 30.0;
 /// Depth bias of shadow lookups, metres along the light (with the normal offset, against acne).
 const SHADOW_BIAS_M: f32 = 0.004;
 /// Most contact-shadow footprints the plane pass takes (shaders/plane.wgsl).
-pub const MAX_FOOTPRINTS: usize = 32;
+pub(crate) const MAX_FOOTPRINTS: usize = 32;
 // Every object of a frame has a footprint (`View::shade_rects` pairs them up).
 const _: () = assert!(MAX_FOOTPRINTS >= crate::conventions::MAX_OBJECTS_PER_FRAME);
 
 /// A pixel rectangle: `w` × `h` pixels from column `x`, row `y` (a scissor, a compute job's
 /// extent). Empty when either side is 0.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Rect {
+pub(crate) struct Rect {
     pub x: u32,
     pub y: u32,
     pub w: u32,
@@ -29,42 +29,43 @@ pub struct Rect {
 }
 
 impl Rect {
-    pub const fn new(x: u32, y: u32, w: u32, h: u32) -> Rect {
+    pub(crate) const fn new(x: u32, y: u32, w: u32, h: u32) -> Rect {
         Rect { x, y, w, h }
     }
 
     /// The whole of a `width` × `height` image.
-    pub const fn full(width: u32, height: u32) -> Rect {
+    pub(crate) const fn full(width: u32, height: u32) -> Rect {
         Rect { x: 0, y: 0, w: width, h: height }
     }
 
-    pub fn is_empty(&self) -> bool {
+    pub(crate) fn is_empty(&self) -> bool {
         self.w == 0 || self.h == 0
     }
 
-    pub fn area(&self) -> u64 {
+    pub(crate) fn area(&self) -> u64 {
         u64::from(self.w) * u64::from(self.h)
     }
 
     /// One past the last column and row.
-    pub fn right(&self) -> u32 {
+    pub(crate) fn right(&self) -> u32 {
         self.x + self.w
     }
 
-    pub fn bottom(&self) -> u32 {
+    pub(crate) fn bottom(&self) -> u32 {
         self.y + self.h
     }
 
-    pub fn contains(&self, x: u32, y: u32) -> bool {
+    #[cfg(test)]
+    pub(crate) fn contains(&self, x: u32, y: u32) -> bool {
         x >= self.x && x < self.right() && y >= self.y && y < self.bottom()
     }
 
-    pub fn overlaps(&self, o: &Rect) -> bool {
+    pub(crate) fn overlaps(&self, o: &Rect) -> bool {
         self.x < o.right() && o.x < self.right() && self.y < o.bottom() && o.y < self.bottom()
     }
 
     /// The smallest rectangle holding both.
-    pub fn bounding(&self, o: &Rect) -> Rect {
+    pub(crate) fn bounding(&self, o: &Rect) -> Rect {
         let (x0, y0) = (self.x.min(o.x), self.y.min(o.y));
         Rect::new(x0, y0, self.right().max(o.right()) - x0, self.bottom().max(o.bottom()) - y0)
     }
@@ -86,7 +87,7 @@ impl Rect {
 }
 
 /// What the CPU keeps of a mesh's shape at upload (canonical frame).
-pub struct MeshBounds {
+pub(crate) struct MeshBounds {
     /// Vertex positions, for tight screen rectangles.
     pub positions: Vec<Vec3>,
     /// Centre of the bounding box, which is also the bounding sphere's.
@@ -98,7 +99,7 @@ pub struct MeshBounds {
 }
 
 impl MeshBounds {
-    pub fn of(positions: Vec<Vec3>) -> MeshBounds {
+    pub(crate) fn of(positions: Vec<Vec3>) -> MeshBounds {
         let (lo, hi) = positions.iter().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
         let centre = (lo + hi) * 0.5;
         let radius = positions.iter().map(|p| p.distance(centre)).fold(0.0f32, f32::max);
@@ -108,14 +109,14 @@ impl MeshBounds {
 
 /// One drawn object: its mesh's bounds and `world_from_object` (uniform scale included).
 #[derive(Clone, Copy)]
-pub struct Placed<'a> {
+pub(crate) struct Placed<'a> {
     pub mesh: &'a MeshBounds,
     pub world_from_object: DMat4,
 }
 
 impl Placed<'_> {
     /// The bounding sphere in the world.
-    pub fn world_sphere(&self) -> (DVec3, f64) {
+    pub(crate) fn world_sphere(&self) -> (DVec3, f64) {
         (self.world_from_object.transform_point3(self.mesh.centre.as_dvec3()), self.mesh.radius as f64 * self.scale())
     }
 
@@ -135,7 +136,7 @@ impl Placed<'_> {
     /// from below and |ρ| from above. Only the pose and the focal lengths enter, not the
     /// image size or principal point, so an object drawn alone (the BOP export's tiles)
     /// gets the level its frame drew.
-    pub fn detail_level(&self, errors: &[f32], camera_from_world: &DMat4, k: &Intrinsics, max_px: f64) -> usize {
+    pub(crate) fn detail_level(&self, errors: &[f32], camera_from_world: &DMat4, k: &Intrinsics, max_px: f64) -> usize {
         let (centre, radius) = self.world_sphere();
         let c = camera_from_world.transform_point3(centre);
         let z = -c.z - radius;
@@ -149,7 +150,7 @@ impl Placed<'_> {
 
     /// Bounds [u0, v0, u1, v1] of the projected mesh, not clipped to the image; `None` when
     /// part of it lies behind the near plane (it is clipped there, so it is truncated).
-    pub fn projected_bounds(&self, camera_from_world: &DMat4, k: &Intrinsics) -> Option<[f64; 4]> {
+    pub(crate) fn projected_bounds(&self, camera_from_world: &DMat4, k: &Intrinsics) -> Option<[f64; 4]> {
         let m = (*camera_from_world * self.world_from_object).as_mat4();
         let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
         for &v in &self.mesh.positions {
@@ -166,7 +167,7 @@ impl Placed<'_> {
 
 /// The directional light's shadow map fitted around the objects.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ShadowFit {
+pub(crate) struct ShadowFit {
     /// Orthographic light view-projection (wgpu depth 0..1).
     pub light_view_proj: Mat4,
     /// One shadow texel in metres.
@@ -177,7 +178,7 @@ pub struct ShadowFit {
 
 /// The shadow map around the objects' bounding spheres for light travelling along
 /// `light_dir` (unit); `None` with nothing to cast.
-pub fn fit_shadow_map(objects: &[Placed], light_dir: Vec3, map_size: u32) -> Option<ShadowFit> {
+pub(crate) fn fit_shadow_map(objects: &[Placed], light_dir: Vec3, map_size: u32) -> Option<ShadowFit> {
     let spheres: Vec<(Vec3, f32)> = objects
         .iter()
         .map(|o| {
@@ -202,7 +203,7 @@ pub fn fit_shadow_map(objects: &[Placed], light_dir: Vec3, map_size: u32) -> Opt
 
 /// The camera a frame is seen through, for screen rectangles.
 #[derive(Clone, Copy)]
-pub struct View {
+pub(crate) struct View {
     pub intrinsics: Intrinsics,
     pub camera_from_world: DMat4,
     pub width: u32,
@@ -212,7 +213,7 @@ pub struct View {
 impl View {
     /// The pixel rectangle around projected bounds (a pixel of margin), clipped to the image;
     /// the whole image when the mesh reaches behind the camera.
-    pub fn screen_rect(&self, bounds: Option<[f64; 4]>) -> Rect {
+    pub(crate) fn screen_rect(&self, bounds: Option<[f64; 4]>) -> Rect {
         let Some([u0, v0, u1, v1]) = bounds else {
             return Rect::full(self.width, self.height);
         };
@@ -232,7 +233,7 @@ impl View {
     /// ([`footprints`]); `shadow`: the light, when the frame has shadows.
     /// The whole image when a point of a region is behind the camera or there are several
     /// planes (a shadow may fall on another one).
-    pub fn shade_rects(
+    pub(crate) fn shade_rects(
         &self,
         objects: &[Placed],
         support: &[(DVec3, DVec3)],
@@ -285,7 +286,7 @@ fn merge_where_no_dearer(mut rects: Vec<Rect>) -> Vec<Rect> {
 /// Where the objects' MSAA samples can be covered, for the coverage resolve: their screen
 /// rectangles widened to whole 4-pixel words (the resolve writes 4 pixels a word), made
 /// disjoint (no word written twice).
-pub fn coverage_rects(rects: &[Rect]) -> Vec<Rect> {
+pub(crate) fn coverage_rects(rects: &[Rect]) -> Vec<Rect> {
     let words = rects
         .iter()
         .filter(|r| !r.is_empty())
@@ -316,7 +317,7 @@ fn disjoint(rects: Vec<Rect>) -> Vec<Rect> {
 }
 
 /// Draws of the catcher plane a frame may take (see `disjoint`).
-pub const MAX_SHADE_RECTS: usize = 256;
+pub(crate) const MAX_SHADE_RECTS: usize = 256;
 
 /// Contact occlusion this many falloff radii outside a footprint is exp(−3.2²) < 1/27000 of
 /// the contact strength, so even 32 objects together stay under half a step of the 8-bit
@@ -327,7 +328,7 @@ const CONTACT_REACH_FALLOFFS: f64 = 3.2;
 /// travels in, and how far (metres, across the light) the shader's shadow lookup reaches
 /// from a point: its filter taps, their bilinear texels and its normal offset.
 #[derive(Clone, Copy, Debug)]
-pub struct ShadowReach {
+pub(crate) struct ShadowReach {
     pub dir: Vec3,
     pub blur_m: f64,
 }
@@ -336,7 +337,7 @@ impl ShadowReach {
     /// The reach of `lighting.wgsl`'s `shadow_visibility` for a map of `texel_m` texels
     /// and a filter `softness` (tap spacing, texels): half the spacing each way, a bilinear
     /// texel, and the 1.5-texel normal offset.
-    pub fn new(dir: Vec3, texel_m: f32, softness: f32) -> ShadowReach {
+    pub(crate) fn new(dir: Vec3, texel_m: f32, softness: f32) -> ShadowReach {
         ShadowReach { dir, blur_m: (softness as f64 * 0.5 + 1.0 + 1.5) * texel_m as f64 }
     }
 }
@@ -378,7 +379,7 @@ fn shadow_region(object: &Placed, p0: DVec3, n: DVec3, shadow: ShadowReach) -> O
 /// projected into the plane, with the contact falloff radius.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
-pub struct Footprint {
+pub(crate) struct Footprint {
     /// World centre on the plane; w: falloff radius, metres.
     pub centre_radius: [f32; 4],
     /// Unit axis in the plane (along the object's x when it stands); w: half length.
@@ -388,7 +389,7 @@ pub struct Footprint {
 }
 
 /// Footprints of the objects (at most [`MAX_FOOTPRINTS`]) on the planes they stand on.
-pub fn footprints(objects: &[Placed], support: &[(DVec3, DVec3)], contact_radius: f32) -> Vec<Footprint> {
+pub(crate) fn footprints(objects: &[Placed], support: &[(DVec3, DVec3)], contact_radius: f32) -> Vec<Footprint> {
     objects.iter().zip(support).take(MAX_FOOTPRINTS).map(|(o, s)| footprint(o, *s, contact_radius)).collect()
 }
 
@@ -427,7 +428,7 @@ fn footprint_axes(m: &DMat4, half: DVec3, normal: DVec3) -> (DVec3, f64, DVec3, 
 
 /// Which objects another object's screen rectangle reaches: only those can be occluded, so
 /// only they need their unoccluded pixels counted by a pass of their own.
-pub fn may_be_occluded(rects: &[Rect]) -> Vec<bool> {
+pub(crate) fn may_be_occluded(rects: &[Rect]) -> Vec<bool> {
     (0..rects.len()).map(|i| !rects[i].is_empty() && (0..rects.len()).any(|j| j != i && rects[i].overlaps(&rects[j]))).collect()
 }
 

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 /// What the manifest and logs say about the adapter.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct AdapterReport {
+pub(crate) struct AdapterReport {
     pub name: String,
     pub backend: String,
     pub device_type: String,
@@ -43,7 +43,7 @@ pub fn skip_window_system_probe() {
     }
 }
 
-pub struct GpuContext {
+pub(crate) struct GpuContext {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub adapter: AdapterReport,
@@ -67,7 +67,7 @@ fn describe(backends: wgpu::Backends) -> String {
 
 impl GpuContext {
     /// Opens the best adapter of the backends `choice` allows.
-    pub fn new(choice: BackendChoice) -> Result<GpuContext> {
+    pub(crate) fn new(choice: BackendChoice) -> Result<GpuContext> {
         let backends = backends(choice);
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
         desc.backends = backends;

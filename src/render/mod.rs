@@ -5,14 +5,14 @@
 //! pixels is CPU geometry (`extents`), tested without a GPU. This module is the facade:
 //! what a caller uploads, submits and collects.
 
-pub mod extents;
-pub mod gpu;
+pub(crate) mod extents;
+pub(crate) mod gpu;
 mod passes;
 mod pipelines;
 mod readback;
-pub mod request;
+pub(crate) mod request;
 mod targets;
-pub mod timing;
+pub(crate) mod timing;
 mod uploads;
 
 use crate::assets::MeshAsset;
@@ -20,8 +20,8 @@ use crate::conventions::MAX_OBJECTS_PER_FRAME;
 use anyhow::{bail, Result};
 use extents::{Placed, View};
 use glam::Vec3;
-pub use gpu::{AdapterReport, GpuContext};
-pub use passes::Pass;
+pub(crate) use gpu::{AdapterReport, GpuContext};
+pub(crate) use passes::Pass;
 use passes::{
     catcher::CatcherFrame, catcher::CatcherPass, coverage::CoveragePass, main_pass::MainPass, shadow::ShadowPass, visibility::Solo,
     visibility::VisibilityPass,
@@ -29,14 +29,14 @@ use passes::{
 use passes::{DrawList, PassContext};
 use pipelines::{EnvironmentBinding, Pipelines};
 use readback::{Copies, InFlight, Readback};
-pub use request::{
+pub(crate) use request::{
     DrawInstance, EnvironmentHandle, FrameRequest, MeshHandle, MeshUpload, PlaneHandle, RenderOutput, RenderedObject, ShadowCatcher,
 };
 use std::time::Instant;
 use targets::Targets;
 use uploads::{GpuEnvironment, GpuMeshes, GpuPlane};
 
-pub struct Renderer {
+pub(crate) struct Renderer {
     ctx: GpuContext,
     width: u32,
     height: u32,
@@ -67,7 +67,7 @@ struct FrameGeometry<'a> {
 }
 
 /// A submitted frame, to hand to [`Renderer::collect`].
-pub struct Ticket {
+pub(crate) struct Ticket {
     in_flight: InFlight,
     ids: Vec<u16>,
     triangles: Vec<u32>,
@@ -79,7 +79,7 @@ pub struct Ticket {
 impl Renderer {
     /// Builds pipelines and targets for `width × height` frames with `msaa` colour samples (1 or 4)
     /// and a `shadow_map_size`² shadow map.
-    pub fn new(ctx: GpuContext, width: u32, height: u32, msaa: u32, shadow_map_size: u32) -> Result<Renderer> {
+    pub(crate) fn new(ctx: GpuContext, width: u32, height: u32, msaa: u32, shadow_map_size: u32) -> Result<Renderer> {
         if width == 0 || height == 0 {
             bail!("cannot render a {width}×{height} image");
         }
@@ -129,14 +129,14 @@ impl Renderer {
     /// Writes timestamps between the passes from now on, where the adapter can (`bench`'s
     /// per-pass times); returns whether it can. Off unless asked: lavapipe finishes every
     /// pass before a timestamp, which costs 2–4 % of a frame.
-    pub fn time_passes(&mut self) -> bool {
+    pub(crate) fn time_passes(&mut self) -> bool {
         self.timer = timing::PassTimer::new(&self.ctx.device, &self.ctx.queue);
         self.timer.is_some()
     }
 
     /// Uploads a mesh: vertices, indices, and `materials` (`MeshAsset::materials_drawn` of the
     /// variants it will be drawn with) with their textures, decoded now, with mipmaps.
-    pub fn add_mesh(&mut self, mesh: &MeshAsset, materials: &[usize]) -> MeshUpload {
+    pub(crate) fn add_mesh(&mut self, mesh: &MeshAsset, materials: &[usize]) -> MeshUpload {
         let (gpu, warnings) = uploads::upload_mesh(&self.ctx, &self.shared, &self.default_textures, mesh, materials);
         let bytes = gpu.bytes;
         MeshUpload { handle: MeshHandle(self.meshes.insert(gpu)), bytes, warnings }
@@ -144,7 +144,7 @@ impl Renderer {
 
     /// Adds `materials` (with the textures they sample) to an uploaded mesh that lacks them:
     /// a variant drawn for the first time. `bytes` is what they added.
-    pub fn add_materials(&mut self, handle: MeshHandle, mesh: &MeshAsset, materials: &[usize]) -> MeshUpload {
+    pub(crate) fn add_materials(&mut self, handle: MeshHandle, mesh: &MeshAsset, materials: &[usize]) -> MeshUpload {
         let gpu = self.meshes.get_mut(handle.0);
         let before = gpu.bytes;
         let warnings = uploads::add_materials(&self.ctx, &self.shared, &self.default_textures, gpu, mesh, materials);
@@ -152,33 +152,33 @@ impl Renderer {
     }
 
     /// Frees an uploaded mesh; its handle is invalid afterwards.
-    pub fn remove_mesh(&mut self, handle: MeshHandle) {
+    pub(crate) fn remove_mesh(&mut self, handle: MeshHandle) {
         self.meshes.remove(handle.0);
     }
 
     /// Uploads a plane for the shadow-catcher pass: a triangulated polygon in world
     /// coordinates with its unit normal.
-    pub fn add_plane(&mut self, positions: &[glam::DVec3], normal: glam::DVec3, triangles: &[[u32; 3]]) -> PlaneHandle {
+    pub(crate) fn add_plane(&mut self, positions: &[glam::DVec3], normal: glam::DVec3, triangles: &[[u32; 3]]) -> PlaneHandle {
         self.planes.push(uploads::upload_plane(&self.ctx, positions, normal, triangles));
         PlaneHandle(self.planes.len() - 1)
     }
 
     /// Uploads an environment map (RGBA half mip chain, level 0 first) for
     /// [`FrameRequest::environment`].
-    pub fn add_environment(&mut self, levels: &[(u32, u32, Vec<half::f16>)]) -> EnvironmentHandle {
+    pub(crate) fn add_environment(&mut self, levels: &[(u32, u32, Vec<half::f16>)]) -> EnvironmentHandle {
         self.environments.push(uploads::upload_environment(&self.ctx, &self.shared, levels));
         EnvironmentHandle(self.environments.len() - 1)
     }
 
     /// Renders one frame and reads every target back.
-    pub fn render(&mut self, req: &FrameRequest) -> Result<RenderOutput> {
+    pub(crate) fn render(&mut self, req: &FrameRequest) -> Result<RenderOutput> {
         let ticket = self.submit(req)?;
         self.collect(ticket)
     }
 
     /// Records and submits one frame; its targets are copied to a staging buffer that
     /// [`Renderer::collect`] reads. At most two frames may be outstanding, collected in order.
-    pub fn submit(&mut self, req: &FrameRequest) -> Result<Ticket> {
+    pub(crate) fn submit(&mut self, req: &FrameRequest) -> Result<Ticket> {
         let started = Instant::now();
         self.validate(req)?;
         let view =
@@ -301,7 +301,7 @@ impl Renderer {
     }
 
     /// Waits for a submitted frame and copies its targets out.
-    pub fn collect(&mut self, ticket: Ticket) -> Result<RenderOutput> {
+    pub(crate) fn collect(&mut self, ticket: Ticket) -> Result<RenderOutput> {
         let Ticket { in_flight, ids, triangles, needs_solo, mesh_bounds, submit_ms } = ticket;
         let started = Instant::now();
         self.readback.wait(&self.ctx.device, &in_flight)?;

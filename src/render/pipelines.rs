@@ -11,22 +11,22 @@ use glam::{Mat4, Vec3, Vec4};
 use std::borrow::Cow;
 
 /// Dynamic-offset stride of the per-instance uniforms.
-pub const UNIFORM_STRIDE: u64 = 256;
+pub(super) const UNIFORM_STRIDE: u64 = 256;
 
-pub const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R16Uint;
-pub const NOCS_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
-pub const DEPTH_OUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
-pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
-pub const COVERAGE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
-pub const ZBUFFER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-pub const SOLO_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Uint;
-pub const SHADE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
-pub const SHADOW_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+pub(super) const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R16Uint;
+pub(super) const NOCS_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
+pub(super) const DEPTH_OUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
+pub(super) const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+pub(super) const COVERAGE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
+pub(super) const ZBUFFER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+pub(super) const SOLO_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Uint;
+pub(super) const SHADE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
+pub(super) const SHADOW_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 /// The frame's camera and lights (shaders/lighting.wgsl `Camera`).
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
-pub struct CameraUniform {
+pub(super) struct CameraUniform {
     view: [[f32; 4]; 4],
     proj: [[f32; 4]; 4],
     light_view_proj: [[f32; 4]; 4],
@@ -50,13 +50,13 @@ struct InstanceUniform {
 }
 
 /// A frame's environment map as the camera uniform sees it.
-pub struct EnvironmentBinding {
+pub(super) struct EnvironmentBinding {
     /// 0: none (the black map).
     pub index: usize,
     pub levels: u32,
 }
 
-pub struct Pipelines {
+pub(super) struct Pipelines {
     pub camera_layout: wgpu::BindGroupLayout,
     pub instance_layout: wgpu::BindGroupLayout,
     pub material_layout: wgpu::BindGroupLayout,
@@ -73,7 +73,7 @@ pub struct Pipelines {
 }
 
 /// A uniform-buffer entry of a bind-group layout.
-pub fn uniform_entry(binding: u32, visibility: wgpu::ShaderStages, dynamic: bool) -> wgpu::BindGroupLayoutEntry {
+pub(super) fn uniform_entry(binding: u32, visibility: wgpu::ShaderStages, dynamic: bool) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility,
@@ -85,7 +85,7 @@ pub fn uniform_entry(binding: u32, visibility: wgpu::ShaderStages, dynamic: bool
 /// A compute pipeline of the shape both compute passes have (`main` in `source`): one bind
 /// group of a texture to read (binding 0, of type `texture`), a read-write storage buffer (1)
 /// and the jobs' uniform (2, at a dynamic offset when `dynamic_jobs`); with the group's layout.
-pub fn texture_storage_compute(
+pub(super) fn texture_storage_compute(
     device: &wgpu::Device,
     label: &str,
     source: &str,
@@ -139,12 +139,12 @@ fn sampler_entry(binding: u32, kind: wgpu::SamplerBindingType) -> wgpu::BindGrou
 }
 
 /// A colour target written without blending.
-pub fn color_target(format: wgpu::TextureFormat) -> Option<wgpu::ColorTargetState> {
+pub(super) fn color_target(format: wgpu::TextureFormat) -> Option<wgpu::ColorTargetState> {
     Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })
 }
 
 /// The vertex layout of [`Vertex`]: position, normal, uv.
-pub fn vertex_layout() -> wgpu::VertexBufferLayout<'static> {
+pub(super) fn vertex_layout() -> wgpu::VertexBufferLayout<'static> {
     const ATTRIBUTES: [wgpu::VertexAttribute; 3] = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2];
     wgpu::VertexBufferLayout {
         array_stride: std::mem::size_of::<Vertex>() as u64,
@@ -154,7 +154,7 @@ pub fn vertex_layout() -> wgpu::VertexBufferLayout<'static> {
 }
 
 /// A shader module from WGSL sources, concatenated in order.
-pub fn shader(device: &wgpu::Device, label: &str, sources: &[&str]) -> wgpu::ShaderModule {
+pub(super) fn shader(device: &wgpu::Device, label: &str, sources: &[&str]) -> wgpu::ShaderModule {
     device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(label),
         source: wgpu::ShaderSource::Wgsl(Cow::Owned(sources.concat())),
@@ -162,10 +162,10 @@ pub fn shader(device: &wgpu::Device, label: &str, sources: &[&str]) -> wgpu::Sha
 }
 
 /// The shaders' shared prelude: camera, lights, shadow and environment lookups.
-pub const LIGHTING_WGSL: &str = include_str!("../../shaders/lighting.wgsl");
+pub(super) const LIGHTING_WGSL: &str = include_str!("../../shaders/lighting.wgsl");
 
 impl Pipelines {
-    pub fn new(device: &wgpu::Device, shadow_map_size: u32) -> Pipelines {
+    pub(super) fn new(device: &wgpu::Device, shadow_map_size: u32) -> Pipelines {
         let vf = wgpu::ShaderStages::VERTEX_FRAGMENT;
         let filterable = wgpu::TextureSampleType::Float { filterable: true };
         let camera_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -240,7 +240,7 @@ impl Pipelines {
     /// A mesh pipeline for fragment entry `entry`, as [culled, double-sided]: closed meshes
     /// skip back faces, which halves the work. Coverage-only entries run a position-only
     /// vertex stage.
-    pub fn mesh_pipelines(
+    pub(super) fn mesh_pipelines(
         &self,
         device: &wgpu::Device,
         label: &str,
@@ -281,7 +281,7 @@ impl Pipelines {
 
     /// Writes the frame's camera and light uniform; `light_dir`: the unit direction the
     /// directional light travels in.
-    pub fn write_camera(
+    pub(super) fn write_camera(
         &self,
         queue: &wgpu::Queue,
         req: &FrameRequest,
@@ -316,7 +316,7 @@ impl Pipelines {
 
     /// Writes every instance's uniform at its dynamic offset; `nocs_scales`: per instance,
     /// 1 / its mesh's box diagonal.
-    pub fn write_instances(&self, queue: &wgpu::Queue, instances: &[DrawInstance], nocs_scales: &[f32]) {
+    pub(super) fn write_instances(&self, queue: &wgpu::Queue, instances: &[DrawInstance], nocs_scales: &[f32]) {
         let mut bytes = vec![0u8; UNIFORM_STRIDE as usize * instances.len().max(1)];
         for (i, inst) in instances.iter().enumerate() {
             let model: Mat4 = inst.world_from_object.as_mat4();
@@ -335,7 +335,7 @@ impl Pipelines {
     }
 
     /// The dynamic offset of instance `i`'s uniform.
-    pub fn instance_offset(i: usize) -> u32 {
+    pub(super) fn instance_offset(i: usize) -> u32 {
         (i as u64 * UNIFORM_STRIDE) as u32
     }
 }

@@ -48,7 +48,7 @@ impl Layout {
 
 /// Which optional targets a frame copies.
 #[derive(Clone, Copy, Debug)]
-pub struct Copies {
+pub(super) struct Copies {
     /// The MSAA coverage resolve (without MSAA the colour's alpha is the coverage).
     pub coverage: bool,
     /// The pass timestamps.
@@ -58,7 +58,7 @@ pub struct Copies {
 }
 
 /// A frame's targets, copied out of the mapped staging buffer.
-pub struct Readout {
+pub(super) struct Readout {
     pub color: Vec<u8>,
     pub ids: Vec<u16>,
     pub nocs: Vec<half::f16>,
@@ -72,14 +72,14 @@ pub struct Readout {
 }
 
 /// A staging buffer waiting for its frame's GPU work.
-pub struct InFlight {
+pub(super) struct InFlight {
     slot: usize,
     submission: wgpu::SubmissionIndex,
     mapped: std::sync::mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>,
     copies: Copies,
 }
 
-pub struct Readback {
+pub(super) struct Readback {
     buffers: [wgpu::Buffer; 2],
     next: usize,
     outstanding: [bool; 2],
@@ -89,7 +89,7 @@ pub struct Readback {
 }
 
 impl Readback {
-    pub fn new(device: &wgpu::Device, width: u32, height: u32) -> Readback {
+    pub(super) fn new(device: &wgpu::Device, width: u32, height: u32) -> Readback {
         let layout = Layout::new(width, height);
         let staging = || {
             device.create_buffer(&wgpu::BufferDescriptor {
@@ -104,7 +104,7 @@ impl Readback {
 
     /// Takes the next staging buffer and records the copies of the frame's targets and the
     /// solo counts into it; an error when two frames already wait to be collected.
-    pub fn record(
+    pub(super) fn record(
         &mut self,
         encoder: &mut wgpu::CommandEncoder,
         targets: &Targets,
@@ -141,7 +141,7 @@ impl Readback {
 
     /// Records the copy of the frame's resolved pass timestamps (at `offset` in `resolved`)
     /// into its staging buffer `slot`, after [`Readback::record`].
-    pub fn record_stamps(&self, encoder: &mut wgpu::CommandEncoder, slot: usize, resolved: &wgpu::Buffer, offset: u64) {
+    pub(super) fn record_stamps(&self, encoder: &mut wgpu::CommandEncoder, slot: usize, resolved: &wgpu::Buffer, offset: u64) {
         let bytes = 8 * u64::from(super::timing::STAMPS);
         encoder.copy_buffer_to_buffer(resolved, offset, &self.buffers[slot], self.layout.stamps, bytes);
     }
@@ -162,7 +162,7 @@ impl Readback {
     }
 
     /// Asks for the staging buffer to be mapped once `submission` is done.
-    pub fn map(&self, slot: usize, submission: wgpu::SubmissionIndex, copies: Copies) -> InFlight {
+    pub(super) fn map(&self, slot: usize, submission: wgpu::SubmissionIndex, copies: Copies) -> InFlight {
         let (tx, rx) = std::sync::mpsc::channel();
         self.buffers[slot].slice(..).map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
@@ -171,7 +171,7 @@ impl Readback {
     }
 
     /// Waits for the frame's GPU work (that frame only: a later one may still be rendering).
-    pub fn wait(&self, device: &wgpu::Device, frame: &InFlight) -> Result<()> {
+    pub(super) fn wait(&self, device: &wgpu::Device, frame: &InFlight) -> Result<()> {
         device
             .poll(wgpu::PollType::Wait { submission_index: Some(frame.submission.clone()), timeout: None })
             .context("waiting for the GPU")?;
@@ -179,7 +179,7 @@ impl Readback {
     }
 
     /// Copies the mapped targets out (after [`Readback::wait`]) and frees the buffer.
-    pub fn read(&mut self, frame: InFlight) -> Result<Readout> {
+    pub(super) fn read(&mut self, frame: InFlight) -> Result<Readout> {
         let slot = frame.slot;
         let out = {
             let data = self.buffers[slot].slice(..).get_mapped_range().context("reading the mapped readback buffer")?;

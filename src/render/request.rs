@@ -10,7 +10,7 @@ use glam::DMat4;
 
 /// The plane pass's settings for one frame.
 #[derive(Clone, Debug)]
-pub struct ShadowCatcher<'a> {
+pub(crate) struct ShadowCatcher<'a> {
     pub planes: &'a [PlaneHandle],
     /// 0–1: ambient taken away right at a footprint (0: no contact shadows).
     pub contact_strength: f32,
@@ -25,14 +25,14 @@ pub struct ShadowCatcher<'a> {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct PlaneHandle(pub(in crate::render) usize);
+pub(crate) struct PlaneHandle(pub(in crate::render) usize);
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct EnvironmentHandle(pub(in crate::render) usize);
+pub(crate) struct EnvironmentHandle(pub(in crate::render) usize);
 
 /// One object to draw.
 #[derive(Clone, Debug)]
-pub struct DrawInstance {
+pub(crate) struct DrawInstance {
     pub mesh: MeshHandle,
     pub variant: Option<usize>,
     /// world_from_object, the canonical mesh frame with the instance's uniform scale.
@@ -43,18 +43,18 @@ pub struct DrawInstance {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct MeshHandle(pub(in crate::render) usize);
+pub(crate) struct MeshHandle(pub(in crate::render) usize);
 
 /// A mesh just uploaded: its handle, the GPU memory it holds, and the textures that could
 /// not be decoded (their materials draw the base colour).
 #[derive(Debug)]
-pub struct MeshUpload {
+pub(crate) struct MeshUpload {
     pub handle: MeshHandle,
     pub bytes: u64,
     pub warnings: Vec<String>,
 }
 
-pub struct FrameRequest<'a> {
+pub(crate) struct FrameRequest<'a> {
     pub intrinsics: Intrinsics,
     pub world_from_camera: DMat4,
     pub lighting: Lighting,
@@ -69,7 +69,7 @@ pub struct FrameRequest<'a> {
 
 /// One drawn instance, by its mask id.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RenderedObject {
+pub(crate) struct RenderedObject {
     pub id: u16,
     /// Triangles drawn for it: its mesh at the level of detail the frame chose.
     pub triangles: u32,
@@ -82,7 +82,7 @@ pub struct RenderedObject {
 }
 
 /// Everything one frame produces, row-major, top row first.
-pub struct RenderOutput {
+pub(crate) struct RenderOutput {
     pub width: u32,
     pub height: u32,
     /// Shaded colour at each pixel centre an object covers (sRGB RGBA, alpha 255 there, 0 elsewhere).

@@ -5,12 +5,12 @@ use super::pipelines::{
 };
 use crate::conventions::MAX_OBJECTS_PER_FRAME;
 
-pub struct Target {
+pub(super) struct Target {
     pub texture: wgpu::Texture,
     pub view: wgpu::TextureView,
 }
 
-pub struct Targets {
+pub(super) struct Targets {
     /// Main pass, one sample at each pixel centre: instance id, NOCS, depth (f32 bits), colour.
     pub id: Target,
     pub nocs: Target,
@@ -36,7 +36,7 @@ pub struct Targets {
 impl Targets {
     /// `compute_resolve`: the coverage is resolved by `passes::coverage`'s compute pass (not
     /// on GL, where the multisampled target stays a plain attachment).
-    pub fn new(device: &wgpu::Device, width: u32, height: u32, msaa: u32, compute_resolve: bool) -> Targets {
+    pub(super) fn new(device: &wgpu::Device, width: u32, height: u32, msaa: u32, compute_resolve: bool) -> Targets {
         let size = wgpu::Extent3d { width, height, depth_or_array_layers: 1 };
         let make = |label: &str, format, samples: u32, usage: wgpu::TextureUsages, layers: u32| {
             device.create_texture(&wgpu::TextureDescriptor {
@@ -97,12 +97,12 @@ impl Targets {
 }
 
 /// Bytes per row of a `width`-pixel image in a buffer, padded to wgpu's copy alignment.
-pub fn padded_row(width: u32, bytes_per_pixel: u32) -> u32 {
+pub(super) fn padded_row(width: u32, bytes_per_pixel: u32) -> u32 {
     (width * bytes_per_pixel).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT
 }
 
 /// A colour attachment cleared to `clear` at the start of its pass.
-pub fn cleared(view: &wgpu::TextureView, clear: wgpu::Color) -> Option<wgpu::RenderPassColorAttachment<'_>> {
+pub(super) fn cleared(view: &wgpu::TextureView, clear: wgpu::Color) -> Option<wgpu::RenderPassColorAttachment<'_>> {
     Some(wgpu::RenderPassColorAttachment {
         view,
         depth_slice: None,

@@ -7,9 +7,9 @@
 use super::passes::Pass;
 
 /// Timestamps per frame.
-pub const STAMPS: u32 = Pass::ALL.len() as u32 + 1;
+pub(crate) const STAMPS: u32 = Pass::ALL.len() as u32 + 1;
 
-pub struct PassTimer {
+pub(crate) struct PassTimer {
     set: wgpu::QuerySet,
     /// Where the queries resolve to, one 256-byte aligned half per frame in flight.
     pub resolved: wgpu::Buffer,
@@ -19,13 +19,13 @@ pub struct PassTimer {
 }
 
 /// The features a timer needs.
-pub fn features() -> wgpu::Features {
+pub(crate) fn features() -> wgpu::Features {
     wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS
 }
 
 impl PassTimer {
     /// `None` when the device was opened without [`features`].
-    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue) -> Option<PassTimer> {
+    pub(crate) fn new(device: &wgpu::Device, queue: &wgpu::Queue) -> Option<PassTimer> {
         if !device.features().contains(features()) {
             return None;
         }
@@ -44,7 +44,7 @@ impl PassTimer {
     }
 
     /// The half of the query set the next frame writes.
-    pub fn begin(&mut self) -> u32 {
+    pub(crate) fn begin(&mut self) -> u32 {
         let half = self.next;
         self.next = 1 - half;
         half
@@ -52,20 +52,20 @@ impl PassTimer {
 
     /// The frame's first timestamp (`after` = `None`), or the one after `after`, of the
     /// frame writing `half`.
-    pub fn mark(&self, encoder: &mut wgpu::CommandEncoder, half: u32, after: Option<Pass>) {
+    pub(crate) fn mark(&self, encoder: &mut wgpu::CommandEncoder, half: u32, after: Option<Pass>) {
         let k = after.map_or(0, |p| Pass::ALL.iter().position(|&q| q == p).expect("a pass of the list") as u32 + 1);
         encoder.write_timestamp(&self.set, half * STAMPS + k);
     }
 
     /// Resolves the frame's timestamps into `resolved`; the offset they are at.
-    pub fn resolve(&self, encoder: &mut wgpu::CommandEncoder, half: u32) -> u64 {
+    pub(crate) fn resolve(&self, encoder: &mut wgpu::CommandEncoder, half: u32) -> u64 {
         let offset = u64::from(half) * wgpu::QUERY_RESOLVE_BUFFER_ALIGNMENT;
         encoder.resolve_query_set(&self.set, half * STAMPS..(half + 1) * STAMPS, &self.resolved, offset);
         offset
     }
 
     /// Milliseconds of each pass ([`Pass::ALL`] order) from a frame's raw timestamps.
-    pub fn pass_ms(&self, stamps: &[u64]) -> Vec<f64> {
+    pub(crate) fn pass_ms(&self, stamps: &[u64]) -> Vec<f64> {
         stamps.windows(2).map(|w| w[1].saturating_sub(w[0]) as f64 * self.period_ns * 1e-6).collect()
     }
 }

@@ -21,7 +21,7 @@ struct MaterialUniform {
 }
 
 /// One primitive's index range and materials.
-pub struct DrawRange {
+pub(super) struct DrawRange {
     pub first: u32,
     pub count: u32,
     pub material: usize,
@@ -31,12 +31,12 @@ pub struct DrawRange {
 
 /// One level of detail: its primitives' index ranges, and how far its surface may lie from
 /// the full mesh's (canonical units; 0 for the full mesh).
-pub struct DetailDraws {
+pub(super) struct DetailDraws {
     pub error: f32,
     pub ranges: Vec<DrawRange>,
 }
 
-pub struct GpuMesh {
+pub(super) struct GpuMesh {
     pub vertex_buffer: wgpu::Buffer,
     /// The full mesh's triangles, then each coarser level's (`assets::detail`).
     pub index_buffer: wgpu::Buffer,
@@ -58,63 +58,63 @@ pub struct GpuMesh {
 
 impl GpuMesh {
     /// Triangles drawn at level of detail `level`.
-    pub fn triangles_at(&self, level: usize) -> u32 {
+    pub(super) fn triangles_at(&self, level: usize) -> u32 {
         self.levels[level].ranges.iter().map(|r| r.count / 3).sum()
     }
 }
 
 /// The uploaded meshes by handle; a removed mesh leaves its slot empty so handles stay valid.
 #[derive(Default)]
-pub struct GpuMeshes(Vec<Option<GpuMesh>>);
+pub(super) struct GpuMeshes(Vec<Option<GpuMesh>>);
 
 impl GpuMeshes {
-    pub fn insert(&mut self, mesh: GpuMesh) -> usize {
+    pub(super) fn insert(&mut self, mesh: GpuMesh) -> usize {
         self.0.push(Some(mesh));
         self.0.len() - 1
     }
 
     /// Frees a mesh's buffers and textures (wgpu keeps them until frames in flight are done).
-    pub fn remove(&mut self, handle: usize) {
+    pub(super) fn remove(&mut self, handle: usize) {
         if let Some(slot) = self.0.get_mut(handle) {
             *slot = None;
         }
     }
 
-    pub fn contains(&self, handle: usize) -> bool {
+    pub(super) fn contains(&self, handle: usize) -> bool {
         self.0.get(handle).is_some_and(Option::is_some)
     }
 
     /// A mesh the request's validation found uploaded.
-    pub fn get(&self, handle: usize) -> &GpuMesh {
+    pub(super) fn get(&self, handle: usize) -> &GpuMesh {
         self.0[handle].as_ref().expect("a mesh handle checked by validate()")
     }
 
     /// A mesh the caller uploaded and has not removed.
-    pub fn get_mut(&mut self, handle: usize) -> &mut GpuMesh {
+    pub(super) fn get_mut(&mut self, handle: usize) -> &mut GpuMesh {
         self.0[handle].as_mut().expect("a mesh handle not removed")
     }
 }
 
-pub struct Proxy {
+pub(super) struct Proxy {
     pub vertex_buffer: wgpu::Buffer,
     pub index_buffer: wgpu::Buffer,
     pub count: u32,
 }
 
-pub struct GpuPlane {
+pub(super) struct GpuPlane {
     pub vertex_buffer: wgpu::Buffer,
     pub index_buffer: wgpu::Buffer,
     pub count: u32,
 }
 
 /// An environment map: the camera bind group that samples it, and its mip count.
-pub struct GpuEnvironment {
+pub(super) struct GpuEnvironment {
     pub camera_group: wgpu::BindGroup,
     pub levels: u32,
 }
 
 /// 1×1 textures for materials without one: white, and a flat normal map.
-pub fn default_textures(ctx: &GpuContext) -> [wgpu::TextureView; 2] {
+pub(super) fn default_textures(ctx: &GpuContext) -> [wgpu::TextureView; 2] {
     let one = |name: &str, rgba: Vec<u8>| upload_texture(ctx, &Texture::from_pixels(name, 1, 1, vec![], false), &[(1, 1, rgba)]);
     [one("white", vec![255; 4]), one("flat normal", vec![128, 128, 255, 255])]
 }
@@ -126,7 +126,7 @@ fn buffer(device: &wgpu::Device, label: &str, contents: &[u8], usage: wgpu::Buff
 /// Uploads a mesh: vertices, indices, and of its materials only `materials` (those the drawn
 /// variants use) with the textures they sample (see `add_materials`): a scan with several
 /// variants pays for the ones drawn.
-pub fn upload_mesh(
+pub(super) fn upload_mesh(
     ctx: &GpuContext,
     shared: &Pipelines,
     defaults: &[wgpu::TextureView; 2],
@@ -192,7 +192,7 @@ pub fn upload_mesh(
 /// that it lacks (side by side: decoding and the mip chains are most of an upload); counts
 /// them in `gpu.bytes`. A texture that fails to decode is left out (its material draws the
 /// base colour, and it is not tried again) and named in the returned warnings.
-pub fn add_materials(
+pub(super) fn add_materials(
     ctx: &GpuContext,
     shared: &Pipelines,
     defaults: &[wgpu::TextureView; 2],
@@ -268,7 +268,7 @@ fn material_bind_group(
 }
 
 /// Uploads a shadow-catcher plane: a triangulated polygon in world coordinates with its unit normal.
-pub fn upload_plane(ctx: &GpuContext, positions: &[glam::DVec3], normal: glam::DVec3, triangles: &[[u32; 3]]) -> GpuPlane {
+pub(super) fn upload_plane(ctx: &GpuContext, positions: &[glam::DVec3], normal: glam::DVec3, triangles: &[[u32; 3]]) -> GpuPlane {
     let n = normal.as_vec3().to_array();
     let vertices: Vec<Vertex> = positions.iter().map(|p| Vertex { position: p.as_vec3().to_array(), normal: n, uv: [0.0; 2] }).collect();
     let indices: Vec<u32> = triangles.iter().flatten().copied().collect();
@@ -281,7 +281,7 @@ pub fn upload_plane(ctx: &GpuContext, positions: &[glam::DVec3], normal: glam::D
 
 /// Uploads an environment map (RGBA half mip chain, level 0 first) with the camera bind
 /// group that samples it.
-pub fn upload_environment(ctx: &GpuContext, shared: &Pipelines, levels: &[(u32, u32, Vec<half::f16>)]) -> GpuEnvironment {
+pub(super) fn upload_environment(ctx: &GpuContext, shared: &Pipelines, levels: &[(u32, u32, Vec<half::f16>)]) -> GpuEnvironment {
     let chain: Vec<(u32, u32, &[u8])> = levels.iter().map(|(w, h, data)| (*w, *h, bytemuck::cast_slice(data))).collect();
     let texture = upload_mip_chain(ctx, "environment", ENV_FORMAT, 8, &chain);
     let view = texture.create_view(&Default::default());
@@ -300,7 +300,7 @@ pub fn upload_environment(ctx: &GpuContext, shared: &Pipelines, levels: &[(u32, 
 }
 
 /// The black 1×1 map of frames without an environment.
-pub fn no_environment() -> Vec<(u32, u32, Vec<half::f16>)> {
+pub(super) fn no_environment() -> Vec<(u32, u32, Vec<half::f16>)> {
     let black = half::f16::from_f32(0.0);
     vec![(1, 1, vec![black, black, black, half::f16::ONE])]
 }

@@ -2,7 +2,7 @@
 //! detected planes and a light estimate per frame. Native format: `scenes/<name>/scene.json`
 //! (documented in README.md) with the frame images beside it.
 
-pub mod objectron;
+pub(crate) mod objectron;
 
 use crate::conventions::{is_rigid, mat4_from_rows, orthonormalized, Intrinsics};
 use anyhow::{bail, Context, Result};
@@ -10,14 +10,14 @@ use glam::{DMat4, DVec2, DVec3};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-pub const SCENE_FILE: &str = "scene.json";
+pub(crate) const SCENE_FILE: &str = "scene.json";
 
 /// Where scene writers (`make-assets`, `import-objectron`) store frame `index`'s image,
 /// relative to the scene folder.
-pub fn frame_image_name(index: usize, extension: &str) -> String {
+pub(crate) fn frame_image_name(index: usize, extension: &str) -> String {
     format!("frames/{index:06}.{extension}")
 }
-pub const SCENE_FORMAT: &str = "arsynth-scene/1";
+pub(crate) const SCENE_FORMAT: &str = "arsynth-scene/1";
 
 /// `scene.json` as stored.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -195,7 +195,7 @@ impl LightEstimate {
 }
 
 /// Even-odd point-in-polygon test.
-pub fn point_in_polygon(p: DVec2, poly: &[DVec2]) -> bool {
+pub(crate) fn point_in_polygon(p: DVec2, poly: &[DVec2]) -> bool {
     let mut inside = false;
     let mut j = poly.len() - 1;
     for i in 0..poly.len() {
@@ -208,7 +208,7 @@ pub fn point_in_polygon(p: DVec2, poly: &[DVec2]) -> bool {
     inside
 }
 
-pub fn polygon_area(poly: &[DVec2]) -> f64 {
+pub(crate) fn polygon_area(poly: &[DVec2]) -> f64 {
     let mut a = 0.0;
     for i in 0..poly.len() {
         let (p, q) = (poly[i], poly[(i + 1) % poly.len()]);

@@ -17,7 +17,7 @@ use glam::{DMat4, DVec3};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-pub struct ImportOptions {
+pub(crate) struct ImportOptions {
     pub geometry: PathBuf,
     pub frames: PathBuf,
     pub out: PathBuf,
@@ -30,7 +30,7 @@ pub struct ImportOptions {
 }
 
 #[derive(Debug)]
-pub struct ImportReport {
+pub(crate) struct ImportReport {
     pub records: usize,
     pub frames: usize,
     pub rotation: ImageRotation,
@@ -55,7 +55,7 @@ struct SensorFrame {
 
 const IMAGE_EXTENSIONS: [&str; 3] = ["jpg", "jpeg", "png"];
 
-pub fn import(opts: &ImportOptions) -> Result<ImportReport> {
+pub(crate) fn import(opts: &ImportOptions) -> Result<ImportReport> {
     if opts.every == 0 {
         bail!("--every must be at least 1");
     }
@@ -294,7 +294,7 @@ fn camera_parts(cam: &ArCamera) -> Result<(DMat4, Intrinsics, (f64, f64))> {
 
 /// ARKit stores 27 SH coefficients channel by channel (9 red, 9 green, 9 blue); native scenes
 /// hold them coefficient by coefficient (9 RGB triples).
-pub fn sh_from_channel_major(c: &[f32]) -> Vec<f64> {
+pub(crate) fn sh_from_channel_major(c: &[f32]) -> Vec<f64> {
     (0..9).flat_map(|k| (0..3).map(move |ch| c[ch * 9 + k] as f64)).collect()
 }
 

@@ -158,9 +158,9 @@ pub fn frames(out: &Path) -> Vec<FrameData> {
         .map(|lp| {
             let labels: Value = serde_json::from_str(&std::fs::read_to_string(&lp).unwrap()).unwrap();
             let stem = lp.to_string_lossy().trim_end_matches(".labels.json").to_string();
-            let (w, h, mask) = arsynth::io::codec::read_mask(Path::new(&format!("{stem}.mask.png"))).unwrap();
-            let (nw, nh, nocs) = arsynth::io::codec::read_nocs(Path::new(&format!("{stem}.nocs.exr"))).unwrap();
-            let (dw, dh, depth) = arsynth::io::codec::read_depth(Path::new(&format!("{stem}.depth.exr"))).unwrap();
+            let (w, h, mask) = arsynth::dataset::read_mask(Path::new(&format!("{stem}.mask.png"))).unwrap();
+            let (nw, nh, nocs) = arsynth::dataset::read_nocs(Path::new(&format!("{stem}.nocs.exr"))).unwrap();
+            let (dw, dh, depth) = arsynth::dataset::read_depth(Path::new(&format!("{stem}.depth.exr"))).unwrap();
             assert_eq!((w as usize, h as usize), (nw, nh));
             assert_eq!((nw, nh), (dw, dh));
             assert_eq!(labels["image"]["width"].as_u64().unwrap() as usize, nw);

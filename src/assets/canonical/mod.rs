@@ -17,13 +17,13 @@ use std::path::{Path, PathBuf};
 use support::Surface;
 
 /// The sidecar file of a mesh: `<stem>.arsynth.toml` beside it.
-pub fn sidecar_path(mesh: &Path) -> PathBuf {
+pub(crate) fn sidecar_path(mesh: &Path) -> PathBuf {
     let stem = mesh.file_stem().and_then(|s| s.to_str()).unwrap_or("mesh");
     mesh.with_file_name(format!("{stem}.arsynth.toml"))
 }
 
 /// The mesh's sidecar settings, if it has a sidecar.
-pub fn find_sidecar(mesh: &Path) -> Result<Option<MeshOverrides>> {
+pub(crate) fn find_sidecar(mesh: &Path) -> Result<Option<MeshOverrides>> {
     let path = sidecar_path(mesh);
     if !path.exists() {
         return Ok(None);
@@ -185,7 +185,7 @@ fn source_up(raw: &RawMesh, path: &Path) -> Option<(Axis, &'static str)> {
 }
 
 /// Whether `path` is the mesh of a Google Scanned Objects model folder.
-pub fn is_gso_model(path: &Path) -> bool {
+pub(crate) fn is_gso_model(path: &Path) -> bool {
     let Some(dir) = path.parent() else { return false };
     let marked = |d: &Path| d.join("model.config").is_file() || d.join("metadata.pbtxt").is_file();
     path.file_name().is_some_and(|n| n == "model.obj")
@@ -226,7 +226,7 @@ fn mesh_id(path: &Path) -> String {
 }
 
 /// Plausible real lengths for a category (metres).
-pub fn category_length_prior(category: &str) -> Option<(f64, f64)> {
+pub(crate) fn category_length_prior(category: &str) -> Option<(f64, f64)> {
     match category {
         "shoe" | "sneaker" | "sneakers" => Some((0.22, 0.32)),
         _ => None,

@@ -31,7 +31,7 @@ pub(crate) struct Triangle {
 }
 
 impl Triangle {
-    pub fn centroid(&self) -> DVec3 {
+    pub(super) fn centroid(&self) -> DVec3 {
         (self.corners[0] + self.corners[1] + self.corners[2]) / 3.0
     }
 }
@@ -47,7 +47,7 @@ pub(crate) struct Surface {
 }
 
 impl Surface {
-    pub fn of(raw: &RawMesh) -> Surface {
+    pub(super) fn of(raw: &RawMesh) -> Surface {
         let mut triangles = Vec::new();
         let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
         for p in &raw.primitives {
@@ -69,7 +69,7 @@ impl Surface {
         Surface { triangles, lo, hi, centre_of_mass }
     }
 
-    pub fn extent(&self) -> DVec3 {
+    pub(super) fn extent(&self) -> DVec3 {
         self.hi - self.lo
     }
 }

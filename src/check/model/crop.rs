@@ -7,28 +7,28 @@ use glam::DVec2;
 use image::RgbImage;
 
 /// MediaPipe's enlargement of the 2D box.
-pub const CROP_ENLARGE: f64 = 1.5;
+pub(crate) const CROP_ENLARGE: f64 = 1.5;
 
 /// Where a crop lies in its image: crop pixel `p` is image point `origin + p·side/224`.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CropWindow {
+pub(crate) struct CropWindow {
     pub origin: DVec2,
     pub side: f64,
 }
 
 impl CropWindow {
     /// The square around a box `[u0, v0, u1, v1]` (pixel edges).
-    pub fn around(bbox: [f64; 4]) -> Self {
+    pub(crate) fn around(bbox: [f64; 4]) -> Self {
         let centre = DVec2::new(0.5 * (bbox[0] + bbox[2]), 0.5 * (bbox[1] + bbox[3]));
         let side = (bbox[2] - bbox[0]).max(bbox[3] - bbox[1]).max(1.0) * CROP_ENLARGE;
         Self { origin: centre - DVec2::splat(0.5 * side), side }
     }
 
-    pub fn to_image(&self, crop_point: DVec2) -> DVec2 {
+    pub(crate) fn to_image(self, crop_point: DVec2) -> DVec2 {
         self.origin + crop_point * (self.side / CROP_SIZE as f64)
     }
 
-    pub fn to_crop(&self, image_point: DVec2) -> DVec2 {
+    pub(crate) fn to_crop(self, image_point: DVec2) -> DVec2 {
         (image_point - self.origin) * (CROP_SIZE as f64 / self.side)
     }
 }
@@ -52,7 +52,7 @@ fn sample(img: &RgbImage, x: f64, y: f64) -> [f32; 3] {
 }
 
 /// The 224×224×3 model input for `window` of `img`.
-pub fn crop(img: &RgbImage, window: &CropWindow) -> Vec<f32> {
+pub(crate) fn crop(img: &RgbImage, window: &CropWindow) -> Vec<f32> {
     let mut out = Vec::with_capacity(CROP_SIZE * CROP_SIZE * 3);
     for j in 0..CROP_SIZE {
         for i in 0..CROP_SIZE {
@@ -64,7 +64,7 @@ pub fn crop(img: &RgbImage, window: &CropWindow) -> Vec<f32> {
 }
 
 /// The same resampling to any size (one-stage models take the whole frame).
-pub fn resize(img: &RgbImage, width: usize, height: usize) -> Vec<f32> {
+pub(crate) fn resize(img: &RgbImage, width: usize, height: usize) -> Vec<f32> {
     let (sx, sy) = (img.width() as f64 / width as f64, img.height() as f64 / height as f64);
     let mut out = Vec::with_capacity(width * height * 3);
     for j in 0..height {

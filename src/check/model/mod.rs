@@ -5,10 +5,10 @@
 //! - one-stage (a user's MobilePose as ONNX): the whole frame in, a heatmap and 16
 //!   displacement channels out, decoded by [`crate::products::mobilepose::decode`].
 
-pub mod crop;
+pub(crate) mod crop;
 mod tflite_f16;
 
-pub use tflite_f16::fold_float16_dequantize;
+pub(crate) use tflite_f16::fold_float16_dequantize;
 
 use anyhow::{bail, ensure, Context, Result};
 use glam::DVec2;
@@ -19,19 +19,19 @@ use tract_onnx::prelude::*;
 type Plan = Arc<TypedRunnableModel>;
 
 /// Input side of the two-stage model.
-pub const CROP_SIZE: usize = 224;
+pub(crate) const CROP_SIZE: usize = 224;
 
-pub enum ReferenceModel {
+pub(crate) enum ReferenceModel {
     TwoStage(TwoStageModel),
     OneStage(OneStageModel),
 }
 
-pub struct TwoStageModel {
+pub(crate) struct TwoStageModel {
     plan: Plan,
 }
 
 /// Layout of a one-stage model's tensors.
-pub struct OneStageModel {
+pub(crate) struct OneStageModel {
     plan: Plan,
     /// Input height and width, and whether channels come first (NCHW).
     pub input: (usize, usize, bool),
@@ -42,13 +42,13 @@ pub struct OneStageModel {
 
 /// Keypoints in crop pixels (0 = centre, 1..=8 vertices) and the presence score.
 #[derive(Clone, Debug)]
-pub struct CropPrediction {
+pub(crate) struct CropPrediction {
     pub keypoints: [DVec2; 9],
     pub score: f64,
 }
 
 /// Heatmap (rows × cols) and displacements (rows × cols × 16), channels last.
-pub struct OneStageOutput {
+pub(crate) struct OneStageOutput {
     pub rows: usize,
     pub cols: usize,
     pub heatmap: Vec<f32>,
@@ -57,7 +57,7 @@ pub struct OneStageOutput {
 
 impl ReferenceModel {
     /// Loads by extension: `.tflite` is a two-stage crop model, `.onnx` a one-stage one.
-    pub fn load(path: &Path) -> Result<Self> {
+    pub(crate) fn load(path: &Path) -> Result<Self> {
         let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
         let bytes = std::fs::read(path).with_context(|| format!("reading model {}", path.display()))?;
         match ext.as_str() {
@@ -68,7 +68,7 @@ impl ReferenceModel {
         .with_context(|| format!("loading model {}", path.display()))
     }
 
-    pub fn kind(&self) -> &'static str {
+    pub(crate) fn kind(&self) -> &'static str {
         match self {
             Self::TwoStage(_) => "two-stage (crop → 9 keypoints + presence)",
             Self::OneStage(_) => "one-stage (frame → heatmap + displacements)",
@@ -77,7 +77,7 @@ impl ReferenceModel {
 }
 
 impl TwoStageModel {
-    pub fn from_tflite(bytes: Vec<u8>) -> Result<Self> {
+    pub(crate) fn from_tflite(bytes: Vec<u8>) -> Result<Self> {
         let (bytes, _folded) = fold_float16_dequantize(bytes)?;
         let mut model = tract_tflite::tflite().model_for_read(&mut &bytes[..]).context("tract could not read the TFLite model")?;
         fix_float_scale(&mut model);
@@ -99,7 +99,7 @@ impl TwoStageModel {
     }
 
     /// Runs one crop: `rgb` is 224×224×3 in [0, 1], row-major.
-    pub fn infer(&self, rgb: &[f32]) -> Result<CropPrediction> {
+    pub(crate) fn infer(&self, rgb: &[f32]) -> Result<CropPrediction> {
         ensure!(rgb.len() == CROP_SIZE * CROP_SIZE * 3, "crop has {} values, expected {}", rgb.len(), CROP_SIZE * CROP_SIZE * 3);
         let input = Tensor::from_shape(&[1, CROP_SIZE, CROP_SIZE, 3], rgb)?;
         let out = self.plan.run(tvec!(input.into()))?;
@@ -125,7 +125,7 @@ impl OneStageModel {
     /// An ONNX model with one image input (NHWC or NCHW, 3 channels, RGB in [0, 1]) and
     /// two outputs: a 1-channel heatmap and a 16-channel displacement field at the same
     /// resolution (channels last or first).
-    pub fn from_onnx(bytes: &[u8]) -> Result<Self> {
+    pub(crate) fn from_onnx(bytes: &[u8]) -> Result<Self> {
         let model = tract_onnx::onnx().model_for_read(&mut &bytes[..]).context("tract could not read the ONNX model")?;
         let model = model.into_typed().context("ONNX model has dynamic shapes: give its input a fixed size")?;
         let input = model.input_fact(0)?.shape.as_concrete().map(|s| s.to_vec()).context("input shape must be fixed")?;
@@ -151,7 +151,7 @@ impl OneStageModel {
     }
 
     /// Runs the frame, already resized to the model's input: `rgb` is H×W×3 in [0, 1].
-    pub fn infer(&self, rgb: &[f32]) -> Result<OneStageOutput> {
+    pub(crate) fn infer(&self, rgb: &[f32]) -> Result<OneStageOutput> {
         let (h, w, nchw) = self.input;
         ensure!(rgb.len() == h * w * 3, "input has {} values, expected {}", rgb.len(), h * w * 3);
         let input = if nchw {
@@ -184,5 +184,39 @@ impl OneStageModel {
         let (r2, c2, offsets) = channels_last(&out[self.offsets_output], 16)?;
         ensure!((rows, cols) == (r2, c2), "heatmap {rows}×{cols} and displacements {r2}×{c2} differ in size");
         Ok(OneStageOutput { rows, cols, heatmap, offsets })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::Value;
+
+    fn f(v: &Value) -> f64 {
+        v.as_f64().unwrap()
+    }
+
+    #[test]
+    #[ignore = "needs ../shared"]
+    fn reference_model_reproduces_the_official_test_vectors() {
+        let shared = crate::testing::shared();
+        let model_path = shared.join("models/object_detection_3d_sneakers.tflite");
+        let model = TwoStageModel::from_tflite(std::fs::read(&model_path).unwrap()).unwrap();
+        let dir = shared.join("models/sneakers-reference");
+        let expected: Value = serde_json::from_slice(&std::fs::read(dir.join("expected.json")).unwrap()).unwrap();
+        let cases = expected["cases"].as_array().unwrap();
+        assert_eq!(cases.len(), 5);
+        for case in cases {
+            let img = image::open(dir.join(case["input_png"].as_str().unwrap())).unwrap().to_rgb8();
+            let input: Vec<f32> = img.pixels().flat_map(|p| p.0.map(|v| v as f32 / 255.0)).collect();
+            let p = model.infer(&input).unwrap();
+            let want: Vec<f64> = case["keypoints_224px"].as_array().unwrap().iter().map(f).collect();
+            for (i, kp) in p.keypoints.iter().enumerate() {
+                let d = (kp.x - want[2 * i]).abs().max((kp.y - want[2 * i + 1]).abs());
+                assert!(d < 0.01, "{} keypoint {i}: off by {d} px", case["input_png"]);
+            }
+            let ds = (p.score - f(&case["score"])).abs();
+            assert!(ds < 0.001, "{} score off by {ds}", case["input_png"]);
+        }
     }
 }

@@ -82,7 +82,7 @@ impl Flat<'_> {
 }
 
 /// The rewritten model and how many DEQUANTIZE ops were folded.
-pub fn fold_float16_dequantize(mut model: Vec<u8>) -> Result<(Vec<u8>, usize)> {
+pub(crate) fn fold_float16_dequantize(mut model: Vec<u8>) -> Result<(Vec<u8>, usize)> {
     ensure!(model.len() >= 8, "too short to be a TFLite model ({} bytes)", model.len());
     if &model[4..8] != b"TFL3" {
         bail!("not a TFLite flatbuffer (file identifier {:?}, expected \"TFL3\")", String::from_utf8_lossy(&model[4..8]));

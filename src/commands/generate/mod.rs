@@ -5,9 +5,10 @@
 //! run then merges (the manifest, the Objectron export); shards are merged by `arsynth merge`.
 
 mod dataset;
+pub use dataset::merge;
 mod scheduler;
 
-use super::shard_run::{self, plural, BatchArgs, DatasetRun};
+use super::shard_run::{self, BatchArgs, DatasetRun};
 use crate::config::{BackendChoice, Config, TargetsKind, WebDatasetConfig};
 use crate::gpu_job::{Renderers, UploadStats};
 use crate::io::earlier_runs;
@@ -21,6 +22,7 @@ use crate::render::GpuContext;
 use crate::scene::Scene;
 use crate::shard::Shard;
 use crate::signals::StopFlag;
+use crate::words::{plural, were};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -190,8 +192,7 @@ impl std::fmt::Display for Summary {
             self.adapter
         )?;
         if self.skipped > 0 {
-            let was = if self.skipped == 1 { "was" } else { "were" };
-            write!(f, "; {} {was} already finished and checked, so skipped", plural(self.skipped, "sequence"))?;
+            write!(f, "; {} {} already finished and checked, so skipped", plural(self.skipped, "sequence"), were(self.skipped))?;
         }
         let u = &self.uploads;
         if u.evictions > 0 {
@@ -238,7 +239,7 @@ pub fn command(opts: &GenerateOptions) -> Result<String> {
         run_shard(job, gpu, &out, shard_run, &stop)?
     };
     summary.skipped = work.skipped;
-    summary.merged = Some(shard_run::finish(shard, &out, || super::merge::merge_generate(&out, false, !opts.quiet))?);
+    summary.merged = Some(shard_run::finish(shard, &out, || merge(&out, false, !opts.quiet))?);
     Ok(summary.to_string())
 }
 
@@ -263,7 +264,7 @@ pub fn run(job: Job, out: &Path, progress: bool, time_passes: bool) -> Result<Su
     let run = ShardRun { shard: Shard::WHOLE, units: job.sequences.len(), kept: Vec::new(), progress, time_passes };
     let gpu = OpeningGpu::start(job.config.render.backend);
     let mut summary = run_shard(job, gpu, out, run, &StopFlag::default())?;
-    summary.merged = Some(super::merge::merge_generate(out, false, progress)?);
+    summary.merged = Some(merge(out, false, progress)?);
     Ok(summary)
 }
 

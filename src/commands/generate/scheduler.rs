@@ -25,7 +25,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 /// What the frames gave, summed.
-pub struct Streamed {
+pub(super) struct Streamed {
     pub frames: usize,
     pub objects: usize,
     pub stages: StageTimes,
@@ -58,7 +58,7 @@ struct FrameResult {
 
 /// Renders, produces and writes every frame of `job` into `out`, journaling each finished
 /// sequence; stops between frames when `stop` is raised.
-pub fn stream(
+pub(super) fn stream(
     job: &Arc<Job>,
     out: &Path,
     renderers: &mut Renderers,

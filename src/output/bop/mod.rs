@@ -33,11 +33,11 @@ use std::path::Path;
 
 /// Depth PNG units: a value of 1 is 0.1 mm, so 16 bits reach 6.5535 m (what most BOP
 /// datasets use); farther depth is written as 0, no measurement.
-pub const DEPTH_SCALE: f64 = 0.1;
+pub(crate) const DEPTH_SCALE: f64 = 0.1;
 
 /// Exports a dataset folder written by `generate`; an earlier export there is replaced only
 /// when `overwrite`.
-pub fn export_dataset(dataset: &Path, overwrite: bool, progress: bool) -> Result<BopSummary> {
+pub(crate) fn export_dataset(dataset: &Path, overwrite: bool, progress: bool) -> Result<BopSummary> {
     let m: Manifest = read_manifest(dataset).context("the BOP export reads datasets written by `generate`")?;
     refuse_existing(dataset, BOP_DIR, "a BOP export", overwrite)?;
     let summary = export(dataset, &m, progress)?;
@@ -48,7 +48,7 @@ pub fn export_dataset(dataset: &Path, overwrite: bool, progress: bool) -> Result
 /// Staged, then moved into place over any earlier export. Inputs are checked before any
 /// frame is read: the meshes load as the dataset recorded them, every instance keeps its
 /// mesh's size. `progress` shows a bar on stderr (where it is a terminal).
-pub fn export(dataset: &Path, manifest: &Manifest, progress: bool) -> Result<BopSummary> {
+pub(crate) fn export(dataset: &Path, manifest: &Manifest, progress: bool) -> Result<BopSummary> {
     let meshes = models::load_meshes(&manifest.config, Path::new(&manifest.input_root), &manifest.meshes)?;
     for seq in &manifest.sequences {
         for o in &seq.objects {

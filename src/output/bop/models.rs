@@ -16,7 +16,7 @@ use std::path::Path;
 /// settings of a config entry that names each; one whose canonical box or category no longer
 /// matches what the dataset recorded (the file or its settings changed) is refused. A file two
 /// entries name with different settings gets the first whose settings give what was recorded.
-pub fn load_meshes(config: &Config, input_root: &Path, infos: &[MeshInfo]) -> Result<Vec<MeshAsset>> {
+pub(super) fn load_meshes(config: &Config, input_root: &Path, infos: &[MeshInfo]) -> Result<Vec<MeshAsset>> {
     let mut rooted = config.clone();
     for m in &mut rooted.meshes {
         m.path = crate::io::fs::absolute_path(&input_root.join(&m.path));
@@ -57,7 +57,7 @@ fn load_recorded(info: &MeshInfo, entries: &[crate::config::MeshEntry], input_ro
 
 /// A model's `models_info.json` entry: millimetres in the model frame.
 #[derive(Clone, Debug, Serialize, PartialEq)]
-pub struct ModelInfo {
+pub(super) struct ModelInfo {
     /// The largest distance between two of its vertices.
     pub diameter: f64,
     pub min_x: f64,
@@ -69,7 +69,7 @@ pub struct ModelInfo {
 }
 
 /// A model's vertices (position mm, normal, sRGB colour) and triangles, as the PLY holds them.
-pub struct Model {
+pub(super) struct Model {
     pub positions: Vec<Vec3>,
     pub normals: Vec<Vec3>,
     pub colors: Vec<[u8; 3]>,
@@ -80,7 +80,7 @@ pub struct Model {
 /// (the base-colour texture sampled at each vertex's UV, times the factor). A texture that
 /// cannot be decoded leaves the factor alone, as the renderer draws it, with a warning in
 /// `warnings`.
-pub fn model_of(mesh: &MeshAsset, warnings: &mut Vec<String>) -> Result<Model> {
+pub(super) fn model_of(mesh: &MeshAsset, warnings: &mut Vec<String>) -> Result<Model> {
     let rotation = BOP_MODEL_FROM_CANONICAL.as_mat3();
     // Decoded on first use; `Some(None)`: could not be.
     let mut textures: Vec<Option<Option<Vec<u8>>>> = vec![None; mesh.textures.len()];
@@ -139,7 +139,7 @@ fn texel_index(uv: f32, size: u32) -> usize {
 
 impl Model {
     /// Its `models_info.json` entry, from the vertices as written (f32 millimetres).
-    pub fn info(&self) -> Result<ModelInfo> {
+    pub(super) fn info(&self) -> Result<ModelInfo> {
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
         for p in &self.positions {
             (lo, hi) = (lo.min(*p), hi.max(*p));
@@ -162,7 +162,7 @@ impl Model {
     /// Binary little-endian PLY: float x y z nx ny nz, uchar red green blue; triangles as
     /// `list uchar int vertex_indices` (what the BOP toolkit's `load_ply` reads). The header is
     /// ASCII: other characters of `comment` become `?`.
-    pub fn ply(&self, comment: &str) -> Vec<u8> {
+    pub(super) fn ply(&self, comment: &str) -> Vec<u8> {
         let comment: String = comment.chars().map(|c| if c.is_ascii() && !c.is_ascii_control() { c } else { '?' }).collect();
         let header = format!(
             "ply\nformat binary_little_endian 1.0\ncomment {comment}\nelement vertex {}\nproperty float x\nproperty float y\n\

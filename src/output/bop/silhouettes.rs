@@ -21,7 +21,7 @@ use std::collections::HashMap;
 const TILES: [(i64, i64); 8] = [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)];
 
 /// An object's silhouette, drawn alone.
-pub struct Silhouette {
+pub(super) struct Silhouette {
     /// Per image pixel, row-major.
     pub inside: Vec<bool>,
     /// Its pixels in the image.
@@ -37,7 +37,7 @@ impl Silhouette {
     /// many: none when drawn by the adapter that drew the frame, a few along the edge from
     /// another (rasterizers differ in sub-pixel precision). More than a few, or than 1 % of the
     /// visible pixels, means the mesh or its pose is not what the frame drew: `Err` with the count.
-    pub fn include(&mut self, visible: &[bool], width: u32) -> Result<u64, u64> {
+    pub(super) fn include(&mut self, visible: &[bool], width: u32) -> Result<u64, u64> {
         let missing: Vec<usize> = visible.iter().zip(&self.inside).enumerate().filter(|(_, (&v, &s))| v && !s).map(|(i, _)| i).collect();
         let shown = visible.iter().filter(|&&v| v).count() as f64;
         if missing.len() as f64 > 2.0 + 0.01 * shown {
@@ -55,7 +55,7 @@ impl Silhouette {
 
 /// One renderer per image size (and one per canvas size, made when an object is cut by the
 /// image edge), each with the meshes uploaded as drawn.
-pub struct Silhouettes {
+pub(super) struct Silhouettes {
     backend: BackendChoice,
     lod_max_error_px: f32,
     /// The meshes with one plain material: a silhouette needs only their triangles.
@@ -68,13 +68,13 @@ pub struct Silhouettes {
 impl Silhouettes {
     /// `lod_max_error_px`: the dataset's `render.lod_max_error_px`, so each object is drawn at
     /// the level of detail its frame drew it at.
-    pub fn new(backend: BackendChoice, lod_max_error_px: f32, meshes: &[MeshAsset]) -> Silhouettes {
+    pub(super) fn new(backend: BackendChoice, lod_max_error_px: f32, meshes: &[MeshAsset]) -> Silhouettes {
         let plain = meshes.iter().map(geometry_only).collect();
         Silhouettes { backend, lod_max_error_px, plain, renderers: HashMap::new(), adapter: None }
     }
 
     /// `object` of `frame` (drawn from mesh `mesh`) alone.
-    pub fn of(&mut self, frame: &FrameLabels, object: &ObjectLabel, mesh: usize) -> Result<Silhouette> {
+    pub(super) fn of(&mut self, frame: &FrameLabels, object: &ObjectLabel, mesh: usize) -> Result<Silhouette> {
         let (w, h) = (frame.image.width, frame.image.height);
         let k = Intrinsics::from_matrix(&frame.camera.intrinsics);
         let world_from_camera = mat4_from_rows(&frame.camera.world_from_camera);

@@ -18,21 +18,21 @@ struct PlaneUniform {
     footprints: [Footprint; MAX_FOOTPRINTS],
 }
 
-pub struct CatcherPass {
+pub(crate) struct CatcherPass {
     pipeline: wgpu::RenderPipeline,
     buffer: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
 }
 
 /// One frame's catcher: its settings, the footprints and the disjoint scissor rectangles it shades.
-pub struct CatcherFrame<'a> {
+pub(crate) struct CatcherFrame<'a> {
     pub catcher: &'a ShadowCatcher<'a>,
     pub footprints: Vec<Footprint>,
     pub rects: Vec<Rect>,
 }
 
 impl CatcherPass {
-    pub fn new(device: &wgpu::Device, shared: &Pipelines) -> CatcherPass {
+    pub(crate) fn new(device: &wgpu::Device, shared: &Pipelines) -> CatcherPass {
         let shader = crate::render::pipelines::shader(device, "plane.wgsl", &[LIGHTING_WGSL, include_str!("../../../shaders/plane.wgsl")]);
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("plane"),
@@ -77,7 +77,7 @@ impl CatcherPass {
         CatcherPass { pipeline, buffer, bind_group }
     }
 
-    pub fn record(&self, cx: &mut PassContext, frame: &CatcherFrame) -> Result<()> {
+    pub(crate) fn record(&self, cx: &mut PassContext, frame: &CatcherFrame) -> Result<()> {
         let mut params = PlaneUniform::zeroed();
         params.info = [frame.footprints.len() as f32, frame.catcher.contact_strength, frame.catcher.ambient, frame.catcher.sun];
         for (slot, f) in params.footprints.iter_mut().zip(&frame.footprints) {

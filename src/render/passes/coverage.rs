@@ -25,7 +25,7 @@ struct Job {
     image: [u32; 4],
 }
 
-pub struct CoveragePass {
+pub(crate) struct CoveragePass {
     pipelines: [wgpu::RenderPipeline; 2],
     resolve: wgpu::ComputePipeline,
     jobs: JobBuffer<Job>,
@@ -34,7 +34,7 @@ pub struct CoveragePass {
 }
 
 impl CoveragePass {
-    pub fn new(device: &wgpu::Device, shared: &Pipelines, targets: &Targets, msaa: u32) -> CoveragePass {
+    pub(crate) fn new(device: &wgpu::Device, shared: &Pipelines, targets: &Targets, msaa: u32) -> CoveragePass {
         // The union of all objects: no depth test needed.
         let pipelines = shared.mesh_pipelines(device, "coverage", "fs_coverage", &[color_target(COVERAGE_FORMAT)], None, msaa);
         let samples = wgpu::BindingType::Texture {
@@ -61,7 +61,7 @@ impl CoveragePass {
 
     /// Records the pass and its resolve within `rects` (`extents::coverage_rects`) when the
     /// targets are multisampled; returns whether it did.
-    pub fn record(&self, cx: &mut PassContext, rects: &[Rect]) -> bool {
+    pub(crate) fn record(&self, cx: &mut PassContext, rects: &[Rect]) -> bool {
         let targets = cx.targets;
         let Some(msaa) = &targets.coverage_msaa else {
             return false;

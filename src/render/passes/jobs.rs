@@ -6,7 +6,7 @@ use crate::render::pipelines::UNIFORM_STRIDE;
 use bytemuck::Pod;
 use std::marker::PhantomData;
 
-pub struct JobBuffer<T> {
+pub(crate) struct JobBuffer<T> {
     pub buffer: wgpu::Buffer,
     /// Bytes from one job to the next.
     stride: u64,
@@ -18,12 +18,12 @@ pub struct JobBuffer<T> {
 
 impl<T: Pod> JobBuffer<T> {
     /// Jobs packed as an array, bound whole.
-    pub fn packed(device: &wgpu::Device, label: &str, capacity: usize) -> JobBuffer<T> {
+    pub(crate) fn packed(device: &wgpu::Device, label: &str, capacity: usize) -> JobBuffer<T> {
         JobBuffer::with_stride(device, label, capacity, std::mem::size_of::<T>() as u64, false)
     }
 
     /// One job per binding, at dynamic offsets (WebGPU's guaranteed alignment apart).
-    pub fn dynamic(device: &wgpu::Device, label: &str, capacity: usize) -> JobBuffer<T> {
+    pub(crate) fn dynamic(device: &wgpu::Device, label: &str, capacity: usize) -> JobBuffer<T> {
         JobBuffer::with_stride(device, label, capacity, UNIFORM_STRIDE, true)
     }
 
@@ -38,7 +38,7 @@ impl<T: Pod> JobBuffer<T> {
     }
 
     /// Writes `jobs` (at most the capacity; the rest are left out); how many were written.
-    pub fn write(&self, queue: &wgpu::Queue, jobs: &[T]) -> usize {
+    pub(crate) fn write(&self, queue: &wgpu::Queue, jobs: &[T]) -> usize {
         let jobs = &jobs[..jobs.len().min(self.capacity)];
         if jobs.is_empty() {
             return 0;
@@ -53,13 +53,13 @@ impl<T: Pod> JobBuffer<T> {
     }
 
     /// The binding of one job (dynamic) or of them all (packed).
-    pub fn binding(&self) -> wgpu::BindingResource<'_> {
+    pub(crate) fn binding(&self) -> wgpu::BindingResource<'_> {
         let size = if self.dynamic { std::mem::size_of::<T>() as u64 } else { self.stride * self.capacity as u64 };
         wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer: &self.buffer, offset: 0, size: wgpu::BufferSize::new(size) })
     }
 
     /// The dynamic offset of job `i`.
-    pub fn offset(&self, i: usize) -> u32 {
+    pub(crate) fn offset(&self, i: usize) -> u32 {
         (i as u64 * self.stride) as u32
     }
 }

@@ -6,12 +6,12 @@ use super::{draw_meshes, PassContext};
 use crate::render::pipelines::{color_target, Pipelines, COLOR_FORMAT, DEPTH_OUT_FORMAT, ID_FORMAT, NOCS_FORMAT, ZBUFFER_FORMAT};
 use crate::render::targets::cleared;
 
-pub struct MainPass {
+pub(crate) struct MainPass {
     pipelines: [wgpu::RenderPipeline; 2],
 }
 
 impl MainPass {
-    pub fn new(device: &wgpu::Device, shared: &Pipelines) -> MainPass {
+    pub(crate) fn new(device: &wgpu::Device, shared: &Pipelines) -> MainPass {
         let targets = [color_target(ID_FORMAT), color_target(NOCS_FORMAT), color_target(DEPTH_OUT_FORMAT), color_target(COLOR_FORMAT)];
         let depth = wgpu::DepthStencilState {
             format: ZBUFFER_FORMAT,
@@ -23,7 +23,7 @@ impl MainPass {
         MainPass { pipelines: shared.mesh_pipelines(device, "main", "fs_main", &targets, Some(depth), 1) }
     }
 
-    pub fn record(&self, cx: &mut PassContext) {
+    pub(crate) fn record(&self, cx: &mut PassContext) {
         let (clear, targets) = (wgpu::Color::TRANSPARENT, cx.targets);
         let mut pass = cx.encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("main"),

@@ -2,22 +2,22 @@
 //! with a [`PassContext`] and its own input. [`Pass`] is the order a frame records them in:
 //! the one list the timestamps, `bench`'s names and the docs follow.
 
-pub mod catcher;
-pub mod coverage;
+pub(super) mod catcher;
+pub(super) mod coverage;
 mod jobs;
-pub mod main_pass;
-pub mod shadow;
-pub mod visibility;
+pub(super) mod main_pass;
+pub(super) mod shadow;
+pub(super) mod visibility;
 
 use super::pipelines::Pipelines;
 use super::request::DrawInstance;
 use super::targets::Targets;
 use super::uploads::{GpuMeshes, GpuPlane};
-pub use jobs::JobBuffer;
+pub(super) use jobs::JobBuffer;
 
 /// The stages of a frame on the GPU, in order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Pass {
+pub(crate) enum Pass {
     /// The objects' depth from the directional light (when shadows are on and the casters moved).
     Shadow,
     /// One sample at pixel centres: instance id, NOCS, depth and the shaded colour.
@@ -33,10 +33,10 @@ pub enum Pass {
 }
 
 impl Pass {
-    pub const ALL: [Pass; 6] = [Pass::Shadow, Pass::Main, Pass::Catcher, Pass::Coverage, Pass::Visibility, Pass::Readback];
+    pub(crate) const ALL: [Pass; 6] = [Pass::Shadow, Pass::Main, Pass::Catcher, Pass::Coverage, Pass::Visibility, Pass::Readback];
 
     /// Its name in `bench`'s report.
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             Pass::Shadow => "shadow",
             Pass::Main => "main",
@@ -50,7 +50,7 @@ impl Pass {
 
 /// What a pass draws: the frame's objects, with the camera bind group of its environment,
 /// and the scene planes uploaded so far.
-pub struct DrawList<'a> {
+pub(super) struct DrawList<'a> {
     pub camera_group: &'a wgpu::BindGroup,
     pub meshes: &'a GpuMeshes,
     pub planes: &'a [GpuPlane],
@@ -61,7 +61,7 @@ pub struct DrawList<'a> {
 
 /// What every pass records with: the frame's encoder and queue, the renderer's shared
 /// pipelines state and targets, and the objects to draw.
-pub struct PassContext<'a> {
+pub(super) struct PassContext<'a> {
     pub encoder: &'a mut wgpu::CommandEncoder,
     pub queue: &'a wgpu::Queue,
     pub pipelines: &'a Pipelines,
@@ -71,7 +71,7 @@ pub struct PassContext<'a> {
 
 /// Draws the list's instances (or only instance `only`) with `pipelines` ([culled,
 /// double-sided]), each primitive with its material (or its variant's).
-pub fn draw_meshes(
+pub(super) fn draw_meshes(
     pass: &mut wgpu::RenderPass,
     shared: &Pipelines,
     list: &DrawList,
@@ -98,7 +98,7 @@ pub fn draw_meshes(
 }
 
 /// A render pass with `colors` and no depth (the label, the attachments; nothing timed).
-pub fn color_pass<'e>(
+pub(super) fn color_pass<'e>(
     encoder: &'e mut wgpu::CommandEncoder,
     label: &str,
     colors: &[Option<wgpu::RenderPassColorAttachment>],

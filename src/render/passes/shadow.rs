@@ -6,7 +6,7 @@ use super::PassContext;
 use crate::render::extents::ShadowFit;
 use crate::render::pipelines::{uniform_entry, vertex_layout, Pipelines, SHADOW_FORMAT};
 
-pub struct ShadowPass {
+pub(crate) struct ShadowPass {
     pipeline: wgpu::RenderPipeline,
     /// The camera uniform alone: the shadow map is this pass's target, so it cannot be bound.
     camera_group: wgpu::BindGroup,
@@ -18,14 +18,14 @@ pub struct ShadowPass {
 /// mesh and pose in draw order. Objects stand still through a sequence, so while the light
 /// does too, the map is the same and is drawn once (the bytes of every frame are unchanged).
 #[derive(Clone, Debug, PartialEq)]
-pub struct ShadowKey {
+pub(crate) struct ShadowKey {
     pub fit: ShadowFit,
     pub light_dir: glam::Vec3,
     pub casters: Vec<(usize, glam::DMat4)>,
 }
 
 impl ShadowPass {
-    pub fn new(device: &wgpu::Device, shared: &Pipelines) -> ShadowPass {
+    pub(crate) fn new(device: &wgpu::Device, shared: &Pipelines) -> ShadowPass {
         let camera_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("shadow camera"),
             entries: &[uniform_entry(0, wgpu::ShaderStages::VERTEX, false)],
@@ -67,7 +67,7 @@ impl ShadowPass {
 
     /// Draws the shadow map for `key` unless it already holds it (mesh handles are never
     /// reused, so a caster uploaded again has another key).
-    pub fn record(&mut self, cx: &mut PassContext, key: ShadowKey) {
+    pub(crate) fn record(&mut self, cx: &mut PassContext, key: ShadowKey) {
         if self.drawn.as_ref() == Some(&key) {
             return;
         }

@@ -18,7 +18,7 @@ struct CountJob {
     size: [u32; 4],
 }
 
-pub struct VisibilityPass {
+pub(crate) struct VisibilityPass {
     solo_pipelines: [wgpu::RenderPipeline; 2],
     count_pipeline: wgpu::ComputePipeline,
     count_bind_group: wgpu::BindGroup,
@@ -28,13 +28,13 @@ pub struct VisibilityPass {
 }
 
 /// Which objects get a solo silhouette this frame, and their screen rectangles.
-pub struct Solo<'a> {
+pub(crate) struct Solo<'a> {
     pub needed: &'a [bool],
     pub rects: &'a [Rect],
 }
 
 impl VisibilityPass {
-    pub fn new(device: &wgpu::Device, shared: &Pipelines, targets: &Targets) -> VisibilityPass {
+    pub(crate) fn new(device: &wgpu::Device, shared: &Pipelines, targets: &Targets) -> VisibilityPass {
         let solo_pipelines = shared.mesh_pipelines(device, "solo", "fs_solo", &[color_target(SOLO_FORMAT)], None, 1);
         let layers = wgpu::BindingType::Texture {
             sample_type: wgpu::TextureSampleType::Uint,
@@ -61,7 +61,7 @@ impl VisibilityPass {
         VisibilityPass { solo_pipelines, count_pipeline, count_bind_group, jobs, counts }
     }
 
-    pub fn record(&self, cx: &mut PassContext, solo: &Solo) {
+    pub(crate) fn record(&self, cx: &mut PassContext, solo: &Solo) {
         for i in (0..cx.draw.instances.len()).filter(|&i| solo.needed[i]) {
             let mut pass = color_pass(cx.encoder, "solo", &[cleared(&cx.targets.solo_layers[i], wgpu::Color::TRANSPARENT)]);
             let r = solo.rects[i];

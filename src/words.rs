@@ -1,0 +1,26 @@
+//! How counts read in what arsynth prints: "1 sequence", "2 sequences".
+
+/// "N thing" or "N things".
+pub(crate) fn plural(n: usize, thing: &str) -> String {
+    format!("{n} {thing}{}", if n == 1 { "" } else { "s" })
+}
+
+/// "was" or "were", for `n` things.
+pub(crate) fn were(n: usize) -> &'static str {
+    if n == 1 {
+        "was"
+    } else {
+        "were"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn one_is_singular() {
+        assert_eq!(super::plural(1, "unit"), "1 unit");
+        assert_eq!(super::plural(0, "unit"), "0 units");
+        assert_eq!(super::plural(3, "TFRecord shard"), "3 TFRecord shards");
+        assert_eq!((super::were(1), super::were(2)), ("was", "were"));
+    }
+}
