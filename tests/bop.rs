@@ -21,7 +21,19 @@ fn bop_files(dataset: &Path) -> Vec<(String, Vec<u8>)> {
 
 /// Shoes crowded on the floor hide each other; some are cut by the image edge.
 fn crowded(meshes: &str) -> String {
-    format!("seed = 11\n[sequences]\nper_scene = 3\nframes = 4\nstride = 4\nobjects = [8, 10]\n{CROWDED}[output]\nbop = true\n{meshes}")
+    format!(
+        r#"
+        seed = 11
+        [sequences]
+        per_scene = 3
+        frames = 4
+        stride = 4
+        objects = [8, 10]
+        {CROWDED}[output]
+        bop = true
+        {meshes}
+        "#
+    )
 }
 
 #[test]
@@ -32,7 +44,14 @@ fn bop_export_read_by_an_independent_reader_matches_the_dataset() {
     let out = dir.path().join("out");
     let variants = shared().join("assets/meshes/materials-variants-shoe/MaterialsVariantsShoe.gltf");
     let meshes = format!(
-        "\n[[meshes]]\npath = \"{}\"\n\n[[meshes]]\npath = \"{}\"\n",
+        r#"
+
+            [[meshes]]
+            path = "{}"
+
+            [[meshes]]
+            path = "{}"
+            "#,
         root().join("meshes/procedural-shoe/shoe.obj").display(),
         variants.display()
     );
@@ -74,7 +93,18 @@ fn bop_export_read_by_an_independent_reader_matches_the_dataset() {
 #[test]
 fn datasets_bop_cannot_hold_are_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let prior = config_text("seed = 1\n[sequences]\nper_scene = 1\nframes = 2\n[placement]\nsize = \"prior\"\n[output]\nbop = true");
+    let prior = config_text(
+        r#"
+        seed = 1
+        [sequences]
+        per_scene = 1
+        frames = 2
+        [placement]
+        size = "prior"
+        [output]
+        bop = true
+        "#,
+    );
     write(&dir.path().join("prior.toml"), &prior);
     let early = arsynth(&[
         "generate",
@@ -92,7 +122,21 @@ fn datasets_bop_cannot_hold_are_refused() {
     assert!(!scaled.join("bop").exists());
 
     let out = dir.path().join("out");
-    generate(dir.path(), &config_text("seed = 1\n[sequences]\nper_scene = 1\nframes = 2\n[output]\nbop = true"), &out, &[]);
+    generate(
+        dir.path(),
+        &config_text(
+            r#"
+        seed = 1
+        [sequences]
+        per_scene = 1
+        frames = 2
+        [output]
+        bop = true
+        "#,
+        ),
+        &out,
+        &[],
+    );
     let before = bop_files(&out);
     assert!(
         before.iter().any(|(n, _)| n == "train_pbr/000000/mask_visib/000001_000000.png"),
@@ -111,7 +155,17 @@ fn png_frames_are_exported_with_a_warning() {
     let out = dir.path().join("out");
     generate(
         dir.path(),
-        &config_text("seed = 1\n[sequences]\nper_scene = 1\nframes = 1\n[output]\nrgb_format = \"png\"\nbop = true"),
+        &config_text(
+            r#"
+            seed = 1
+            [sequences]
+            per_scene = 1
+            frames = 1
+            [output]
+            rgb_format = "png"
+            bop = true
+            "#,
+        ),
         &out,
         &[],
     );

@@ -14,7 +14,15 @@ fn dataset() -> &'static (tempfile::TempDir, PathBuf) {
     DATA.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("out");
-        let cfg = config_text("seed = 11\n[sequences]\nper_scene = 2\nframes = 5\nobjects = [2, 3]\n");
+        let cfg = config_text(
+            r#"
+            seed = 11
+            [sequences]
+            per_scene = 2
+            frames = 5
+            objects = [2, 3]
+            "#,
+        );
         generate(dir.path(), &cfg, &out, &["--targets", "mobilepose"]);
         (dir, out)
     })
@@ -269,9 +277,13 @@ fn a_folder_that_is_not_a_dataset_is_said_so_and_left_alone() {
     assert!(!o.status.success() && stderr(&o).contains("no arsynth dataset in"), "{}", stderr(&o));
     assert!(!home.join("check").exists());
     // A Synthetic-2D dataset is named as one.
-    write(&home.join("manifest.json"), r#"{"tool": "arsynth 0.1.0", "cutouts": "c"}"#);
+    write(&home.join("manifest.json"), r#"{"format_version": 2, "tool": "arsynth 0.1.0", "cutouts": "c"}"#);
     let o = arsynth(&["check", home.to_str().unwrap()]);
     assert!(!o.status.success() && stderr(&o).contains("Synthetic-2D"), "{}", stderr(&o));
+    // A dataset of another format is named as one, not read as this one.
+    write(&home.join("manifest.json"), r#"{"tool": "arsynth", "sequences": []}"#);
+    let o = arsynth(&["check", home.to_str().unwrap()]);
+    assert!(!o.status.success() && stderr(&o).contains("dataset format 1"), "{}", stderr(&o));
 }
 
 #[test]

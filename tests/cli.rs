@@ -64,7 +64,15 @@ fn bench_reports_frames_per_second_and_stages() {
     // (GL through llvmpipe does too; an adapter without them says so instead.)
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("vulkan.toml");
-    write(&cfg, &config_text("[render]\nbackend = \"vulkan\""));
+    write(
+        &cfg,
+        &config_text(
+            r#"
+        [render]
+        backend = "vulkan"
+        "#,
+        ),
+    );
     let r = arsynth(&["bench", "--frames", "3", "--config", cfg.to_str().unwrap()]);
     assert_ok(&r);
     let s = String::from_utf8_lossy(&r.stdout);
@@ -93,7 +101,19 @@ fn absolute_paths(v: &serde_json::Value, at: &str, found: &mut Vec<String>) {
 fn a_dataset_holds_no_absolute_path_and_works_where_it_is_moved() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("made-here");
-    generate(dir.path(), &config_text("seed = 8\n[sequences]\nper_scene = 2\nframes = 2\n"), &out, &[]);
+    generate(
+        dir.path(),
+        &config_text(
+            r#"
+        seed = 8
+        [sequences]
+        per_scene = 2
+        frames = 2
+        "#,
+        ),
+        &out,
+        &[],
+    );
     let manifest = json(&out.join("manifest.json"));
     let root = std::path::PathBuf::from(manifest["input_root"].as_str().unwrap());
     let mut found = vec![];
@@ -115,4 +135,64 @@ fn a_dataset_holds_no_absolute_path_and_works_where_it_is_moved() {
     std::fs::rename(&out, &moved).unwrap();
     assert_ok(&arsynth(&["check", moved.to_str().unwrap(), "--quiet"]));
     assert_ok(&arsynth(&["export-objectron", moved.to_str().unwrap()]));
+}
+
+/// The commands `arsynth --help` lists.
+fn commands() -> Vec<String> {
+    let help = String::from_utf8_lossy(&arsynth(&["--help"]).stdout).into_owned();
+    let listed = help.split("Commands:").nth(1).unwrap().split("Options:").next().unwrap().to_string();
+    listed.lines().filter_map(|l| l.split_whitespace().next()).filter(|c| *c != "help").map(str::to_string).collect()
+}
+
+/// The options and arguments of a command's help, each with the description clap printed
+/// for it (on its line, or on the next when the help is long).
+fn documented(command: &str) -> Vec<(String, String)> {
+    let out = arsynth(&[command, "--help"]);
+    assert_ok(&out);
+    let help = String::from_utf8_lossy(&out.stdout).into_owned();
+    let lines: Vec<&str> = help.lines().collect();
+    let mut found = Vec::new();
+    for (i, line) in lines.iter().enumerate() {
+        let t = line.trim_start();
+        let is_item = line.starts_with("  ") && (t.starts_with("--") || t.starts_with("-") || t.starts_with('<') || t.starts_with('['));
+        if !is_item || line.starts_with("        ") {
+            continue;
+        }
+        let name = t.split("  ").next().unwrap().trim().to_string();
+        let inline = t[name.len()..].trim().to_string();
+        let next = lines.get(i + 1).map_or("", |l| if l.starts_with("          ") { l.trim() } else { "" }).to_string();
+        found.push((name, if inline.is_empty() { next } else { inline }));
+    }
+    found
+}
+
+#[test]
+fn every_flag_of_every_command_has_a_description_and_quiet_is_everywhere_progress_is() {
+    let commands = commands();
+    assert!(commands.len() >= 12, "{commands:?}");
+    for command in &commands {
+        let items = documented(command);
+        assert!(items.iter().any(|(n, _)| n.starts_with("-h, --help")), "{command}: {items:?}");
+        for (name, description) in &items {
+            // What clap adds by itself ("[default: 0]", "[possible values: …]") is no description.
+            let own = description.split(" [default").next().unwrap().split("[default").next().unwrap().split("[possible").next().unwrap();
+            assert!(!own.trim().is_empty(), "arsynth {command} {name} has no description: {description:?}");
+        }
+        let long = ["generate", "composite", "check", "merge", "preview", "export-objectron", "export-webdataset", "export-bop"];
+        if long.contains(&command.as_str()) {
+            assert!(items.iter().any(|(n, _)| n == "--quiet"), "arsynth {command} has no --quiet");
+        }
+    }
+}
+
+/// A flag given twice takes its last value, as batch recipes that append their own expect.
+#[test]
+fn a_flag_given_twice_takes_the_last_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d");
+    let r =
+        arsynth(&["generate", "--quiet", "--dry-run", "--quiet", "--sequences", "1", "--sequences", "3", "--out", out.to_str().unwrap()]);
+    assert_ok(&r);
+    let said = String::from_utf8_lossy(&r.stdout);
+    assert!(said.starts_with("3 units (one per sequence: 1 scene × 3 sequences), 72 frames"), "{said}");
 }

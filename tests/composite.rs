@@ -13,7 +13,16 @@ use std::process::Command;
 fn composite(dir: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
     let (cut, dis, bg) = composite_inputs(dir);
     let cfg = dir.join("composite.toml");
-    write(&cfg, "objects = [2, 4]\ndistractors = [1, 1]\nmin_visibility = 0.3\n[categories]\nsneakers = \"shoe\"\n");
+    write(
+        &cfg,
+        r#"
+        objects = [2, 4]
+        distractors = [1, 1]
+        min_visibility = 0.3
+        [categories]
+        sneakers = "shoe"
+        "#,
+    );
     let mut args = vec![
         "composite",
         "--quiet",
@@ -307,10 +316,20 @@ fn bad_inputs_fail_clearly_and_write_nothing() {
     let o = run(&cut, &badbg, &[]);
     assert!(!o.status.success() && stderr(&o).contains("photo.jpg"), "{}", stderr(&o));
     let cfg = dir.path().join("typo.toml");
-    write(&cfg, "objekts = [1, 2]\n");
+    write(
+        &cfg,
+        r#"
+        objekts = [1, 2]
+        "#,
+    );
     let o = run(&cut, &bg, &["--config", cfg.to_str().unwrap()]);
     assert!(!o.status.success() && stderr(&o).contains("typo.toml") && stderr(&o).contains("objekts"), "{}", stderr(&o));
-    write(&cfg, "scale = [2.0, 0.5]\n");
+    write(
+        &cfg,
+        r#"
+        scale = [2.0, 0.5]
+        "#,
+    );
     let o = run(&cut, &bg, &["--config", cfg.to_str().unwrap()]);
     assert!(!o.status.success() && stderr(&o).contains("scale"), "{}", stderr(&o));
     assert!(!out.join("manifest.json").exists() && !out.join("coco.json").exists());

@@ -9,7 +9,18 @@ use common::*;
 use std::path::Path;
 
 fn config(lod: &str) -> String {
-    config_text(&format!("seed = 5\n[sequences]\nper_scene = 1\nframes = 12\nstride = 2\nobjects = [3, 3]\n[render]\n{lod}\n"))
+    config_text(&format!(
+        r#"
+        seed = 5
+        [sequences]
+        per_scene = 1
+        frames = 12
+        stride = 2
+        objects = [3, 3]
+        [render]
+        {lod}
+        "#
+    ))
 }
 
 /// Whether pixel `i` of `mask` has a 4-neighbour with another value (it lies on an edge).
@@ -99,7 +110,13 @@ fn bench_reports_fewer_triangles_drawn_with_levels_of_detail() {
     assert!(at_default < full / 2.0, "{at_default} of {full} triangles drawn at the default level of detail");
     let dir = tempfile::tempdir().unwrap();
     let off = dir.path().join("off.toml");
-    write(&off, "[render]\nlod_max_error_px = 0\n");
+    write(
+        &off,
+        r#"
+        [render]
+        lod_max_error_px = 0
+        "#,
+    );
     let (_, in_full) = drawn(&["--config", off.to_str().unwrap()]);
     assert_eq!(in_full, full, "lod_max_error_px = 0 draws every triangle");
 }
@@ -110,7 +127,7 @@ fn a_bad_lod_setting_is_refused_before_the_run() {
     for bad in ["-1", "nan", "9"] {
         let cfg = dir.path().join("config.toml");
         write(&cfg, &config(&format!("lod_max_error_px = {bad}")));
-        let out = arsynth(&["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", dir.path().join("out").to_str().unwrap()]);
+        let out = run_generate(&cfg, &dir.path().join("out"), &[]);
         assert!(!out.status.success(), "lod_max_error_px = {bad} accepted");
         assert!(stderr(&out).contains("render.lod_max_error_px"), "{}", stderr(&out));
         assert!(!Path::new(&dir.path().join("out").join("manifest.json")).exists());

@@ -12,7 +12,15 @@ fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
 #[test]
 fn one_thread_and_all_threads_write_identical_bytes() {
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config_text("seed = 11\n[sequences]\nper_scene = 2\nframes = 5\nobjects = [2, 3]\n");
+    let cfg = config_text(
+        r#"
+        seed = 11
+        [sequences]
+        per_scene = 2
+        frames = 5
+        objects = [2, 3]
+        "#,
+    );
     let out = dir.path().join("out");
     let a = dir.path().join("a");
     generate(&dir.path().join("cfg"), &cfg, &out, &["--threads", "1"]);

@@ -24,7 +24,18 @@ fn scene_copy(dir: &Path, edit: impl FnOnce(&mut Value)) -> PathBuf {
 
 fn config_for(scene: &Path, mesh: &Path) -> String {
     format!(
-        "[sequences]\nper_scene = 1\nframes = 2\nobjects = [1, 1]\n\n[[scenes]]\npath = \"{}\"\n\n[[meshes]]\npath = \"{}\"\n",
+        r#"
+            [sequences]
+            per_scene = 1
+            frames = 2
+            objects = [1, 1]
+
+            [[scenes]]
+            path = "{}"
+
+            [[meshes]]
+            path = "{}"
+            "#,
         scene.display(),
         mesh.display()
     )
@@ -43,7 +54,7 @@ fn run(dir: &Path, config: &str) -> (bool, String) {
     if out_dir.exists() {
         std::fs::remove_dir_all(&out_dir).unwrap();
     }
-    let out = arsynth(&["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", out_dir.to_str().unwrap()]);
+    let out = run_generate(&cfg, &out_dir, &[]);
     let ok = out.status.success();
     if !ok {
         assert!(!out_dir.join("manifest.json").exists(), "a failed run must not leave a manifest");
@@ -65,7 +76,14 @@ fn expect_error(dir: &Path, config: &str, needles: &[&str]) {
 fn malformed_config_names_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("config.toml");
-    expect_error(dir.path(), "[sequences\nper_scene = 1\n", &[cfg.to_str().unwrap(), "parsing config"]);
+    expect_error(
+        dir.path(),
+        r#"
+        [sequences
+        per_scene = 1
+        "#,
+        &[cfg.to_str().unwrap(), "parsing config"],
+    );
     expect_error(dir.path(), "sede = 3\n", &["unknown field", "sede"]);
 }
 
@@ -145,7 +163,7 @@ fn output_folder_that_cannot_be_written_is_an_error_up_front() {
     let cfg = dir.path().join("config.toml");
     write(&cfg, &config_text(""));
     let out = blocker.join("out");
-    let r = arsynth(&["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let r = run_generate(&cfg, &out, &[]);
     assert!(!r.status.success());
     let err = stderr(&r);
     assert!(err.contains("output folder") && err.contains("a-file"), "{err}");
@@ -182,7 +200,15 @@ fn a_run_that_fails_midway_leaves_no_complete_looking_dataset() {
 fn no_gpu_adapter_is_a_clear_error_with_the_install_hint() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("config.toml");
-    write(&cfg, &config_text("[render]\nbackend = \"vulkan\"\n"));
+    write(
+        &cfg,
+        &config_text(
+            r#"
+        [render]
+        backend = "vulkan"
+        "#,
+        ),
+    );
     let out = dir.path().join("out");
     // A Vulkan loader that finds no driver.
     let r = std::process::Command::new(env!("CARGO_BIN_EXE_arsynth"))

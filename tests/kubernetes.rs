@@ -68,9 +68,20 @@ fn the_indexed_job_and_its_merge_write_what_one_process_writes() {
     let pod_args = mapped(&mapped(&strings(&container(&shards)["args"]), &data, &volume_dir), &mount_path(&shards, "config"), &config_dir);
     let config = PathBuf::from(&pod_args[pod_args.iter().position(|a| a == "--config").unwrap() + 1]);
     // More sequences than pods, not a multiple of their number: some pods get one more.
-    write(&config, &config_text("seed = 41\n[sequences]\nper_scene = 19\nframes = 2\nobjects = [1, 1]\n"));
+    write(
+        &config,
+        &config_text(
+            r#"
+        seed = 41
+        [sequences]
+        per_scene = 19
+        frames = 2
+        objects = [1, 1]
+        "#,
+        ),
+    );
     let single = dir.path().join("single");
-    assert_ok(&arsynth(&["generate", "--quiet", "--config", config.to_str().unwrap(), "--out", single.to_str().unwrap()]));
+    assert_ok(&run_generate(&config, &single, &[]));
 
     for index in 0..completions {
         let o = Command::new(env!("CARGO_BIN_EXE_arsynth"))

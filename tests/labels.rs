@@ -13,7 +13,18 @@ fn dataset() -> &'static (tempfile::TempDir, PathBuf) {
     DATA.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("out");
-        let cfg = config_text("seed = 7\n[sequences]\nper_scene = 2\nframes = 6\nobjects = [2, 4]\n[placement]\ntarget_region = 1.0\nmin_visible_fraction = 0.3\n");
+        let cfg = config_text(
+            r#"
+            seed = 7
+            [sequences]
+            per_scene = 2
+            frames = 6
+            objects = [2, 4]
+            [placement]
+            target_region = 1.0
+            min_visible_fraction = 0.3
+            "#,
+        );
         generate(dir.path(), &cfg, &out, &[]);
         (dir, out)
     })
@@ -209,7 +220,15 @@ fn objects_keep_their_id_and_world_pose_through_a_sequence() {
 fn an_isolated_object_is_fully_visible() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let cfg = config_text("seed = 3\n[sequences]\nper_scene = 3\nframes = 3\nobjects = [1, 1]\n");
+    let cfg = config_text(
+        r#"
+        seed = 3
+        [sequences]
+        per_scene = 3
+        frames = 3
+        objects = [1, 1]
+        "#,
+    );
     generate(dir.path(), &cfg, &out, &[]);
     let mut n = 0;
     for fr in frames(&out) {
@@ -225,9 +244,25 @@ fn an_isolated_object_is_fully_visible() {
 fn without_msaa_labels_are_the_same_and_colour_is_unblended() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
-    let cfg = "seed = 5\n[sequences]\nper_scene = 1\nframes = 3\nobjects = [2, 2]\n";
+    let cfg = r#"
+        seed = 5
+        [sequences]
+        per_scene = 1
+        frames = 3
+        objects = [2, 2]
+        "#;
     generate(&dir.path().join("4"), &config_text(cfg), &a, &[]);
-    generate(&dir.path().join("1"), &config_text(&format!("{cfg}[render]\nmsaa = 1\n")), &b, &[]);
+    generate(
+        &dir.path().join("1"),
+        &config_text(&format!(
+            r#"
+        {cfg}[render]
+        msaa = 1
+        "#
+        )),
+        &b,
+        &[],
+    );
     let (fa, fb) = (frames(&a), frames(&b));
     assert_eq!(fa.len(), fb.len());
     for (x, y) in fa.iter().zip(&fb) {

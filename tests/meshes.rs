@@ -66,7 +66,17 @@ fn a_catalog_glob_loads_every_match_and_the_manifest_lists_those_used() {
         write(&dir.path().join(format!("gso/{kind:?}/model.config")), "<model/>\n");
     }
     let config = config_text(&format!(
-        "seed = 3\n[sequences]\nper_scene = 2\nframes = 2\nobjects = [1, 1]\n[[meshes]]\npath = \"{}/gso/*/meshes/model.obj\"\ncategory = \"shoe\"\nweight = 2.0\n",
+        r#"
+            seed = 3
+            [sequences]
+            per_scene = 2
+            frames = 2
+            objects = [1, 1]
+            [[meshes]]
+            path = "{}/gso/*/meshes/model.obj"
+            category = "shoe"
+            weight = 2.0
+            "#,
         dir.path().display()
     ));
     let out = dir.path().join("out");
@@ -90,7 +100,15 @@ fn a_catalog_glob_loads_every_match_and_the_manifest_lists_those_used() {
 fn half_the_shoes_resting_pass_check_and_lie_off_their_soles() {
     let dir = tempfile::tempdir().unwrap();
     let config = config_text(
-        "seed = 11\n[sequences]\nper_scene = 4\nframes = 3\nobjects = [2, 3]\n[placement]\nposes = { upright = 0.5, resting = 0.5 }\n",
+        r#"
+            seed = 11
+            [sequences]
+            per_scene = 4
+            frames = 3
+            objects = [2, 3]
+            [placement]
+            poses = { upright = 0.5, resting = 0.5 }
+            "#,
     );
     let out = dir.path().join("out");
     generate(dir.path(), &config, &out, &[]);
@@ -122,15 +140,27 @@ fn bad_catalogs_and_meshes_are_refused_naming_the_file_before_anything_is_writte
         let cfg = dir.path().join("bad.toml");
         write(&cfg, &config_text(meshes));
         let out = dir.path().join("out");
-        let result = arsynth(&["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        let result = run_generate(&cfg, &out, &[]);
         assert!(!result.status.success(), "{meshes}");
         assert!(!out.exists(), "nothing written for {meshes}");
         stderr(&result)
     };
-    let nothing = format!("[[meshes]]\npath = \"{}/none/*.obj\"\n", dir.path().display());
+    let nothing = format!(
+        r#"
+        [[meshes]]
+        path = "{}/none/*.obj"
+        "#,
+        dir.path().display()
+    );
     assert!(run(&nothing).contains("names no mesh file"), "{}", run(&nothing));
     std::fs::create_dir_all(dir.path().join("empty")).unwrap();
-    let empty = format!("[[meshes]]\npath = \"{}/empty\"\n", dir.path().display());
+    let empty = format!(
+        r#"
+        [[meshes]]
+        path = "{}/empty"
+        "#,
+        dir.path().display()
+    );
     let e = run(&empty);
     assert!(e.contains("folder") && e.contains("empty") && e.contains("names no mesh file"), "{e}");
     // A ball: no side to rest on.
@@ -151,18 +181,37 @@ fn bad_catalogs_and_meshes_are_refused_naming_the_file_before_anything_is_writte
         }
     }
     write(&ball, &text);
-    let e = run(&format!("[[meshes]]\npath = \"{}\"\n", ball.display()));
+    let e = run(&format!(
+        r#"
+        [[meshes]]
+        path = "{}"
+        "#,
+        ball.display()
+    ));
     assert!(e.contains("ball.obj") && e.contains("no side it can rest on"), "{e}");
     // A sidecar that says the GSO scan is y-up.
     let gso = dir.path().join("Boot/meshes/model.obj");
     write(&gso, &z_up(ShoeKind::TallBoot));
     write(&dir.path().join("Boot/model.config"), "<model/>\n");
     write(&dir.path().join("Boot/meshes/model.arsynth.toml"), "up = \"+y\"\n");
-    let e = run(&format!("[[meshes]]\npath = \"{}\"\n", gso.display()));
+    let e = run(&format!(
+        r#"
+        [[meshes]]
+        path = "{}"
+        "#,
+        gso.display()
+    ));
     assert!(e.contains("model.arsynth.toml") && e.contains("Google Scanned Objects") && e.contains("override_source"), "{e}");
     // A front along the convention's up: the error names the mesh.
     std::fs::remove_file(dir.path().join("Boot/meshes/model.arsynth.toml")).unwrap();
-    let e = run(&format!("[[meshes]]\npath = \"{}/*/meshes/model.obj\"\nfront = \"+z\"\n", dir.path().display()));
+    let e = run(&format!(
+        r#"
+        [[meshes]]
+        path = "{}/*/meshes/model.obj"
+        front = "+z"
+        "#,
+        dir.path().display()
+    ));
     assert!(e.contains("Boot/meshes/model.obj") && e.contains("different axes"), "{e}");
 }
 
@@ -173,20 +222,46 @@ fn a_mesh_budget_too_small_for_the_catalog_changes_no_byte() {
         write(&dir.path().join(format!("kinds/{kind:?}.obj")), &obj_text(kind, |p| p));
     }
     let meshes = format!(
-        "[[meshes]]\npath = \"{}/kinds\"\nup = \"+y\"\nfront = \"+z\"\n[[meshes]]\npath = \"{}\"\n",
+        r#"
+            [[meshes]]
+            path = "{}/kinds"
+            up = "+y"
+            front = "+z"
+            [[meshes]]
+            path = "{}"
+            "#,
         dir.path().display(),
         root().join("meshes/procedural-shoe/shoe.obj").display()
     );
     let run = |budget: &str, name: &str| {
         let out = dir.path().join(name);
         let cfg = dir.path().join(format!("{name}.toml"));
-        write(&cfg, &config_text(&format!("seed = 4\n{budget}\n[sequences]\nper_scene = 3\nframes = 2\nobjects = [2, 3]\n{meshes}")));
-        let result = arsynth(&["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        write(
+            &cfg,
+            &config_text(&format!(
+                r#"
+            seed = 4
+            {budget}
+            [sequences]
+            per_scene = 3
+            frames = 2
+            objects = [2, 3]
+            {meshes}
+            "#
+            )),
+        );
+        let result = run_generate(&cfg, &out, &[]);
         assert_ok(&result);
         (out, String::from_utf8_lossy(&result.stdout).into_owned())
     };
     // 0 MiB: every frame frees every mesh it does not draw, and uploads again what it does.
-    let (tight, said) = run("[render]\nmesh_memory_mb = 0", "tight");
+    let (tight, said) = run(
+        r#"
+        [render]
+        mesh_memory_mb = 0
+        "#,
+        "tight",
+    );
     assert!(said.contains("freed for the memory budget"), "{said}");
     let (roomy, said) = run("", "roomy");
     assert!(!said.contains("freed"), "{said}");
@@ -202,12 +277,20 @@ fn a_texture_damaged_past_its_header_is_found_when_drawn_and_named() {
     }
     let png = std::fs::read(src.join("texture.png")).unwrap();
     std::fs::write(dir.path().join("texture.png"), &png[..png.len() / 2]).unwrap();
-    let config =
-        config_text(&format!("[sequences]\nper_scene = 1\nframes = 2\n[[meshes]]\npath = \"{}\"\n", dir.path().join("shoe.obj").display()));
+    let config = config_text(&format!(
+        r#"
+            [sequences]
+            per_scene = 1
+            frames = 2
+            [[meshes]]
+            path = "{}"
+            "#,
+        dir.path().join("shoe.obj").display()
+    ));
     let cfg = dir.path().join("c.toml");
     write(&cfg, &config);
     let out = dir.path().join("out");
-    let result = arsynth(&["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let result = run_generate(&cfg, &out, &[]);
     assert_ok(&result);
     let err = stderr(&result);
     assert!(err.contains("texture.png") && err.contains("base colour"), "{err}");

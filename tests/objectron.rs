@@ -54,8 +54,18 @@ fn export_round_trips_through_python_protobuf_and_tfrecord() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let cfg = config_text(&format!(
-        "seed = 5\n[sequences]\nper_scene = 3\nframes = 7\nstride = 4\nobjects = [8, 10]\n{CROWDED}\
-         [output.objectron]\nshard_frames = 8\nsequence_examples = true"
+        r#"
+        seed = 5
+        [sequences]
+        per_scene = 3
+        frames = 7
+        stride = 4
+        objects = [8, 10]
+        {CROWDED}
+        [output.objectron]
+        shard_frames = 8
+        sequence_examples = true
+        "#
     ));
     generate(dir.path(), &cfg, &out, &["--objectron"]);
     assert_occluded_and_truncated(&out);
@@ -275,7 +285,18 @@ fn a_python_written_session_imports_generates_and_passes_check() {
 
     let out = dir.path().join("out");
     let cfg = format!(
-        "seed = 3\n[sequences]\nper_scene = 1\nobjects = [2, 3]\n\n[[scenes]]\npath = \"{}\"\n\n[[meshes]]\npath = \"{}\"\n",
+        r#"
+            seed = 3
+            [sequences]
+            per_scene = 1
+            objects = [2, 3]
+
+            [[scenes]]
+            path = "{}"
+
+            [[meshes]]
+            path = "{}"
+            "#,
         scene.display(),
         root().join("meshes/procedural-shoe/shoe.obj").display()
     );
@@ -528,7 +549,15 @@ fn sessions_that_cannot_become_scenes_fail_clearly() {
 fn failed_or_unfinished_exports_change_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let cfg = config_text("seed = 2\n[sequences]\nper_scene = 2\nframes = 2\nobjects = [1, 2]\n");
+    let cfg = config_text(
+        r#"
+        seed = 2
+        [sequences]
+        per_scene = 2
+        frames = 2
+        objects = [1, 2]
+        "#,
+    );
     generate(dir.path(), &cfg, &out, &["--objectron"]);
     let rgb = files_under(&out).into_iter().rev().find(|p| p.to_string_lossy().ends_with(".rgb.jpg")).unwrap();
     assert_damaged_and_unfinished_refused(&out, "objectron", &rgb, "export-objectron", &["--sequence-examples"]);

@@ -83,7 +83,16 @@ fn hits_plane(scene: &Value, labels: &Value, u: f64, v: f64) -> bool {
 fn run(dir: &Path, name: &str, extra: &str) -> (PathBuf, Vec<FrameData>) {
     let out = dir.join(name);
     let cfg = config_text(&format!(
-        "seed = 21\n[sequences]\nper_scene = 1\nframes = 4\nobjects = [3, 3]\n[output]\nrgb_format = \"png\"\n{extra}"
+        r#"
+            seed = 21
+            [sequences]
+            per_scene = 1
+            frames = 4
+            objects = [3, 3]
+            [output]
+            rgb_format = "png"
+            {extra}
+            "#
     ));
     generate(dir, &cfg, &out, &[]);
     let f = frames(&out);
@@ -93,7 +102,14 @@ fn run(dir: &Path, name: &str, extra: &str) -> (PathBuf, Vec<FrameData>) {
 #[test]
 fn the_shadow_catcher_darkens_plane_pixels_only() {
     let dir = tempfile::tempdir().unwrap();
-    let (_, frames) = run(dir.path(), "shadows", "[camera]\nenabled = false");
+    let (_, frames) = run(
+        dir.path(),
+        "shadows",
+        r#"
+        [camera]
+        enabled = false
+        "#,
+    );
     let scene = scene_json();
     let mut darkened = 0usize;
     for frame in &frames {
@@ -127,7 +143,14 @@ fn the_shadow_catcher_darkens_plane_pixels_only() {
 #[test]
 fn with_every_light_and_effect_off_the_background_is_untouched() {
     let dir = tempfile::tempdir().unwrap();
-    let off = "[lighting.shadows]\nenabled = false\n[lighting.contact_shadow]\nenabled = false\n[camera]\nenabled = false";
+    let off = r#"
+        [lighting.shadows]
+        enabled = false
+        [lighting.contact_shadow]
+        enabled = false
+        [camera]
+        enabled = false
+        "#;
     let (_, frames) = run(dir.path(), "off", off);
     let scene = scene_json();
     for frame in &frames {
@@ -137,7 +160,16 @@ fn with_every_light_and_effect_off_the_background_is_untouched() {
         assert_eq!(changed, 0, "background pixels away from the objects changed");
     }
     // Camera effects alone reach no farther than their blur: beyond it, still untouched.
-    let (_, frames) = run(dir.path(), "camera", "[lighting.shadows]\nenabled = false\n[lighting.contact_shadow]\nenabled = false");
+    let (_, frames) = run(
+        dir.path(),
+        "camera",
+        r#"
+        [lighting.shadows]
+        enabled = false
+        [lighting.contact_shadow]
+        enabled = false
+        "#,
+    );
     for frame in &frames {
         let (bg, img) = (background(&scene, &frame.labels), rgb(frame));
         let far = far_from_objects(frame, 25);
@@ -150,7 +182,21 @@ fn with_every_light_and_effect_off_the_background_is_untouched() {
 fn realism_changes_rgb_only() {
     let dir = tempfile::tempdir().unwrap();
     let (on, _) = run(dir.path(), "on", "");
-    let off = "[lighting]\nuse_environment = false\nuse_estimate_sh = false\n[lighting.shadows]\nenabled = false\n[lighting.contact_shadow]\nenabled = false\n[camera]\nenabled = false\n[materials]\ntint = 0.0\nroughness_scale = [1.0, 1.0]\nspecular_scale = [1.0, 1.0]";
+    let off = r#"
+        [lighting]
+        use_environment = false
+        use_estimate_sh = false
+        [lighting.shadows]
+        enabled = false
+        [lighting.contact_shadow]
+        enabled = false
+        [camera]
+        enabled = false
+        [materials]
+        tint = 0.0
+        roughness_scale = [1.0, 1.0]
+        specular_scale = [1.0, 1.0]
+        "#;
     let (plain, _) = run(dir.path(), "plain", off);
     let list = |d: &Path| -> Vec<PathBuf> { dataset_files(d).into_iter().map(|p| p.strip_prefix(d).unwrap().to_path_buf()).collect() };
     let files = list(&on);
@@ -175,14 +221,32 @@ fn an_hdri_lights_the_scene_and_its_negative_values_are_reported() {
     let shared = shared();
     let dir = tempfile::tempdir().unwrap();
     let hdri = shared.join("assets/hdri/studio.exr");
-    let (out, frames) = run(dir.path(), "hdri", &format!("[lighting]\nenvironment = \"{}\"", hdri.display()));
+    let (out, frames) = run(
+        dir.path(),
+        "hdri",
+        &format!(
+            r#"
+        [lighting]
+        environment = "{}"
+        "#,
+            hdri.display()
+        ),
+    );
     assert_eq!(frames.len(), 4);
     let manifest = std::fs::read_to_string(out.join("manifest.json")).unwrap();
     assert!(manifest.contains("studio.exr") && manifest.contains("clamped to 0"), "the clamping is said in the manifest's warnings");
     // A missing environment is an error before anything renders.
     let cfg = dir.path().join("bad.toml");
-    write(&cfg, &config_text("[lighting]\nenvironment = \"/nonexistent/env.exr\""));
-    let r = arsynth(&["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", dir.path().join("bad").to_str().unwrap()]);
+    write(
+        &cfg,
+        &config_text(
+            r#"
+        [lighting]
+        environment = "/nonexistent/env.exr"
+        "#,
+        ),
+    );
+    let r = run_generate(&cfg, &dir.path().join("bad"), &[]);
     assert!(!r.status.success());
     assert!(stderr(&r).contains("/nonexistent/env.exr"), "{}", stderr(&r));
 }
@@ -194,9 +258,26 @@ fn an_hdri_lights_the_scene_and_its_negative_values_are_reported() {
 fn both_backends_draw_the_objects_into_the_rgb() {
     let dir = tempfile::tempdir().unwrap();
     let scene = scene_json();
-    let off = "[lighting.shadows]\nenabled = false\n[lighting.contact_shadow]\nenabled = false\n[camera]\nenabled = false";
+    let off = r#"
+        [lighting.shadows]
+        enabled = false
+        [lighting.contact_shadow]
+        enabled = false
+        [camera]
+        enabled = false
+        "#;
     for backend in ["vulkan", "gl"] {
-        let (_, frames) = run(dir.path(), backend, &format!("{off}\n[render]\nbackend = \"{backend}\""));
+        let (_, frames) = run(
+            dir.path(),
+            backend,
+            &format!(
+                r#"
+            {off}
+            [render]
+            backend = "{backend}"
+            "#
+            ),
+        );
         let (mut inside, mut drawn) = (0usize, 0usize);
         for frame in &frames {
             let (bg, img) = (background(&scene, &frame.labels), rgb(frame));

@@ -13,14 +13,36 @@ use std::time::{Duration, Instant};
 /// Four sequences of two frames: four units.
 fn small_config(dir: &Path) -> PathBuf {
     let cfg = dir.join("config.toml");
-    write(&cfg, &config_text("seed = 21\n[sequences]\nper_scene = 4\nframes = 2\nobjects = [1, 2]\n"));
+    write(
+        &cfg,
+        &config_text(
+            r#"
+        seed = 21
+        [sequences]
+        per_scene = 4
+        frames = 2
+        objects = [1, 2]
+        "#,
+        ),
+    );
     cfg
 }
 
 /// Six sequences of four frames: long enough to stop midway.
 fn longer_config(dir: &Path) -> PathBuf {
     let cfg = dir.join("longer.toml");
-    write(&cfg, &config_text("seed = 22\n[sequences]\nper_scene = 6\nframes = 4\nobjects = [1, 2]\n"));
+    write(
+        &cfg,
+        &config_text(
+            r#"
+        seed = 22
+        [sequences]
+        per_scene = 6
+        frames = 4
+        objects = [1, 2]
+        "#,
+        ),
+    );
     cfg
 }
 
@@ -208,7 +230,15 @@ fn composite_shards_and_resume_match_one_process() {
     let dir = tempfile::tempdir().unwrap();
     let (cut, dis, bg) = composite_inputs(dir.path());
     let cfg = dir.path().join("composite.toml");
-    write(&cfg, "count = 20\nunit_composites = 4\nblend = \"all\"\ndistractors = [0, 1]\n");
+    write(
+        &cfg,
+        r#"
+        count = 20
+        unit_composites = 4
+        blend = "all"
+        distractors = [0, 1]
+        "#,
+    );
     let args = |out: &Path, extra: &[&str]| -> Vec<String> {
         let mut a: Vec<String> = ["composite", "--quiet", "--cutouts", cut.to_str().unwrap(), "--backgrounds", bg.to_str().unwrap()]
             .iter()
@@ -308,7 +338,7 @@ fn merge_refuses_missing_mixed_and_conflicting_units() {
     let r = arsynth(&["merge", out.to_str().unwrap()]);
     assert!(!r.status.success());
     let err = stderr(&r);
-    assert!(err.contains("1 of 4 units are missing (units 1)") && err.contains("re-run shard 1 of 3"), "{err}");
+    assert!(err.contains("1 of 4 units is missing (units 1)") && err.contains("re-run shard 1 of 3"), "{err}");
     assert!(!out.join("manifest.json").exists());
     assert_ok(&arsynth(&generate_args(&cfg, &out, &["--shard", "1/3"])));
     let journals = out.join(".arsynth/journal");
@@ -375,7 +405,7 @@ fn bad_shard_flags_and_dry_run() {
     let r = arsynth(&generate_args(&cfg, &out, &["--dry-run", "--shard", "1/3"]));
     assert_ok(&r);
     let said = String::from_utf8_lossy(&r.stdout);
-    assert!(said.contains("4 units") && said.contains("8 frames") && said.contains("shard 1/3: 1 units, 2 frames"), "{said}");
+    assert!(said.contains("4 units") && said.contains("8 frames") && said.contains("shard 1/3: 1 unit, 2 frames"), "{said}");
     assert!(!out.exists(), "a dry run writes nothing");
 }
 

@@ -13,7 +13,16 @@ fn gltf_variants_shoe_gets_different_variants_and_exact_labels() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let cfg = config_text(&format!(
-        "seed = 2\n[sequences]\nper_scene = 2\nframes = 3\nobjects = [3, 3]\n\n[[meshes]]\npath = \"{}\"\n",
+        r#"
+            seed = 2
+            [sequences]
+            per_scene = 2
+            frames = 3
+            objects = [3, 3]
+
+            [[meshes]]
+            path = "{}"
+            "#,
         mesh.display()
     ));
     generate(dir.path(), &cfg, &out, &[]);
@@ -44,7 +53,20 @@ fn variants_uploaded_when_first_drawn_change_no_byte() {
     let run = |budget: &str, name: &str| {
         let out = dir.path().join(name);
         let cfg = config_text(&format!(
-            "seed = 5\n{budget}\n[sequences]\nper_scene = 8\nframes = 1\nobjects = [1, 1]\n\n[[meshes]]\npath = \"{}\"\nweight = 3\n[[meshes]]\npath = \"{}\"\n",
+            r#"
+                seed = 5
+                {budget}
+                [sequences]
+                per_scene = 8
+                frames = 1
+                objects = [1, 1]
+
+                [[meshes]]
+                path = "{}"
+                weight = 3
+                [[meshes]]
+                path = "{}"
+                "#,
             mesh.display(),
             root().join("meshes/procedural-shoe/shoe.obj").display()
         ));
@@ -53,7 +75,13 @@ fn variants_uploaded_when_first_drawn_change_no_byte() {
     };
     let (roomy, said) = run("", "roomy");
     assert!(said.contains("variants' materials added to meshes on the GPU"), "{said}");
-    let (tight, said) = run("[render]\nmesh_memory_mb = 0", "tight");
+    let (tight, said) = run(
+        r#"
+        [render]
+        mesh_memory_mb = 0
+        "#,
+        "tight",
+    );
     assert!(said.contains("freed for the memory budget"), "{said}");
     assert_same_dataset(&tight, &roomy);
 }
@@ -66,12 +94,28 @@ fn gso_objs_warn_about_their_missing_texture_and_stand_upright() {
     let out = dir.path().join("out");
     let mut meshes = String::new();
     for m in ["gso-asics-gel1140v", "gso-tieks-ballet-flats"] {
-        meshes += &format!("[[meshes]]\npath = \"{}\"\n", shared.join("assets/meshes").join(m).join("model.obj").display());
+        meshes += &format!(
+            r#"
+            [[meshes]]
+            path = "{}"
+            "#,
+            shared.join("assets/meshes").join(m).join("model.obj").display()
+        );
     }
-    let cfg = config_text(&format!("seed = 4\n[sequences]\nper_scene = 2\nframes = 3\nobjects = [2, 3]\n\n{meshes}"));
+    let cfg = config_text(&format!(
+        r#"
+        seed = 4
+        [sequences]
+        per_scene = 2
+        frames = 3
+        objects = [2, 3]
+
+        {meshes}
+        "#
+    ));
     let cfg_path = dir.path().join("config.toml");
     write(&cfg_path, &cfg);
-    let r = arsynth(&["generate", "--quiet", "--config", cfg_path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let r = run_generate(&cfg_path, &out, &[]);
     assert_ok(&r);
     let err = stderr(&r);
     for m in ["gso-asics-gel1140v", "gso-tieks-ballet-flats"] {
@@ -108,7 +152,19 @@ fn a_scene_rendered_along_the_real_arkit_trajectory_generates_exact_labels() {
     assert_ok(&r);
     let out = dir.path().join("out");
     let cfg = format!(
-        "seed = 9\n[sequences]\nper_scene = 1\nframes = 6\nobjects = [2, 2]\n\n[[scenes]]\npath = \"{}\"\n\n[[meshes]]\npath = \"{}\"\n",
+        r#"
+            seed = 9
+            [sequences]
+            per_scene = 1
+            frames = 6
+            objects = [2, 2]
+
+            [[scenes]]
+            path = "{}"
+
+            [[meshes]]
+            path = "{}"
+            "#,
         scene.display(),
         root().join("meshes/procedural-shoe/shoe.obj").display()
     );

@@ -33,7 +33,18 @@ fn run(cmd: &mut Command) -> Output {
 /// Twelve sequences of `frames` frames: twelve units, three per task of a 4-task array.
 fn config(dir: &Path, frames: usize) -> PathBuf {
     let cfg = dir.join("config.toml");
-    write(&cfg, &config_text(&format!("seed = 31\n[sequences]\nper_scene = 12\nframes = {frames}\nobjects = [1, 2]\n")));
+    write(
+        &cfg,
+        &config_text(&format!(
+            r#"
+        seed = 31
+        [sequences]
+        per_scene = 12
+        frames = {frames}
+        objects = [1, 2]
+        "#
+        )),
+    );
     cfg
 }
 
@@ -48,7 +59,7 @@ fn an_array_job_and_its_merge_write_what_one_process_writes() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = config(dir.path(), 4);
     let single = dir.path().join("single");
-    assert_ok(&arsynth(&["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", single.to_str().unwrap()]));
+    assert_ok(&run_generate(&cfg, &single, &[]));
     let out = dir.path().join("sharded");
     let o = run(Command::new(slurm_script("submit.sh")).env("SBATCH_FLAGS", sbatch_flags(dir.path())).args([
         "--wait",
@@ -95,7 +106,7 @@ fn a_task_killed_mid_run_and_resubmitted_gives_the_same_bytes() {
     // between seeing its first journal line and the kill.
     let cfg = config(dir.path(), 24);
     let single = dir.path().join("single");
-    assert_ok(&arsynth(&["generate", "--quiet", "--config", cfg.to_str().unwrap(), "--out", single.to_str().unwrap()]));
+    assert_ok(&run_generate(&cfg, &single, &[]));
     let out = dir.path().join("sharded");
     let shard_args = ["generate", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()];
     let flags: Vec<String> = sbatch_flags(dir.path()).split(' ').map(String::from).collect();

@@ -27,7 +27,15 @@ fn label_box(o: &Value) -> OrientedBox {
 
 fn dataset(dir: &Path) -> PathBuf {
     let out = dir.join("out");
-    let cfg = config_text("seed = 5\n[sequences]\nper_scene = 1\nframes = 6\nobjects = [2, 3]\n");
+    let cfg = config_text(
+        r#"
+        seed = 5
+        [sequences]
+        per_scene = 1
+        frames = 6
+        objects = [2, 3]
+        "#,
+    );
     generate(dir, &cfg, &out, &["--targets", "mobilepose"]);
     out
 }
@@ -213,7 +221,9 @@ fn a_one_stage_onnx_model_is_decoded_and_scored_by_check() {
         std::fs::copy(fr.dir.join(format!("{stem}.{kind}")), single.join(format!("000000.{kind}"))).unwrap();
     }
     std::fs::copy(fr.dir.join(format!("{stem}.rgb.jpg")), single.join(format!("{stem}.rgb.jpg"))).unwrap();
-    let manifest = serde_json::json!({"tool": "arsynth", "sequences": [{"scene": "scene", "sequence": "seq", "frames": 1}]});
+    let format = json(&out.join("manifest.json"))["format_version"].clone();
+    let manifest =
+        serde_json::json!({"format_version": format, "tool": "arsynth", "sequences": [{"scene": "scene", "sequence": "seq", "frames": 1}]});
     std::fs::write(dir.path().join("single/manifest.json"), manifest.to_string()).unwrap();
     let (_, heat) = npy(&fr.dir.join(format!("{stem}.heatmap.npy")));
     let (_, offsets) = npy(&fr.dir.join(format!("{stem}.offsets.npy")));

@@ -23,7 +23,16 @@ fn shards_read_by_webdataset_hold_every_frame_file_and_are_deterministic() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let cfg = config_text(&format!(
-        "seed = 11\n[sequences]\nper_scene = 3\nframes = 4\nstride = 4\nobjects = [8, 10]\n{CROWDED}[output.webdataset]\nshard_frames = 4"
+        r#"
+            seed = 11
+            [sequences]
+            per_scene = 3
+            frames = 4
+            stride = 4
+            objects = [8, 10]
+            {CROWDED}[output.webdataset]
+            shard_frames = 4
+            "#
     ));
     generate(dir.path(), &cfg, &out, &["--targets", "mobilepose"]);
     assert_occluded_and_truncated(&out);
@@ -69,7 +78,16 @@ fn unfinished_or_damaged_datasets_are_not_exported() {
     let out = dir.path().join("out");
     generate(
         dir.path(),
-        &config_text("seed = 1\n[sequences]\nper_scene = 1\nframes = 2\n[output.webdataset]\nshard_frames = 1"),
+        &config_text(
+            r#"
+            seed = 1
+            [sequences]
+            per_scene = 1
+            frames = 2
+            [output.webdataset]
+            shard_frames = 1
+            "#,
+        ),
         &out,
         &[],
     );

@@ -284,8 +284,8 @@ fn missing_report(missing: &[usize], total: usize, journals: &[ReadJournal]) -> 
         }
         _ => "re-run any shard count over the same folder: finished units are skipped".to_string(),
     };
-    let units = if missing.len() == 1 { "unit is" } else { "units are" };
-    format!("{} of {total} {units} missing (units {}): {rerun}; then merge again", missing.len(), list(missing))
+    let are = if missing.len() == 1 { "is" } else { "are" };
+    format!("{} of {total} units {are} missing (units {}): {rerun}; then merge again", missing.len(), list(missing))
 }
 
 /// Whether a unit's files are on disk as recorded (sizes; with `hashes`, contents too);

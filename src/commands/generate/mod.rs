@@ -250,11 +250,13 @@ fn dry_run(config: &Config, scenes: &[Scene], units: &[UnitRef], shard: Shard) -
     let mine: Vec<&UnitRef> = units.iter().enumerate().filter(|(i, _)| shard.owns(*i)).map(|(_, u)| u).collect();
     let my_frames: usize = mine.iter().map(|u| frames(u)).sum();
     format!(
-        "{} units (one per sequence: {} scenes × {} sequences), {total} frames; shard {shard}: {} units, {my_frames} frames",
-        units.len(),
-        scenes.len(),
-        config.sequences.per_scene,
-        mine.len()
+        "{} (one per sequence: {} × {}), {}; shard {shard}: {}, {}",
+        plural(units.len(), "unit"),
+        plural(scenes.len(), "scene"),
+        plural(config.sequences.per_scene, "sequence"),
+        plural(total, "frame"),
+        plural(mine.len(), "unit"),
+        plural(my_frames, "frame")
     )
 }
 
