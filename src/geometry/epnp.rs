@@ -127,8 +127,7 @@ pub fn scale_from_plane(estimate: &OrientedBox, plane_center: DVec3, plane_norma
 mod tests {
     use super::*;
     use crate::geometry::iou::iou;
-    use glam::DQuat;
-    use rand::{Rng, SeedableRng};
+    use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
     use rand_distr::{Distribution, Normal};
 
@@ -136,18 +135,7 @@ mod tests {
 
     /// A random box in front of the camera and inside the image.
     fn random_box(rng: &mut ChaCha8Rng) -> OrientedBox {
-        let q = DQuat::from_xyzw(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        )
-        .normalize();
-        OrientedBox {
-            rotation: DMat3::from_quat(q),
-            translation: DVec3::new(rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2), rng.random_range(-1.5..-0.6)),
-            scale: DVec3::new(rng.random_range(0.08..0.15), rng.random_range(0.08..0.15), rng.random_range(0.2..0.35)),
-        }
+        super::super::random::random_box(rng, [-0.2..0.2, -0.2..0.2, -1.5..-0.6], [0.08..0.15, 0.08..0.15, 0.2..0.35])
     }
 
     fn project(b: &OrientedBox) -> [DVec2; 9] {

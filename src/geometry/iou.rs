@@ -188,22 +188,7 @@ mod tests {
     }
 
     fn random_box(rng: &mut ChaCha8Rng, spread: f64) -> OrientedBox {
-        let q = DQuat::from_xyzw(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        )
-        .normalize();
-        OrientedBox {
-            rotation: DMat3::from_quat(q),
-            translation: DVec3::new(
-                rng.random_range(-spread..spread),
-                rng.random_range(-spread..spread),
-                rng.random_range(-spread..spread),
-            ),
-            scale: DVec3::new(rng.random_range(0.2..1.5), rng.random_range(0.2..1.5), rng.random_range(0.2..1.5)),
-        }
+        super::super::random::random_box(rng, [-spread..spread, -spread..spread, -spread..spread], [0.2..1.5, 0.2..1.5, 0.2..1.5])
     }
 
     #[test]
