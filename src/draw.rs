@@ -1,5 +1,6 @@
-//! Drawing on RGB images for the pictures users look at (preview sheets, check thumbnails):
-//! lines, digits, the instance palette, a depth colour map.
+//! Drawing on RGB images for the pictures users look at (preview sheets, check thumbnails,
+//! `inspect` views): lines, digits, text in an 8×8 bitmap font, the instance palette, a depth
+//! colour map and its legend.
 
 use image::{Rgb, RgbImage};
 
@@ -59,6 +60,63 @@ pub(crate) fn draw_number(img: &mut RgbImage, n: usize, x: i64, y: i64, c: [u8; 
             }
         }
     }
+}
+
+/// `text` (ASCII; others are drawn as `?`) in the 8×8 font, `scale` pixels a font pixel,
+/// top-left at (x, y).
+pub(crate) fn draw_text(img: &mut RgbImage, text: &str, x: i64, y: i64, c: [u8; 3], scale: i64) {
+    for (k, ch) in text.chars().enumerate() {
+        let glyph = font8x8::legacy::BASIC_LEGACY[if ch.is_ascii() { ch as usize } else { b'?' as usize }];
+        for (row, bits) in glyph.iter().enumerate() {
+            for col in 0..8 {
+                if bits >> col & 1 == 1 {
+                    for sy in 0..scale {
+                        for sx in 0..scale {
+                            put(img, x + (k as i64 * 8 + col) * scale + sx, y + row as i64 * scale + sy, c);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// How wide `text` is drawn by [`draw_text`] at `scale`.
+pub(crate) fn text_width(text: &str, scale: i64) -> i64 {
+    text.chars().count() as i64 * 8 * scale
+}
+
+/// A legend of the [`turbo`] depth colours from `near` to `far` metres: a colour bar with the
+/// two ends written beside it, its top-left at (x, y), on a dark backing.
+pub(crate) fn depth_legend(img: &mut RgbImage, near: f32, far: f32, x: i64, y: i64) {
+    let (lo, hi) = (format!("{near:.2} m"), format!("{far:.2} m"));
+    let (bar_w, bar_h) = (160, 10);
+    let width = text_width(&lo, 1) + bar_w + text_width(&hi, 1) + 24;
+    for dy in 0..bar_h + 8 {
+        for dx in 0..width {
+            put(img, x + dx, y + dy, [16, 16, 16]);
+        }
+    }
+    draw_text(img, &lo, x + 4, y + 5, [230, 230, 230], 1);
+    let bar_x = x + 8 + text_width(&lo, 1) + 4;
+    for dx in 0..bar_w {
+        let c = turbo(dx as f32 / (bar_w - 1) as f32);
+        for dy in 0..bar_h {
+            put(img, bar_x + dx, y + 4 + dy, c);
+        }
+    }
+    draw_text(img, &hi, bar_x + bar_w + 4, y + 5, [230, 230, 230], 1);
+}
+
+/// A strip `height` pixels tall holding `titles`, one centred over each `column`-wide column.
+pub(crate) fn title_strip(titles: &[&str], column: u32, height: u32) -> RgbImage {
+    let mut strip = RgbImage::from_pixel(column * titles.len() as u32, height, Rgb([32, 32, 36]));
+    let scale = if height >= 32 { 2 } else { 1 };
+    for (i, t) in titles.iter().enumerate() {
+        let x = i as i64 * column as i64 + (column as i64 - text_width(t, scale)).max(0) / 2;
+        draw_text(&mut strip, t, x, (height as i64 - 8 * scale) / 2, [235, 235, 235], scale);
+    }
+    strip
 }
 
 /// The colour of instance `id` (1-based) in previews.

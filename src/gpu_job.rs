@@ -42,7 +42,7 @@ struct Resident {
 
 /// How the mesh budget was used over a run.
 #[derive(Clone, Copy, Debug, Default)]
-pub struct UploadStats {
+pub(crate) struct UploadStats {
     pub uploads: usize,
     pub evictions: usize,
     /// Materials added to a resident mesh for a variant not drawn before.
@@ -287,7 +287,6 @@ mod tests {
             plane: 0,
             scale: 1.0,
             lying: Lying::Upright,
-            yaw,
             plane_xz: xz,
             world_box: lying_box(on, xz, yaw, size, &Lying::Upright),
         };

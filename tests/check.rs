@@ -28,19 +28,6 @@ fn dataset() -> &'static (tempfile::TempDir, PathBuf) {
     })
 }
 
-/// Copies the dataset `from`, but for the reports other tests are writing into it meanwhile.
-fn copy_tree(from: &Path, to: &Path) {
-    for f in files_under(from) {
-        let rel = f.strip_prefix(from).unwrap();
-        if rel.starts_with("check") {
-            continue;
-        }
-        let dst = to.join(rel);
-        std::fs::create_dir_all(dst.parent().unwrap()).unwrap();
-        std::fs::copy(&f, &dst).unwrap();
-    }
-}
-
 fn check(dataset: &Path, extra: &[&str]) -> (std::process::Output, Value) {
     let report = dataset.join("check");
     let mut args = vec!["check", dataset.to_str().unwrap(), "--quiet", "--report", report.to_str().unwrap()];
@@ -50,7 +37,13 @@ fn check(dataset: &Path, extra: &[&str]) -> (std::process::Output, Value) {
     (out, json)
 }
 
+/// Every flag's reason, object and frame, but `file_changed`: a planted error changes a file,
+/// which the dataset's records catch too (asserted where it matters).
 fn reasons(report: &Value) -> Vec<(String, Option<u64>, String)> {
+    all_reasons(report).into_iter().filter(|(r, _, _)| r != "file_changed").collect()
+}
+
+fn all_reasons(report: &Value) -> Vec<(String, Option<u64>, String)> {
     report["flags"]
         .as_array()
         .unwrap()
@@ -117,8 +110,10 @@ fn two_swapped_vertices_are_flagged() {
     assert!(stderr(&o).contains("keypoints_vs_pose"), "{}", stderr(&o));
     let flags = reasons(&report);
     assert!(flags.iter().any(|(r, obj, f)| r == "keypoints_vs_pose" && *obj == Some(id) && f.ends_with("000000.labels.json")), "{flags:?}");
-    // Only that object of that frame.
+    // Only that object of that frame, and the labels file is known to have changed.
     assert!(flags.iter().all(|(_, obj, f)| *obj == Some(id) && f.ends_with("000000.labels.json") && f.contains("seq000")), "{flags:?}");
+    let changed: Vec<_> = all_reasons(&report).into_iter().filter(|(r, _, _)| r == "file_changed").collect();
+    assert!(changed.len() == 1 && changed[0].2.ends_with("seq000/000000.labels.json"), "{changed:?}");
 }
 
 #[test]
@@ -200,7 +195,7 @@ fn bad_datasets_and_models_fail_clearly() {
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("nope");
     let o = arsynth(&["check", missing.to_str().unwrap()]);
-    assert!(!o.status.success() && stderr(&o).contains("is not a directory"), "{}", stderr(&o));
+    assert!(!o.status.success() && stderr(&o).contains("no such dataset folder"), "{}", stderr(&o));
     let empty = dir.path().join("empty");
     std::fs::create_dir(&empty).unwrap();
     let o = arsynth(&["check", empty.to_str().unwrap()]);

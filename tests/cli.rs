@@ -30,7 +30,7 @@ fn preview_writes_one_contact_sheet() {
     let r = arsynth(&["preview", "--scene", "procedural-floor", "--frames", "3", "--out", dir.path().to_str().unwrap()]);
     assert_ok(&r);
     let sheet = image::open(dir.path().join("procedural-floor.preview.png")).unwrap();
-    assert_eq!((sheet.width(), sheet.height()), (640 * 4, 480 * 3));
+    assert_eq!((sheet.width(), sheet.height()), (640 * 4, 32 + 480 * 3), "four titled columns, three rows");
     let r = arsynth(&["preview", "--scene", "no-such-scene", "--out", dir.path().to_str().unwrap()]);
     assert!(!r.status.success());
     assert!(stderr(&r).contains("no-such-scene"));

@@ -51,7 +51,7 @@ fn inspect_finds_every_kinds_frame_and_draws_it() {
         assert!(up.starts_with("up     +z  from guess (support"), "{kind:?}: {up}");
         assert!(front.starts_with("front  -y  from guess"), "{kind:?}: {front}");
         let picture = image::open(dir.path().join(format!("pictures/{kind:?}.inspect.png"))).unwrap();
-        assert_eq!((picture.width(), picture.height()), (1080, 360));
+        assert_eq!((picture.width(), picture.height()), (1080, 20 + 360), "three titled views");
     }
     let (up, _) = frame_lines(&text, &gso);
     assert!(up.contains("+z  from Google Scanned Objects model"), "{up}");

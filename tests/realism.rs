@@ -202,7 +202,8 @@ fn realism_changes_rgb_only() {
     let files = list(&on);
     assert_eq!(files, list(&plain));
     let (mut same, mut differ) = (0, 0);
-    for f in files.iter().filter(|f| f.to_string_lossy() != "manifest.json") {
+    // The dataset-wide files hold the RGB's hashes and the config: not frame products.
+    for f in files.iter().filter(|f| !["manifest.json", "BLAKE3SUMS"].contains(&f.to_string_lossy().as_ref())) {
         let (a, b) = (std::fs::read(on.join(f)).unwrap(), std::fs::read(plain.join(f)).unwrap());
         if f.to_string_lossy().contains(".rgb.") {
             assert!(a != b, "{}: realism changes the image", f.display());

@@ -25,7 +25,7 @@ const MIN_TRIANGLES: usize = 256;
 
 /// One simplified copy of a mesh.
 #[derive(Clone, Debug, PartialEq)]
-pub struct DetailLevel {
+pub(crate) struct DetailLevel {
     /// The largest distance measured between the level's surface and the original's, in the
     /// mesh's canonical units (never less than a finer level's).
     pub error: f32,
@@ -35,7 +35,7 @@ pub struct DetailLevel {
 }
 
 impl DetailLevel {
-    pub fn triangles(&self) -> usize {
+    pub(crate) fn triangles(&self) -> usize {
         self.indices.iter().map(Vec::len).sum::<usize>() / 3
     }
 }

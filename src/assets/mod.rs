@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 /// One vertex as the renderer consumes it.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct Vertex {
+pub(crate) struct Vertex {
     pub position: [f32; 3],
     pub normal: [f32; 3],
     pub uv: [f32; 2],
@@ -31,7 +31,7 @@ pub struct Vertex {
 /// `srgb` says how the renderer must sample it. Files are decoded only when the mesh is
 /// uploaded, so a catalog of hundreds of scans holds no pixels until it draws them.
 #[derive(Clone, Debug)]
-pub struct Texture {
+pub(crate) struct Texture {
     pub name: String,
     pub width: u32,
     pub height: u32,
@@ -41,7 +41,7 @@ pub struct Texture {
 
 /// Where a texture's pixels are.
 #[derive(Clone, Debug)]
-pub enum TextureSource {
+pub(crate) enum TextureSource {
     /// Decoded RGBA8 (procedural textures).
     Pixels(std::sync::Arc<Vec<u8>>),
     /// An image file beside the mesh.
@@ -51,24 +51,24 @@ pub enum TextureSource {
 }
 
 impl Texture {
-    pub fn from_pixels(name: &str, width: u32, height: u32, rgba: Vec<u8>, srgb: bool) -> Texture {
+    pub(crate) fn from_pixels(name: &str, width: u32, height: u32, rgba: Vec<u8>, srgb: bool) -> Texture {
         Texture { name: name.to_string(), width, height, srgb, source: TextureSource::Pixels(std::sync::Arc::new(rgba)) }
     }
 
     /// The sizes of its mip levels, full size first, down to 1×1 (halving, at least 1).
-    pub fn mip_sizes(&self) -> impl Iterator<Item = (u32, u32)> {
+    pub(crate) fn mip_sizes(&self) -> impl Iterator<Item = (u32, u32)> {
         let levels = 32 - self.width.max(self.height).leading_zeros();
         std::iter::successors(Some((self.width, self.height)), |&(w, h)| Some(((w / 2).max(1), (h / 2).max(1)))).take(levels as usize)
     }
 
     /// RGBA8 bytes of its full mip chain.
-    pub fn mip_chain_bytes(&self) -> u64 {
+    pub(crate) fn mip_chain_bytes(&self) -> u64 {
         self.mip_sizes().map(|(w, h)| u64::from(w) * u64::from(h) * 4).sum()
     }
 
     /// Its RGBA8 pixels, decoded now; `Err` names the texture and why (a file damaged past
     /// its header, or changed since the mesh was loaded).
-    pub fn rgba(&self) -> Result<Vec<u8>> {
+    pub(crate) fn rgba(&self) -> Result<Vec<u8>> {
         let decoded = match &self.source {
             TextureSource::Pixels(p) => return Ok(p.as_ref().clone()),
             TextureSource::File(path) => {
@@ -95,7 +95,7 @@ impl Texture {
 
 /// glTF metallic-roughness material; OBJ materials map onto it.
 #[derive(Clone, Debug)]
-pub struct Material {
+pub(crate) struct Material {
     pub name: String,
     pub base_color_factor: [f32; 4],
     pub metallic_factor: f32,
@@ -112,11 +112,11 @@ pub struct Material {
 
 impl Material {
     /// The textures it samples.
-    pub fn textures(&self) -> impl Iterator<Item = usize> {
+    pub(crate) fn textures(&self) -> impl Iterator<Item = usize> {
         [self.base_color_texture, self.metallic_roughness_texture, self.normal_texture, self.occlusion_texture].into_iter().flatten()
     }
 
-    pub fn plain(name: &str, base_color: [f32; 4], roughness: f32) -> Self {
+    pub(crate) fn plain(name: &str, base_color: [f32; 4], roughness: f32) -> Self {
         Material {
             name: name.to_string(),
             base_color_factor: base_color,
@@ -134,7 +134,7 @@ impl Material {
 
 /// Random material variation of one object (multipliers; 1 = as authored).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct MaterialJitter {
+pub(crate) struct MaterialJitter {
     pub tint: [f32; 3],
     pub roughness: f32,
     pub specular: f32,
@@ -148,7 +148,7 @@ impl Default for MaterialJitter {
 
 /// A triangle list with one material (and, with KHR_materials_variants, one per variant).
 #[derive(Clone, Debug)]
-pub struct Primitive {
+pub(crate) struct Primitive {
     pub vertices: Vec<Vertex>,
     pub indices: Vec<u32>,
     pub material: usize,
@@ -161,7 +161,7 @@ pub struct Primitive {
 
 impl Primitive {
     /// The material drawn for `variant` (its own, where the variant does not map one).
-    pub fn material_for(&self, variant: Option<usize>) -> usize {
+    pub(crate) fn material_for(&self, variant: Option<usize>) -> usize {
         material_for(self.material, &self.variant_materials, variant)
     }
 }
@@ -174,7 +174,7 @@ pub(crate) fn material_for(material: usize, variant_materials: &[Option<usize>],
 
 /// A mesh in its canonical object frame with its tight box.
 #[derive(Clone, Debug)]
-pub struct MeshAsset {
+pub(crate) struct MeshAsset {
     /// Stable identifier written into labels (the file stem, or the config's `id`).
     pub id: String,
     pub path: PathBuf,
@@ -205,7 +205,7 @@ pub struct MeshAsset {
 
 impl MeshAsset {
     /// The materials instances drawn with `variants` use (sorted, no repeats).
-    pub fn materials_drawn(&self, variants: impl IntoIterator<Item = Option<usize>> + Clone) -> Vec<usize> {
+    pub(crate) fn materials_drawn(&self, variants: impl IntoIterator<Item = Option<usize>> + Clone) -> Vec<usize> {
         let mut used: Vec<usize> = self.primitives.iter().flat_map(|p| variants.clone().into_iter().map(|v| p.material_for(v))).collect();
         used.sort_unstable();
         used.dedup();
@@ -213,7 +213,7 @@ impl MeshAsset {
     }
 
     /// The textures `materials` sample (sorted, no repeats).
-    pub fn textures_of(&self, materials: &[usize]) -> Vec<usize> {
+    pub(crate) fn textures_of(&self, materials: &[usize]) -> Vec<usize> {
         let mut used: Vec<usize> = materials.iter().flat_map(|&m| self.materials[m].textures()).collect();
         used.sort_unstable();
         used.dedup();
@@ -222,25 +222,25 @@ impl MeshAsset {
 
     /// What uploading `materials` puts on the GPU: vertices and indices, every level of
     /// detail's too (32 and 4 bytes each, as uploaded), and the textures those materials sample with their full mip chains.
-    pub fn gpu_bytes(&self, materials: &[usize]) -> u64 {
+    pub(crate) fn gpu_bytes(&self, materials: &[usize]) -> u64 {
         let geometry: u64 = self.primitives.iter().map(|p| (p.vertices.len() * 32 + p.indices.len() * 4) as u64).sum::<u64>()
             + self.detail.iter().flat_map(|l| &l.indices).map(|i| i.len() as u64 * 4).sum::<u64>();
         geometry + self.textures_of(materials).iter().map(|&t| self.textures[t].mip_chain_bytes()).sum::<u64>()
     }
 
-    pub fn triangle_count(&self) -> usize {
+    pub(crate) fn triangle_count(&self) -> usize {
         self.primitives.iter().map(|p| p.indices.len() / 3).sum()
     }
 
     /// All vertex positions (canonical frame), for projection-based bounds.
-    pub fn positions(&self) -> impl Iterator<Item = Vec3> + '_ {
+    pub(crate) fn positions(&self) -> impl Iterator<Item = Vec3> + '_ {
         self.primitives.iter().flat_map(|p| p.vertices.iter().map(|v| Vec3::from_array(v.position)))
     }
 
     /// A coarse copy of the surface for casting shadows (soft shadows need no detail): vertex
     /// clustering on a grid of `cells` along the longest side. Each cell's vertices merge into
     /// their mean; triangles that collapse are dropped. Positions and triangle indices.
-    pub fn shadow_proxy(&self, cells: u32) -> (Vec<Vec3>, Vec<u32>) {
+    pub(crate) fn shadow_proxy(&self, cells: u32) -> (Vec<Vec3>, Vec<u32>) {
         let (lo, hi) = self.positions().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), p| (lo.min(p), hi.max(p)));
         let size = (hi - lo).max_element().max(1e-9) / cells.max(1) as f32;
         let mut cell_of: std::collections::HashMap<[i32; 3], u32> = std::collections::HashMap::new();
@@ -295,6 +295,8 @@ pub(crate) fn load_mesh(path: &Path, overrides: &MeshOverrides) -> Result<MeshAs
 /// `load_mesh`, finding the resting poses only when `find_resting` (a convex hull per mesh:
 /// a job that places everything upright leaves it out, so a large catalog loads sooner).
 pub(crate) fn load_mesh_with(path: &Path, overrides: &MeshOverrides, find_resting: bool) -> Result<MeshAsset> {
+    // The loaders' own errors for a missing file lose the system's reason ("open file failed").
+    std::fs::metadata(path).with_context(|| format!("mesh {}", path.display()))?;
     let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
     let raw = match ext.as_str() {
         "gltf" | "glb" => gltf_loader::load(path),

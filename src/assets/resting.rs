@@ -16,7 +16,7 @@ const MIN_PROBABILITY: f64 = 0.005;
 
 /// One stable way to rest, in the canonical frame.
 #[derive(Clone, Debug, Serialize)]
-pub struct RestingPose {
+pub(crate) struct RestingPose {
     /// Unit direction that points into the plane (−y for a shoe on its sole).
     pub down: DVec3,
     /// How far the plane is from the canonical origin along `down` (metres, unscaled).
@@ -27,7 +27,7 @@ pub struct RestingPose {
 
 impl RestingPose {
     /// The turn that brings `down` to −y: the object then rests on a plane below it.
-    pub fn rotation(&self) -> DMat3 {
+    pub(crate) fn rotation(&self) -> DMat3 {
         DMat3::from_quat(DQuat::from_rotation_arc(self.down, DVec3::NEG_Y))
     }
 }

@@ -4,6 +4,7 @@
 use super::{Flag, Reason};
 use crate::conventions::{mat3_from_rows, mat4_from_rows, object_from_nocs, Intrinsics, OrientedBox};
 use crate::geometry::{epnp, iou};
+use crate::io::dataset_files::DatasetFiles;
 use crate::io::{codec, layout};
 use crate::products::labels::{FrameLabels, ObjectLabel};
 use glam::{DVec2, DVec3};
@@ -27,14 +28,19 @@ pub(crate) const EPNP_MIN_IOU: f64 = 0.99;
 pub(crate) struct FramePaths {
     pub labels: PathBuf,
     pub dir: PathBuf,
+    /// The sequence folder relative to the dataset, `/`-separated (as its records name files).
+    pub rel_dir: String,
     /// The frame's file names (the RGB's is the one its labels name).
     pub names: layout::FrameFiles,
 }
 
 impl FramePaths {
-    pub(crate) fn from_labels(labels: PathBuf) -> Option<Self> {
+    /// The frame whose labels are `labels`, in the dataset at `root`.
+    pub(crate) fn from_labels(root: &Path, labels: PathBuf) -> Option<Self> {
         let names = layout::FrameFiles::of_labels(labels.file_name()?.to_str()?)?;
-        Some(Self { dir: labels.parent()?.to_path_buf(), labels, names })
+        let dir = labels.parent()?.to_path_buf();
+        let rel_dir = dir.strip_prefix(root).ok()?.components().map(|c| c.as_os_str().to_string_lossy()).collect::<Vec<_>>().join("/");
+        Some(Self { dir, rel_dir, labels, names })
     }
 }
 
@@ -143,9 +149,31 @@ struct FrameFacts<'a> {
     stats: &'a HashMap<u16, MaskStats>,
 }
 
-/// Reads and checks one frame.
-pub(crate) fn check_frame(files: &FramePaths) -> FrameCheck {
+/// Each of the frame's files that the dataset's records list is as they say it was written:
+/// a file gone is flagged where it is read (the labels, RGB, mask, NOCS, depth) or here (the
+/// rest), a changed one here.
+fn check_records(files: &FramePaths, records: &DatasetFiles, flags: &mut Flags) {
+    let stem = files.names.labels.trim_end_matches(layout::LABELS_SUFFIX).to_string() + ".";
+    let read_elsewhere =
+        |rel: &str| rel.ends_with(layout::LABELS_SUFFIX) || rel.contains(".rgb.") || rel.ends_with(".mask.png") || rel.ends_with(".exr");
+    for rel in records.in_folder(&files.rel_dir, &stem) {
+        if let Err(e) = records.read(rel) {
+            let missing = !records.path(rel).exists();
+            if !missing {
+                flags.add(None, Reason::FileChanged, format!("{e:#}"));
+            } else if !read_elsewhere(rel) {
+                flags.add(None, Reason::MissingFile, format!("{} is missing", records.path(rel).display()));
+            }
+        }
+    }
+}
+
+/// Reads and checks one frame, its files against the dataset's `records` where it has them.
+pub(crate) fn check_frame(files: &FramePaths, records: Option<&DatasetFiles>) -> FrameCheck {
     let mut flags = Flags { frame: files.labels.display().to_string(), list: Vec::new() };
+    if let Some(records) = records {
+        check_records(files, records, &mut flags);
+    }
     if !files.labels.exists() {
         flags.add(None, Reason::MissingFile, format!("{} is missing (the dataset lists the frame)", files.labels.display()));
         return FrameCheck { labels: None, objects: vec![], flags: flags.list };
@@ -397,68 +425,6 @@ fn check_mask(
         let (share, mm) = (100.0 * check.depth_pass, DEPTH_TOL_M * 1e3);
         oflag(Reason::DepthVsNocs, format!("only {share:.1} % of mask pixels have depth within {mm} mm of their NOCS point"));
     }
-}
-
-/// The frames of the Synthetic-3D dataset in `dataset`, in order: those its manifest lists,
-/// or, for a dataset still being made (no manifest yet), those its journals record. Anything
-/// else is an error saying what was found: `check` never walks an arbitrary folder.
-pub(crate) fn dataset_frames(dataset: &Path) -> anyhow::Result<Vec<FramePaths>> {
-    use anyhow::{bail, Context};
-    if !dataset.is_dir() {
-        bail!("dataset {} is not a directory", dataset.display());
-    }
-    let manifest = dataset.join(layout::MANIFEST_FILE);
-    if manifest.exists() {
-        let m = crate::io::manifest_file::read_manifest_value(dataset)?;
-        if m.get("cutouts").is_some() {
-            bail!(
-                "{} is a Synthetic-2D dataset (arsynth composite); check reads Synthetic-3D datasets (arsynth generate)",
-                dataset.display()
-            );
-        }
-        let sequences: Vec<ManifestSequence> = m
-            .get("sequences")
-            .cloned()
-            .map(serde_json::from_value)
-            .transpose()
-            .with_context(|| format!("reading the sequences of {}", manifest.display()))?
-            .with_context(|| format!("{} is not the manifest of an arsynth dataset (it lists no sequences)", manifest.display()))?;
-        let mut frames = Vec::new();
-        for s in &sequences {
-            let dir = layout::sequence_dir(dataset, &s.scene, &s.sequence);
-            frames.extend((0..s.frames).filter_map(|i| FramePaths::from_labels(dir.join(layout::FrameFiles::new(i).labels))));
-        }
-        return Ok(frames);
-    }
-    let journals = crate::io::ledger::Ledger::read(dataset)?.journals;
-    match journals.first().map(|j| j.header.kind.as_str()) {
-        Some("generate") => {}
-        Some(kind) => bail!("{} holds a {kind} dataset; check reads Synthetic-3D datasets (arsynth generate)", dataset.display()),
-        None => bail!(
-            "no arsynth dataset in {}: it has no {} and no journal ({}); check reads the folder `arsynth generate` wrote",
-            dataset.display(),
-            layout::MANIFEST_FILE,
-            crate::io::journal::journal_dir(dataset).display()
-        ),
-    }
-    let mut labels: Vec<PathBuf> = journals
-        .iter()
-        .flat_map(|j| &j.units)
-        .flat_map(|u| &u.files)
-        .filter(|f| f.path.ends_with(layout::LABELS_SUFFIX))
-        .map(|f| dataset.join(&f.path))
-        .collect();
-    labels.sort();
-    labels.dedup();
-    Ok(labels.into_iter().filter_map(FramePaths::from_labels).collect())
-}
-
-/// What `check` reads of a manifest's sequences.
-#[derive(serde::Deserialize)]
-struct ManifestSequence {
-    scene: String,
-    sequence: String,
-    frames: usize,
 }
 
 #[cfg(test)]

@@ -3,6 +3,7 @@
 //! and `report.html`; any self-consistency violation makes the run fail.
 
 pub(crate) mod consistency;
+pub(crate) mod dataset;
 pub(crate) mod model;
 pub(crate) mod reference;
 pub(crate) mod report;
@@ -38,6 +39,8 @@ pub(crate) enum Reason {
     Visibility,
     IdUnstable,
     EpnpRoundTrip,
+    /// A file differs from what the dataset's records (`BLAKE3SUMS` or the journals) say was written.
+    FileChanged,
 }
 
 impl Reason {
@@ -89,6 +92,11 @@ pub(crate) struct ModelSummary {
 pub(crate) struct Summary {
     pub dataset: String,
     pub frames: usize,
+    /// Checked with `--partial`: what the unfinished dataset lacks.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unfinished: Option<dataset::Unfinished>,
+    /// Where the files were checked against: `BLAKE3SUMS`, the journals, or nothing.
+    pub file_records: &'static str,
     pub objects: usize,
     pub violations: usize,
     pub violations_by_reason: BTreeMap<String, usize>,
@@ -109,14 +117,24 @@ pub(crate) struct Report {
 /// Frames checked at once: bounds memory (decoded masks, NOCS, depth) on long datasets.
 const CHUNK: usize = 64;
 
-pub(crate) fn run(dataset: &Path, opts: &CheckOptions, progress: bool) -> Result<Report> {
-    if !dataset.is_dir() {
-        bail!("dataset {} is not a directory", dataset.display());
-    }
-    let frames = consistency::dataset_frames(dataset)?;
+/// Checks `found`'s frames of `dataset` (a partial check when it is unfinished).
+pub(crate) fn run(dataset: &Path, found: dataset::DatasetFrames, opts: &CheckOptions, progress: bool) -> Result<Report> {
+    let dataset::DatasetFrames { frames, unfinished } = found;
     if frames.is_empty() {
-        bail!("the dataset in {} lists no frames", dataset.display());
+        bail!("the dataset in {} holds no finished frame to check", dataset.display());
     }
+    let records = match crate::io::dataset_files::DatasetFiles::open(dataset) {
+        Ok(r) => Some(r),
+        Err(e) => {
+            eprintln!("note: {e:#}; the files are checked without it");
+            None
+        }
+    };
+    let file_records = match records.as_ref().map(|r| r.records) {
+        Some(crate::io::dataset_files::Records::Checksums) => crate::io::layout::CHECKSUMS_FILE,
+        Some(crate::io::dataset_files::Records::Journals) => "journals",
+        None => "none",
+    };
     let model = match &opts.model {
         Some(p) => Some(ReferenceModel::load(p)?),
         None => None,
@@ -127,7 +145,8 @@ pub(crate) fn run(dataset: &Path, opts: &CheckOptions, progress: bool) -> Result
     let bar = crate::progress::bar(progress, frames.len(), "checking", "frames");
     let mut found = Findings::default();
     for chunk in frames.chunks(CHUNK) {
-        let results: Vec<Result<FrameResult>> = chunk.par_iter().map(|f| check_one(f, model.as_ref(), &opts.reference)).collect();
+        let results: Vec<Result<FrameResult>> =
+            chunk.par_iter().map(|f| check_one(f, records.as_ref(), model.as_ref(), &opts.reference)).collect();
         for (files, r) in chunk.iter().zip(results) {
             found.add(dataset, files, r?);
             bar.inc(1);
@@ -151,6 +170,8 @@ pub(crate) fn run(dataset: &Path, opts: &CheckOptions, progress: bool) -> Result
         summary: Summary {
             dataset: dataset.display().to_string(),
             frames: frames.len(),
+            unfinished,
+            file_records,
             objects: objects.len(),
             violations: flags.len(),
             violations_by_reason: by_reason,
@@ -231,8 +252,13 @@ struct FrameResult {
     unmatched_scores: Vec<f64>,
 }
 
-fn check_one(files: &FramePaths, model: Option<&ReferenceModel>, opts: &reference::Options) -> Result<FrameResult> {
-    let check = consistency::check_frame(files);
+fn check_one(
+    files: &FramePaths,
+    records: Option<&crate::io::dataset_files::DatasetFiles>,
+    model: Option<&ReferenceModel>,
+    opts: &reference::Options,
+) -> Result<FrameResult> {
+    let check = consistency::check_frame(files, records);
     let mut predictions = vec![None; check.objects.len()];
     let mut unmatched_scores = vec![];
     if let (Some(model), Some(labels)) = (model, &check.labels) {

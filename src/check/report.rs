@@ -27,8 +27,10 @@ fn esc(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
-/// Objects ordered worst first: by model IoU when there is a model, else by flags and
-/// EPnP round trip.
+/// Objects ordered worst first: by model IoU when there is a model; else by flags, then the
+/// weaker of the NOCS and depth pass rates, then the EPnP round trip, each placed object
+/// (its sequence and id) once, at its worst frame: a dataset without a fault would otherwise
+/// show one perfect shoe in twenty frames.
 fn worst(report: &Report) -> Vec<&ObjectReport> {
     let flagged = |o: &ObjectReport| report.flags.iter().filter(|f| f.object == Some(o.id) && f.frame == o.frame).count();
     let mut v: Vec<&ObjectReport> = report.objects.iter().collect();
@@ -36,9 +38,16 @@ fn worst(report: &Report) -> Vec<&ObjectReport> {
         v.retain(|o| o.prediction.is_some());
         v.sort_by(|a, b| a.prediction.as_ref().unwrap().iou_oracle.total_cmp(&b.prediction.as_ref().unwrap().iou_oracle));
     } else {
+        let pass = |o: &ObjectReport| o.consistency.nocs_pass.min(o.consistency.depth_pass);
         v.sort_by(|a, b| {
-            flagged(b).cmp(&flagged(a)).then(a.consistency.epnp_iou.unwrap_or(0.0).total_cmp(&b.consistency.epnp_iou.unwrap_or(0.0)))
+            flagged(b)
+                .cmp(&flagged(a))
+                .then(pass(a).total_cmp(&pass(b)))
+                .then(a.consistency.epnp_iou.unwrap_or(0.0).total_cmp(&b.consistency.epnp_iou.unwrap_or(0.0)))
+                .then(a.frame.cmp(&b.frame))
         });
+        let mut seen = std::collections::HashSet::new();
+        v.retain(|o| seen.insert((Path::new(&o.frame).parent().map(Path::to_path_buf), o.id)));
     }
     v.truncate(WORST);
     v
@@ -215,9 +224,18 @@ fn flagged_table(html: &mut String, report: &Report) {
 fn worst_objects(html: &mut String, report: &Report, dataset: &Path, dir: &Path) -> Result<()> {
     let s = &report.summary;
     let worst = worst(report);
-    let title =
-        if s.model.is_some() { "lowest 3D IoU with the model (oracle scale)" } else { "most flagged, then lowest EPnP round-trip IoU" };
-    let _ = write!(html, "<h2>The {} worst objects: {title}</h2><p><span style=\"color:#28dc3c\">■</span> label &nbsp; <span style=\"color:#f028c8\">■</span> model prediction</p><div class=\"grid\">", worst.len());
+    let (title, legend) = if s.model.is_some() {
+        (
+            "lowest 3D IoU with the model (oracle scale)",
+            r#"<span style="color:#28dc3c">■</span> label &nbsp; <span style="color:#f028c8">■</span> model prediction"#,
+        )
+    } else {
+        (
+            "most flagged, then the lowest NOCS or depth pass rate, then the lowest EPnP round-trip IoU; each placed object once",
+            r#"<span style="color:#28dc3c">■</span> label (no model was given: <code>check --model</code> adds its predictions)"#,
+        )
+    };
+    let _ = write!(html, "<h2>The {} worst objects: {title}</h2><p>{legend}</p><div class=\"grid\">", worst.len());
     let thumbs = dir.join("thumbs");
     std::fs::create_dir_all(&thumbs).with_context(|| format!("creating {}", thumbs.display()))?;
     for (i, o) in worst.iter().enumerate() {

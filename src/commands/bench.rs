@@ -50,14 +50,14 @@ pub fn command(opts: &BenchOptions) -> Result<String> {
 }
 
 /// What the report says of the workload besides the run's summary.
-pub struct Workload {
+pub(crate) struct Workload {
     /// Of the first mesh, in full.
     pub triangles: usize,
     pub lod_max_error_px: f32,
 }
 
 /// Runs the workload; returns the summary, the workload and the (temporary) dataset it wrote.
-pub fn run(opts: &BenchOptions) -> Result<(Summary, Workload, tempfile::TempDir)> {
+pub(crate) fn run(opts: &BenchOptions) -> Result<(Summary, Workload, tempfile::TempDir)> {
     let mut config = Config::load_or_bundled(opts.config.as_deref())?;
     if let Some(mesh) = &opts.mesh {
         config.meshes = vec![MeshEntry { path: mesh.clone(), weight: 1.0, overrides: Default::default() }];
@@ -79,7 +79,7 @@ pub fn run(opts: &BenchOptions) -> Result<(Summary, Workload, tempfile::TempDir)
     Ok((summary, workload, out))
 }
 
-pub fn report(s: &Summary, workload: &Workload) -> String {
+pub(crate) fn report(s: &Summary, workload: &Workload) -> String {
     let per = |ms: f64| ms / s.frames.max(1) as f64;
     let st = &s.stages;
     format!(
@@ -120,21 +120,21 @@ fn pass_times(st: &crate::commands::generate::StageTimes) -> String {
 
 /// Times `check` on a dataset: self-consistency alone (frames/s), then with a reference
 /// model (objects/s end to end, and single-thread inference ms per crop).
-pub fn check(dataset: &Path, model: Option<&Path>) -> Result<String> {
+pub(crate) fn check(dataset: &Path, model: Option<&Path>) -> Result<String> {
     let report_dir = tempfile::Builder::new().prefix("arsynth-bench-check").tempdir()?;
     let opts = |model: Option<&Path>| CheckOptions {
         model: model.map(Path::to_path_buf),
         report_dir: report_dir.path().to_path_buf(),
         reference: reference::Options { min_pixels: 100, decoder: DecoderConfig::default() },
     };
-    let plain = check::run(dataset, &opts(None), false)?;
+    let plain = check::run(dataset, check::dataset::dataset_frames(dataset)?, &opts(None), false)?;
     let s = &plain.summary;
     let mut text = format!(
         "check, self-consistency + EPnP round trip: {} frames, {} objects in {:.2} s: {:.0} frames/s ({} violations)",
         s.frames, s.objects, s.seconds, s.frames_per_second, s.violations
     );
     if let Some(model) = model {
-        let with = check::run(dataset, &opts(Some(model)), false)?;
+        let with = check::run(dataset, check::dataset::dataset_frames(dataset)?, &opts(Some(model)), false)?;
         let m = with.summary.model.as_ref().expect("a model summary");
         text += &format!(
             "\ncheck with {}: {} crops in {:.2} s: {:.1} crops/s end to end (crop, inference, EPnP, all checks; {} threads)",

@@ -2,6 +2,7 @@
 //! written, the summary printed; a self-consistency violation makes the command fail.
 
 use crate::check::{self, reference, report, CheckOptions};
+use crate::words::plural;
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
@@ -28,6 +29,9 @@ pub struct CheckCommandOptions {
     /// Worker threads, 0 = all cores; results do not depend on it.
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
+    /// Check what an unfinished dataset holds (its finished units) instead of refusing it.
+    #[arg(long)]
+    pub partial: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -39,8 +43,14 @@ pub fn command(c: &CheckCommandOptions) -> Result<String> {
     if c.threads > 0 {
         rayon::ThreadPoolBuilder::new().num_threads(c.threads).build_global().context("starting the thread pool")?;
     }
-    // Not a dataset: say so before anything is written.
-    check::consistency::dataset_frames(&c.dataset)?;
+    // Not a dataset, or an unfinished one: say so before anything is written.
+    let found = check::dataset::dataset_frames(&c.dataset)?;
+    if let Some(u) = &found.unfinished {
+        if !c.partial {
+            bail!("{}", u.refusal(&c.dataset));
+        }
+        eprintln!("note: a partial check of an unfinished dataset: {u}");
+    }
     let report_dir = match &c.report {
         Some(r) => r.clone(),
         None => default_report_dir(&c.dataset),
@@ -56,10 +66,18 @@ pub fn command(c: &CheckCommandOptions) -> Result<String> {
             },
         },
     };
-    let r = check::run(&c.dataset, &opts, !c.quiet)?;
+    let r = check::run(&c.dataset, found, &opts, !c.quiet)?;
     let s = &r.summary;
-    let mut text =
-        format!("checked {} frames, {} objects in {:.1} s ({:.0} frames/s)", s.frames, s.objects, s.seconds, s.frames_per_second);
+    let mut text = format!(
+        "checked {}, {} in {:.1} s ({:.0} frames/s)",
+        plural(s.frames, "frame"),
+        plural(s.objects, "object"),
+        s.seconds,
+        s.frames_per_second
+    );
+    if let Some(u) = &s.unfinished {
+        text += &format!(" (a partial check: the dataset is unfinished, {u})");
+    }
     if let (Some(min), Some(mean)) = (s.epnp_round_trip_min_iou, s.epnp_round_trip_mean_iou) {
         text += &format!("\nEPnP round trip from labelled keypoints: 3D IoU min {min:.6}, mean {mean:.6}");
     }
@@ -86,7 +104,7 @@ pub fn command(c: &CheckCommandOptions) -> Result<String> {
 /// The report's folder when none is given: `DATASET/check`, or where the dataset is read-only,
 /// `./arsynth-check-<dataset>` (then the system's temporary folder); said on stderr.
 fn default_report_dir(dataset: &Path) -> PathBuf {
-    let inside = dataset.join("check");
+    let inside = dataset.join(crate::io::layout::CHECK_DIR);
     let Err(e) = crate::io::fs::ensure_writable_dir(&inside) else { return inside };
     let name = dataset
         .canonicalize()

@@ -10,7 +10,7 @@ use crate::io::journal::Header;
 use crate::io::layout::REJECTED_FILE;
 use crate::signals::StopFlag;
 use crate::words::{plural, were};
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use std::path::PathBuf;
 
 /// `arsynth composite`: the command line's choices; each one given overrides the config.
@@ -71,14 +71,19 @@ pub fn command(c: &CompositeOptions) -> Result<String> {
     }
     let cfg = c.config()?;
     let shard = c.batch.shard()?;
-    for (flag, dir) in [("--cutouts", Some(&c.cutouts)), ("--backgrounds", Some(&c.backgrounds)), ("--distractors", c.distractors.as_ref())]
-    {
-        if let Some(dir) = dir.filter(|d| !d.exists()) {
-            bail!("{flag} {}: no such folder", dir.display());
-        }
-    }
+    let fresh = !c.out.exists();
     ensure_writable_dir(&c.out)?;
-    let job = composite::prepare(cfg, &c.out, &c.cutouts, &c.backgrounds, c.distractors.as_deref())?;
+    let job = match composite::prepare(cfg, &c.out, &c.cutouts, &c.backgrounds, c.distractors.as_deref()) {
+        Ok(job) => job,
+        Err(e) => {
+            // A first run that fails while judging its inputs leaves nothing behind, not even
+            // the verdicts it cached there.
+            if fresh {
+                let _ = std::fs::remove_dir_all(&c.out);
+            }
+            return Err(e);
+        }
+    };
     for r in &job.rejected {
         eprintln!("rejected {}: {:?}, {}", r.file, r.reason, r.detail);
     }
@@ -96,7 +101,7 @@ pub fn command(c: &CompositeOptions) -> Result<String> {
             work.todo.iter().flat_map(|&u| units[u].clone()).map(crate::io::layout::frame_stem).collect();
         crate::io::earlier_runs::remove_partial_files(&c.out, |file| file.split('.').next().is_some_and(|stem| stems.contains(stem)))?;
     }
-    let header = Header::new(JOB.name, shard, units.len(), run_config, inputs);
+    let header = Header::new(JOB.name, shard, units.iter().map(|u| u.len()).collect(), run_config, inputs);
     let s = composite::run::run_shard(&job, &c.out, header, &work.todo, work.kept, !c.quiet, &stop)?;
     let mut text = format!(
         "wrote {} ({} images, {}, {} dropped as covered) to {} in {:.1} s ({:.1} images/s); {} of {} inputs rejected (see {REJECTED_FILE})",

@@ -25,8 +25,9 @@ pub struct InspectOptions {
     pub out: PathBuf,
 }
 
-/// Side of one view in the picture, pixels.
+/// Side of one view in the picture, pixels, and the height of the views' titles above them.
 const VIEW: u32 = 360;
+const TITLE_HEIGHT: u32 = 20;
 
 pub fn command(opts: &InspectOptions) -> Result<String> {
     let mut entries: Vec<(PathBuf, MeshOverrides)> = opts.meshes.iter().map(|p| (p.clone(), MeshOverrides::default())).collect();
@@ -62,7 +63,7 @@ pub fn command(opts: &InspectOptions) -> Result<String> {
     if failed > 0 {
         bail!("{failed} of {} meshes could not be used (see above)", entries.len());
     }
-    Ok(format!("inspected {} meshes; pictures in {}", entries.len(), opts.out.display()))
+    Ok(format!("inspected {}; pictures in {}", crate::words::plural(entries.len(), "mesh"), opts.out.display()))
 }
 
 /// The mesh's summary, after writing its picture into `out`.
@@ -137,11 +138,15 @@ impl View {
 fn views(mesh: &MeshAsset) -> RgbImage {
     let views = [View { right: Vec3::X, up: Vec3::Y }, View { right: Vec3::Z, up: Vec3::Y }, View { right: -Vec3::X, up: Vec3::Z }];
     let scale = 0.8 * VIEW as f32 / mesh.box_size.max_element() as f32;
-    let mut sheet = RgbImage::from_pixel(VIEW * 3, VIEW, Rgb([24, 24, 28]));
+    let mut sheet = RgbImage::from_pixel(VIEW * 3, VIEW + TITLE_HEIGHT, Rgb([24, 24, 28]));
+    let titles = ["front (from the toe)", "side (toe to the right)", "top (toe up)"];
+    image::imageops::replace(&mut sheet, &crate::draw::title_strip(&titles, VIEW, TITLE_HEIGHT), 0, 0);
     for (k, view) in views.iter().enumerate() {
         let panel = draw_view(mesh, view, scale);
-        image::imageops::replace(&mut sheet, &panel, (k as u32 * VIEW) as i64, 0);
+        image::imageops::replace(&mut sheet, &panel, (k as u32 * VIEW) as i64, TITLE_HEIGHT as i64);
     }
+    let key = "axes: x red, y green (up), z blue (toe); yellow: the 3D box";
+    crate::draw::draw_text(&mut sheet, key, 8, (VIEW + TITLE_HEIGHT) as i64 - 14, [200, 200, 200], 1);
     sheet
 }
 

@@ -15,18 +15,18 @@ use anyhow::{bail, Context, Result};
 use glam::{DMat3, DMat4, DVec3};
 use std::path::{Path, PathBuf};
 
-pub const DEFAULT_SCENE_DIR: &str = "scenes/procedural-floor";
-pub const DEFAULT_MESH_DIR: &str = "meshes/procedural-shoe";
+pub(crate) const DEFAULT_SCENE_DIR: &str = "scenes/procedural-floor";
+pub(crate) const DEFAULT_MESH_DIR: &str = "meshes/procedural-shoe";
 
 /// Where the camera path comes from.
-pub enum CameraPath<'a> {
+pub(crate) enum CameraPath<'a> {
     /// A smooth handheld-like orbit with tremor, looking down at the floor.
     Handheld { frames: usize },
     /// A real ARKit trajectory file (`timestamp r11 r12 r13 tx r21 ... tz`, nanoseconds).
     Arkit { file: &'a Path, start: usize, step: usize, frames: usize },
 }
 
-pub struct SceneSpec<'a> {
+pub(crate) struct SceneSpec<'a> {
     pub name: String,
     pub path: CameraPath<'a>,
     pub width: u32,
@@ -37,7 +37,7 @@ pub struct SceneSpec<'a> {
 /// Height of the floor below the session origin (ARKit's origin is where the phone started).
 const FLOOR_Y: f64 = -1.3;
 
-pub fn make_shoe(dir: &Path) -> Result<usize> {
+pub(crate) fn make_shoe(dir: &Path) -> Result<usize> {
     procedural_shoe::write(dir)
 }
 
@@ -60,7 +60,7 @@ fn value_noise(x: f64, y: f64, seed: u64) -> f64 {
 }
 
 /// Oak planks, 1024² texels for 2 × 2 m: 8 planks across with staggered seams and grain.
-pub fn floor_texture() -> Texture {
+pub(crate) fn floor_texture() -> Texture {
     let n = 1024u32;
     let mut rgba = Vec::with_capacity((n * n * 4) as usize);
     for y in 0..n {
@@ -234,7 +234,7 @@ pub struct MakeAssetsOptions {
 }
 
 /// `WIDTHxHEIGHT`, e.g. `1920x1440`.
-pub fn parse_size(text: &str) -> std::result::Result<(u32, u32), String> {
+pub(crate) fn parse_size(text: &str) -> std::result::Result<(u32, u32), String> {
     let (w, h) = text.split_once(['x', '×']).ok_or_else(|| format!("{text:?}: expected WIDTHxHEIGHT, e.g. 1920x1440"))?;
     let number = |s: &str| s.trim().parse::<u32>().map_err(|e| format!("{text:?}: {e}"));
     Ok((number(w)?, number(h)?))
@@ -266,7 +266,7 @@ pub fn command(opts: &MakeAssetsOptions) -> Result<String> {
 }
 
 /// Renders the session's frames and writes `scene.json` + `frames/*.jpg` into `dir`.
-pub fn make_scene(dir: &Path, spec: &SceneSpec) -> Result<usize> {
+pub(crate) fn make_scene(dir: &Path, spec: &SceneSpec) -> Result<usize> {
     let poses = match &spec.path {
         CameraPath::Handheld { frames } => handheld_path(*frames),
         CameraPath::Arkit { file, start, step, frames } => arkit_path(file, *start, *step, *frames)?,

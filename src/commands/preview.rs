@@ -4,7 +4,7 @@
 
 use crate::config::{Config, SceneEntry};
 use crate::conventions::BOX_EDGES;
-use crate::draw::{draw_line, draw_number, id_color, put, turbo};
+use crate::draw::{depth_legend, draw_line, draw_number, id_color, put, title_strip, turbo};
 use crate::gpu_job::PreparedRenderer;
 use crate::io::fs::write_atomic;
 use crate::plan::{self, load, FrameRef, Job};
@@ -45,7 +45,7 @@ pub struct PreviewOptions {
 }
 
 /// What `preview` wrote.
-pub enum PreviewOutcome {
+pub(crate) enum PreviewOutcome {
     Sheet(PreviewResult),
     Realism { path: PathBuf, frames: usize },
 }
@@ -55,7 +55,8 @@ impl std::fmt::Display for PreviewOutcome {
         match self {
             PreviewOutcome::Sheet(r) => {
                 let objects: usize = r.labels.iter().map(|l| l.objects.len()).sum();
-                write!(f, "wrote {} ({} frames, {objects} labelled objects)", r.path.display(), r.frames)
+                let (frames, objects) = (crate::words::plural(r.frames, "frame"), crate::words::plural(objects, "labelled object"));
+                write!(f, "wrote {} ({frames}, {objects})", r.path.display())
             }
             PreviewOutcome::Realism { path, frames } => write!(f, "wrote {} ({frames} frames; left realism off, right on)", path.display()),
         }
@@ -68,12 +69,12 @@ pub fn command(opts: &PreviewOptions) -> Result<String> {
 }
 
 /// What `preview` wrote.
-pub fn outcome(opts: &PreviewOptions) -> Result<PreviewOutcome> {
+pub(crate) fn outcome(opts: &PreviewOptions) -> Result<PreviewOutcome> {
     let mut config = Config::load_or_bundled(opts.config.as_deref())?;
     if let Some(s) = opts.seed {
         config.seed = s;
     }
-    let as_path = PathBuf::from(&opts.scene);
+    let as_path = crate::config::scene_folder(Path::new(&opts.scene));
     if as_path.join(crate::scene::SCENE_FILE).exists() {
         config.scenes = vec![SceneEntry { path: as_path.clone() }];
     }
@@ -94,7 +95,7 @@ pub fn outcome(opts: &PreviewOptions) -> Result<PreviewOutcome> {
     };
     if !opts.compare_realism {
         let job = plan::plan(config, inputs.scenes, inputs.meshes, inputs.warnings)?;
-        return Ok(PreviewOutcome::Sheet(preview(&job, index, opts.frames, &opts.out)?));
+        return Ok(PreviewOutcome::Sheet(preview(&job, index, opts.frames, &opts.out, !opts.quiet)?));
     }
     let name = match &config.lighting.environment {
         Some(e) => format!("{}-{}", inputs.scenes[index].name, e.file_stem().and_then(|s| s.to_str()).unwrap_or("environment")),
@@ -107,7 +108,7 @@ pub fn outcome(opts: &PreviewOptions) -> Result<PreviewOutcome> {
 }
 
 /// Draws the labelled boxes (wireframe, front face red) and numbered keypoints.
-pub fn draw_labels(img: &mut RgbImage, labels: &FrameLabels) {
+pub(crate) fn draw_labels(img: &mut RgbImage, labels: &FrameLabels) {
     for obj in &labels.objects {
         let kp = &obj.keypoints_2d;
         for [a, b] in BOX_EDGES {
@@ -132,7 +133,7 @@ fn labels_front(k: usize) -> bool {
     crate::conventions::BOX_VERTEX_SIGNS[k - 1][2] > 0.0
 }
 
-pub struct PreviewResult {
+pub(crate) struct PreviewResult {
     pub path: PathBuf,
     pub frames: usize,
     pub labels: Vec<FrameLabels>,
@@ -177,21 +178,36 @@ fn produce_frame(job: &Job, renderer: &mut PreparedRenderer, frame: FrameRef) ->
     Ok((produce(&ctx, spec, bg, &render, String::new())?, render))
 }
 
-/// Renders `count` frames of the first sequence of scene `scene_index` into a contact sheet.
-pub fn preview(job: &Job, scene_index: usize, count: usize, out_dir: &Path) -> Result<PreviewResult> {
+/// Height of a sheet's column titles, pixels.
+pub(crate) const TITLE_HEIGHT: u32 = 32;
+
+/// A sheet of `rows` rows of `titles.len()` tiles of `w` × `h`, the titles over the columns.
+fn titled_sheet(titles: &[&str], w: u32, h: u32, rows: usize) -> RgbImage {
+    let mut sheet = RgbImage::new(w * titles.len() as u32, TITLE_HEIGHT + h * rows as u32);
+    image::imageops::replace(&mut sheet, &title_strip(titles, w, TITLE_HEIGHT), 0, 0);
+    sheet
+}
+
+/// Renders `count` frames of the first sequence of scene `scene_index` into a contact sheet;
+/// `progress` shows a bar on stderr.
+pub(crate) fn preview(job: &Job, scene_index: usize, count: usize, out_dir: &Path, progress: bool) -> Result<PreviewResult> {
     let picks = pick_frames(job, scene_index, count)?;
     let scene = &job.scenes[scene_index];
     let mut renderer = renderer_for(job, scene_index)?;
     let (w, h) = (scene.width, scene.height);
-    let mut sheet = RgbImage::new(w * 4, h * picks.len() as u32);
+    let titles = ["RGB, labelled boxes (front red)", "instance mask, mask boxes", "NOCS", "depth"];
+    let mut sheet = titled_sheet(&titles, w, h, picks.len());
     let mut all_labels = Vec::new();
+    let bar = crate::progress::bar(progress, picks.len(), "preview", "frames");
     for (row, &frame) in picks.iter().enumerate() {
         let (products, out) = produce_frame(job, &mut renderer, frame)?;
         for (col, tile) in tiles(&products, &out).iter().enumerate() {
-            image::imageops::replace(&mut sheet, tile, (col as u32 * w) as i64, (row as u32 * h) as i64);
+            image::imageops::replace(&mut sheet, tile, (col as u32 * w) as i64, (TITLE_HEIGHT + row as u32 * h) as i64);
         }
         all_labels.push(products.labels);
+        bar.inc(1);
     }
+    bar.finish_and_clear();
     let path = write_sheet(&sheet, out_dir, &format!("{}.preview.png", scene.name))?;
     Ok(PreviewResult { path, frames: picks.len(), labels: all_labels })
 }
@@ -231,7 +247,7 @@ fn tiles(products: &FrameProducts, out: &RenderOutput) -> [RgbImage; 4] {
         }
     });
     let (dmin, dmax) = out.depth.iter().copied().filter(|d| *d > 0.0).fold((f32::MAX, f32::MIN), |(a, b), d| (a.min(d), b.max(d)));
-    let depth_tile = RgbImage::from_fn(w, h, |x, y| {
+    let mut depth_tile = RgbImage::from_fn(w, h, |x, y| {
         let d = out.depth[(y * w + x) as usize];
         if d <= 0.0 {
             Rgb([0, 0, 0])
@@ -239,22 +255,25 @@ fn tiles(products: &FrameProducts, out: &RenderOutput) -> [RgbImage; 4] {
             Rgb(turbo((d - dmin) / (dmax - dmin).max(1e-6)))
         }
     });
+    if dmin <= dmax {
+        depth_legend(&mut depth_tile, dmin, dmax, 8, h as i64 - 26);
+    }
     [rgb_tile, mask_tile, nocs_tile, depth_tile]
 }
 
 /// A side-by-side sheet: per row one frame rendered with realism off (`plain`) and on
 /// (`job`); the two jobs must share their placements (same seed, scenes and meshes).
-pub fn realism_sheet(plain: &Job, job: &Job, scene_index: usize, count: usize, out_dir: &Path, name: &str) -> Result<PathBuf> {
+pub(crate) fn realism_sheet(plain: &Job, job: &Job, scene_index: usize, count: usize, out_dir: &Path, name: &str) -> Result<PathBuf> {
     let picks = pick_frames(job, scene_index, count)?;
     let (w, h) = (job.scenes[scene_index].width, job.scenes[scene_index].height);
     let mut on = renderer_for(job, scene_index)?;
     let mut off = renderer_for(plain, scene_index)?;
-    let mut sheet = RgbImage::new(w * 2, h * picks.len() as u32);
+    let mut sheet = titled_sheet(&["realism off", "realism on"], w, h, picks.len());
     for (row, &frame) in picks.iter().enumerate() {
         for (col, (j, r)) in [(plain, &mut off), (job, &mut on)].into_iter().enumerate() {
             let (products, _) = produce_frame(j, r, frame)?;
             let tile = RgbImage::from_raw(w, h, products.rgb).expect("size");
-            image::imageops::replace(&mut sheet, &tile, (col as u32 * w) as i64, (row as u32 * h) as i64);
+            image::imageops::replace(&mut sheet, &tile, (col as u32 * w) as i64, (TITLE_HEIGHT + row as u32 * h) as i64);
         }
     }
     write_sheet(&sheet, out_dir, &format!("{name}.realism.png"))

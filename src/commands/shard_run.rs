@@ -47,7 +47,7 @@ impl BatchArgs {
 }
 
 /// A run of a job over a dataset folder, as its journal header will record it.
-pub struct DatasetRun<'a> {
+pub(crate) struct DatasetRun<'a> {
     pub out: &'a Path,
     pub kind: &'a JobKind,
     pub config: &'a Value,
@@ -57,10 +57,7 @@ pub struct DatasetRun<'a> {
 }
 
 /// This shard's part of the dataset once earlier runs are accounted for.
-pub struct ShardWork {
-    pub shard: Shard,
-    /// Units in the whole dataset.
-    pub units: usize,
+pub(crate) struct ShardWork {
     /// This shard's units no earlier run finished, in order.
     pub todo: Vec<usize>,
     /// Units of this shard's own journal that are still whole (kept in it).
@@ -72,7 +69,7 @@ pub struct ShardWork {
 impl DatasetRun<'_> {
     /// Reads what earlier runs left (notes on stderr), and when units are left to make,
     /// removes the merged files they would make stale.
-    pub fn begin(&self, shard: Shard, units: usize, overwrite: bool) -> Result<ShardWork> {
+    pub(crate) fn begin(&self, shard: Shard, units: usize, overwrite: bool) -> Result<ShardWork> {
         let this = ThisRun { kind: self.kind, config: self.config, inputs: self.inputs, shard, overwrite, merged: self.merged };
         let Prior { done, kept, notes } = earlier_runs::read(self.out, &this)?;
         for note in &notes {
@@ -86,13 +83,13 @@ impl DatasetRun<'_> {
         if !todo.is_empty() {
             earlier_runs::invalidate_merged(self.out, self.merged)?;
         }
-        Ok(ShardWork { shard, units, skipped: mine.len() - todo.len(), todo, kept })
+        Ok(ShardWork { skipped: mine.len() - todo.len(), todo, kept })
     }
 }
 
 /// The last line of a run: the merge's report when this process is the whole dataset
 /// (`merge` runs then), else what to do once every shard has finished.
-pub fn finish(shard: Shard, out: &Path, merge: impl FnOnce() -> Result<String>) -> Result<String> {
+pub(crate) fn finish(shard: Shard, out: &Path, merge: impl FnOnce() -> Result<String>) -> Result<String> {
     if shard.count == 1 {
         merge()
     } else {

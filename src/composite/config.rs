@@ -200,6 +200,9 @@ impl CompositeConfig {
         if self.unit_composites == 0 {
             bail!("unit_composites must be at least 1");
         }
+        if self.count == 0 {
+            bail!("count must be at least 1 (--count or the config's `count`): a dataset of no composites is no dataset");
+        }
         if !(self.filter.max_background_megapixels.is_finite() && self.filter.max_background_megapixels > 0.0) {
             bail!("filter.max_background_megapixels must be positive");
         }

@@ -17,8 +17,11 @@ const BACKGROUND_EXTENSIONS: [&str; 4] = ["jpg", "jpeg", "png", "webp"];
 
 /// Files under `root` with one of `extensions` (case-insensitive), sorted.
 pub(crate) fn find_images(root: &Path, extensions: &[&str]) -> Result<Vec<PathBuf>> {
+    if !root.exists() {
+        bail!("{}: no such folder", root.display());
+    }
     if !root.is_dir() {
-        bail!("{} is not a directory", root.display());
+        bail!("{} is a file, not a folder of images", root.display());
     }
     crate::io::fs::files_below(root, |p| {
         p.extension().and_then(|e| e.to_str()).is_some_and(|e| extensions.contains(&e.to_ascii_lowercase().as_str()))

@@ -77,6 +77,7 @@ struct ManifestCounts {
 /// Merges the Synthetic-2D dataset in `dataset`; what it wrote.
 pub(crate) fn merge(dataset: &Path, hashes: bool) -> Result<String> {
     let all = Ledger::read_of(dataset, &JOB)?.assemble(dataset, &JOB, hashes)?;
+    crate::io::dataset_files::write_checksums(dataset, &all.units)?;
     let run: RunConfig = serde_json::from_value(all.header.config.clone()).context("reading the config a journal recorded")?;
     let inputs: CompositeInputs = serde_json::from_value(all.header.inputs.clone()).context("reading the inputs a journal recorded")?;
     let (w, h) = (run.config.width, run.config.height);

@@ -18,7 +18,7 @@ mod merge;
 pub(crate) mod paste;
 pub(crate) mod run;
 
-use crate::io::layout::{COCO_FILE, MANIFEST_FILE, REJECTED_FILE};
+use crate::io::layout::{CHECKSUMS_FILE, COCO_FILE, MANIFEST_FILE, REJECTED_FILE};
 use crate::io::ledger::JobKind;
 use anyhow::{bail, Context, Result};
 use config::CompositeConfig;
@@ -33,7 +33,7 @@ use std::path::{Path, PathBuf};
 pub(crate) const JOB: JobKind = JobKind { name: "composite", config_ignored: &["out"], inputs_ignored: &[] };
 
 /// The dataset-wide files of a Synthetic-2D dataset: written by the merge only.
-pub(crate) const MERGED: [&str; 3] = [MANIFEST_FILE, COCO_FILE, REJECTED_FILE];
+pub(crate) const MERGED: [&str; 4] = [MANIFEST_FILE, CHECKSUMS_FILE, COCO_FILE, REJECTED_FILE];
 
 /// Everything validated before the first composite is made.
 pub(crate) struct CompositeJob {

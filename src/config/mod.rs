@@ -19,6 +19,7 @@ pub(crate) use inputs::{MeshEntry, MeshOverrides, SceneEntry};
 pub(crate) use lighting::LightingConfig;
 pub(crate) use materials::MaterialConfig;
 pub(crate) use output::{MobilePoseTargetConfig, ObjectronExportConfig, OutputConfig, TargetsKind, WebDatasetConfig};
+pub(crate) use paths::scene_folder;
 pub(crate) use placement::{PlacementConfig, PoseShares, SizeSource};
 pub(crate) use render::{BackendChoice, RenderConfig};
 pub(crate) use sequences::SequenceConfig;
@@ -96,6 +97,7 @@ impl Config {
         };
         for s in &mut config.scenes {
             fix(&mut s.path, written.contains_key("scenes"));
+            s.path = paths::scene_folder(&s.path);
         }
         for m in &mut config.meshes {
             fix(&mut m.path, written.contains_key("meshes"));

@@ -55,6 +55,14 @@ pub(super) fn from_config_file(base: &Path, p: &Path) -> PathBuf {
     }
 }
 
+/// A scene named by its folder or by the `scene.json` in it: the folder.
+pub(crate) fn scene_folder(path: &Path) -> PathBuf {
+    match path.parent() {
+        Some(dir) if path.file_name().is_some_and(|n| n == "scene.json") && path.is_file() => dir.to_path_buf(),
+        _ => path.to_path_buf(),
+    }
+}
+
 /// Bundled assets (`scenes/`, `meshes/` of this repository), for a default path: from the
 /// current folder when it holds them, else up to two folders above the binary's
 /// (`target/release/arsynth` in a clone), else in the source tree the binary was built from.

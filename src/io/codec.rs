@@ -242,8 +242,14 @@ pub fn read_nocs(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>)> {
     read_exr_rgb(path).with_context(|| format!("reading NOCS {}", path.display()))
 }
 
-/// The R, G, B channels of an EXR's first valid layer, row-major.
+/// The R, G, B channels of an EXR file's first valid layer, row-major.
 pub(crate) fn read_exr_rgb(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>)> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    exr_rgb(&bytes)
+}
+
+/// The R, G, B channels of an EXR's first valid layer, row-major.
+pub(crate) fn exr_rgb(bytes: &[u8]) -> Result<(usize, usize, Vec<[f32; 3]>)> {
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
@@ -258,12 +264,18 @@ pub(crate) fn read_exr_rgb(path: &Path) -> Result<(usize, usize, Vec<[f32; 3]>)>
         .all_attributes()
         // Callers read many files in parallel: one thread per file avoids contention.
         .non_parallel()
-        .from_file(path)?;
+        .from_buffered(Cursor::new(bytes))?;
     Ok(image.layer_data.channel_data.pixels)
 }
 
 /// Reads a depth EXR back: Z per pixel.
 pub fn read_depth(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading depth {}", path.display()))?;
+    depth_from(&bytes).with_context(|| format!("reading depth {}", path.display()))
+}
+
+/// A depth EXR's Z per pixel.
+pub(crate) fn depth_from(bytes: &[u8]) -> Result<(usize, usize, Vec<f32>)> {
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
@@ -280,17 +292,22 @@ pub fn read_depth(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
         .all_attributes()
         // Callers read many files in parallel: one thread per file avoids contention.
         .non_parallel()
-        .from_file(path)
-        .with_context(|| format!("reading depth {}", path.display()))?;
+        .from_buffered(Cursor::new(bytes))?;
     Ok(image.layer_data.channel_data.pixels)
 }
 
 /// Reads a 16-bit mask PNG back.
 pub fn read_mask(path: &Path) -> Result<(u32, u32, Vec<u16>)> {
-    let img = image::open(path).with_context(|| format!("reading mask {}", path.display()))?;
+    let bytes = std::fs::read(path).with_context(|| format!("reading mask {}", path.display()))?;
+    mask_from(&bytes).with_context(|| format!("reading mask {}", path.display()))
+}
+
+/// A 16-bit mask PNG's ids.
+pub(crate) fn mask_from(bytes: &[u8]) -> Result<(u32, u32, Vec<u16>)> {
+    let img = image::load_from_memory(bytes)?;
     let luma = match img {
         image::DynamicImage::ImageLuma16(l) => l,
-        other => anyhow::bail!("mask {} is {:?}, expected 16-bit grey", path.display(), other.color()),
+        other => anyhow::bail!("expected 16-bit grey, found {:?}", other.color()),
     };
     Ok((luma.width(), luma.height(), luma.into_raw()))
 }

@@ -4,7 +4,7 @@
 //! tool version, config or inputs), naming what differs, unless `--overwrite` in a run
 //! without shards, which removes what that run wrote. `generate` and `composite` share it.
 
-use super::fs::remove_if_present;
+use super::fs::{remove_any, remove_if_present};
 use super::journal::{journal_dir, journal_path, UnitRecord};
 use super::ledger::{JobKind, Ledger};
 use crate::shard::Shard;
@@ -69,14 +69,14 @@ pub(crate) fn read(out: &Path, run: &ThisRun) -> Result<Prior> {
     Ok(Prior { done: done.into_keys().collect(), kept, notes })
 }
 
-/// Removes the dataset-wide files before units are (re)made: the dataset is incomplete from
-/// then until it is merged again. Another shard removing them first is no error.
+/// Removes the dataset-wide files and everything derived from the frames (exports, the check
+/// report) before units are (re)made: they would describe frames that are about to change,
+/// and the dataset is incomplete from then until it is merged again. Another shard removing
+/// them first is no error.
 pub(crate) fn invalidate_merged(out: &Path, merged: &[&str]) -> Result<()> {
     for name in merged {
-        let p = out.join(name);
-        if !p.is_dir() {
-            remove_if_present(&p).context("removing what the last merge wrote")?;
-        }
+        remove_any(&out.join(name))
+            .context("removing what was made from the frames before (the merge's files, exports, the check report)")?;
     }
     Ok(())
 }
@@ -88,12 +88,7 @@ fn remove_dataset(out: &Path, ledger: &Ledger, merged: &[&str]) -> Result<()> {
         remove_if_present(&out.join(&f.path)).context("--overwrite")?;
     }
     for name in merged {
-        let p = out.join(name);
-        if p.is_dir() {
-            std::fs::remove_dir_all(&p).with_context(|| format!("removing {} (--overwrite)", p.display()))?;
-        } else {
-            remove_if_present(&p).context("--overwrite")?;
-        }
+        remove_any(&out.join(name)).context("--overwrite")?;
     }
     let journals = journal_dir(out);
     if journals.exists() {
@@ -134,7 +129,7 @@ mod tests {
         std::fs::create_dir_all(dir.join("a")).unwrap();
         std::fs::write(dir.join("a/u0.bin"), b"data").unwrap();
         std::fs::write(dir.join("manifest.json"), b"{}").unwrap();
-        let header = Header::new("generate", Shard::WHOLE, 2, config.clone(), inputs.clone());
+        let header = Header::new("generate", Shard::WHOLE, vec![1, 1], config.clone(), inputs.clone());
         let mut j = Journal::start(dir, header, vec![]).unwrap();
         j.append(UnitRecord { unit: 0, files: vec![FileRecord::of("a/u0.bin".into(), b"data")], data: json!({}) }).unwrap();
         j.finish().unwrap();

@@ -151,6 +151,23 @@ pub(crate) fn remove_if_present(path: &Path) -> Result<()> {
     }
 }
 
+/// Removes the file or folder at `path` (a folder with all it holds); nothing there is no
+/// error, and neither is another process removing it at the same time.
+pub(crate) fn remove_any(path: &Path) -> Result<()> {
+    let gone = |e: &std::io::Error| e.kind() == std::io::ErrorKind::NotFound;
+    match std::fs::symlink_metadata(path) {
+        Err(e) if gone(&e) => Ok(()),
+        Err(e) => Err(e).with_context(|| format!("removing {}", path.display())),
+        Ok(m) if m.is_dir() => match std::fs::remove_dir_all(path) {
+            // Another shard emptying it alongside: what is left goes on the second pass.
+            Err(e) if gone(&e) => std::fs::remove_dir_all(path).or_else(|e| if gone(&e) { Ok(()) } else { Err(e) }),
+            other => other,
+        }
+        .with_context(|| format!("removing {}", path.display())),
+        Ok(_) => remove_if_present(path),
+    }
+}
+
 /// Creates `dir` and proves it is writable, before any long work starts. The probe's name is
 /// this process's, so shards starting together into one folder do not trip over each other.
 pub(crate) fn ensure_writable_dir(dir: &Path) -> Result<()> {

@@ -37,8 +37,11 @@ pub(crate) struct Header {
     /// Which job made the dataset (`ledger::JobKind::name`).
     pub kind: String,
     pub shard: Shard,
-    /// Units in the whole dataset.
+    /// Units in the whole dataset …
     pub units: usize,
+    /// … and what each holds (frames of a sequence, composites of a block), to say how much
+    /// of an unfinished dataset is missing.
+    pub unit_sizes: Vec<usize>,
     /// The resolved config, as the manifest writes it.
     pub config: Value,
     /// What the merge needs to know of the inputs (the job's own layout).
@@ -46,14 +49,15 @@ pub(crate) struct Header {
 }
 
 impl Header {
-    pub(crate) fn new(kind: &str, shard: Shard, units: usize, config: Value, inputs: Value) -> Header {
+    pub(crate) fn new(kind: &str, shard: Shard, unit_sizes: Vec<usize>, config: Value, inputs: Value) -> Header {
         Header {
             format_version: DATASET_FORMAT_VERSION,
             tool: "arsynth".into(),
             version: env!("CARGO_PKG_VERSION").into(),
             kind: kind.into(),
             shard,
-            units,
+            units: unit_sizes.len(),
+            unit_sizes,
             config,
             inputs,
         }
@@ -62,7 +66,7 @@ impl Header {
 
 /// One file of a unit, relative to the dataset.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct FileRecord {
+pub(crate) struct FileRecord {
     pub path: String,
     pub size: u64,
     pub blake3: String,
@@ -70,14 +74,14 @@ pub struct FileRecord {
 
 impl FileRecord {
     /// The record of `bytes` about to be written to `path` (relative to the dataset).
-    pub fn of(path: String, bytes: &[u8]) -> FileRecord {
+    pub(crate) fn of(path: String, bytes: &[u8]) -> FileRecord {
         FileRecord { path, size: bytes.len() as u64, blake3: blake3::hash(bytes).to_hex().to_string() }
     }
 }
 
 /// A finished unit.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct UnitRecord {
+pub(crate) struct UnitRecord {
     pub unit: usize,
     /// Every file the unit wrote, sorted by path.
     pub files: Vec<FileRecord>,
@@ -226,7 +230,7 @@ pub(crate) mod tests {
     use serde_json::json;
 
     pub(crate) fn header(shard: Shard) -> Header {
-        Header::new("generate", shard, 4, json!({"seed": 1, "out": "a"}), json!({}))
+        Header::new("generate", shard, vec![1; 4], json!({"seed": 1, "out": "a"}), json!({}))
     }
 
     pub(crate) fn unit(u: usize, data: &[u8]) -> UnitRecord {

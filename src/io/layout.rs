@@ -30,6 +30,14 @@ pub(crate) const MANIFEST_FILE: &str = "manifest.json";
 /// The dataset's bookkeeping folder (journals, caches), relative to the dataset.
 pub(crate) const STATE_DIR: &str = ".arsynth";
 
+/// The BLAKE3 of every unit file, in `b3sum`'s format (`b3sum --check BLAKE3SUMS` in the
+/// dataset folder verifies them): written by the merge, read by the exports and `check`
+/// where the journals are gone (a dataset moved without its `.arsynth/`).
+pub(crate) const CHECKSUMS_FILE: &str = "BLAKE3SUMS";
+
+/// The folder `check` writes its report into by default, relative to the dataset.
+pub(crate) const CHECK_DIR: &str = "check";
+
 /// Suffix of a frame's labels file; its presence means every other file of the frame is there.
 pub(crate) const LABELS_SUFFIX: &str = ".labels.json";
 pub(crate) const MASK_SUFFIX: &str = ".mask.png";

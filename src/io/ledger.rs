@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 /// How a job identifies its datasets to the journals: its name (the header's `kind`) and
 /// what two of its runs may differ in and still be one dataset.
 #[derive(Clone, Copy, Debug)]
-pub struct JobKind {
+pub(crate) struct JobKind {
     pub name: &'static str,
     /// Top-level config keys left out of the comparison (`out`: the folder itself).
     pub config_ignored: &'static [&'static str],

@@ -4,6 +4,7 @@
 //! imports nothing of the crate but the shard type.
 
 pub(crate) mod codec;
+pub(crate) mod dataset_files;
 pub(crate) mod earlier_runs;
 pub(crate) mod fs;
 pub(crate) mod journal;

@@ -11,7 +11,7 @@ use glam::DVec3;
 use std::path::{Path, PathBuf};
 
 #[derive(Clone, Debug)]
-pub struct Environment {
+pub(crate) struct Environment {
     pub path: PathBuf,
     pub width: usize,
     pub height: usize,
@@ -24,7 +24,7 @@ pub struct Environment {
 }
 
 impl Environment {
-    pub fn load(path: &Path, rotation_deg: f64) -> Result<Environment> {
+    pub(crate) fn load(path: &Path, rotation_deg: f64) -> Result<Environment> {
         let (width, height, mut rgb) = crate::io::codec::read_exr_rgb(path)
             .with_context(|| format!("reading environment {} (an equirectangular RGB EXR)", path.display()))?;
         if width < 4 || height < 2 {
@@ -46,7 +46,8 @@ impl Environment {
         Ok(Environment { path: path.to_path_buf(), width, height, rgb, rotation: rotation_deg.to_radians(), clamped })
     }
 
-    pub fn from_fn(width: usize, height: usize, f: impl Fn(DVec3) -> DVec3) -> Environment {
+    #[cfg(test)]
+    pub(crate) fn from_fn(width: usize, height: usize, f: impl Fn(DVec3) -> DVec3) -> Environment {
         let mut e = Environment { path: PathBuf::from("<generated>"), width, height, rgb: vec![], rotation: 0.0, clamped: 0 };
         e.rgb =
             (0..width * height).map(|i| f(e.direction((i % width) as f64 + 0.5, (i / width) as f64 + 0.5)).as_vec3().to_array()).collect();
@@ -54,7 +55,7 @@ impl Environment {
     }
 
     /// World direction at pixel coordinates (x, y) (pixel centres at +0.5).
-    pub fn direction(&self, x: f64, y: f64) -> DVec3 {
+    pub(crate) fn direction(&self, x: f64, y: f64) -> DVec3 {
         let phi = 2.0 * std::f64::consts::PI * x / self.width as f64 - std::f64::consts::PI + self.rotation;
         let theta = std::f64::consts::PI * y / self.height as f64;
         DVec3::new(theta.sin() * phi.sin(), theta.cos(), -theta.sin() * phi.cos())
@@ -62,7 +63,7 @@ impl Environment {
 
     /// SH projection of the radiance, each pixel weighted by its exact solid angle
     /// (2π/W · (cos θ₀ − cos θ₁)), which sum to 4π.
-    pub fn sh(&self) -> Sh9 {
+    pub(crate) fn sh(&self) -> Sh9 {
         let (w, h) = (self.width, self.height);
         let mut acc = [DVec3::ZERO; 9];
         for y in 0..h {
@@ -83,7 +84,7 @@ impl Environment {
 
     /// Mip chain of RGBA half floats (each level a 2×2 box filter of the one above), for
     /// rough reflections: level 0 first.
-    pub fn mip_chain(&self, scale: f32) -> Vec<(u32, u32, Vec<half::f16>)> {
+    pub(crate) fn mip_chain(&self, scale: f32) -> Vec<(u32, u32, Vec<half::f16>)> {
         let mut levels = Vec::new();
         let (mut w, mut h) = (self.width, self.height);
         let mut cur: Vec<[f32; 3]> = self.rgb.iter().map(|c| c.map(|v| v * scale)).collect();

@@ -25,7 +25,7 @@ use std::f64::consts::PI;
 
 /// Lighting for one frame, already in linear RGB (made by [`to_render`]).
 #[derive(Clone, Copy, Debug)]
-pub struct Lighting {
+pub(crate) struct Lighting {
     /// World direction the directional light travels in.
     pub direction: glam::Vec3,
     /// Its irradiance on a surface facing it.
@@ -61,7 +61,7 @@ pub(crate) struct FrameLights {
 }
 
 /// An environment map with its SH and the factor that normalizes it, computed once per job.
-pub struct PreparedEnvironment {
+pub(crate) struct PreparedEnvironment {
     pub env: Environment,
     pub sh: Sh9,
     /// Makes white surfaces facing up and sideways as bright, on average, as under the
@@ -72,7 +72,7 @@ pub struct PreparedEnvironment {
 }
 
 impl PreparedEnvironment {
-    pub fn new(env: Environment, cfg: &LightingConfig) -> Self {
+    pub(crate) fn new(env: Environment, cfg: &LightingConfig) -> Self {
         let sh = env.sh();
         // Mean brightness of white surfaces facing up and sideways (what a camera sees of an
         // object on a floor), over the upper directions of a 3×3×3 grid.

@@ -10,7 +10,7 @@ use glam::DVec3;
 
 /// Radiance (or irradiance) SH: 9 RGB coefficients in the world frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Sh9(pub [DVec3; 9]);
+pub(crate) struct Sh9(pub [DVec3; 9]);
 
 /// Cosine-lobe convolution weights per band: π, 2π/3, π/4.
 pub(crate) const IRRADIANCE_BAND: [f64; 3] = [std::f64::consts::PI, 2.0 * std::f64::consts::PI / 3.0, std::f64::consts::PI / 4.0];
@@ -28,41 +28,42 @@ pub(crate) fn basis(d: DVec3) -> [f64; 9] {
 }
 
 impl Sh9 {
-    pub const ZERO: Sh9 = Sh9([DVec3::ZERO; 9]);
+    pub(crate) const ZERO: Sh9 = Sh9([DVec3::ZERO; 9]);
 
     /// Uniform radiance `c` from every direction.
-    pub fn constant(c: DVec3) -> Sh9 {
+    pub(crate) fn constant(c: DVec3) -> Sh9 {
         let mut s = Sh9::ZERO;
         s.0[0] = c * (4.0 * std::f64::consts::PI).sqrt();
         s
     }
 
     /// From 27 numbers stored as RGB triples per coefficient (the native scene layout).
-    pub fn from_triples(v: &[f64]) -> Sh9 {
+    pub(crate) fn from_triples(v: &[f64]) -> Sh9 {
         Sh9(std::array::from_fn(|k| DVec3::new(v[3 * k], v[3 * k + 1], v[3 * k + 2])))
     }
 
     /// A delta light of radiant intensity `c` arriving from direction `toward_light`.
-    pub fn directional(toward_light: DVec3, c: DVec3) -> Sh9 {
+    pub(crate) fn directional(toward_light: DVec3, c: DVec3) -> Sh9 {
         let y = basis(toward_light.normalize());
         Sh9(std::array::from_fn(|k| c * y[k]))
     }
 
-    pub fn scaled(&self, s: f64) -> Sh9 {
+    pub(crate) fn scaled(&self, s: f64) -> Sh9 {
         Sh9(self.0.map(|c| c * s))
     }
 
-    pub fn add(&self, o: &Sh9) -> Sh9 {
+    #[cfg(test)]
+    pub(crate) fn add(&self, o: &Sh9) -> Sh9 {
         Sh9(std::array::from_fn(|k| self.0[k] + o.0[k]))
     }
 
-    pub fn eval(&self, d: DVec3) -> DVec3 {
+    pub(crate) fn eval(&self, d: DVec3) -> DVec3 {
         let y = basis(d);
         (0..9).map(|k| self.0[k] * y[k]).sum()
     }
 
     /// The irradiance SH of this radiance: `E(n) = Σ A_l L_lm Y_lm(n)`.
-    pub fn irradiance(&self) -> Sh9 {
+    pub(crate) fn irradiance(&self) -> Sh9 {
         Sh9(std::array::from_fn(|k| self.0[k] * IRRADIANCE_BAND[BAND[k]]))
     }
 
@@ -70,7 +71,7 @@ impl Sh9 {
     /// luminance, and the colour of the delta light that best fits the SH along it (least
     /// squares over bands 1 and 2, which a uniform ambient does not touch). `None` when the
     /// linear band vanishes.
-    pub fn dominant_light(&self) -> Option<(DVec3, DVec3)> {
+    pub(crate) fn dominant_light(&self) -> Option<(DVec3, DVec3)> {
         let lum = |c: DVec3| c.dot(LUMINANCE);
         let d = DVec3::new(lum(self.0[3]), lum(self.0[1]), lum(self.0[2]));
         if d.length() < 1e-12 {
@@ -81,7 +82,7 @@ impl Sh9 {
     }
 
     /// Colour of the delta light from `toward_light` that best fits bands 1–2 of this SH (≥ 0).
-    pub fn fit_directional(&self, toward_light: DVec3) -> DVec3 {
+    pub(crate) fn fit_directional(&self, toward_light: DVec3) -> DVec3 {
         let y = basis(toward_light.normalize());
         let yy: f64 = y[1..].iter().map(|v| v * v).sum();
         ((1..9).map(|k| self.0[k] * y[k]).sum::<DVec3>() / yy).max(DVec3::ZERO)
@@ -92,7 +93,7 @@ impl Sh9 {
     /// an ambient: at least half the mean radiance, and in every direction at least a quarter
     /// of the irradiance there was. A broad source (a window, a softbox) is not a delta: all
     /// of its anisotropy in one light would leave the shadows black.
-    pub fn split_directional(&self, toward_light: DVec3) -> (Sh9, DVec3) {
+    pub(crate) fn split_directional(&self, toward_light: DVec3) -> (Sh9, DVec3) {
         let c = self.fit_directional(toward_light);
         let lum = |v: DVec3| v.dot(LUMINANCE);
         let dirs = grid_directions();
@@ -121,7 +122,7 @@ impl Sh9 {
 
     /// This SH without a delta light of colour `c` from `toward_light`; the constant term is
     /// kept ≥ 0 so that what remains is still a plausible ambient.
-    pub fn without_directional(&self, toward_light: DVec3, c: DVec3) -> Sh9 {
+    pub(crate) fn without_directional(&self, toward_light: DVec3, c: DVec3) -> Sh9 {
         let mut out = Sh9(std::array::from_fn(|k| self.0[k] - Sh9::directional(toward_light, c).0[k]));
         out.0[0] = out.0[0].max(DVec3::ZERO);
         out

@@ -140,6 +140,13 @@ pub(crate) struct PlacedInfo {
     pub material: crate::assets::MaterialJitter,
 }
 
+/// How a Synthetic-3D dataset identifies itself to its journals: the header's `inputs` is a
+/// [`RunInputs`], a unit's `data` a [`SequenceUnit`]. Shards on different machines may render
+/// on different adapters (a unit made differently shows in its hashes), and environment maps'
+/// warnings are known once they load: neither makes two runs different.
+pub(crate) const GENERATE_JOB: crate::io::ledger::JobKind =
+    crate::io::ledger::JobKind { name: "generate", config_ignored: &["out"], inputs_ignored: &["adapter", "environment_warnings"] };
+
 /// What every shard knows of a run's inputs (each loads them all), in its journal's header.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub(crate) struct RunInputs {

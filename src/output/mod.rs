@@ -9,25 +9,44 @@ pub(crate) mod manifest;
 pub(crate) mod objectron;
 pub(crate) mod webdataset;
 
-use crate::io::layout::{EXPORT_STAGING_DIR, MANIFEST_FILE};
+use crate::io::dataset_files::DatasetFiles;
+use crate::io::layout::{FrameFiles, EXPORT_STAGING_DIR, MANIFEST_FILE};
 use anyhow::{bail, Context, Result};
 use std::path::Path;
 
 pub(crate) use crate::io::manifest_file::read_manifest;
 
-/// A finished frame's labels, read from the sequence folder `dir` (what every export reads a
-/// frame by).
-pub(crate) fn read_labels(dir: &Path, files: &crate::io::layout::FrameFiles) -> Result<crate::products::labels::FrameLabels> {
-    let path = dir.join(&files.labels);
-    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+/// A finished frame's labels, read from sequence folder `seq` (relative to the dataset) through
+/// the dataset's records: what every export reads a frame by.
+pub(crate) fn read_labels(files: &DatasetFiles, seq: &str, frame: &FrameFiles) -> Result<crate::products::labels::FrameLabels> {
+    let rel = format!("{seq}/{}", frame.labels);
+    let bytes = files.read(&rel)?;
+    serde_json::from_slice(&bytes).with_context(|| format!("parsing {}", files.path(&rel).display()))
 }
 
-/// Refuses to replace the export `name` (a folder of the dataset) unless `overwrite`.
-pub(crate) fn refuse_existing(dataset: &Path, name: &str, what: &str, overwrite: bool) -> Result<()> {
+/// The parts of a finished Synthetic-3D dataset's manifest an export reads (`T`): a
+/// Synthetic-2D dataset is named as one (`export` says which export refused it).
+pub(crate) fn read_3d_manifest<T: serde::de::DeserializeOwned>(dataset: &Path, export: &str) -> Result<T> {
+    let value = crate::io::manifest_file::read_manifest_value(dataset)?;
+    if value.get("cutouts").is_some() {
+        bail!(
+            "{} is a Synthetic-2D dataset (arsynth composite); {export} reads Synthetic-3D datasets (arsynth generate)",
+            dataset.display()
+        );
+    }
+    serde_json::from_value(value).with_context(|| format!("reading {}", dataset.join(MANIFEST_FILE).display()))
+}
+
+/// Refuses to replace the export `name` (a folder of the dataset) unless `overwrite`, when the
+/// manifest lists it (`listed`). A folder the manifest does not list is stale (left by an
+/// export that stopped before it was recorded): it is replaced, with a note.
+pub(crate) fn refuse_existing(dataset: &Path, name: &str, what: &str, listed: bool, overwrite: bool) -> Result<()> {
     let target = dataset.join(name);
-    if target.exists() && !overwrite {
+    if target.exists() && listed && !overwrite {
         bail!("{} already holds {what}; pass --overwrite to replace it", target.display());
+    }
+    if target.exists() && !listed {
+        eprintln!("note: {} is not listed in the manifest (a stale export): replacing it", target.display());
     }
     Ok(())
 }

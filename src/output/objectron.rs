@@ -6,7 +6,7 @@
 //! from the dataset's own files, so the export holds exactly what the labels and images hold.
 
 use super::manifest::{ObjectronSummary, SequenceInfo};
-use super::{read_labels, read_manifest, refuse_existing, staged_export, update_manifest};
+use super::{read_3d_manifest, read_labels, refuse_existing, staged_export, update_manifest};
 use crate::config::ObjectronExportConfig;
 use crate::conventions::{mat4_from_rows, mat4_to_rows, Intrinsics, AR_PROJECTION_FAR, AR_PROJECTION_NEAR, BOX_VERTEX_SIGNS};
 use crate::formats::objectron::{
@@ -15,10 +15,10 @@ use crate::formats::objectron::{
 };
 use crate::formats::tf_example::{Example, Feature, SequenceExample};
 use crate::formats::tfrecord::TfRecordWriter;
+use crate::io::dataset_files::DatasetFiles;
 use crate::io::fs::write_atomic;
 use crate::io::layout::{
-    objectron_annotation, objectron_records, objectron_records_dir, objectron_sequence_records, sequence_dir, sequence_path, FrameFiles,
-    OBJECTRON_DIR,
+    objectron_annotation, objectron_records, objectron_records_dir, objectron_sequence_records, sequence_path, FrameFiles, OBJECTRON_DIR,
 };
 use crate::products::labels::FrameLabels;
 use anyhow::{bail, Context, Result};
@@ -32,6 +32,7 @@ use std::path::Path;
 struct ManifestView {
     sequences: Vec<SequenceInfo>,
     meshes: Vec<MeshCategory>,
+    objectron: Option<ObjectronSummary>,
 }
 
 #[derive(Deserialize)]
@@ -48,8 +49,8 @@ pub(crate) fn export_dataset(
     overwrite: bool,
     progress: bool,
 ) -> Result<ObjectronSummary> {
-    let m: ManifestView = read_manifest(dataset)?;
-    refuse_existing(dataset, OBJECTRON_DIR, "an Objectron export", overwrite)?;
+    let m: ManifestView = read_3d_manifest(dataset, "export-objectron")?;
+    refuse_existing(dataset, OBJECTRON_DIR, "an Objectron export", m.objectron.is_some(), overwrite)?;
     let categories = m.meshes.into_iter().map(|c| (c.id, c.category)).collect();
     let summary = export(dataset, &m.sequences, &categories, settings, progress)?;
     update_manifest(dataset, |m| m.objectron = Some(summary.clone()))?;
@@ -68,7 +69,8 @@ pub(crate) fn export(
         bail!("frames per TFRecord shard must be at least 1");
     }
     let bar = crate::progress::bar(progress, sequences.iter().map(|s| s.frames).sum(), "Objectron export", "frames");
-    let summary = staged_export(dataset, OBJECTRON_DIR, |root| write_export(dataset, root, sequences, categories, settings, &bar));
+    let files = DatasetFiles::open(dataset)?;
+    let summary = staged_export(dataset, OBJECTRON_DIR, |root| write_export(&files, root, sequences, categories, settings, &bar));
     bar.finish_and_clear();
     summary
 }
@@ -90,7 +92,7 @@ fn sequence_shards(sequences: &[SequenceInfo], shard_frames: usize) -> (Vec<usiz
 
 /// The export, named as in the dataset, below `root`.
 fn write_export(
-    dataset: &Path,
+    files: &DatasetFiles,
     root: &Path,
     sequences: &[SequenceInfo],
     categories: &BTreeMap<String, String>,
@@ -107,11 +109,11 @@ fn write_export(
     let mut writer: Option<TfRecordWriter> = None;
     let mut sequence_writer: Option<(usize, TfRecordWriter)> = None;
     for (seq, &seq_shard) in sequences.iter().zip(&sequence_shard) {
-        let dir = sequence_dir(dataset, &seq.scene, &seq.sequence);
+        let dir = sequence_path(&seq.scene, &seq.sequence);
         let mut annotation = Sequence { objects: sequence_objects(seq, categories)?, frame_annotations: Vec::new() };
         let mut frames = Vec::new();
         for index in 0..seq.frames {
-            let (labels, image, mask) = read_frame(&dir, index)?;
+            let (labels, image, mask) = read_frame(files, &dir, index)?;
             let cam = camera(&labels);
             annotation.frame_annotations.push(frame_annotation(&labels, cam.clone()));
             if summary.frames.is_multiple_of(shard_frames) {
@@ -164,14 +166,12 @@ fn write_export(
 }
 
 /// A frame's labels, its RGB file and its mask file, as written.
-fn read_frame(dir: &Path, index: usize) -> Result<(FrameLabels, Vec<u8>, Vec<u8>)> {
+fn read_frame(files: &DatasetFiles, dir: &str, index: usize) -> Result<(FrameLabels, Vec<u8>, Vec<u8>)> {
     // The labels and mask names do not depend on the RGB format; the image is named in the labels.
     let names = FrameFiles::new(index);
-    let labels = read_labels(dir, &names)?;
-    let image_path = dir.join(&labels.image.file);
-    let image = std::fs::read(&image_path).with_context(|| format!("reading {}", image_path.display()))?;
-    let mask_path = dir.join(&names.mask);
-    let mask = std::fs::read(&mask_path).with_context(|| format!("reading {}", mask_path.display()))?;
+    let labels = read_labels(files, dir, &names)?;
+    let image = files.read(&format!("{dir}/{}", labels.image.file))?;
+    let mask = files.read(&format!("{dir}/{}", names.mask))?;
     Ok((labels, image, mask))
 }
 

@@ -6,9 +6,10 @@
 //! mtime 0, uid and gid 0, no user or group names), so the same dataset gives the same bytes.
 
 use super::manifest::{SequenceInfo, WebDatasetSummary};
-use super::{read_manifest, refuse_existing, staged_export, update_manifest};
+use super::{read_3d_manifest, refuse_existing, staged_export, update_manifest};
 use crate::config::WebDatasetConfig;
-use crate::io::layout::{frame_stem, sequence_dir, webdataset_key, webdataset_shard, FrameFiles, WEBDATASET_DIR};
+use crate::io::dataset_files::DatasetFiles;
+use crate::io::layout::{frame_stem, sequence_path, webdataset_key, webdataset_shard, FrameFiles, WEBDATASET_DIR};
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -18,13 +19,14 @@ use std::path::{Path, PathBuf};
 #[derive(Deserialize)]
 struct ManifestView {
     sequences: Vec<SequenceInfo>,
+    webdataset: Option<WebDatasetSummary>,
 }
 
 /// Exports a dataset folder written by `generate`; an earlier export there is replaced only
 /// when `overwrite`.
 pub(crate) fn export_dataset(dataset: &Path, settings: &WebDatasetConfig, overwrite: bool, progress: bool) -> Result<WebDatasetSummary> {
-    let m: ManifestView = read_manifest(dataset)?;
-    refuse_existing(dataset, WEBDATASET_DIR, "a WebDataset export", overwrite)?;
+    let m: ManifestView = read_3d_manifest(dataset, "export-webdataset")?;
+    refuse_existing(dataset, WEBDATASET_DIR, "a WebDataset export", m.webdataset.is_some(), overwrite)?;
     let summary = export(dataset, &m.sequences, settings, progress)?;
     update_manifest(dataset, |m| m.webdataset = Some(summary.clone()))?;
     Ok(summary)
@@ -42,14 +44,15 @@ pub(crate) fn export(dataset: &Path, sequences: &[SequenceInfo], settings: &WebD
             bail!("sequences {other} and {}/{} would share the WebDataset key {key} (dots become underscores)", s.scene, s.sequence);
         }
     }
+    let files = DatasetFiles::open(dataset)?;
     let bar = crate::progress::bar(progress, sequences.iter().map(|s| s.frames).sum(), "WebDataset export", "frames");
-    let summary = staged_export(dataset, WEBDATASET_DIR, |root| write_shards(dataset, root, sequences, settings.shard_frames, &bar));
+    let summary = staged_export(dataset, WEBDATASET_DIR, |root| write_shards(&files, root, sequences, settings.shard_frames, &bar));
     bar.finish_and_clear();
     summary
 }
 
 fn write_shards(
-    dataset: &Path,
+    files: &DatasetFiles,
     root: &Path,
     sequences: &[SequenceInfo],
     shard_frames: usize,
@@ -59,9 +62,8 @@ fn write_shards(
     let mut summary = WebDatasetSummary::default();
     let mut shard: Option<Shard> = None;
     for seq in sequences {
-        let dir = sequence_dir(dataset, &seq.scene, &seq.sequence);
-        let mut members = frame_members(&dir, seq.frames)?;
-        for (index, files) in members.iter_mut().enumerate() {
+        let members = frame_members(files, &seq.scene, &seq.sequence, seq.frames)?;
+        for (index, frame) in members.iter().enumerate() {
             if summary.samples.is_multiple_of(shard_frames) {
                 if let Some(s) = shard.take() {
                     s.finish()?;
@@ -72,8 +74,8 @@ fn write_shards(
             }
             let key = webdataset_key(&seq.scene, &seq.sequence, index);
             let s = shard.as_mut().expect("a shard is open");
-            for (suffix, path) in files.iter() {
-                let data = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+            for (suffix, rel) in frame {
+                let data = files.read(rel)?;
                 s.append(&format!("{key}.{suffix}"), &data)?;
             }
             summary.samples += 1;
@@ -86,27 +88,21 @@ fn write_shards(
     Ok(summary)
 }
 
-/// Per frame of a sequence folder, its files by suffix (the name after `<stem>.`), sorted;
-/// a frame without its labels (written last) is an error naming the file.
-fn frame_members(dir: &Path, frames: usize) -> Result<Vec<BTreeMap<String, PathBuf>>> {
-    let mut members = vec![BTreeMap::new(); frames];
-    let stems: BTreeMap<String, usize> = (0..frames).map(|i| (frame_stem(i), i)).collect();
-    for entry in std::fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))? {
-        let path = entry.with_context(|| format!("listing {}", dir.display()))?.path();
-        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
-        let Some((stem, suffix)) = name.split_once('.') else { continue };
-        if let Some(&i) = stems.get(stem) {
-            if path.is_file() {
-                members[i].insert(suffix.to_string(), path);
-            }
+/// Per frame of a sequence, its files by suffix (the name after `<stem>.`), sorted: the
+/// dataset's own files (its records list them), not whatever else lies in the folder; a frame
+/// without its labels (written last) is an error naming the file.
+fn frame_members(files: &DatasetFiles, scene: &str, sequence: &str, frames: usize) -> Result<Vec<BTreeMap<String, String>>> {
+    let seq = sequence_path(scene, sequence);
+    let mut members = Vec::with_capacity(frames);
+    for i in 0..frames {
+        let stem = format!("{}.", frame_stem(i));
+        let frame: BTreeMap<String, String> =
+            files.in_folder(&seq, &stem).map(|rel| (rel.rsplit('/').next().unwrap()[stem.len()..].to_string(), rel.to_string())).collect();
+        let labels = format!("{seq}/{}", FrameFiles::new(i).labels);
+        if !files.contains(&labels) {
+            bail!("{} is missing from the dataset's records: its frame {i} of {seq} is not whole", files.path(&labels).display());
         }
-    }
-    for (i, files) in members.iter().enumerate() {
-        let labels = dir.join(FrameFiles::new(i).labels);
-        if !labels.is_file() {
-            bail!("{} is missing: the dataset's frame {i} of {} is not whole", labels.display(), dir.display());
-        }
-        debug_assert!(files.keys().any(|k| k == "labels.json"));
+        members.push(frame);
     }
     Ok(members)
 }

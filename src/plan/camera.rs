@@ -10,7 +10,7 @@ use rand::Rng;
 /// A frame's drawn camera effects; the noise level itself is the background photo's own
 /// (measured when it is decoded), times `noise`.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CameraDraw {
+pub(crate) struct CameraDraw {
     /// Linear gain per channel (exposure × white balance).
     pub gain: [f32; 3],
     /// Image motion over the exposure, pixels (the blur is a line this long, centred).

@@ -15,7 +15,7 @@ use std::sync::Arc;
 
 /// One object of the frame as the renderer draws it.
 #[derive(Clone, Debug)]
-pub struct InstanceSpec {
+pub(crate) struct InstanceSpec {
     /// Index into [`Job::meshes`].
     pub mesh: usize,
     pub variant: Option<usize>,
@@ -28,7 +28,7 @@ pub struct InstanceSpec {
 
 /// The plane pass: how the objects darken the planes they stand on.
 #[derive(Clone, Debug)]
-pub struct CatcherSpec {
+pub(crate) struct CatcherSpec {
     /// 0–1: ambient taken away right at a footprint (0: no contact shadows).
     pub contact_strength: f32,
     /// Contact falloff as a share of each footprint's shorter side.
@@ -42,14 +42,14 @@ pub struct CatcherSpec {
 
 /// The camera effects of a frame: what was drawn, and the stream its noise continues from.
 #[derive(Clone)]
-pub struct CameraSpec {
+pub(crate) struct CameraSpec {
     pub draw: CameraDraw,
     pub rng: ChaCha12Rng,
 }
 
 /// Everything decided about one frame before it renders.
 #[derive(Clone)]
-pub struct FrameSpec {
+pub(crate) struct FrameSpec {
     pub frame: FrameRef,
     pub intrinsics: Intrinsics,
     pub world_from_camera: DMat4,
@@ -66,7 +66,7 @@ pub struct FrameSpec {
 
 impl Job {
     /// The spec of one frame.
-    pub fn frame_spec(&self, frame: FrameRef) -> FrameSpec {
+    pub(crate) fn frame_spec(&self, frame: FrameRef) -> FrameSpec {
         let plan = &self.sequences[frame.sequence];
         let scene = &self.scenes[plan.scene];
         let scene_frame = &scene.frames[frame.scene_frame];

@@ -10,7 +10,7 @@ use crate::scene::Scene;
 use anyhow::{bail, Result};
 use rayon::prelude::*;
 use std::collections::HashMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// The config's scenes and meshes, validated, with the warnings loading them gave.
@@ -26,6 +26,9 @@ pub(crate) fn inputs(config: &Config) -> Result<Inputs> {
     let mut warnings = Vec::new();
     let mut scenes = Vec::new();
     for entry in &config.scenes {
+        if !entry.path.exists() {
+            bail!("{}", missing_scene(&entry.path));
+        }
         let scene = Scene::load(&entry.path)?;
         if scene.horizontal_planes().next().is_none() {
             bail!("scene {}: no horizontal plane to place objects on", entry.path.display());
@@ -86,4 +89,27 @@ pub(crate) fn environments(config: &Config, scenes: &[Scene], warnings: &mut Vec
         out.push(Some(Arc::clone(&loaded[&path])));
     }
     Ok(out)
+}
+
+/// What to say of a scene folder that does not exist: where config paths are taken from, and
+/// the scenes that are beside where it was looked for.
+fn missing_scene(path: &Path) -> String {
+    let parent = path.parent().unwrap_or(Path::new("."));
+    let mut beside: Vec<String> = std::fs::read_dir(parent)
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join(crate::scene::SCENE_FILE).is_file())
+        .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .collect();
+    beside.sort();
+    let known = if beside.is_empty() {
+        format!("no scene folder is in {}", parent.display())
+    } else {
+        format!("scenes in {}: {}", parent.display(), beside.join(", "))
+    };
+    format!(
+        "scene folder {} does not exist (a [[scenes]] path in a config file is relative to that file's folder); {known}",
+        path.display()
+    )
 }

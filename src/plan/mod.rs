@@ -24,7 +24,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 /// Everything validated and decided before the first frame renders.
-pub struct Job {
+pub(crate) struct Job {
     pub config: Config,
     pub scenes: Vec<Scene>,
     pub meshes: Vec<MeshAsset>,
@@ -52,7 +52,7 @@ pub(crate) fn units(config: &Config, scenes: &[Scene]) -> Vec<UnitRef> {
     (0..scenes.len()).flat_map(|scene| (0..config.sequences.per_scene).map(move |sequence| UnitRef { scene, sequence })).collect()
 }
 
-pub struct SequencePlan {
+pub(crate) struct SequencePlan {
     /// Its unit index in the dataset.
     pub unit: usize,
     pub scene: usize,
@@ -71,7 +71,7 @@ pub struct SequencePlan {
 /// One frame of the job: its sequence (index into [`Job::sequences`]), its index within the
 /// sequence and the scene frame it is rendered over.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct FrameRef {
+pub(crate) struct FrameRef {
     pub sequence: usize,
     pub index: usize,
     pub scene_frame: usize,
@@ -79,7 +79,7 @@ pub struct FrameRef {
 
 impl Job {
     /// Every frame, sequence by sequence, in order.
-    pub fn frames(&self) -> Vec<FrameRef> {
+    pub(crate) fn frames(&self) -> Vec<FrameRef> {
         self.sequences
             .iter()
             .enumerate()
@@ -89,12 +89,12 @@ impl Job {
             .collect()
     }
 
-    pub fn frame_count(&self) -> usize {
+    pub(crate) fn frame_count(&self) -> usize {
         self.sequences.iter().map(|p| p.frames.len()).sum()
     }
 
     /// The scene a sequence is rendered over.
-    pub fn scene_of(&self, sequence: &SequencePlan) -> &Scene {
+    pub(crate) fn scene_of(&self, sequence: &SequencePlan) -> &Scene {
         &self.scenes[sequence.scene]
     }
 }

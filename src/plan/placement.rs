@@ -14,7 +14,7 @@ use rand::Rng;
 use rand_chacha::ChaCha12Rng;
 
 #[derive(Clone, Debug)]
-pub struct PlacedObject {
+pub(crate) struct PlacedObject {
     /// Mask value; stable for the whole sequence.
     pub id: u16,
     pub mesh: usize,
@@ -22,10 +22,8 @@ pub struct PlacedObject {
     pub plane: usize,
     /// Uniform scale applied to the canonical mesh (1 unless sizes come from the prior).
     pub scale: f64,
-    /// How it lies before the yaw.
+    /// How it lies before its yaw about the plane normal (the box holds both).
     pub lying: Lying,
-    /// Yaw about the plane normal, radians.
-    pub yaw: f64,
     /// Footprint centre in plane (x, z).
     pub plane_xz: DVec2,
     /// The object's box in the world frame (scale included).
@@ -34,7 +32,7 @@ pub struct PlacedObject {
 
 impl PlacedObject {
     /// world_from_object for rendering: the canonical mesh frame with the instance scale.
-    pub fn world_from_object_scaled(&self) -> DMat4 {
+    pub(crate) fn world_from_object_scaled(&self) -> DMat4 {
         DMat4::from_translation(self.world_box.translation) * DMat4::from_mat3(self.world_box.rotation * self.scale)
     }
 }
@@ -42,7 +40,7 @@ impl PlacedObject {
 /// How an object lies on its plane before its yaw: which way its canonical frame is turned and
 /// how high that puts its box centre.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Lying {
+pub(crate) enum Lying {
     /// On its sole: canonical −y down, box centre half its height up.
     Upright,
     /// On the mesh's resting pose `index` (`MeshAsset::resting`).
@@ -52,7 +50,7 @@ pub enum Lying {
 impl Lying {
     /// Draws upright or resting by the configured shares, and the resting pose by its
     /// probability. No draw is made when only one kind is configured.
-    pub fn draw(shares: PoseShares, mesh: &MeshAsset, scale: f64, rng: &mut ChaCha12Rng) -> Lying {
+    pub(crate) fn draw(shares: PoseShares, mesh: &MeshAsset, scale: f64, rng: &mut ChaCha12Rng) -> Lying {
         if shares.resting <= 0.0 || mesh.resting.is_empty() {
             return Lying::Upright;
         }
@@ -176,10 +174,10 @@ pub(crate) fn place(req: &PlacementRequest, rng: &mut ChaCha12Rng, warnings: &mu
         let size = asset.box_size * scale;
         let lying = Lying::draw(cfg.poses, asset, scale, rng);
         match (0..cfg.max_attempts).find_map(|_| attempt(req, &planes, &footprints, size, &lying, rng)) {
-            Some(Spot { plane, xz, yaw, world_box, footprint }) => {
+            Some(Spot { plane, xz, world_box, footprint }) => {
                 footprints.push((plane, footprint));
                 let id = (placed.len() + 1) as u16;
-                placed.push(PlacedObject { id, mesh, variant, plane, scale, lying, yaw, plane_xz: xz, world_box });
+                placed.push(PlacedObject { id, mesh, variant, plane, scale, lying, plane_xz: xz, world_box });
             }
             None => warnings.push(format!(
                 "scene {:?}: object {} of {} could not be placed in {} attempts (plane full or out of view); the sequence has fewer objects",
@@ -213,11 +211,10 @@ fn pick_weighted(weights: &[f64], rng: &mut ChaCha12Rng) -> usize {
     weights.len() - 1
 }
 
-/// Where an object was placed: its plane, footprint centre and yaw, box and footprint.
+/// Where an object was placed: its plane, footprint centre, box (its yaw in it) and footprint.
 struct Spot {
     plane: usize,
     xz: DVec2,
-    yaw: f64,
     world_box: OrientedBox,
     footprint: Footprint,
 }
@@ -261,7 +258,7 @@ fn attempt(
     if !clear || visible_fraction(req.scene, req.frames, &world_box) < cfg.min_visible_fraction {
         return None;
     }
-    Some(Spot { plane: pi, xz, yaw, world_box, footprint: fp })
+    Some(Spot { plane: pi, xz, world_box, footprint: fp })
 }
 
 #[cfg(test)]

@@ -22,7 +22,7 @@ pub(crate) const SCENE_FORMAT: &str = "arsynth-scene/1";
 /// `scene.json` as stored.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct SceneFile {
+pub(crate) struct SceneFile {
     pub format: String,
     pub name: String,
     /// Free text: where the session came from, licences of its images.
@@ -43,14 +43,14 @@ pub struct SceneFile {
 /// How the device was held (ARKit's sensor is landscape; a portrait capture turns its images).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Orientation {
+pub(crate) enum Orientation {
     Portrait,
     Landscape,
 }
 
 impl Orientation {
     /// Objectron's word for it.
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             Orientation::Portrait => "portrait",
             Orientation::Landscape => "landscape",
@@ -60,7 +60,7 @@ impl Orientation {
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct FrameRecord {
+pub(crate) struct FrameRecord {
     /// Path of the frame image, relative to the scene folder.
     pub image: String,
     /// Seconds since the session started.
@@ -76,7 +76,7 @@ pub struct FrameRecord {
 /// An AR light estimate (ARKit/ARCore), as Objectron's `ARLightEstimate` carries it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct LightEstimate {
+pub(crate) struct LightEstimate {
     /// Lumens; about 1000 is neutral.
     pub ambient_intensity: f64,
     /// Kelvin; 6500 is neutral.
@@ -90,7 +90,7 @@ pub struct LightEstimate {
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct DirectionalLight {
+pub(crate) struct DirectionalLight {
     /// World-frame direction the light travels in (from the light toward the scene).
     pub direction: [f64; 3],
     /// Same unit as the ambient intensity.
@@ -99,14 +99,14 @@ pub struct DirectionalLight {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Alignment {
+pub(crate) enum Alignment {
     Horizontal,
     Vertical,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct PlaneRecord {
+pub(crate) struct PlaneRecord {
     pub id: String,
     pub alignment: Alignment,
     /// Row-major 4×4 `world_from_plane`; the plane's local +y is its normal (ARKit anchors).
@@ -123,7 +123,7 @@ pub struct PlaneRecord {
 
 /// A validated, resolved scene.
 #[derive(Clone, Debug)]
-pub struct Scene {
+pub(crate) struct Scene {
     pub name: String,
     pub dir: PathBuf,
     pub source: String,
@@ -136,7 +136,7 @@ pub struct Scene {
 }
 
 #[derive(Clone, Debug)]
-pub struct Frame {
+pub(crate) struct Frame {
     pub image: PathBuf,
     pub timestamp: f64,
     pub intrinsics: Intrinsics,
@@ -145,7 +145,7 @@ pub struct Frame {
 }
 
 #[derive(Clone, Debug)]
-pub struct Plane {
+pub(crate) struct Plane {
     pub id: String,
     pub alignment: Alignment,
     pub world_from_plane: DMat4,
@@ -154,29 +154,29 @@ pub struct Plane {
 }
 
 impl Plane {
-    pub fn normal(&self) -> DVec3 {
+    pub(crate) fn normal(&self) -> DVec3 {
         self.world_from_plane.transform_vector3(DVec3::Y).normalize()
     }
     /// Triangles of the boundary polygon (indices into `polygon`), by ear clipping: ARKit
     /// boundaries are simple but often not convex.
-    pub fn triangles(&self) -> Vec<[u32; 3]> {
+    pub(crate) fn triangles(&self) -> Vec<[u32; 3]> {
         let flat: Vec<f64> = self.polygon.iter().flat_map(|p| [p.x, p.y]).collect();
         let idx = earcutr::earcut(&flat, &[], 2).unwrap_or_default();
         idx.chunks_exact(3).map(|t| [t[0] as u32, t[1] as u32, t[2] as u32]).collect()
     }
 
     /// The boundary polygon in world coordinates.
-    pub fn world_polygon(&self) -> Vec<DVec3> {
+    pub(crate) fn world_polygon(&self) -> Vec<DVec3> {
         self.polygon.iter().map(|p| self.world_point(*p)).collect()
     }
-    pub fn world_point(&self, xz: DVec2) -> DVec3 {
+    pub(crate) fn world_point(&self, xz: DVec2) -> DVec3 {
         self.world_from_plane.transform_point3(DVec3::new(xz.x, 0.0, xz.y))
     }
-    pub fn contains(&self, xz: DVec2) -> bool {
+    pub(crate) fn contains(&self, xz: DVec2) -> bool {
         point_in_polygon(xz, &self.polygon)
     }
     /// Intersection of a world ray with the plane, as plane-local (x, z), in front of the origin.
-    pub fn intersect_ray(&self, origin: DVec3, dir: DVec3) -> Option<DVec2> {
+    pub(crate) fn intersect_ray(&self, origin: DVec3, dir: DVec3) -> Option<DVec2> {
         let plane_from_world = self.world_from_plane.inverse();
         let o = plane_from_world.transform_point3(origin);
         let d = plane_from_world.transform_vector3(dir);
@@ -189,7 +189,7 @@ impl Plane {
 }
 
 impl LightEstimate {
-    pub fn neutral() -> Self {
+    pub(crate) fn neutral() -> Self {
         Self { ambient_intensity: 1000.0, ambient_color_temperature: 6500.0, spherical_harmonics: None, primary_light: None }
     }
 }
@@ -221,14 +221,14 @@ impl Scene {
     /// Loads `dir/scene.json` and validates everything that can be known up front:
     /// every frame image exists and has the same non-zero size, poses are finite rigid
     /// transforms, intrinsics are positive, planes have a non-zero extent.
-    pub fn load(dir: &Path) -> Result<Scene> {
+    pub(crate) fn load(dir: &Path) -> Result<Scene> {
         let path = dir.join(SCENE_FILE);
         let text = std::fs::read_to_string(&path).with_context(|| format!("reading scene {}", path.display()))?;
         let file: SceneFile = serde_json::from_str(&text).with_context(|| format!("parsing scene {}", path.display()))?;
         Self::from_file(file, dir).with_context(|| format!("invalid scene {}", path.display()))
     }
 
-    pub fn from_file(file: SceneFile, dir: &Path) -> Result<Scene> {
+    pub(crate) fn from_file(file: SceneFile, dir: &Path) -> Result<Scene> {
         if file.format != SCENE_FORMAT {
             bail!("format is {:?}, expected {:?}", file.format, SCENE_FORMAT);
         }
@@ -285,7 +285,7 @@ impl Scene {
         Ok(Scene { name: file.name, dir: dir.to_path_buf(), source: file.source, width, height, frames, planes, environment, orientation })
     }
 
-    pub fn horizontal_planes(&self) -> impl Iterator<Item = &Plane> {
+    pub(crate) fn horizontal_planes(&self) -> impl Iterator<Item = &Plane> {
         self.planes.iter().filter(|p| p.alignment == Alignment::Horizontal)
     }
 }

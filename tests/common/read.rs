@@ -181,3 +181,16 @@ pub fn assert_occluded_and_truncated(out: &Path) {
     assert!(objects.iter().any(|o| f(&o["visibility"]) < 0.99), "some object is partly hidden");
     assert!(objects.iter().any(|o| o["truncated"] == true), "some object is cut by the image edge");
 }
+
+/// A copy of the dataset `from` at `to`, all but its check report (`check/`).
+pub fn copy_tree(from: &Path, to: &Path) {
+    for f in files_under(from) {
+        let rel = f.strip_prefix(from).unwrap();
+        if rel.starts_with("check") {
+            continue;
+        }
+        let dst = to.join(rel);
+        std::fs::create_dir_all(dst.parent().unwrap()).unwrap();
+        std::fs::copy(&f, &dst).unwrap();
+    }
+}

@@ -35,7 +35,7 @@ pub(crate) fn find_sidecar(mesh: &Path) -> Result<Option<MeshOverrides>> {
 
 /// How the mesh was put into the canonical frame (written into the manifest).
 #[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct CanonicalFrame {
+pub(crate) struct CanonicalFrame {
     pub up: Axis,
     pub front: Axis,
     pub scale: f64,

@@ -3,8 +3,9 @@
 //! files only the merge writes, and the merge that writes them.
 
 use crate::config::Config;
+use crate::io::dataset_files::write_checksums;
 use crate::io::fs::write_atomic;
-use crate::io::layout::{DATASET_FORMAT_VERSION, MANIFEST_FILE, OBJECTRON_DIR, WEBDATASET_DIR};
+use crate::io::layout::{BOP_DIR, CHECKSUMS_FILE, CHECK_DIR, DATASET_FORMAT_VERSION, MANIFEST_FILE, OBJECTRON_DIR, WEBDATASET_DIR};
 use crate::io::ledger::Ledger;
 use crate::output::manifest::{Manifest, RunInputs, SequenceUnit};
 use crate::output::{bop, objectron, webdataset};
@@ -15,7 +16,7 @@ use serde_json::Value;
 use std::path::Path;
 
 /// The dataset-wide files of a Synthetic-3D dataset: written by the merge only.
-pub(super) const MERGED: [&str; 3] = [MANIFEST_FILE, OBJECTRON_DIR, WEBDATASET_DIR];
+pub(super) const MERGED: [&str; 6] = [MANIFEST_FILE, CHECKSUMS_FILE, OBJECTRON_DIR, WEBDATASET_DIR, BOP_DIR, CHECK_DIR];
 
 /// The config as journals record it (and compare it).
 pub(super) fn config_value(config: &Config) -> Result<Value> {
@@ -29,7 +30,7 @@ pub(super) fn read_inputs(config: &Config, inputs: &Inputs) -> Result<Value> {
 }
 
 /// Merges a Synthetic-3D dataset: the manifest from the journals, the exports.
-pub fn merge(dataset: &Path, hashes: bool, progress: bool) -> Result<String> {
+pub(crate) fn merge(dataset: &Path, hashes: bool, progress: bool) -> Result<String> {
     let all = Ledger::read_of(dataset, &super::JOB)?.assemble(dataset, &super::JOB, hashes)?;
     let config: Config = serde_json::from_value(all.header.config.clone()).context("reading the config a journal recorded")?;
     let shards: Vec<RunInputs> = all
@@ -45,6 +46,8 @@ pub fn merge(dataset: &Path, hashes: bool, progress: bool) -> Result<String> {
         .collect::<Result<_>>()?;
     let mut manifest = Manifest::assemble(config, &shards, &units);
     debug_assert_eq!(manifest.format_version, DATASET_FORMAT_VERSION);
+    // Before the exports: they read the frames through it.
+    write_checksums(dataset, &all.units)?;
     let export = manifest.config.output.objectron.clone();
     if export.export {
         let categories = manifest.meshes.iter().map(|m| (m.id.clone(), m.category.clone())).collect();

@@ -5,7 +5,7 @@
 //! run then merges (the manifest, the Objectron export); shards are merged by `arsynth merge`.
 
 mod dataset;
-pub use dataset::merge;
+pub(crate) use dataset::merge;
 mod scheduler;
 
 use super::shard_run::{self, BatchArgs, DatasetRun};
@@ -15,9 +15,8 @@ use crate::io::earlier_runs;
 use crate::io::fs::{ensure_writable_dir, folder_size};
 use crate::io::journal::{Header, Journal, UnitRecord};
 use crate::io::layout::{sequence_dir, MANIFEST_FILE};
-use crate::io::ledger::JobKind;
 use crate::output::manifest::RunInputs;
-use crate::plan::{self, load, Job, UnitRef};
+use crate::plan::{self, load, Job};
 use crate::render::GpuContext;
 use crate::scene::Scene;
 use crate::shard::Shard;
@@ -28,10 +27,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-/// How a Synthetic-3D dataset identifies itself to its journals. Shards on different machines
-/// may render on different adapters (a unit made differently shows in its hashes), and
-/// environment maps' warnings are known once they load: neither makes two runs different.
-pub const JOB: JobKind = JobKind { name: "generate", config_ignored: &["out"], inputs_ignored: &["adapter", "environment_warnings"] };
+pub(crate) use crate::output::manifest::GENERATE_JOB as JOB;
 
 /// `arsynth generate`: the command line's choices; each one given overrides the config.
 #[derive(Clone, Debug, Default, clap::Args)]
@@ -113,7 +109,7 @@ impl GenerateOptions {
 
 /// Stage timings, milliseconds summed over frames.
 #[derive(Clone, Debug, Default)]
-pub struct StageTimes {
+pub(crate) struct StageTimes {
     pub decode: f64,
     pub render: f64,
     pub readback: f64,
@@ -131,9 +127,8 @@ pub struct StageTimes {
 
 /// What a run did.
 #[derive(Clone, Debug)]
-pub struct Summary {
+pub(crate) struct Summary {
     pub out: PathBuf,
-    pub shard: Shard,
     /// Frames and sequences written by this run.
     pub frames: usize,
     pub sequences: usize,
@@ -153,10 +148,9 @@ pub struct Summary {
 
 impl Summary {
     /// A run that found nothing left to do.
-    fn nothing(out: &Path, shard: Shard) -> Summary {
+    fn nothing(out: &Path) -> Summary {
         Summary {
             out: out.to_path_buf(),
-            shard,
             frames: 0,
             sequences: 0,
             skipped: 0,
@@ -171,7 +165,7 @@ impl Summary {
         }
     }
 
-    pub fn fps(&self) -> f64 {
+    pub(crate) fn fps(&self) -> f64 {
         self.frames as f64 / self.seconds.max(1e-9)
     }
 }
@@ -221,8 +215,9 @@ pub fn command(opts: &GenerateOptions) -> Result<String> {
         eprintln!("warning: {w}");
     }
     let units = plan::units(&config, &inputs.scenes);
+    let unit_frames: Vec<usize> = units.iter().map(|u| plan::sequence_frames(&config, &inputs.scenes[u.scene], u.sequence).len()).collect();
     if opts.batch.dry_run {
-        return Ok(dry_run(&config, &inputs.scenes, &units, shard));
+        return Ok(dry_run(&config, &inputs.scenes, &unit_frames, shard));
     }
     let out = config.out.clone();
     ensure_writable_dir(&out)?;
@@ -231,11 +226,11 @@ pub fn command(opts: &GenerateOptions) -> Result<String> {
     let run = DatasetRun { out: &out, kind: &JOB, config: &config_value, inputs: &read_inputs, merged: &dataset::MERGED };
     let work = run.begin(shard, units.len(), opts.batch.overwrite)?;
     let mut summary = if work.todo.is_empty() {
-        Summary::nothing(&out, shard)
+        Summary::nothing(&out)
     } else {
         let job = plan::plan_units(config, inputs.scenes, inputs.meshes, inputs.warnings, &work.todo)?;
         let gpu = gpu.expect("opened unless a dry run");
-        let shard_run = ShardRun { shard, units: work.units, kept: work.kept, progress: !opts.quiet, time_passes: false };
+        let shard_run = ShardRun { shard, unit_frames, kept: work.kept, progress: !opts.quiet, time_passes: false };
         run_shard(job, gpu, &out, shard_run, &stop)?
     };
     summary.skipped = work.skipped;
@@ -244,14 +239,13 @@ pub fn command(opts: &GenerateOptions) -> Result<String> {
 }
 
 /// `--dry-run`: the dataset's and this shard's units and frames.
-fn dry_run(config: &Config, scenes: &[Scene], units: &[UnitRef], shard: Shard) -> String {
-    let frames = |u: &UnitRef| plan::sequence_frames(config, &scenes[u.scene], u.sequence).len();
-    let total: usize = units.iter().map(frames).sum();
-    let mine: Vec<&UnitRef> = units.iter().enumerate().filter(|(i, _)| shard.owns(*i)).map(|(_, u)| u).collect();
-    let my_frames: usize = mine.iter().map(|u| frames(u)).sum();
+fn dry_run(config: &Config, scenes: &[Scene], unit_frames: &[usize], shard: Shard) -> String {
+    let total: usize = unit_frames.iter().sum();
+    let mine: Vec<usize> = (0..unit_frames.len()).filter(|&u| shard.owns(u)).collect();
+    let my_frames: usize = mine.iter().map(|&u| unit_frames[u]).sum();
     format!(
         "{} (one per sequence: {} × {}), {}; shard {shard}: {}, {}",
-        plural(units.len(), "unit"),
+        plural(unit_frames.len(), "unit"),
         plural(scenes.len(), "scene"),
         plural(config.sequences.per_scene, "sequence"),
         plural(total, "frame"),
@@ -262,8 +256,9 @@ fn dry_run(config: &Config, scenes: &[Scene], units: &[UnitRef], shard: Shard) -
 
 /// Runs the whole dataset into `out` (a writable folder) in this process, then merges.
 /// `progress` shows a bar on stderr; `time_passes` times each GPU pass (`bench`).
-pub fn run(job: Job, out: &Path, progress: bool, time_passes: bool) -> Result<Summary> {
-    let run = ShardRun { shard: Shard::WHOLE, units: job.sequences.len(), kept: Vec::new(), progress, time_passes };
+pub(crate) fn run(job: Job, out: &Path, progress: bool, time_passes: bool) -> Result<Summary> {
+    let unit_frames = job.sequences.iter().map(|s| s.frames.len()).collect();
+    let run = ShardRun { shard: Shard::WHOLE, unit_frames, kept: Vec::new(), progress, time_passes };
     let gpu = OpeningGpu::start(job.config.render.backend);
     let mut summary = run_shard(job, gpu, out, run, &StopFlag::default())?;
     summary.merged = Some(merge(out, false, progress)?);
@@ -293,11 +288,11 @@ impl Drop for OpeningGpu {
     }
 }
 
-/// One shard's run: which shard, how many units the dataset has, the units of this shard an
-/// earlier run finished (kept in its journal).
+/// One shard's run: which shard, the frames of every unit of the dataset, the units of this
+/// shard an earlier run finished (kept in its journal).
 struct ShardRun {
     shard: Shard,
-    units: usize,
+    unit_frames: Vec<usize>,
     kept: Vec<UnitRecord>,
     progress: bool,
     /// GPU time per pass in the summary (`bench`).
@@ -312,7 +307,7 @@ fn run_shard(job: Job, gpu: OpeningGpu, out: &Path, run: ShardRun, stop: &StopFl
     renderers.time_passes = run.time_passes;
     let adapter = renderers.adapter.clone();
     let inputs = serde_json::to_value(RunInputs::of(&job, adapter.clone())).context("serializing the run's inputs")?;
-    let header = Header::new(JOB.name, run.shard, run.units, dataset::config_value(&job.config)?, inputs);
+    let header = Header::new(JOB.name, run.shard, run.unit_frames, dataset::config_value(&job.config)?, inputs);
     let mut journal = Journal::start(out, header, run.kept)?;
     for plan in &job.sequences {
         let dir = sequence_dir(out, &job.scene_of(plan).name, &plan.name);
@@ -332,7 +327,6 @@ fn run_shard(job: Job, gpu: OpeningGpu, out: &Path, run: ShardRun, stop: &StopFl
     journal.finish()?;
     Ok(Summary {
         out: out.to_path_buf(),
-        shard: run.shard,
         frames: streamed.frames,
         sequences: job.sequences.len(),
         skipped: 0,

@@ -16,12 +16,13 @@ mod models;
 mod silhouettes;
 
 use super::manifest::{BopSummary, Manifest, MeshInfo, SequenceInfo};
-use super::{read_labels, read_manifest, refuse_existing, staged_export, update_manifest};
+use super::{read_3d_manifest, read_labels, refuse_existing, staged_export, update_manifest};
 use crate::conventions::{mat3_from_rows, mat4_from_rows, BOP_MODEL_FROM_CANONICAL, OPENCV_FROM_CAMERA};
 use crate::formats::coco;
-use crate::io::codec::{encode_grey8, encode_mask, read_depth, read_mask};
+use crate::io::codec::{depth_from, encode_grey8, encode_mask, mask_from};
+use crate::io::dataset_files::DatasetFiles;
 use crate::io::fs::write_atomic;
-use crate::io::layout::{bop_image, bop_mask, bop_model, bop_scene, sequence_dir, FrameFiles, BOP_DIR, BOP_SPLIT};
+use crate::io::layout::{bop_image, bop_mask, bop_model, bop_scene, sequence_path, FrameFiles, BOP_DIR, BOP_SPLIT};
 use crate::products::labels::{FrameLabels, ObjectLabel};
 use anyhow::{bail, Context, Result};
 use glam::{DMat3, DVec3};
@@ -38,8 +39,8 @@ pub(crate) const DEPTH_SCALE: f64 = 0.1;
 /// Exports a dataset folder written by `generate`; an earlier export there is replaced only
 /// when `overwrite`.
 pub(crate) fn export_dataset(dataset: &Path, overwrite: bool, progress: bool) -> Result<BopSummary> {
-    let m: Manifest = read_manifest(dataset).context("the BOP export reads datasets written by `generate`")?;
-    refuse_existing(dataset, BOP_DIR, "a BOP export", overwrite)?;
+    let m: Manifest = read_3d_manifest(dataset, "export-bop")?;
+    refuse_existing(dataset, BOP_DIR, "a BOP export", m.bop.is_some(), overwrite)?;
     let summary = export(dataset, &m, progress)?;
     update_manifest(dataset, |m| m.bop = Some(summary.clone()))?;
     Ok(summary)
@@ -65,6 +66,7 @@ pub(crate) fn export(dataset: &Path, manifest: &Manifest, progress: bool) -> Res
             }
         }
     }
+    let files = DatasetFiles::open(dataset)?;
     staged_export(dataset, BOP_DIR, |root| {
         let bop = root.join(BOP_DIR);
         let mut summary = write_models(&bop, &meshes)?;
@@ -72,7 +74,7 @@ pub(crate) fn export(dataset: &Path, manifest: &Manifest, progress: bool) -> Res
         let bar = crate::progress::bar(progress, manifest.sequences.iter().map(|s| s.frames).sum(), "BOP export", "frames");
         let mut camera: Option<Camera> = None;
         for (scene_id, seq) in manifest.sequences.iter().enumerate() {
-            let first = write_scene(dataset, &bop, scene_id, seq, &manifest.meshes, &mut silhouettes, &mut summary)?;
+            let first = write_scene(&files, &bop, scene_id, seq, &manifest.meshes, &mut silhouettes, &mut summary)?;
             bar.inc(seq.frames as u64);
             if let (Some(a), Some(b)) = (&camera, &first) {
                 if (a.width, a.height) != (b.width, b.height) && summary.warnings.iter().all(|w| !w.contains("camera.json")) {
@@ -178,7 +180,7 @@ struct SceneFiles {
 
 /// One arsynth sequence as BOP scene `scene_id`; the camera of its first frame.
 fn write_scene(
-    dataset: &Path,
+    files: &DatasetFiles,
     bop: &Path,
     scene_id: usize,
     seq: &SequenceInfo,
@@ -190,8 +192,9 @@ fn write_scene(
     for folder in ["rgb", "depth", "mask", "mask_visib"] {
         create_dir(&scene.join(folder))?;
     }
-    let source = sequence_dir(dataset, &seq.scene, &seq.sequence);
-    let mut writer = SceneWriter { source: &source, scene: &scene, meshes, silhouettes, files: SceneFiles::default(), summary };
+    let source = sequence_path(&seq.scene, &seq.sequence);
+    let mut writer =
+        SceneWriter { dataset: files, source: &source, scene: &scene, meshes, silhouettes, files: SceneFiles::default(), summary };
     let mut camera = None;
     for image_id in 0..seq.frames {
         let labels = writer.image(image_id)?;
@@ -231,7 +234,9 @@ fn flat(m: &DMat3) -> [f64; 9] {
 
 /// Writes one BOP scene's images from one arsynth sequence's frames (`source`).
 struct SceneWriter<'a> {
-    source: &'a Path,
+    /// The dataset's files, read checked against its records, and the sequence's folder there.
+    dataset: &'a DatasetFiles,
+    source: &'a str,
     scene: &'a Path,
     meshes: &'a [MeshInfo],
     silhouettes: &'a mut Silhouettes,
@@ -252,8 +257,8 @@ impl SceneWriter<'_> {
     /// Frame `image_id`: its RGB file copied, its depth converted, its camera; its labels.
     fn image(&mut self, image_id: usize) -> Result<FrameLabels> {
         let frame = FrameFiles::new(image_id);
-        let labels_path = self.source.join(&frame.labels);
-        let labels = read_labels(self.source, &frame)?;
+        let labels_path = self.dataset.path(&format!("{}/{}", self.source, frame.labels));
+        let labels = read_labels(self.dataset, self.source, &frame)?;
         let (w, h) = (labels.image.width, labels.image.height);
         let extension = Path::new(&labels.image.file).extension().and_then(|e| e.to_str()).unwrap_or("jpg").to_string();
         if extension != "jpg" && self.summary.warnings.iter().all(|w| !w.contains("rgb_ext")) {
@@ -261,11 +266,12 @@ impl SceneWriter<'_> {
                 .warnings
                 .push(format!("the frames are {extension}: the BOP toolkit's dataset_params expects .jpg in {BOP_SPLIT} (set rgb_ext)"));
         }
-        let rgb = self.source.join(&labels.image.file);
-        let bytes = std::fs::read(&rgb).with_context(|| format!("reading {}", rgb.display()))?;
+        let read = |name: &str| self.dataset.read(&format!("{}/{name}", self.source));
+        let bytes = read(&labels.image.file)?;
         write_atomic(&self.scene.join("rgb").join(bop_image(image_id, &extension)), &bytes)?;
-        let (mw, mh, ids) = read_mask(&self.source.join(&frame.mask))?;
-        let (dw, dh, depth_m) = read_depth(&self.source.join(&frame.depth))?;
+        let (mw, mh, ids) = mask_from(&read(&frame.mask)?).with_context(|| format!("reading the mask of {}", labels_path.display()))?;
+        let (dw, dh, depth_m) =
+            depth_from(&read(&frame.depth)?).with_context(|| format!("reading the depth of {}", labels_path.display()))?;
         if (mw, mh) != (w, h) || (dw as u32, dh as u32) != (w, h) {
             bail!("{}: its mask or depth is not {w}×{h} as its labels say", labels_path.display());
         }
