@@ -51,6 +51,13 @@ impl Intrinsics {
         self.unproject(uv, 1.0).normalize()
     }
 
+    /// These intrinsics (of a `from`-sized image) for the image resampled to `to`: exact, as
+    /// pixel coordinates are measured from the top-left corner of the top-left pixel.
+    pub fn scaled(&self, from: (u32, u32), to: (u32, u32)) -> Intrinsics {
+        let (sx, sy) = (to.0 as f64 / from.0 as f64, to.1 as f64 / from.1 as f64);
+        Intrinsics { fx: self.fx * sx, fy: self.fy * sy, cx: self.cx * sx, cy: self.cy * sy }
+    }
+
     pub fn is_valid(&self) -> bool {
         [self.fx, self.fy, self.cx, self.cy].iter().all(|v| v.is_finite()) && self.fx > 0.0 && self.fy > 0.0
     }
@@ -237,20 +244,34 @@ pub fn orthonormalized(m: &DMat4) -> DMat4 {
         nearest = u * d * vt;
     }
     let rot = DMat3::from_cols_array(&std::array::from_fn(|k| nearest[(k % 3, k / 3)]));
-    DMat4::from_cols(rot.x_axis.extend(0.0), rot.y_axis.extend(0.0), rot.z_axis.extend(0.0), m.w_axis)
+    DMat4::from_cols(rot.x_axis.extend(0.0), rot.y_axis.extend(0.0), rot.z_axis.extend(0.0), m.w_axis.truncate().extend(1.0))
 }
 
-/// True when `m` is a finite rigid transform (orthonormal rotation, last row 0 0 0 1).
-pub fn is_rigid(m: &DMat4) -> bool {
-    let a = m.to_cols_array();
-    if !a.iter().all(|v| v.is_finite()) {
-        return false;
+/// How far from rigid a pose read from a file may be and still be taken as rigid (then made
+/// exactly so by [`orthonormalized`]): the largest entry of RᵀR − I and of the last row less
+/// (0 0 0 1). Float32 poses (ARKit, every phone app) are orthonormal to about 1e-7 and their
+/// last row reads 0.99999994; poses logged to 6 decimals are off by about 1e-6. A scale or
+/// shear of 0.1 % is refused.
+pub const RIGID_TOLERANCE: f64 = 1e-3;
+
+/// How far `m` is from a rigid transform (see [`RIGID_TOLERANCE`]); infinite when it holds a
+/// non-finite value or turns a right-handed frame into a left-handed one.
+pub fn rigid_error(m: &DMat4) -> f64 {
+    if !m.to_cols_array().iter().all(|v| v.is_finite()) {
+        return f64::INFINITY;
     }
     let r = DMat3::from_mat4(*m);
-    let should_be_identity = r.transpose() * r;
-    let err = (should_be_identity - DMat3::IDENTITY).to_cols_array().iter().fold(0.0f64, |e, v| e.max(v.abs()));
-    let row3 = m.row(3);
-    err < 1e-3 && r.determinant() > 0.0 && (row3 - glam::DVec4::new(0.0, 0.0, 0.0, 1.0)).abs().max_element() < 1e-9
+    if r.determinant() <= 0.0 {
+        return f64::INFINITY;
+    }
+    let rotation = (r.transpose() * r - DMat3::IDENTITY).to_cols_array().iter().fold(0.0f64, |e, v| e.max(v.abs()));
+    let row3 = (m.row(3) - glam::DVec4::new(0.0, 0.0, 0.0, 1.0)).abs().max_element();
+    rotation.max(row3)
+}
+
+/// True when `m` is a finite rigid transform within [`RIGID_TOLERANCE`].
+pub fn is_rigid(m: &DMat4) -> bool {
+    rigid_error(m) < RIGID_TOLERANCE
 }
 
 /// A signed axis of a source frame (`"+x"`, `"-z"`, …), as meshes and sidecars name them.
@@ -330,6 +351,18 @@ mod tests {
         assert!(err < 1e-14 && (r.determinant() - 1.0).abs() < 1e-14);
         assert!((o.to_cols_array().iter().zip(m.to_cols_array()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)) < 1e-5);
         assert_eq!(o.w_axis, m.w_axis);
+        // A float32 pose: its last row 0.99999994, its rotation orthonormal to ~1e-7.
+        let mut f = m;
+        f.w_axis.w = 0.99999994;
+        f.x_axis.w = 3e-8;
+        assert!(is_rigid(&f) && rigid_error(&f) < 1e-5, "{}", rigid_error(&f));
+        let exact = orthonormalized(&f);
+        assert_eq!(exact.row(3), glam::DVec4::new(0.0, 0.0, 0.0, 1.0));
+        // A scale of 1 %, a NaN, a mirror: not rigid.
+        assert!(!is_rigid(&(m * DMat4::from_scale(DVec3::splat(1.01)))));
+        assert!(!is_rigid(&(m * DMat4::from_scale(DVec3::new(1.0, 1.0, -1.0)))));
+        f.y_axis.y = f64::NAN;
+        assert!(rigid_error(&f).is_infinite());
     }
 
     #[test]

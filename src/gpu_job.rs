@@ -6,7 +6,9 @@
 
 use crate::plan::{FrameSpec, Job};
 use crate::render::{AdapterReport, DrawInstance};
-use crate::render::{EnvironmentHandle, FrameRequest, GpuContext, MeshHandle, PlaneHandle, RenderOutput, Renderer, ShadowCatcher, Ticket};
+use crate::render::{
+    EnvironmentHandle, FrameRequest, GpuContext, HoldoutHandle, MeshHandle, PlaneHandle, RenderOutput, Renderer, ShadowCatcher, Ticket,
+};
 use anyhow::Result;
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -17,6 +19,8 @@ pub(crate) struct PreparedRenderer {
     meshes: ResidentMeshes,
     /// By scene.
     planes: HashMap<usize, Vec<PlaneHandle>>,
+    /// By scene: its real objects.
+    holdouts: HashMap<usize, Vec<HoldoutHandle>>,
     /// By map file: scenes lit by the same map share one upload.
     environments: HashMap<PathBuf, EnvironmentHandle>,
 }
@@ -122,7 +126,7 @@ impl PreparedRenderer {
             warned: Default::default(),
             stats: UploadStats::default(),
         };
-        Ok(PreparedRenderer { renderer, meshes, planes: HashMap::new(), environments: HashMap::new() })
+        Ok(PreparedRenderer { renderer, meshes, planes: HashMap::new(), holdouts: HashMap::new(), environments: HashMap::new() })
     }
 
     /// Mesh uploads, evictions and the most GPU memory meshes held at once, so far.
@@ -164,6 +168,7 @@ impl PreparedRenderer {
         });
         let scene_index = job.sequences[spec.frame.sequence].scene;
         let planes = self.planes_of(job, scene_index);
+        let holdouts = self.holdouts_of(job, scene_index);
         let shadow_catcher = spec.catcher.as_ref().map(|c| ShadowCatcher {
             planes: &planes,
             contact_strength: c.contact_strength,
@@ -180,7 +185,25 @@ impl PreparedRenderer {
             environment,
             shadow_catcher,
             lod_max_error_px: job.config.render.lod_max_error_px,
+            holdouts: &holdouts,
         })
+    }
+
+    /// The scene's real objects, uploaded on first use.
+    fn holdouts_of(&mut self, job: &Job, scene_index: usize) -> Vec<HoldoutHandle> {
+        if let Some(h) = self.holdouts.get(&scene_index) {
+            return h.clone();
+        }
+        let uploaded: Vec<HoldoutHandle> = job.scenes[scene_index]
+            .obstacles
+            .iter()
+            .map(|o| {
+                let (corners, triangles) = o.mesh();
+                self.renderer.add_holdout(&corners, &triangles)
+            })
+            .collect();
+        self.holdouts.insert(scene_index, uploaded.clone());
+        uploaded
     }
 
     /// The scene's horizontal planes, uploaded on first use.
@@ -189,8 +212,13 @@ impl PreparedRenderer {
             return p.clone();
         }
         let scene = &job.scenes[scene_index];
-        let uploaded: Vec<PlaneHandle> =
-            scene.horizontal_planes().map(|p| self.renderer.add_plane(&p.world_polygon(), p.normal(), &p.triangles())).collect();
+        let uploaded: Vec<PlaneHandle> = scene
+            .horizontal_planes()
+            .map(|p| {
+                let (corners, triangles) = p.mesh();
+                self.renderer.add_plane(&corners, p.normal(), &triangles)
+            })
+            .collect();
         self.planes.insert(scene_index, uploaded.clone());
         uploaded
     }

@@ -11,6 +11,7 @@
 #![warn(unreachable_pub)]
 
 mod assets;
+mod capture;
 mod check;
 mod color;
 pub mod commands;

@@ -2,7 +2,7 @@
 //! once, as a `clap::Args` struct beside the command (`arsynth::commands`).
 
 use anyhow::Result;
-use arsynth::commands::{bench, bop, check, composite, generate, inspect, make_assets, merge, objectron, preview, webdataset};
+use arsynth::commands::{bench, bop, capture, check, composite, generate, inspect, make_assets, merge, objectron, preview, webdataset};
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
@@ -28,6 +28,10 @@ enum Command {
     Check(check::CheckCommandOptions),
     /// Synthetic-2D: paste alpha-cut photos onto backgrounds; COCO instances with RLE masks.
     Composite(composite::CompositeOptions),
+    /// Import a capture recorded with a phone app (3D Scanner App, Record3D, Stray Scanner,
+    /// ARKitScenes, transforms.json) as a scene: planes found in its depth or images, light
+    /// estimated from its frames, no location data.
+    ImportCapture(capture::ImportCaptureOptions),
     /// Import an Objectron AR session (geometry.pbdata + extracted video frames) as a scene.
     ImportObjectron(objectron::ImportObjectronOptions),
     /// Write Objectron annotations (one Sequence per sequence) and sharded tf.Example
@@ -72,6 +76,7 @@ fn run(command: Command) -> Result<String> {
         Command::Preview(o) => preview::command(&o),
         Command::Check(o) => check::command(&o),
         Command::Composite(o) => composite::command(&o),
+        Command::ImportCapture(o) => capture::command(&o),
         Command::ImportObjectron(o) => objectron::import_command(&o),
         Command::ExportObjectron(o) => objectron::export_command(&o),
         Command::ExportWebdataset(o) => webdataset::export_command(&o),

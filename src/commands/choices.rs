@@ -2,6 +2,7 @@
 //! here, at the edge, so that the config, the conventions and the composite settings stay free
 //! of the command-line parser.
 
+use crate::capture::Format;
 use crate::composite::config::Blend;
 use crate::config::TargetsKind;
 use crate::conventions::ImageRotation;
@@ -45,6 +46,39 @@ choices!(Blend {
     All => "all": "every mode, each on the same layout",
 });
 
+/// `--format`: a capture format, or detected.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FormatChoice {
+    Auto,
+    Scannerapp,
+    Record3d,
+    Stray,
+    Arkitscenes,
+    Transforms,
+}
+
+impl FormatChoice {
+    pub(crate) fn format(self) -> Option<Format> {
+        Some(match self {
+            FormatChoice::Auto => return None,
+            FormatChoice::Scannerapp => Format::Scannerapp,
+            FormatChoice::Record3d => Format::Record3d,
+            FormatChoice::Stray => Format::Stray,
+            FormatChoice::Arkitscenes => Format::Arkitscenes,
+            FormatChoice::Transforms => Format::Transforms,
+        })
+    }
+}
+
+choices!(FormatChoice {
+    Auto => "auto": "detected from what the capture holds",
+    Scannerapp => "scannerapp": "3D Scanner App's \"All Data\" export (a folder of frame_NNNNN.json/.jpg)",
+    Record3d => "record3d": "Record3D's .r3d",
+    Stray => "stray": "Stray Scanner's export (odometry.csv, rgb.mp4 or frames)",
+    Arkitscenes => "arkitscenes": "ARKitScenes raw (lowres_wide/, lowres_wide.traj)",
+    Transforms => "transforms": "nerfstudio / instant-ngp transforms.json (Polycam, Record3D, KIRI, Metashape, COLMAP)",
+});
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -61,5 +95,18 @@ mod tests {
         check::<TargetsKind>();
         check::<ImageRotation>();
         check::<Blend>();
+    }
+
+    /// Every named format is one the importer reads, under the same name.
+    #[test]
+    fn formats_match_the_importer() {
+        for v in FormatChoice::value_variants() {
+            let name = v.to_possible_value().unwrap().get_name().to_string();
+            match v.format() {
+                None => assert_eq!(name, "auto"),
+                Some(f) => assert_eq!(f.key(), name),
+            }
+        }
+        assert_eq!(FormatChoice::value_variants().len(), crate::capture::Format::ALL.len() + 1);
     }
 }

@@ -6,6 +6,7 @@
 
 pub mod bench;
 pub mod bop;
+pub mod capture;
 pub mod check;
 pub mod choices;
 pub mod composite;

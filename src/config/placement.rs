@@ -1,6 +1,6 @@
 //! `[placement]`: where and how objects are put on the scene's planes.
 
-use super::check::{at_least, count_at_least, within};
+use super::check::{at_least, count_at_least, range, within};
 use anyhow::{bail, Result};
 use serde::{Deserialize, Serialize};
 
@@ -16,8 +16,10 @@ pub enum SizeSource {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlacementConfig {
-    /// Each object must be in view (box centre inside the image) in at least this share of its sequence's frames.
+    /// Each object must be in view (box centre inside the image, and `camera_distance_m` from the camera) in at least this share of its sequence's frames.
     pub min_visible_fraction: f64,
+    /// Distance from the camera to an object's box centre, metres, [min, max], for a frame to count as showing it (and for the frame a placement is aimed from): keeps objects where the camera path sees them, not metres down a walked corridor.
+    pub camera_distance_m: [f64; 2],
     /// Gap kept between object footprints and to the plane's boundary, metres.
     pub margin_m: f64,
     /// Tries per object before giving up on it.
@@ -33,6 +35,7 @@ impl Default for PlacementConfig {
     fn default() -> Self {
         PlacementConfig {
             min_visible_fraction: 0.5,
+            camera_distance_m: [0.2, 3.0],
             margin_m: 0.01,
             max_attempts: 300,
             size: SizeSource::Mesh,
@@ -62,6 +65,7 @@ impl Default for PoseShares {
 impl PlacementConfig {
     pub(super) fn validate(&self) -> Result<()> {
         within("placement.min_visible_fraction", self.min_visible_fraction, 0.0, 1.0)?;
+        range("placement.camera_distance_m", self.camera_distance_m, 0.0, 1000.0)?;
         if !(self.target_region > 0.0 && self.target_region <= 1.0) {
             bail!("placement.target_region must lie in (0, 1], got {}", self.target_region);
         }

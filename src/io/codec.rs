@@ -328,23 +328,28 @@ pub(crate) fn truncation(path: &Path) -> Result<Option<String>> {
     f.seek(SeekFrom::End(-(tail_len as i64)))
         .and_then(|_| f.read_exact(&mut tail))
         .with_context(|| format!("reading {}", path.display()))?;
-    let what = |s: &str| Ok(Some(format!("{} is truncated: {s}", path.display())));
+    Ok(why_truncated(head, &tail, len).map(|why| format!("{} is truncated: {why}", path.display())))
+}
+
+/// Why an image of `len` bytes that starts with `head` (its first 12 bytes) and ends with
+/// `tail` (its last 64) is cut short, if it is (see [`truncation`]).
+pub(crate) fn why_truncated(head: &[u8], tail: &[u8], len: u64) -> Option<String> {
     if head.starts_with(&[0xFF, 0xD8]) {
         // Encoders may pad after the marker; it must be among the last bytes.
         if !tail.windows(2).any(|w| w == [0xFF, 0xD9]) {
-            return what("the JPEG has no end-of-image marker (FFD9)");
+            return Some("the JPEG has no end-of-image marker (FFD9)".into());
         }
     } else if head.starts_with(b"\x89PNG\r\n\x1a\n") {
         if !tail.ends_with(&[0x49, 0x45, 0x4E, 0x44, 0xAE, 0x42, 0x60, 0x82]) {
-            return what("the PNG does not end with its IEND chunk");
+            return Some("the PNG does not end with its IEND chunk".into());
         }
     } else if head.len() == 12 && head.starts_with(b"RIFF") && &head[8..12] == b"WEBP" {
         let riff = u32::from_le_bytes([head[4], head[5], head[6], head[7]]) as u64 + 8;
         if len < riff {
-            return what(&format!("the WebP's RIFF header says {riff} bytes, the file has {len}"));
+            return Some(format!("the WebP's RIFF header says {riff} bytes, the file has {len}"));
         }
     }
-    Ok(None)
+    None
 }
 
 #[cfg(test)]

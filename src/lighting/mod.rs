@@ -13,6 +13,7 @@
 //!    estimate's colour temperature and scaled by its intensity (1000 lm = neutral).
 
 pub(crate) mod environment;
+pub(crate) mod from_frames;
 pub(crate) mod sh;
 
 use crate::color::kelvin_to_linear_rgb;

@@ -7,7 +7,7 @@ use crate::config::Config;
 use crate::lighting::environment::Environment;
 use crate::lighting::PreparedEnvironment;
 use crate::scene::Scene;
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -36,6 +36,7 @@ pub(crate) fn inputs(config: &Config) -> Result<Inputs> {
         if scenes.iter().any(|s: &Scene| s.name == scene.name) {
             bail!("scene {}: another scene is also named {:?}", entry.path.display(), scene.name);
         }
+        warnings.extend(recorded_light_warning(&scene, &config.lighting)?);
         scenes.push(scene);
     }
     // Loaded side by side (a catalog may hold hundreds), kept in the config's order.
@@ -57,6 +58,43 @@ pub(crate) fn inputs(config: &Config) -> Result<Inputs> {
         meshes.push(mesh);
     }
     Ok(Inputs { scenes, meshes, warnings })
+}
+
+/// Frames of a scene whose recorded light estimates are compared with what they show.
+const LIGHT_CHECK_FRAMES: usize = 5;
+/// How many times brighter (or darker) than its frame a recorded estimate may light a grey
+/// surface before it is warned about.
+const LIGHT_CHECK_RATIO: f64 = 3.0;
+
+/// A warning when the scene's recorded light estimates would light objects far brighter or
+/// darker than its frames show their surroundings lit (an uncalibrated spherical-harmonics
+/// DC of 0.3 renders near-black shoes): the median over a few frames, judged by the estimate
+/// `import-capture` makes from the frames themselves (`lighting::from_frames`).
+fn recorded_light_warning(scene: &Scene, cfg: &crate::config::LightingConfig) -> Result<Option<String>> {
+    let recorded: Vec<&crate::scene::Frame> = scene.frames.iter().filter(|f| f.light_recorded).collect();
+    if recorded.is_empty() {
+        return Ok(None);
+    }
+    let n = LIGHT_CHECK_FRAMES.min(recorded.len());
+    let mut ratios = Vec::with_capacity(n);
+    for i in 0..n {
+        let f = recorded[i * (recorded.len() - 1) / (n - 1).max(1)];
+        let rgb = image::open(&f.image).with_context(|| format!("reading frame {}", f.image.display()))?.to_rgb8();
+        let mean = crate::lighting::from_frames::mean_linear(rgb.as_raw(), rgb.width(), rgb.height());
+        ratios.push(crate::lighting::from_frames::recorded_against_frame(&f.light, mean, cfg));
+    }
+    ratios.sort_by(f64::total_cmp);
+    let ratio = ratios[ratios.len() / 2];
+    if (1.0 / LIGHT_CHECK_RATIO..=LIGHT_CHECK_RATIO).contains(&ratio) {
+        return Ok(None);
+    }
+    let (how, looks) = if ratio > 1.0 { (ratio, "brighter") } else { (1.0 / ratio, "darker") };
+    Ok(Some(format!(
+        "scene {:?}: its recorded light estimates light objects about {how:.1}× {looks} than its frames show their surroundings lit (median of {n} frames; an uncalibrated spherical-harmonics DC, or a wrong ambient_intensity?): its objects will look {} beside the real surfaces. Fix the frames' `light` in {} (import-capture estimates it from the frames' pixels for the captures it reads)",
+        scene.name,
+        if ratio > 1.0 { "too bright" } else { "too dark" },
+        scene.dir.join(crate::scene::SCENE_FILE).display()
+    )))
 }
 
 /// The environment map that lights `scene`: the config's for every scene, else the scene's own
@@ -112,4 +150,44 @@ fn missing_scene(path: &Path) -> String {
         "scene folder {} does not exist (a [[scenes]] path in a config file is relative to that file's folder); {known}",
         path.display()
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A one-frame scene whose frame is an even 18 % grey (sRGB 118), with `light` recorded.
+    fn grey_scene(dir: &Path, light: &str) -> Scene {
+        image::RgbImage::from_pixel(64, 48, image::Rgb([118, 118, 118])).save(dir.join("f.png")).unwrap();
+        let json = format!(
+            r#"{{"format": "arsynth-scene/2", "name": "grey", "source": "test",
+                "frames": [{{"image": "f.png", "timestamp": 0, "intrinsics": [[50, 0, 32], [0, 50, 24], [0, 0, 1]],
+                             "world_from_camera": [[1, 0, 0, 0], [0, 1, 0, 1.4], [0, 0, 1, 0], [0, 0, 0, 1]]{light}}}],
+                "planes": [{{"id": "floor", "alignment": "horizontal", "world_from_plane": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], "extent": [2, 2]}}]}}"#
+        );
+        std::fs::write(dir.join(crate::scene::SCENE_FILE), json).unwrap();
+        Scene::load(dir).unwrap()
+    }
+
+    #[test]
+    fn a_recorded_light_far_from_what_the_frame_shows_is_warned_about() {
+        let cfg = crate::config::LightingConfig::default();
+        let dir = tempfile::tempdir().unwrap();
+        // The neutral estimate lights an 18 % grey as the frame shows it: nothing to say.
+        let neutral = r#", "light": {"ambient_intensity": 1000, "ambient_color_temperature": 6500}"#;
+        assert_eq!(recorded_light_warning(&grey_scene(dir.path(), neutral), &cfg).unwrap(), None);
+        // No recorded light: nothing to compare.
+        assert_eq!(recorded_light_warning(&grey_scene(dir.path(), ""), &cfg).unwrap(), None);
+        // An uncalibrated SH DC of 0.3 (an Objectron fixture's): objects near-black.
+        let sh: Vec<String> = (0..27).map(|i| if i < 3 { "0.3".into() } else { "0".into() }).collect();
+        let dark = format!(
+            r#", "light": {{"ambient_intensity": 1000, "ambient_color_temperature": 6500, "spherical_harmonics": [{}]}}"#,
+            sh.join(", ")
+        );
+        let w = recorded_light_warning(&grey_scene(dir.path(), &dark), &cfg).unwrap().expect("warned");
+        assert!(w.contains("darker") && w.contains("too dark") && w.contains("scene.json"), "{w}");
+        // Ten times the light: too bright.
+        let bright = r#", "light": {"ambient_intensity": 10000, "ambient_color_temperature": 6500}"#;
+        assert!(recorded_light_warning(&grey_scene(dir.path(), bright), &cfg).unwrap().unwrap().contains("too bright"));
+    }
 }

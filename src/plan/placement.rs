@@ -127,15 +127,17 @@ pub(crate) fn lying_box(plane: &Plane, xz: DVec2, yaw: f64, size: DVec3, lying: 
     OrientedBox { rotation, translation, scale: size }
 }
 
-/// Share of `frames` in which the box centre projects inside the image, in front of the camera.
-pub(crate) fn visible_fraction(scene: &Scene, frames: &[usize], b: &OrientedBox) -> f64 {
+/// Share of `frames` that show the box: its centre projects inside the image, in front of
+/// the camera, within `distance` (metres, [min, max]) of it.
+pub(crate) fn visible_fraction(scene: &Scene, frames: &[usize], b: &OrientedBox, distance: [f64; 2]) -> f64 {
     let seen = frames
         .iter()
         .filter(|&&f| {
             let frame = &scene.frames[f];
             let p = frame.world_from_camera.inverse().transform_point3(b.translation);
+            let near = (distance[0]..=distance[1]).contains(&p.length());
             match frame.intrinsics.project(p) {
-                Some(uv) => -p.z > 0.1 && uv.x >= 0.0 && uv.y >= 0.0 && uv.x < scene.width as f64 && uv.y < scene.height as f64,
+                Some(uv) => near && -p.z > 0.1 && uv.x >= 0.0 && uv.y >= 0.0 && uv.x < scene.width as f64 && uv.y < scene.height as f64,
                 None => false,
             }
         })
@@ -240,13 +242,21 @@ fn attempt(
     let yaw = rng.random_range(0.0..std::f64::consts::TAU);
     let origin = frame.world_from_camera.transform_point3(DVec3::ZERO);
     let dir = frame.world_from_camera.transform_vector3(frame.intrinsics.ray(uv));
-    let (pi, plane, xz) = planes.iter().filter_map(|(pi, p)| p.intersect_ray(origin, dir).map(|xz| (*pi, *p, xz))).min_by(|a, b| {
+    // The first surface the ray meets: a plane's boundary, not its infinite extension (a
+    // table top's plane passes over the floor everywhere else).
+    let hits = planes.iter().filter_map(|(pi, p)| p.intersect_ray(origin, dir).map(|xz| (*pi, *p, xz)));
+    let (pi, plane, xz) = hits.filter(|(_, p, xz)| p.bounds(*xz)).min_by(|a, b| {
         let da = (a.1.world_point(a.2) - origin).length();
         let db = (b.1.world_point(b.2) - origin).length();
         da.total_cmp(&db)
     })?;
+    // Aimed from this frame: it must be a frame that shows it.
+    let [near, far] = cfg.camera_distance_m;
+    if !(near..=far).contains(&(plane.world_point(xz) - origin).length()) {
+        return None;
+    }
     let fp = footprint(xz, yaw, lying.half_extents(size), cfg.margin_m);
-    if !fp.corners().iter().all(|c| plane.contains(*c)) || taken.iter().any(|(p, other)| *p == pi && other.overlaps(&fp)) {
+    if !plane.holds(&fp.corners()) || taken.iter().any(|(p, other)| *p == pi && other.overlaps(&fp)) {
         return None;
     }
     let world_box = lying_box(plane, xz, yaw, size, lying);
@@ -255,7 +265,7 @@ fn attempt(
         let eye = req.scene.frames[fi].world_from_camera.transform_point3(DVec3::ZERO);
         (eye - world_box.translation).length() > size.length() * 0.5 + 0.15
     });
-    if !clear || visible_fraction(req.scene, req.frames, &world_box) < cfg.min_visible_fraction {
+    if !clear || visible_fraction(req.scene, req.frames, &world_box, cfg.camera_distance_m) < cfg.min_visible_fraction {
         return None;
     }
     Some(Spot { plane: pi, xz, world_box, footprint: fp })
@@ -285,6 +295,7 @@ mod tests {
             alignment: crate::scene::Alignment::Horizontal,
             world_from_plane: DMat4::from_translation(DVec3::new(0.0, -1.2, 0.0)),
             polygon: vec![],
+            holes: vec![],
         };
         let b = lying_box(&plane, DVec2::new(0.3, -0.4), 0.7, DVec3::new(0.1, 0.12, 0.28), &Lying::Upright);
         let lowest = b.keypoints()[1..].iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
@@ -333,6 +344,7 @@ mod tests {
                 alignment: crate::scene::Alignment::Horizontal,
                 world_from_plane: DMat4::from_rotation_translation(turn, DVec3::new(0.3, -1.1, 0.4)),
                 polygon: vec![],
+                holes: vec![],
             };
             let scale = rng.random_range(0.8..1.2);
             let lying = Lying::draw(shares, mesh, scale, &mut rng);

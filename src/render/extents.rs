@@ -211,6 +211,20 @@ pub(crate) struct View {
 }
 
 impl View {
+    /// The pixel bounds of world points, or `None` when one is behind the near plane.
+    pub(crate) fn projected_points(&self, points: &[DVec3]) -> Option<[f64; 4]> {
+        let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        for p in points {
+            let c = self.camera_from_world.transform_point3(*p);
+            if -c.z < NEAR {
+                return None;
+            }
+            let uv = self.intrinsics.project(c)?;
+            b = [b[0].min(uv.x), b[1].min(uv.y), b[2].max(uv.x), b[3].max(uv.y)];
+        }
+        Some(b)
+    }
+
     /// The pixel rectangle around projected bounds (a pixel of margin), clipped to the image;
     /// the whole image when the mesh reaches behind the camera.
     pub(crate) fn screen_rect(&self, bounds: Option<[f64; 4]>) -> Rect {
@@ -428,8 +442,13 @@ fn footprint_axes(m: &DMat4, half: DVec3, normal: DVec3) -> (DVec3, f64, DVec3, 
 
 /// Which objects another object's screen rectangle reaches: only those can be occluded, so
 /// only they need their unoccluded pixels counted by a pass of their own.
-pub(crate) fn may_be_occluded(rects: &[Rect]) -> Vec<bool> {
-    (0..rects.len()).map(|i| !rects[i].is_empty() && (0..rects.len()).any(|j| j != i && rects[i].overlaps(&rects[j]))).collect()
+pub(crate) fn may_be_occluded(rects: &[Rect], holdouts: &[Rect]) -> Vec<bool> {
+    (0..rects.len())
+        .map(|i| {
+            !rects[i].is_empty()
+                && ((0..rects.len()).any(|j| j != i && rects[i].overlaps(&rects[j])) || holdouts.iter().any(|h| rects[i].overlaps(h)))
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -647,7 +666,9 @@ mod tests {
     #[test]
     fn only_objects_others_reach_may_be_occluded() {
         let rects = [Rect::new(0, 0, 10, 10), Rect::new(5, 5, 10, 10), Rect::new(100, 100, 5, 5), Rect::new(0, 0, 0, 0)];
-        assert_eq!(may_be_occluded(&rects), vec![true, true, false, false]);
+        assert_eq!(may_be_occluded(&rects, &[]), vec![true, true, false, false]);
+        // A holdout over the third: it may be hidden too.
+        assert_eq!(may_be_occluded(&rects, &[rects[2]]), vec![true, true, true, false]);
     }
 
     #[test]

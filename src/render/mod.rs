@@ -29,8 +29,10 @@ use passes::{
 use passes::{DrawList, PassContext};
 use pipelines::{EnvironmentBinding, Pipelines};
 use readback::{Copies, InFlight, Readback};
+use request::HOLDOUT_ID;
 pub(crate) use request::{
-    DrawInstance, EnvironmentHandle, FrameRequest, MeshHandle, MeshUpload, PlaneHandle, RenderOutput, RenderedObject, ShadowCatcher,
+    DrawInstance, EnvironmentHandle, FrameRequest, HoldoutHandle, MeshHandle, MeshUpload, PlaneHandle, RenderOutput, RenderedObject,
+    ShadowCatcher,
 };
 use std::time::Instant;
 use targets::Targets;
@@ -52,6 +54,8 @@ pub(crate) struct Renderer {
     timer: Option<timing::PassTimer>,
     meshes: GpuMeshes,
     planes: Vec<GpuPlane>,
+    /// Real objects' prisms, with their corners (for their screen rectangles).
+    holdouts: Vec<(GpuPlane, Vec<glam::DVec3>)>,
     /// Index 0: none (a black 1×1 map), so every frame binds the same layout.
     environments: Vec<GpuEnvironment>,
 }
@@ -60,6 +64,8 @@ pub(crate) struct Renderer {
 /// rectangle and level of detail, the catcher's frame, the shadow map's key, the environment.
 struct FrameGeometry<'a> {
     rects: Vec<extents::Rect>,
+    /// The holdouts' screen rectangles: the objects they overlap may be hidden.
+    holdout_rects: Vec<extents::Rect>,
     levels: Vec<usize>,
     catcher: Option<CatcherFrame<'a>>,
     shadow: Option<passes::shadow::ShadowKey>,
@@ -73,6 +79,8 @@ pub(crate) struct Ticket {
     triangles: Vec<u32>,
     needs_solo: Vec<bool>,
     mesh_bounds: Vec<Option<[f64; 4]>>,
+    /// Holdouts were drawn: their pixels are turned back into background.
+    holdouts: bool,
     submit_ms: f64,
 }
 
@@ -105,7 +113,7 @@ impl Renderer {
         if let Some(e) = pollster::block_on(scope.pop()) {
             bail!("GPU adapter {} ({}) cannot build arsynth's pipelines: {e}", ctx.adapter.name, ctx.adapter.backend);
         }
-        let (meshes, planes, environments) = (GpuMeshes::default(), Vec::new(), vec![none]);
+        let (meshes, planes, holdouts, environments) = (GpuMeshes::default(), Vec::new(), Vec::new(), vec![none]);
         Ok(Renderer {
             ctx,
             width,
@@ -122,6 +130,7 @@ impl Renderer {
             timer: None,
             meshes,
             planes,
+            holdouts,
             environments,
         })
     }
@@ -163,6 +172,13 @@ impl Renderer {
         PlaneHandle(self.planes.len() - 1)
     }
 
+    /// Uploads a real object of the scene (a closed triangle mesh in world coordinates) that
+    /// hides what stands behind it: [`FrameRequest::holdouts`].
+    pub(crate) fn add_holdout(&mut self, positions: &[glam::DVec3], triangles: &[[u32; 3]]) -> HoldoutHandle {
+        self.holdouts.push((uploads::upload_plane(&self.ctx, positions, glam::DVec3::Y, triangles), positions.to_vec()));
+        HoldoutHandle(self.holdouts.len() - 1)
+    }
+
     /// Uploads an environment map (RGBA half mip chain, level 0 first) for
     /// [`FrameRequest::environment`].
     pub(crate) fn add_environment(&mut self, levels: &[(u32, u32, Vec<half::f16>)]) -> EnvironmentHandle {
@@ -199,6 +215,7 @@ impl Renderer {
             placed.iter().map(|p| p.projected_bounds(&view.camera_from_world, &req.intrinsics)).collect();
         let frame = FrameGeometry {
             rects: mesh_bounds.iter().map(|b| view.screen_rect(*b)).collect(),
+            holdout_rects: req.holdouts.iter().map(|h| view.screen_rect(view.projected_points(&self.holdouts[h.0].1))).collect(),
             levels: self.detail_levels(req, &placed, &view),
             catcher: catcher_frame(req, &placed, &view, shadow_fit.map(|f| (f.texel_m, light_dir))),
             shadow: shadow_fit.map(|fit| passes::shadow::ShadowKey {
@@ -214,7 +231,8 @@ impl Renderer {
         let in_flight = self.readback.map(slot, submission, copies);
         let ids = req.instances.iter().map(|i| i.id).collect();
         let triangles = req.instances.iter().zip(&frame.levels).map(|(i, &l)| self.meshes.get(i.mesh.0).triangles_at(l)).collect();
-        Ok(Ticket { in_flight, ids, triangles, needs_solo, mesh_bounds, submit_ms: started.elapsed().as_secs_f64() * 1e3 })
+        let holdouts = !req.holdouts.is_empty();
+        Ok(Ticket { in_flight, ids, triangles, needs_solo, mesh_bounds, holdouts, submit_ms: started.elapsed().as_secs_f64() * 1e3 })
     }
 
     /// Records every [`Pass`] of the frame in order, a timestamp after each when timed;
@@ -238,6 +256,7 @@ impl Renderer {
             timer,
             meshes,
             planes,
+            holdouts,
             environments,
             ..
         } = self;
@@ -246,7 +265,8 @@ impl Renderer {
         let stamp = |e: &mut wgpu::CommandEncoder, after| timer.inspect(|(t, h)| t.mark(e, *h, after));
         stamp(encoder, None);
         let camera_group = &environments[frame.env].camera_group;
-        let draw = DrawList { camera_group, meshes, planes, instances: req.instances, levels: &frame.levels };
+        let drawn_holdouts: Vec<&GpuPlane> = req.holdouts.iter().map(|h| &holdouts[h.0].0).collect();
+        let draw = DrawList { camera_group, meshes, planes, instances: req.instances, levels: &frame.levels, holdouts: &drawn_holdouts };
         let mut cx = PassContext { encoder, queue: &ctx.queue, pipelines: shared, targets, draw };
         if let Some(key) = &frame.shadow {
             shadow.record(&mut cx, key.clone());
@@ -260,7 +280,7 @@ impl Renderer {
         stamp(cx.encoder, Some(Pass::Catcher));
         let covered = coverage.record(&mut cx, &extents::coverage_rects(&frame.rects));
         stamp(cx.encoder, Some(Pass::Coverage));
-        let needs_solo = extents::may_be_occluded(&frame.rects);
+        let needs_solo = extents::may_be_occluded(&frame.rects, &frame.holdout_rects);
         visibility.record(&mut cx, &Solo { needed: &needs_solo, rects: &frame.rects });
         stamp(cx.encoder, Some(Pass::Visibility));
         let copies = Copies { coverage: covered, shade: frame.catcher.is_some(), stamps: timer.is_some() };
@@ -297,17 +317,26 @@ impl Renderer {
         if let Some(inst) = req.instances.iter().find(|i| !self.meshes.contains(i.mesh.0)) {
             bail!("mesh handle {} was never uploaded, or was removed", inst.mesh.0);
         }
+        if let Some(inst) = req.instances.iter().find(|i| i.id == HOLDOUT_ID) {
+            bail!("instance id {} is the holdouts' mask value", inst.id);
+        }
+        if let Some(h) = req.holdouts.iter().find(|h| h.0 >= self.holdouts.len()) {
+            bail!("holdout handle {} was never uploaded", h.0);
+        }
         Ok(())
     }
 
     /// Waits for a submitted frame and copies its targets out.
     pub(crate) fn collect(&mut self, ticket: Ticket) -> Result<RenderOutput> {
-        let Ticket { in_flight, ids, triangles, needs_solo, mesh_bounds, submit_ms } = ticket;
+        let Ticket { in_flight, ids, triangles, needs_solo, mesh_bounds, holdouts, submit_ms } = ticket;
         let started = Instant::now();
         self.readback.wait(&self.ctx.device, &in_flight)?;
         let gpu_done = Instant::now();
-        let out = self.readback.read(in_flight)?;
-        let coverage = out.coverage.unwrap_or_else(|| out.color.chunks_exact(4).map(|c| c[3]).collect());
+        let mut out = self.readback.read(in_flight)?;
+        let mut coverage = out.coverage.take().unwrap_or_else(|| out.color.chunks_exact(4).map(|c| c[3]).collect());
+        if holdouts {
+            hold_out(&mut out.ids, &mut coverage, out.shade.as_deref_mut());
+        }
         let objects = (0..ids.len())
             .map(|i| RenderedObject {
                 id: ids[i],
@@ -330,6 +359,21 @@ impl Renderer {
             gpu_ms: submit_ms + (gpu_done - started).as_secs_f64() * 1e3,
             readback_ms: gpu_done.elapsed().as_secs_f64() * 1e3,
         })
+    }
+}
+
+/// Where a holdout is nearest (its id): background in the mask, no object coverage (the
+/// objects' MSAA silhouette is drawn without the holdouts), no shade on the planes (a real
+/// object in front of a plane is not darkened by a shadow on the plane behind it).
+fn hold_out(ids: &mut [u16], coverage: &mut [u8], mut shade: Option<&mut [u8]>) {
+    for (i, id) in ids.iter_mut().enumerate() {
+        if *id == HOLDOUT_ID {
+            *id = 0;
+            coverage[i] = 0;
+            if let Some(s) = shade.as_deref_mut() {
+                s[i] = 255;
+            }
+        }
     }
 }
 

@@ -30,6 +30,13 @@ pub(crate) struct PlaneHandle(pub(in crate::render) usize);
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) struct EnvironmentHandle(pub(in crate::render) usize);
 
+/// A real object of the scene, uploaded to hide what stands behind it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct HoldoutHandle(pub(in crate::render) usize);
+
+/// The mask value the holdouts write; the readback turns it back into background.
+pub(crate) const HOLDOUT_ID: u16 = u16::MAX;
+
 /// One object to draw.
 #[derive(Clone, Debug)]
 pub(crate) struct DrawInstance {
@@ -37,7 +44,7 @@ pub(crate) struct DrawInstance {
     pub variant: Option<usize>,
     /// world_from_object, the canonical mesh frame with the instance's uniform scale.
     pub world_from_object: DMat4,
-    /// Mask value, 1..=65535.
+    /// Mask value, 1..65535 (65535 is the holdouts').
     pub id: u16,
     pub material: MaterialJitter,
 }
@@ -65,6 +72,8 @@ pub(crate) struct FrameRequest<'a> {
     /// Level of detail: each object is drawn with its mesh's coarsest simplified copy that
     /// stays within this many pixels of the full mesh on screen (0: always the full mesh).
     pub lod_max_error_px: f32,
+    /// The scene's real objects: they hide what is behind them (and are not drawn).
+    pub holdouts: &'a [HoldoutHandle],
 }
 
 /// One drawn instance, by its mask id.

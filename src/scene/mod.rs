@@ -5,6 +5,7 @@
 pub(crate) mod objectron;
 
 use crate::conventions::{is_rigid, mat4_from_rows, orthonormalized, Intrinsics};
+use crate::geometry::polygon::{point_in_polygon, signed_area};
 use anyhow::{bail, Context, Result};
 use glam::{DMat4, DVec2, DVec3};
 use serde::{Deserialize, Serialize};
@@ -17,7 +18,11 @@ pub(crate) const SCENE_FILE: &str = "scene.json";
 pub(crate) fn frame_image_name(index: usize, extension: &str) -> String {
     format!("frames/{index:06}.{extension}")
 }
-pub(crate) const SCENE_FORMAT: &str = "arsynth-scene/1";
+/// The scene format written now: 2 added the real objects standing on the planes (planes'
+/// `holes`, the scene's `obstacles`).
+pub(crate) const SCENE_FORMAT: &str = "arsynth-scene/2";
+/// The formats read: every earlier one too (format 1 scenes have neither).
+const SCENE_FORMATS_READ: [&str; 2] = ["arsynth-scene/1", SCENE_FORMAT];
 
 /// `scene.json` as stored.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -38,6 +43,57 @@ pub(crate) struct SceneFile {
     /// `landscape` (Objectron's `camera/orientation`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub orientation: Option<Orientation>,
+    /// Real objects standing in the scene (as `import-capture` finds them): what may hide
+    /// objects placed behind them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub obstacles: Vec<ObstacleRecord>,
+}
+
+/// A real object as a prism: its footprint polygon in world (x, z), from `base_y` up to
+/// `top_y` (world heights, metres).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct ObstacleRecord {
+    pub footprint: Vec<[f64; 2]>,
+    pub base_y: f64,
+    pub top_y: f64,
+}
+
+/// A real object of the scene, checked (see [`ObstacleRecord`]).
+#[derive(Clone, Debug)]
+pub(crate) struct Obstacle {
+    pub footprint: Vec<DVec2>,
+    pub base_y: f64,
+    pub top_y: f64,
+}
+
+impl Obstacle {
+    fn resolve(r: &ObstacleRecord) -> Result<Obstacle> {
+        let footprint: Vec<DVec2> = r.footprint.iter().map(|v| DVec2::new(v[0], v[1])).collect();
+        if footprint.len() < 3 || !footprint.iter().all(|v| v.is_finite()) || signed_area(&footprint).abs() < 1e-9 {
+            bail!("footprint needs at least 3 finite points and an area");
+        }
+        if !(r.base_y.is_finite() && r.top_y.is_finite() && r.top_y > r.base_y) {
+            bail!("base_y {} and top_y {} must be finite with top_y above base_y", r.base_y, r.top_y);
+        }
+        Ok(Obstacle { footprint, base_y: r.base_y, top_y: r.top_y })
+    }
+
+    /// The prism as a closed triangle mesh in world coordinates: its sides and its caps.
+    pub(crate) fn mesh(&self) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+        let n = self.footprint.len() as u32;
+        let ring = |y: f64| self.footprint.iter().map(move |v| DVec3::new(v.x, y, v.y));
+        let corners: Vec<DVec3> = ring(self.base_y).chain(ring(self.top_y)).collect();
+        let mut triangles: Vec<[u32; 3]> = (0..n).flat_map(|i| [[i, (i + 1) % n, n + i], [(i + 1) % n, n + (i + 1) % n, n + i]]).collect();
+        let flat: Vec<f64> = self.footprint.iter().flat_map(|v| [v.x, v.y]).collect();
+        let caps = earcutr::earcut(&flat, &[], 2).unwrap_or_default();
+        for t in caps.chunks_exact(3) {
+            let (a, b, c) = (t[0] as u32, t[1] as u32, t[2] as u32);
+            triangles.push([a, b, c]);
+            triangles.push([n + a, n + b, n + c]);
+        }
+        (corners, triangles)
+    }
 }
 
 /// How the device was held (ARKit's sensor is landscape; a portrait capture turns its images).
@@ -119,6 +175,11 @@ pub(crate) struct PlaneRecord {
     /// Boundary polygon in plane-local (x, z); empty means the extent rectangle.
     #[serde(default)]
     pub boundary: Vec<[f64; 2]>,
+    /// Polygons (plane-local x, z) inside the boundary that are not free surface: where real
+    /// objects stand on the plane (`import-capture` finds them). Nothing is placed over them,
+    /// and the shadow catcher leaves them out.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub holes: Vec<Vec<[f64; 2]>>,
 }
 
 /// A validated, resolved scene.
@@ -133,6 +194,7 @@ pub(crate) struct Scene {
     pub planes: Vec<Plane>,
     pub environment: Option<PathBuf>,
     pub orientation: Option<Orientation>,
+    pub obstacles: Vec<Obstacle>,
 }
 
 #[derive(Clone, Debug)]
@@ -142,6 +204,8 @@ pub(crate) struct Frame {
     pub intrinsics: Intrinsics,
     pub world_from_camera: DMat4,
     pub light: LightEstimate,
+    /// The scene file gives `light` (else it is the neutral estimate).
+    pub light_recorded: bool,
 }
 
 #[derive(Clone, Debug)]
@@ -149,31 +213,49 @@ pub(crate) struct Plane {
     pub id: String,
     pub alignment: Alignment,
     pub world_from_plane: DMat4,
-    /// Boundary polygon in plane-local (x, z), counter-clockwise seen from +y.
+    /// Boundary polygon in plane-local (x, z), counter-clockwise seen from +y …
     pub polygon: Vec<DVec2>,
+    /// … less these (real objects standing on it), clockwise.
+    pub holes: Vec<Vec<DVec2>>,
 }
 
 impl Plane {
     pub(crate) fn normal(&self) -> DVec3 {
         self.world_from_plane.transform_vector3(DVec3::Y).normalize()
     }
-    /// Triangles of the boundary polygon (indices into `polygon`), by ear clipping: ARKit
-    /// boundaries are simple but often not convex.
-    pub(crate) fn triangles(&self) -> Vec<[u32; 3]> {
-        let flat: Vec<f64> = self.polygon.iter().flat_map(|p| [p.x, p.y]).collect();
-        let idx = earcutr::earcut(&flat, &[], 2).unwrap_or_default();
-        idx.chunks_exact(3).map(|t| [t[0] as u32, t[1] as u32, t[2] as u32]).collect()
-    }
-
-    /// The boundary polygon in world coordinates.
-    pub(crate) fn world_polygon(&self) -> Vec<DVec3> {
-        self.polygon.iter().map(|p| self.world_point(*p)).collect()
+    /// The free surface as a triangle mesh: the boundary's and the holes' corners in world
+    /// coordinates, and triangles indexing them, by ear clipping (ARKit boundaries are simple
+    /// but often not convex).
+    pub(crate) fn mesh(&self) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+        let corners: Vec<DVec2> = self.polygon.iter().chain(self.holes.iter().flatten()).copied().collect();
+        let flat: Vec<f64> = corners.iter().flat_map(|p| [p.x, p.y]).collect();
+        let mut starts = Vec::new();
+        let mut at = self.polygon.len();
+        for h in &self.holes {
+            starts.push(at);
+            at += h.len();
+        }
+        let idx = earcutr::earcut(&flat, &starts, 2).unwrap_or_default();
+        let triangles = idx.chunks_exact(3).map(|t| [t[0] as u32, t[1] as u32, t[2] as u32]).collect();
+        (corners.iter().map(|p| self.world_point(*p)).collect(), triangles)
     }
     pub(crate) fn world_point(&self, xz: DVec2) -> DVec3 {
         self.world_from_plane.transform_point3(DVec3::new(xz.x, 0.0, xz.y))
     }
+    /// Whether plane point `xz` is free surface: inside the boundary, in no hole.
+    #[cfg(test)]
     pub(crate) fn contains(&self, xz: DVec2) -> bool {
+        self.bounds(xz) && !self.holes.iter().any(|h| point_in_polygon(xz, h))
+    }
+    /// Whether plane point `xz` is inside the boundary (holes and all): where a ray meets
+    /// this surface or what stands on it, not the plane's infinite extension.
+    pub(crate) fn bounds(&self, xz: DVec2) -> bool {
         point_in_polygon(xz, &self.polygon)
+    }
+
+    /// Whether the whole of `footprint` (plane-local x, z) lies on free surface.
+    pub(crate) fn holds(&self, footprint: &[DVec2]) -> bool {
+        crate::geometry::polygon::region_holds(&self.polygon, &self.holes, footprint)
     }
     /// Intersection of a world ray with the plane, as plane-local (x, z), in front of the origin.
     pub(crate) fn intersect_ray(&self, origin: DVec3, dir: DVec3) -> Option<DVec2> {
@@ -194,29 +276,6 @@ impl LightEstimate {
     }
 }
 
-/// Even-odd point-in-polygon test.
-pub(crate) fn point_in_polygon(p: DVec2, poly: &[DVec2]) -> bool {
-    let mut inside = false;
-    let mut j = poly.len() - 1;
-    for i in 0..poly.len() {
-        let (a, b) = (poly[i], poly[j]);
-        if (a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x {
-            inside = !inside;
-        }
-        j = i;
-    }
-    inside
-}
-
-pub(crate) fn polygon_area(poly: &[DVec2]) -> f64 {
-    let mut a = 0.0;
-    for i in 0..poly.len() {
-        let (p, q) = (poly[i], poly[(i + 1) % poly.len()]);
-        a += p.x * q.y - q.x * p.y;
-    }
-    0.5 * a
-}
-
 impl Scene {
     /// Loads `dir/scene.json` and validates everything that can be known up front:
     /// every frame image exists and has the same non-zero size, poses are finite rigid
@@ -229,8 +288,8 @@ impl Scene {
     }
 
     pub(crate) fn from_file(file: SceneFile, dir: &Path) -> Result<Scene> {
-        if file.format != SCENE_FORMAT {
-            bail!("format is {:?}, expected {:?}", file.format, SCENE_FORMAT);
+        if !SCENE_FORMATS_READ.contains(&file.format.as_str()) {
+            bail!("format is {:?}; this arsynth reads {:?}", file.format, SCENE_FORMATS_READ);
         }
         if file.frames.is_empty() {
             bail!("the scene has no frames");
@@ -268,7 +327,14 @@ impl Scene {
             validate_light(&light).with_context(|| format!("frame {i}: light estimate"))?;
             // Rigid to 1e-3 as checked; exactly rigid from here on.
             let pose = orthonormalized(&pose);
-            frames.push(Frame { image, timestamp: f.timestamp, intrinsics, world_from_camera: pose, light });
+            frames.push(Frame {
+                image,
+                timestamp: f.timestamp,
+                intrinsics,
+                world_from_camera: pose,
+                light,
+                light_recorded: f.light.is_some(),
+            });
         }
         let mut planes = Vec::new();
         for (i, p) in file.planes.iter().enumerate() {
@@ -282,7 +348,24 @@ impl Scene {
             }
         }
         let orientation = file.orientation;
-        Ok(Scene { name: file.name, dir: dir.to_path_buf(), source: file.source, width, height, frames, planes, environment, orientation })
+        let obstacles = file
+            .obstacles
+            .iter()
+            .enumerate()
+            .map(|(i, o)| Obstacle::resolve(o).with_context(|| format!("obstacle {i}")))
+            .collect::<Result<_>>()?;
+        Ok(Scene {
+            name: file.name,
+            dir: dir.to_path_buf(),
+            source: file.source,
+            width,
+            height,
+            frames,
+            planes,
+            environment,
+            orientation,
+            obstacles,
+        })
     }
 
     pub(crate) fn horizontal_planes(&self) -> impl Iterator<Item = &Plane> {
@@ -348,57 +431,82 @@ fn resolve_plane(p: &PlaneRecord) -> Result<Plane> {
     if polygon.len() < 3 || !polygon.iter().all(|v| v.is_finite()) {
         bail!("boundary needs at least 3 finite points");
     }
-    let area = polygon_area(&polygon);
+    let area = signed_area(&polygon);
     if area.abs() < 1e-6 {
         bail!("boundary polygon has zero area");
     }
     if area < 0.0 {
         polygon.reverse();
     }
-    Ok(Plane { id: p.id.clone(), alignment: p.alignment, world_from_plane, polygon })
+    let mut holes = Vec::with_capacity(p.holes.len());
+    for (k, h) in p.holes.iter().enumerate() {
+        let mut hole: Vec<DVec2> = h.iter().map(|v| DVec2::new(v[0], v[1])).collect();
+        if hole.len() < 3 || !hole.iter().all(|v| v.is_finite()) || signed_area(&hole).abs() < 1e-9 {
+            bail!("hole {k} needs at least 3 finite points and an area");
+        }
+        // Holes wind the other way round (as ear clipping takes them).
+        if signed_area(&hole) > 0.0 {
+            hole.reverse();
+        }
+        holes.push(hole);
+    }
+    Ok(Plane { id: p.id.clone(), alignment: p.alignment, world_from_plane, polygon, holes })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::polygon::polygon_area;
 
-    #[test]
-    fn polygon_tests() {
-        let sq = vec![DVec2::new(0.0, 0.0), DVec2::new(1.0, 0.0), DVec2::new(1.0, 1.0), DVec2::new(0.0, 1.0)];
-        assert!(point_in_polygon(DVec2::new(0.5, 0.5), &sq));
-        assert!(!point_in_polygon(DVec2::new(1.5, 0.5), &sq));
-        assert!((polygon_area(&sq) - 1.0).abs() < 1e-12);
+    fn plane(polygon: Vec<DVec2>, holes: Vec<Vec<DVec2>>) -> Plane {
+        Plane { id: "p".into(), alignment: Alignment::Horizontal, world_from_plane: DMat4::IDENTITY, polygon, holes }
     }
 
-    #[test]
-    fn a_concave_boundary_triangulates_to_its_area() {
-        // An L shape: area 3.
-        let poly: Vec<DVec2> =
-            [(0.0, 0.0), (2.0, 0.0), (2.0, 1.0), (1.0, 1.0), (1.0, 2.0), (0.0, 2.0)].iter().map(|&(x, y)| DVec2::new(x, y)).collect();
-        let p = Plane { id: "l".into(), alignment: Alignment::Horizontal, world_from_plane: DMat4::IDENTITY, polygon: poly.clone() };
-        let tris = p.triangles();
-        assert_eq!(tris.len(), 4);
-        let area: f64 = tris.iter().map(|t| polygon_area(&[poly[t[0] as usize], poly[t[1] as usize], poly[t[2] as usize]]).abs()).sum();
-        assert!((area - 3.0).abs() < 1e-12);
-    }
-
-    #[test]
-    fn degenerate_plane_is_rejected() {
-        let rec = PlaneRecord {
+    fn record(boundary: Vec<[f64; 2]>, holes: Vec<Vec<[f64; 2]>>) -> PlaneRecord {
+        PlaneRecord {
             id: "p".into(),
             alignment: Alignment::Horizontal,
             world_from_plane: crate::conventions::mat4_to_rows(&DMat4::IDENTITY),
             center: [0.0; 3],
-            extent: [0.0, 1.0],
-            boundary: vec![],
-        };
+            extent: [1.0, 1.0],
+            boundary,
+            holes,
+        }
+    }
+
+    #[test]
+    fn a_concave_boundary_with_a_hole_triangulates_to_its_free_area() {
+        // An L shape (area 3) less a 0.5 × 0.5 hole: 2.75 of free surface.
+        let rec = record(
+            vec![[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 1.0], [1.0, 2.0], [0.0, 2.0]],
+            vec![vec![[0.25, 0.25], [0.75, 0.25], [0.75, 0.75], [0.25, 0.75]]],
+        );
+        let p = resolve_plane(&rec).unwrap();
+        let (corners, tris) = p.mesh();
+        let flat: Vec<DVec2> = corners.iter().map(|c| DVec2::new(c.x, c.z)).collect();
+        let area: f64 = tris.iter().map(|t| polygon_area(&[flat[t[0] as usize], flat[t[1] as usize], flat[t[2] as usize]])).sum();
+        assert!((area - 2.75).abs() < 1e-9, "{area}");
+        assert!(p.contains(DVec2::new(1.5, 0.5)) && !p.contains(DVec2::new(0.5, 0.5)) && !p.contains(DVec2::new(1.5, 1.5)));
+        let inside = |x: f64, z: f64, s: f64| [DVec2::new(x, z), DVec2::new(x + s, z), DVec2::new(x + s, z + s), DVec2::new(x, z + s)];
+        assert!(p.holds(&inside(1.2, 0.2, 0.3)) && !p.holds(&inside(0.1, 0.1, 0.8)));
+        // A format 1 scene (no holes) reads as before.
+        let old = plane(flat[..6].to_vec(), vec![]);
+        assert_eq!(old.mesh().1.len(), 4);
+    }
+
+    #[test]
+    fn degenerate_plane_and_holes_are_rejected() {
+        let mut rec = record(vec![], vec![]);
+        rec.extent = [0.0, 1.0];
         let err = resolve_plane(&rec).unwrap_err().to_string();
         assert!(err.contains("zero extent"), "{err}");
+        let rec = record(vec![], vec![vec![[0.0, 0.0], [0.1, 0.0]]]);
+        assert!(resolve_plane(&rec).unwrap_err().to_string().contains("hole 0"));
     }
 
     #[test]
     fn ray_hits_plane() {
-        let p = Plane { id: "f".into(), alignment: Alignment::Horizontal, world_from_plane: DMat4::IDENTITY, polygon: vec![] };
+        let p = plane(vec![], vec![]);
         let hit = p.intersect_ray(DVec3::new(0.0, 1.0, 0.0), DVec3::new(1.0, -1.0, 0.0).normalize()).unwrap();
         assert!((hit - DVec2::new(1.0, 0.0)).length() < 1e-12);
         assert!(p.intersect_ray(DVec3::new(0.0, 1.0, 0.0), DVec3::Y).is_none());

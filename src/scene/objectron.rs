@@ -91,6 +91,7 @@ pub(crate) fn import(opts: &ImportOptions) -> Result<ImportReport> {
         environment: None,
         // ARKit's sensor image is landscape: a capture whose images are turned was portrait.
         orientation: Some(if rotation == ImageRotation::None { Orientation::Landscape } else { Orientation::Portrait }),
+        obstacles: vec![],
     };
     let json = serde_json::to_vec_pretty(&scene).context("serializing the scene")?;
     crate::io::fs::write_atomic(&out.join(SCENE_FILE), &json)?;
@@ -398,8 +399,15 @@ fn plane_record(id: &str, a: &ArPlaneAnchor) -> Result<Option<PlaneRecord>> {
                 .collect()
         })
         .unwrap_or_default();
-    let record =
-        PlaneRecord { id: id.to_string(), alignment, world_from_plane: mat4_to_rows(&m), center, extent: [extent[0], extent[2]], boundary };
+    let record = PlaneRecord {
+        id: id.to_string(),
+        alignment,
+        world_from_plane: mat4_to_rows(&m),
+        center,
+        extent: [extent[0], extent[2]],
+        boundary,
+        holes: vec![],
+    };
     super::resolve_plane(&record)?;
     Ok(Some(record))
 }

@@ -8,7 +8,7 @@ import pathlib, re, sys
 
 LAYERS = [
     {"conventions", "io", "geometry", "formats", "config", "color", "filter", "rng", "draw", "progress", "words", "shard", "signals", "testing"},
-    {"scene", "assets", "lighting"},
+    {"scene", "assets", "lighting", "capture"},
     {"plan"},
     {"render"},
     {"gpu_job", "products"},

@@ -9,7 +9,7 @@ pub(crate) use dataset::merge;
 mod scheduler;
 
 use super::shard_run::{self, BatchArgs, DatasetRun};
-use crate::config::{BackendChoice, Config, TargetsKind, WebDatasetConfig};
+use crate::config::{BackendChoice, Config, SceneEntry, TargetsKind, WebDatasetConfig};
 use crate::gpu_job::{Renderers, UploadStats};
 use crate::io::earlier_runs;
 use crate::io::fs::{ensure_writable_dir, folder_size};
@@ -38,6 +38,9 @@ pub struct GenerateOptions {
     /// Dataset folder [default: the config's `out`, "out"].
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// A scene folder to generate from instead of the config's `[[scenes]]` (e.g. one `import-capture` wrote); give it again for more.
+    #[arg(long = "scene")]
+    pub scenes: Vec<PathBuf>,
     /// Master seed [default: the config's `seed`, 0].
     #[arg(long)]
     pub seed: Option<u64>,
@@ -101,6 +104,9 @@ impl GenerateOptions {
         config.threads = self.threads.unwrap_or(config.threads);
         if let Some(out) = &self.out {
             config.out = out.clone();
+        }
+        if !self.scenes.is_empty() {
+            config.scenes = self.scenes.iter().map(|path| SceneEntry { path: path.clone() }).collect();
         }
         config.validate().context("the config with the command line's overrides")?;
         Ok(config)

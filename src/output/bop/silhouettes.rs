@@ -129,6 +129,7 @@ impl Silhouettes {
             environment: None,
             shadow_catcher: None,
             lod_max_error_px: self.lod_max_error_px,
+            holdouts: &[],
         })?;
         Ok(out.ids)
     }

@@ -57,6 +57,8 @@ pub(super) struct DrawList<'a> {
     pub instances: &'a [DrawInstance],
     /// Per instance: the level of detail every pass draws it at (`GpuMesh::levels`).
     pub levels: &'a [usize],
+    /// The scene's real objects, drawn by the main pass only.
+    pub holdouts: &'a [&'a GpuPlane],
 }
 
 /// What every pass records with: the frame's encoder and queue, the renderer's shared

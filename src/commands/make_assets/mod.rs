@@ -1,6 +1,11 @@
 //! The bundled defaults, made by arsynth itself (`arsynth make-assets`): a procedural shoe
 //! and a procedural AR session: a textured wooden floor rendered by arsynth's own renderer
 //! along a handheld-like camera path, or along a real ARKit trajectory when one is given.
+//! With `--capture FORMAT`, a phone app's export of a known scene instead (`capture`), to
+//! test `import-capture` against the truth.
+
+mod capture;
+mod capture_formats;
 
 use crate::assets::{procedural_shoe, CanonicalFrame, Material, MeshAsset, Primitive, Texture, Vertex};
 use crate::color::composite_covered;
@@ -228,9 +233,15 @@ pub struct MakeAssetsOptions {
     /// Only the scene, not the shoe.
     #[arg(long)]
     pub scene_only: bool,
-    /// Frame size WIDTHxHEIGHT, the same field of view [default: 640x480; 480x640 along a trajectory, as ARKit logs are held].
+    /// Frame size WIDTHxHEIGHT, the same field of view [default: 640x480; 480x640 along a trajectory, as ARKit logs are held; a capture's app's own size].
     #[arg(long, value_parser = parse_size)]
     pub size: Option<(u32, u32)>,
+    /// Write a phone app's export of a known scene instead (a corridor with LiDAR depth; for transforms, a depth-less COLMAP-like table top), with its truth.json, to test import-capture.
+    #[arg(long, requires = "out")]
+    pub capture: Option<super::choices::FormatChoice>,
+    /// Folder the --capture export is written to (new or empty).
+    #[arg(long, requires = "capture")]
+    pub out: Option<PathBuf>,
 }
 
 /// `WIDTHxHEIGHT`, e.g. `1920x1440`.
@@ -243,6 +254,19 @@ pub(crate) fn parse_size(text: &str) -> std::result::Result<(u32, u32), String> 
 /// The whole command: the shoe (unless `scene_only`; said as soon as it is written), then
 /// the scene; what it wrote.
 pub fn command(opts: &MakeAssetsOptions) -> Result<String> {
+    if let (Some(choice), Some(out)) = (opts.capture, &opts.out) {
+        let format = choice
+            .format()
+            .context("make-assets --capture auto: name the format to write (scannerapp, record3d, stray, arkitscenes, transforms)")?;
+        let path = capture::make(format, out, opts.frames, opts.size, Default::default())?;
+        return Ok(format!(
+            "wrote a synthetic {} capture ({} frames) to {}; its truth in {}",
+            format.name(),
+            opts.frames,
+            path.display(),
+            out.join("truth.json").display()
+        ));
+    }
     if !opts.scene_only {
         let tris = make_shoe(&opts.mesh_dir)?;
         println!("wrote the procedural shoe ({tris} triangles) to {}", opts.mesh_dir.display());
@@ -294,6 +318,7 @@ pub(crate) fn make_scene(dir: &Path, spec: &SceneSpec) -> Result<usize> {
         center: [0.0; 3],
         extent: [3.9, 3.9],
         boundary,
+        holes: vec![],
     };
     let source = match &spec.path {
         CameraPath::Handheld { .. } => "procedural: floor and camera path made by `arsynth make-assets`".to_string(),
@@ -310,6 +335,7 @@ pub(crate) fn make_scene(dir: &Path, spec: &SceneSpec) -> Result<usize> {
         planes: vec![plane],
         environment: None,
         orientation: None,
+        obstacles: vec![],
     };
     let json = serde_json::to_vec_pretty(&scene)?;
     write_atomic(&dir.join(SCENE_FILE), &json)?;
@@ -346,6 +372,7 @@ fn render_frames(dir: &Path, spec: &SceneSpec, k: Intrinsics, poses: &[(f64, DMa
             environment: None,
             shadow_catcher: None,
             lod_max_error_px: 0.0,
+            holdouts: &[],
         })?;
         let mut rgb = vec![0u8; (w * h * 3) as usize];
         composite_covered(&out.color, &out.coverage, w as usize, &wall, &mut rgb);
