@@ -56,7 +56,7 @@ fn bop_export_read_by_an_independent_reader_matches_the_dataset() {
         variants.display()
     );
     let cfg = config_text(&crowded(&meshes));
-    generate(dir.path(), &cfg, &out, &[]);
+    generate(dir.path(), &cfg, &out, &["--threads", "4"]);
     assert_occluded_and_truncated(&out);
     let tool = root().join("tools/bop/read_bop.py");
     let said: Value = serde_json::from_str(python(&tool, &[out.to_str().unwrap()]).trim()).unwrap();

@@ -80,13 +80,14 @@ fn a_generated_dataset_passes_every_check() {
     assert_eq!(s["violations"], 0, "{:#?}", report["flags"]);
     assert_eq!(s["frames"], 10);
     assert!(s["objects"].as_u64().unwrap() >= 20);
-    assert!(s["epnp_round_trip_min_iou"].as_f64().unwrap() > 0.99);
+    // Noiseless keypoints: the round trip is exact but for floating point (the unit test's 1e-6).
+    assert!(s["epnp_round_trip_min_iou"].as_f64().unwrap() > 1.0 - 1e-6, "{}", s["epnp_round_trip_min_iou"]);
     // Every object got its checks, and they passed.
     for obj in report["objects"].as_array().unwrap() {
         let c = &obj["consistency"];
         assert_eq!(c["outside_hull"], 0);
         assert!(c["nocs_pass"].as_f64().unwrap() >= 0.99);
-        assert!(c["epnp_iou"].as_f64().unwrap() > 0.99, "{obj}");
+        assert!(c["epnp_iou"].as_f64().unwrap() > 1.0 - 1e-6, "{obj}");
     }
     let html = std::fs::read_to_string(out.join("check/report.html")).unwrap();
     assert!(html.contains("no self-consistency violations"));

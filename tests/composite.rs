@@ -166,6 +166,106 @@ fn masks_and_occlusion_match_an_independent_recomputation() {
     assert_eq!(manifest["counts"]["images"], 60);
 }
 
+/// Bilinear colour at cut-out point (x, y), as `alpha` samples.
+fn colour(img: &RgbaImage, x: f64, y: f64) -> [f64; 3] {
+    let (fx, fy) = (x - 0.5, y - 0.5);
+    let (x0, y0) = (fx.floor(), fy.floor());
+    let (ax, ay) = (fx - x0, fy - y0);
+    let get = |x: f64, y: f64| img.get_pixel((x.max(0.0) as u32).min(img.width() - 1), (y.max(0.0) as u32).min(img.height() - 1)).0;
+    std::array::from_fn(|c| {
+        let g = |x, y| get(x, y)[c] as f64;
+        (g(x0, y0) * (1.0 - ax) + g(x0 + 1.0, y0) * ax) * (1.0 - ay) + (g(x0, y0 + 1.0) * (1.0 - ax) + g(x0 + 1.0, y0 + 1.0) * ax) * ay
+    })
+}
+
+/// The blend modes' pixels, end to end: far from every paste all five images are the same
+/// background; inside an object (its alpha 1 all around, nothing over it) `none`, `gaussian`
+/// and `box` show the cut-out's own colour (sampled here through the recorded affine), and
+/// `poisson` its gradients (stripes 40 levels deep on a smooth background: a blend that
+/// writes nothing, or writes the background, fails).
+#[test]
+fn every_blend_mode_draws_the_objects_and_only_around_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let cfg = dir.path().join("png.toml");
+    write(&cfg, "objects = [2, 3]\ndistractors = [0, 0]\nmin_visibility = 0.3\nrgb_format = \"png\"\n[categories]\nsneakers = \"shoe\"\n");
+    assert_ok(&composite(dir.path(), &out, &["--count", "4", "--blend", "all", "--config", cfg.to_str().unwrap()]));
+    let manifest = json(&out.join("manifest.json"));
+    let root = std::path::PathBuf::from(manifest["cutouts"].as_str().unwrap());
+    let (mut interior, mut far) = (0usize, 0usize);
+    for i in 0..4 {
+        let labels = json(&out.join(format!("{i:06}.labels.json")));
+        let (w, h) = (640usize, 480usize);
+        let image = |mode: &str| image::open(out.join(format!("{i:06}.{mode}.rgb.png"))).unwrap().to_rgb8();
+        let modes: Vec<(&str, image::RgbImage)> = ["none", "gaussian", "box", "motion", "poisson"].iter().map(|m| (*m, image(m))).collect();
+        let mut objects: Vec<&Value> = labels["objects"].as_array().unwrap().iter().collect();
+        objects.sort_by_key(|o| o["paste"]["order"].as_u64().unwrap());
+        let alphas: Vec<(Vec<f64>, RgbaImage)> = objects
+            .iter()
+            .map(|o| {
+                let cut = image::open(root.join(o["cutout"].as_str().unwrap())).unwrap().to_rgba8();
+                (paste_alpha(&o["paste"], &cut, w, h), cut)
+            })
+            .collect();
+        let any_near = |x: usize, y: usize, r: usize| {
+            (y.saturating_sub(r)..(y + r + 1).min(h))
+                .any(|yy| (x.saturating_sub(r)..(x + r + 1).min(w)).any(|xx| alphas.iter().any(|a| a.0[yy * w + xx] > 0.0)))
+        };
+        for y in (0..h).step_by(3) {
+            for x in (0..w).step_by(3) {
+                if !any_near(x, y, 12) {
+                    let p = modes[0].1.get_pixel(x as u32, y as u32);
+                    assert!(
+                        modes.iter().all(|(_, m)| m.get_pixel(x as u32, y as u32) == p),
+                        "composite {i} ({x}, {y}): the modes differ far from every paste"
+                    );
+                    far += 1;
+                }
+            }
+        }
+        // Interior pixels of the topmost object there, 4 px from its edge and from any later paste.
+        let (mut sharp_error, mut n, mut grad) = (0.0, 0usize, (0.0, 0.0, 0.0));
+        for (k, (a, cut)) in alphas.iter().enumerate() {
+            let t = &objects[k]["paste"]["image_from_cutout"];
+            let (la, lb, lc, ld) = (f(&t["linear"][0][0]), f(&t["linear"][0][1]), f(&t["linear"][1][0]), f(&t["linear"][1][1]));
+            let (ox, oy) = (f(&t["offset"][0]), f(&t["offset"][1]));
+            let det = la * ld - lb * lc;
+            for y in (5..h - 5).step_by(2) {
+                for x in (5..w - 5).step_by(2) {
+                    let inner = (y - 4..=y + 4).all(|yy| {
+                        (x - 4..=x + 4).all(|xx| a[yy * w + xx] >= 1.0 - 1e-9 && alphas[k + 1..].iter().all(|b| b.0[yy * w + xx] == 0.0))
+                    });
+                    if !inner {
+                        continue;
+                    }
+                    let (qx, qy) = (x as f64 + 0.5 - ox, y as f64 + 0.5 - oy);
+                    let want = colour(cut, (ld * qx - lb * qy) / det, (-lc * qx + la * qy) / det);
+                    for (_, m) in &modes[..3] {
+                        let got = m.get_pixel(x as u32, y as u32).0;
+                        sharp_error += (0..3).map(|c| (got[c] as f64 - want[c]).abs()).sum::<f64>() / 3.0;
+                    }
+                    // Horizontal gradients of poisson against none's.
+                    let g = |m: &image::RgbImage, c: usize| {
+                        m.get_pixel(x as u32 + 1, y as u32).0[c] as f64 - m.get_pixel(x as u32 - 1, y as u32).0[c] as f64
+                    };
+                    for c in [0, 2] {
+                        let (gn, gp) = (g(&modes[0].1, c), g(&modes[4].1, c));
+                        grad = (grad.0 + gn * gp, grad.1 + gn * gn, grad.2 + gp * gp);
+                    }
+                    n += 1;
+                }
+            }
+        }
+        assert!(n > 100, "composite {i}: only {n} interior pixels");
+        let mean = sharp_error / (3 * n) as f64;
+        assert!(mean < 3.0, "composite {i}: none/gaussian/box inside the objects are {mean:.1} levels from the cut-outs' colours");
+        let correlation = grad.0 / (grad.1 * grad.2).sqrt();
+        assert!(correlation > 0.9, "composite {i}: poisson's gradients inside the objects correlate {correlation:.2} with the cut-outs'");
+        interior += n;
+    }
+    assert!(far > 1000 && interior > 400, "{far} far pixels, {interior} interior pixels checked");
+}
+
 /// pycocotools reads coco.json and each RLE decodes to exactly the written mask.
 #[test]
 #[ignore = "needs python3 with pycocotools and numpy"]
@@ -271,7 +371,7 @@ fn same_seed_same_bytes_whatever_the_threads() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     assert_ok(&composite(dir.path(), &a, &["--count", "8", "--threads", "1", "--blend", "all"]));
-    assert_ok(&composite(dir.path(), &b, &["--count", "8", "--blend", "all"]));
+    assert_ok(&composite(dir.path(), &b, &["--count", "8", "--threads", "4", "--blend", "all"]));
     let (fa, fb) = (dataset_files(&a), dataset_files(&b));
     assert_eq!(fa.len(), fb.len());
     for (x, y) in fa.iter().zip(&fb) {

@@ -25,12 +25,13 @@ fn one_thread_and_all_threads_write_identical_bytes() {
     let a = dir.path().join("a");
     generate(&dir.path().join("cfg"), &cfg, &out, &["--threads", "1"]);
     std::fs::rename(&out, &a).unwrap();
-    generate(&dir.path().join("cfg"), &cfg, &out, &["--threads", "0"]);
+    // Four threads, not the machine's count (on a one-core runner that would be 1 again).
+    generate(&dir.path().join("cfg"), &cfg, &out, &["--threads", "4"]);
     let (ta, tb) = (tree(&a), tree(&out));
     assert_eq!(ta.keys().collect::<Vec<_>>(), tb.keys().collect::<Vec<_>>());
     assert!(ta.len() > 40, "{} files", ta.len());
     for (name, bytes) in &ta {
-        assert!(bytes == &tb[name], "{name} differs between 1 thread and all threads");
+        assert!(bytes == &tb[name], "{name} differs between 1 thread and 4");
     }
     // A different seed gives a different dataset.
     let c = dir.path().join("c");

@@ -185,6 +185,7 @@ fn a_run_that_fails_midway_leaves_no_complete_looking_dataset() {
     assert!(!out.join("manifest.json").exists());
     // Whatever was written is whole: no partial files, and a frame with labels has all its files.
     let seq = out.join("procedural-floor/seq000");
+    let mut whole = 0;
     for e in std::fs::read_dir(&seq).unwrap() {
         let name = e.unwrap().file_name().to_string_lossy().into_owned();
         assert!(!name.ends_with(".partial"), "{name}");
@@ -192,8 +193,11 @@ fn a_run_that_fails_midway_leaves_no_complete_looking_dataset() {
             for ext in ["rgb.jpg", "mask.png", "nocs.exr", "depth.exr"] {
                 assert!(seq.join(format!("{stem}.{ext}")).exists(), "{stem}.{ext} missing beside its labels");
             }
+            whole += 1;
         }
     }
+    // The failure came midway: frames before it were written (and kept whole).
+    assert!(whole >= 1, "no frame was written before the failing one: the test proves nothing");
 }
 
 #[test]

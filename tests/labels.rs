@@ -177,10 +177,15 @@ fn mask_statistics_match_the_labels() {
             }
             let vis = f(&obj["visibility"]);
             assert!((0.0..=1.0).contains(&vis));
+            // The projected box: the bounds of the 8 vertices, projected here from R, t, scale.
             let bp = &obj["bbox_projected"];
-            let kp: Vec<[f64; 2]> = (1..9).map(|i| [f(&obj["keypoints_2d"][i][0]), f(&obj["keypoints_2d"][i][1])]).collect();
-            assert!((f(&bp[0]) - kp.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min)).abs() < 1e-9);
-            assert!((f(&bp[3]) - kp.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max)).abs() < 1e-9);
+            let kp: Vec<[f64; 2]> = box_keypoints(obj)[1..].iter().map(|p| project(intrinsics(&fr.labels), *p)).collect();
+            let lo = |a: usize| kp.iter().map(|p| p[a]).fold(f64::INFINITY, f64::min);
+            let hi = |a: usize| kp.iter().map(|p| p[a]).fold(f64::NEG_INFINITY, f64::max);
+            let want = [lo(0), lo(1), hi(0), hi(1)];
+            for (i, w) in want.iter().enumerate() {
+                assert!((f(&bp[i]) - w).abs() < 1e-6, "bbox_projected[{i}] {} but the vertices project to {w}", f(&bp[i]));
+            }
             assert!(obj["mesh"].as_str().unwrap() == "shoe" && obj["category"] == "shoe");
             // Truncation: a mask touching the border means truncated; a projected box wholly
             // inside the image means not.
@@ -205,15 +210,24 @@ fn mask_statistics_match_the_labels() {
 #[test]
 fn objects_keep_their_id_and_world_pose_through_a_sequence() {
     let (_, out) = dataset();
-    let mut poses: std::collections::HashMap<(PathBuf, u64), (serde_json::Value, serde_json::Value)> = Default::default();
+    let mut poses: std::collections::HashMap<(PathBuf, u64), (serde_json::Value, serde_json::Value, usize)> = Default::default();
     for fr in frames(out) {
         for obj in fr.labels["objects"].as_array().unwrap() {
             let key = (fr.dir.clone(), obj["id"].as_u64().unwrap());
             let pose = (obj["world_rotation"].clone(), obj["world_translation"].clone());
-            let prev = poses.entry(key).or_insert_with(|| pose.clone());
-            assert_eq!(*prev, pose, "object moved within its sequence");
+            let prev = poses.entry(key).or_insert_with(|| (pose.0.clone(), pose.1.clone(), 0));
+            assert_eq!((&prev.0, &prev.1), (&pose.0, &pose.1), "object moved within its sequence");
+            prev.2 += 1;
         }
     }
+    // Ids recur: each object is labelled in several frames of its sequence (so the pose
+    // compared above really was compared).
+    let recurring = poses.values().filter(|p| p.2 > 1).count();
+    assert!(
+        recurring * 10 >= poses.len() * 9 && recurring > 0,
+        "only {recurring} of {} objects appear in more than one frame",
+        poses.len()
+    );
 }
 
 #[test]
@@ -244,33 +258,71 @@ fn an_isolated_object_is_fully_visible() {
 fn without_msaa_labels_are_the_same_and_colour_is_unblended() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    // PNG, camera effects and every shadow off: a pixel no object covers is the scene's own
+    // frame, byte for byte.
     let cfg = r#"
         seed = 5
         [sequences]
         per_scene = 1
         frames = 3
         objects = [2, 2]
+        [output]
+        rgb_format = "png"
+        [camera]
+        enabled = false
+        [lighting.shadows]
+        enabled = false
+        [lighting.contact_shadow]
+        enabled = false
         "#;
     generate(&dir.path().join("4"), &config_text(cfg), &a, &[]);
-    generate(
-        &dir.path().join("1"),
-        &config_text(&format!(
-            r#"
-        {cfg}[render]
-        msaa = 1
-        "#
-        )),
-        &b,
-        &[],
-    );
+    generate(&dir.path().join("1"), &config_text(&cfg.replace("[output]", "[render]\n        msaa = 1\n        [output]")), &b, &[]);
     let (fa, fb) = (frames(&a), frames(&b));
     assert_eq!(fa.len(), fb.len());
+    let scene = json(&root().join("scenes/procedural-floor/scene.json"));
+    // Per dataset: pixels outside the mask that are not the background, and how far from the
+    // mask the farthest of them is (pixels).
+    let blended = |fr: &FrameData| {
+        let frame = fr.labels["frame"]["scene_frame"].as_u64().unwrap() as usize;
+        let bg =
+            image::open(root().join("scenes/procedural-floor").join(scene["frames"][frame]["image"].as_str().unwrap())).unwrap().to_rgb8();
+        let rgb = image::open(fr.dir.join(fr.labels["image"]["file"].as_str().unwrap())).unwrap().to_rgb8();
+        let (w, h) = (fr.width, fr.height);
+        let near_mask = |x: usize, y: usize| {
+            (y.saturating_sub(1)..(y + 2).min(h)).any(|yy| (x.saturating_sub(1)..(x + 2).min(w)).any(|xx| fr.mask[yy * w + xx] != 0))
+        };
+        let (mut off, mut far) = (0, 0);
+        for y in 0..h {
+            for x in 0..w {
+                if fr.mask[y * w + x] == 0 && rgb.get_pixel(x as u32, y as u32) != bg.get_pixel(x as u32, y as u32) {
+                    off += 1;
+                    far += !near_mask(x, y) as usize;
+                }
+            }
+        }
+        (off, far)
+    };
+    let (mut edges_4, mut differ) = (0, 0);
     for (x, y) in fa.iter().zip(&fb) {
         // Labels never depend on the colour's anti-aliasing.
         assert_eq!(x.labels, y.labels);
         assert_eq!(x.mask, y.mask);
         assert_eq!(x.nocs, y.nocs);
         assert_eq!(x.depth, y.depth);
+        // One sample: a pixel is the object's colour or the background, never a blend.
+        let (off, _) = blended(y);
+        assert_eq!(off, 0, "{}: {off} pixels outside the mask are not the background with msaa = 1", y.dir.display());
+        // Four samples: edge pixels beside the mask blend, and only those.
+        let (off, far) = blended(x);
+        assert_eq!(far, 0, "with msaa = 4, {far} pixels away from every object differ from the background");
+        edges_4 += off;
+        let (ra, rb) = (
+            std::fs::read(x.dir.join(x.labels["image"]["file"].as_str().unwrap())).unwrap(),
+            std::fs::read(y.dir.join(y.labels["image"]["file"].as_str().unwrap())).unwrap(),
+        );
+        differ += (ra != rb) as usize;
     }
+    assert!(edges_4 > 50, "msaa = 4 blended only {edges_4} edge pixels");
+    assert_eq!(differ, fa.len(), "msaa changed no RGB");
     check_nocs_and_depth(&b);
 }

@@ -149,6 +149,14 @@ fn check_sequence_examples(parsed: &Value, labels: &[(PathBuf, Value)]) {
             assert_eq!(r["image/timestamp"][i], ex["image/timestamp"][0], "{key} frame {i}");
             assert_eq!(r["point_2d"][i], ex["point_2d"], "{key} frame {i}");
             assert_eq!(l["frame"]["index"].as_u64(), Some(i as u64));
+            // The frame's image: the JPEG beside its labels, by its CRC-32C.
+            let (labels_path, rgb) = (&labels[frame + i].0, l["image"]["file"].as_str().unwrap());
+            let jpeg = std::fs::read(labels_path.parent().unwrap().join(rgb)).unwrap();
+            assert_eq!(
+                r["image/encoded_crc"][i].as_u64(),
+                Some(crc32c::crc32c(&jpeg) as u64),
+                "{key} frame {i}: image/encoded is not the frame's JPEG"
+            );
         }
         frame += n;
     }
@@ -182,6 +190,7 @@ fn check_object_annotation(what: &str, l: &Value, cam: &Value, o: &Value, a: &Va
     assert_close(&format!("{what} translation"), &floats(&a["translation"]), &floats(&o["translation"]));
     assert_close(&format!("{what} scale"), &floats(&a["scale"]), &floats(&o["scale"]));
     assert!((f(&a["visibility"]) - f(&o["visibility"])).abs() < 1e-6);
+    assert_eq!(a["keypoints"].as_array().unwrap().len(), 9, "{what}: the centre and 8 vertices");
     for (k, kp) in a["keypoints"].as_array().unwrap().iter().enumerate() {
         assert_eq!(kp["id"].as_u64().unwrap() as usize, k);
         assert_close(&format!("{what} point_3d {k}"), &floats(&kp["point_3d"]), &floats(&o["keypoints_3d"][k]));
@@ -212,6 +221,7 @@ fn check_sequence_object(what: &str, seq: &Value, o: &Value) {
     let world_labels = box_keypoints(&serde_json::json!({
         "rotation": o["world_rotation"], "translation": o["world_translation"], "scale": o["scale"]
     }));
+    assert_eq!(obj["keypoints"].as_array().unwrap().len(), 9, "{what}: the centre and 8 vertices");
     for (k, kp) in obj["keypoints"].as_array().unwrap().iter().enumerate() {
         let u = floats(kp);
         let local = [u[0] * s[0], u[1] * s[1], u[2] * s[2]];
@@ -242,6 +252,8 @@ fn check_example(what: &str, ex: &Value, l: &Value, cam: &Value, seq_key: &str, 
     assert_eq!(ex["image/height"][0], l["image"]["height"]);
     assert_eq!(ex["instance_num"][0].as_u64(), Some(objects.len() as u64));
     let cat = |key: &str| -> Vec<f64> { objects.iter().flat_map(|o| rows(&o[key])).collect() };
+    let per_object = floats(&ex["point_2d"]).len() / objects.len().max(1);
+    assert_eq!(per_object, 9 * 3, "{what}: 9 keypoints (u, v, depth) per object");
     assert_close(&format!("{what} point_2d"), &floats(&ex["point_2d"]), &cat("keypoints_normalized"));
     assert_close(&format!("{what} point_3d"), &floats(&ex["point_3d"]), &cat("keypoints_3d"));
     assert_close(&format!("{what} object/orientation"), &floats(&ex["object/orientation"]), &cat("rotation"));

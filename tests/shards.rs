@@ -172,33 +172,48 @@ fn resume_after_kill_9_is_byte_identical() {
     assert_ok(&arsynth(&generate_args(&cfg, &single, &[])));
     let out = dir.path().join("killed");
     let args = generate_args(&cfg, &out, &[]);
-    // Killed at random points: once after a sequence is journaled, then twice more at any
-    // moment from start-up on (the delays are printed when something differs).
+    // Killed three times mid-run: once after a sequence is journaled, then twice more at a
+    // random moment from start-up on (the delays are printed when something differs). A kill
+    // that comes once every sequence is journaled is not mid-run: the whole try starts again
+    // with shorter delays, and the test fails if no try gets its three kills in mid-run.
     let mut random = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos() as u64;
     let mut next_delay = |range_ms: u64| {
         random = random.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        Duration::from_millis((random >> 33) % range_ms)
+        Duration::from_millis((random >> 33) % range_ms.max(1))
     };
-    let mut delays = Vec::new();
-    let mut child = start_and_wait_for_a_unit(&args, &out);
-    for round in 0..3 {
-        if round > 0 {
-            child = Command::new(env!("CARGO_BIN_EXE_arsynth")).args(&args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
-        }
-        let delay = next_delay(if round == 0 { 800 } else { 2500 });
-        std::thread::sleep(delay);
-        delays.push(delay);
-        child.kill().unwrap();
-        child.wait().unwrap();
-    }
-    assert!(!out.join("manifest.json").exists() || journal_lines(&out) == 6, "a manifest only once every sequence is done");
+    let mut range_ms = [800, 2500];
+    let delays = (0..5)
+        .find_map(|_| {
+            let _ = std::fs::remove_dir_all(&out);
+            let mut delays = Vec::new();
+            for round in 0..3 {
+                let mut child = if round == 0 {
+                    start_and_wait_for_a_unit(&args, &out)
+                } else {
+                    Command::new(env!("CARGO_BIN_EXE_arsynth")).args(&args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap()
+                };
+                let delay = next_delay(range_ms[(round > 0) as usize]);
+                std::thread::sleep(delay);
+                delays.push(delay);
+                let finished = child.try_wait().unwrap().is_some();
+                child.kill().unwrap();
+                child.wait().unwrap();
+                // Mid-run: not finished, no manifest, not every sequence journaled.
+                if finished || out.join("manifest.json").exists() || journal_lines(&out) >= 6 {
+                    range_ms = range_ms.map(|r| r / 2);
+                    return None;
+                }
+            }
+            Some(delays)
+        })
+        .expect("no try of three kills landed mid-run: every run finished before its kill");
     let r = arsynth(&args);
     assert_ok(&r);
-    assert!(
-        String::from_utf8_lossy(&r.stdout).contains("already finished and checked, so skipped"),
-        "{}",
-        String::from_utf8_lossy(&r.stdout)
-    );
+    // The resumed run skipped what was done, and made the rest.
+    let said = String::from_utf8_lossy(&r.stdout).to_string();
+    let done = journal_lines(&out);
+    assert!(said.contains("already finished and checked, so skipped") && !said.contains("6 sequences were already"), "{said}");
+    assert_eq!(done, 6, "{said}");
     // Every file, stale temporary files included, is what one uninterrupted process writes.
     let same = std::panic::catch_unwind(|| assert_same_dataset(&single, &out));
     assert!(same.is_ok(), "after kill -9 at {delays:?} the resumed dataset differs");

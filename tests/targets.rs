@@ -71,8 +71,7 @@ fn decodable(labels: &Value, window_cells: f64) -> Vec<u64> {
 fn targets_match_the_labels_and_decode_back_to_the_labelled_boxes() {
     let dir = tempfile::tempdir().unwrap();
     let out = dataset(dir.path());
-    let mut decoded_objects = 0;
-    let mut displacement_cells = 0;
+    let (mut decoded_objects, mut heat_cells, mut displacement_cells, mut ambiguous_cells) = (0, 0, 0, 0);
     let manifest = json(&out.join("manifest.json"));
     let targets = &manifest["config"]["output"]["mobilepose"];
     let (sigma_scale, sigma_min) = (f(&targets["sigma_scale"]), f(&targets["sigma_min"]));
@@ -91,28 +90,62 @@ fn targets_match_the_labels_and_decode_back_to_the_labelled_boxes() {
                 assert_eq!(shape[(r * 160 + c) * 4 + 3], covered as f32 / 16.0);
             }
         }
-        let k = intrinsics(&fr.labels);
-        let k = Intrinsics { fx: k[0], fy: k[1], cx: k[2], cy: k[3] };
-        // At each object's nearest cell the displacements point at its vertices.
-        for o in fr.labels["objects"].as_array().unwrap() {
-            let c = &o["keypoints_2d"][0];
-            let (gx, gy) = (f(&c[0]) / 16.0, f(&c[1]) / 16.0);
-            let (col, row) = (gx.round(), gy.round());
-            if !(0.0..40.0).contains(&col) || !(0.0..30.0).contains(&row) {
-                continue;
-            }
-            let cell = row as usize * 40 + col as usize;
-            let expected = (-((col - gx).powi(2) + (row - gy).powi(2)) / (2.0 * sigma(o, sigma_scale, sigma_min).powi(2))).exp();
-            if (heat[cell] as f64 - expected).abs() < 1e-5 {
-                displacement_cells += 1;
-                for kpi in 1..9 {
-                    let v = &o["keypoints_2d"][kpi];
-                    let dx = offsets[cell * 16 + 2 * (kpi - 1)] as f64 * 30.0 + col;
-                    let dy = offsets[cell * 16 + 2 * (kpi - 1) + 1] as f64 * 30.0 + row;
-                    assert!((dx - f(&v[0]) / 16.0).abs() < 1e-4 && (dy - f(&v[1]) / 16.0).abs() < 1e-4);
+        // Every cell of the heatmap and the displacements, against the targets recomputed
+        // here from the boxes projected here (not the crate's keypoints): the Gaussian of
+        // every object with visible pixels, the displacements to the vertices of the object
+        // whose Gaussian is largest at the cell (cells where two are equal are ambiguous and
+        // counted apart, and must be few).
+        let k4 = intrinsics(&fr.labels);
+        let objects: Vec<(f64, Vec<[f64; 2]>)> = fr.labels["objects"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|o| o["pixels"].as_u64().unwrap() > 0)
+            .map(|o| {
+                let kp: Vec<[f64; 2]> = box_keypoints(o).iter().map(|p| project(k4, *p)).map(|[u, v]| [u / 16.0, v / 16.0]).collect();
+                let span = |a: usize| {
+                    kp.iter().map(|q| q[a]).fold(f64::NEG_INFINITY, f64::max) - kp.iter().map(|q| q[a]).fold(f64::INFINITY, f64::min)
+                };
+                ((sigma_scale * span(0).max(span(1))).max(sigma_min), kp)
+            })
+            .collect();
+        for row in 0..30 {
+            for col in 0..40 {
+                let cell = row * 40 + col;
+                let p = [col as f64, row as f64];
+                let mut g: Vec<(f64, usize)> = objects
+                    .iter()
+                    .enumerate()
+                    .map(|(i, (sigma, kp))| ((-((p[0] - kp[0][0]).powi(2) + (p[1] - kp[0][1]).powi(2)) / (2.0 * sigma * sigma)).exp(), i))
+                    .collect();
+                g.sort_by(|a, b| b.0.total_cmp(&a.0));
+                let expected = g.first().map_or(0.0, |g| g.0);
+                assert!(
+                    (heat[cell] as f64 - expected).abs() < 1e-5,
+                    "{}: heatmap {} at cell ({col}, {row}), {expected} expected",
+                    fr.dir.display(),
+                    heat[cell]
+                );
+                heat_cells += 1;
+                let offsets_at: Vec<f64> = offsets[cell * 16..cell * 16 + 16].iter().map(|&v| v as f64).collect();
+                match g.as_slice() {
+                    [] => assert!(offsets_at.iter().all(|&v| v == 0.0), "displacements where no object is"),
+                    [(a, _), (b, _), ..] if a == b => ambiguous_cells += 1,
+                    [(_, i), ..] => {
+                        for kpi in 1..9 {
+                            let [x, y] = objects[*i].1[kpi];
+                            let (dx, dy) = (offsets_at[2 * (kpi - 1)] * 30.0 + p[0], offsets_at[2 * (kpi - 1) + 1] * 30.0 + p[1]);
+                            assert!(
+                                (dx - x).abs() < 1e-4 && (dy - y).abs() < 1e-4,
+                                "vertex {kpi} at cell ({col}, {row}): ({dx}, {dy}) not ({x}, {y})"
+                            );
+                        }
+                        displacement_cells += 1;
+                    }
                 }
             }
         }
+        let k = Intrinsics { fx: k4[0], fy: k4[1], cx: k4[2], cy: k4[3] };
         let cfg = DecoderConfig::default();
         let heads = mobilepose::Heads { heatmap: &heat, offsets: &offsets, rows: 30, cols: 40 };
         let detections = mobilepose::decode(&heads, 640, 480, &k, &cfg);
@@ -132,15 +165,9 @@ fn targets_match_the_labels_and_decode_back_to_the_labelled_boxes() {
         }
     }
     assert!(decoded_objects >= 6, "too few decodable objects to mean anything: {decoded_objects}");
-    assert!(displacement_cells >= decoded_objects, "displacements checked at {displacement_cells} cells");
-    eprintln!("{decoded_objects} objects decoded, displacements checked at {displacement_cells} peak cells");
-}
-
-/// σ of an object's Gaussian with the dataset's target settings, in cells.
-fn sigma(o: &Value, sigma_scale: f64, sigma_min: f64) -> f64 {
-    let b = &o["bbox_projected"];
-    let long = ((f(&b[2]) - f(&b[0])) / 16.0).max((f(&b[3]) - f(&b[1])) / 16.0);
-    (sigma_scale * long).max(sigma_min)
+    assert!(ambiguous_cells * 100 <= heat_cells, "{ambiguous_cells} of {heat_cells} cells ambiguous");
+    assert!(displacement_cells * 10 >= heat_cells * 9, "displacements checked at only {displacement_cells} of {heat_cells} cells");
+    eprintln!("{decoded_objects} objects decoded; heatmap checked at {heat_cells} cells, displacements at {displacement_cells} ({ambiguous_cells} ambiguous)");
 }
 
 /// An ONNX model that ignores its image and returns fixed heatmap and displacements.
@@ -248,12 +275,17 @@ fn a_one_stage_onnx_model_is_decoded_and_scored_by_check() {
     assert!(r["summary"]["model"]["kind"].as_str().unwrap().starts_with("one-stage"));
     let want = decodable(&fr.labels, 2.0);
     assert!(!want.is_empty());
-    for obj in r["objects"].as_array().unwrap() {
-        if want.contains(&obj["id"].as_u64().unwrap()) {
-            let p = &obj["prediction"];
-            assert!(f(&p["iou_oracle"]) > 0.99, "{obj}");
-            assert!(f(&p["iou_plane"]) > 0.99, "plane scale: {obj}");
-        }
+    // Every decodable object is in the report, and found.
+    for id in &want {
+        let obj = r["objects"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|o| o["id"].as_u64() == Some(*id))
+            .unwrap_or_else(|| panic!("object {id} not in the report"));
+        let p = &obj["prediction"];
+        assert!(f(&p["iou_oracle"]) > 0.99, "{obj}");
+        assert!(f(&p["iou_plane"]) > 0.99, "plane scale: {obj}");
     }
     assert_eq!(r["summary"]["model"]["false_positives"], 0);
 }

@@ -34,7 +34,7 @@ fn shards_read_by_webdataset_hold_every_frame_file_and_are_deterministic() {
             shard_frames = 4
             "#
     ));
-    generate(dir.path(), &cfg, &out, &["--targets", "mobilepose"]);
+    generate(dir.path(), &cfg, &out, &["--targets", "mobilepose", "--threads", "4"]);
     assert_occluded_and_truncated(&out);
 
     let tool = root().join("tools/webdataset/read_shards.py");

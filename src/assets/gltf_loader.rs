@@ -250,5 +250,23 @@ mod tests {
         assert_eq!(a.textures.len(), b.textures.len());
         assert!(b.warnings.is_empty(), "{:?}", b.warnings);
         assert!((a.box_size - b.box_size).length() < 1e-9);
+        // The same geometry, vertex for vertex (positions, normals, UVs), the same materials and
+        // the same texels.
+        assert_eq!(a.primitives.len(), b.primitives.len());
+        for (p, q) in a.primitives.iter().zip(&b.primitives) {
+            let raw = |v: &[crate::assets::Vertex]| {
+                v.iter().flat_map(|v| v.position.into_iter().chain(v.normal).chain(v.uv)).map(f32::to_bits).collect::<Vec<_>>()
+            };
+            assert!(raw(&p.vertices) == raw(&q.vertices), "vertices differ");
+            assert_eq!(
+                (&p.indices, p.material, &p.variant_materials, p.double_sided),
+                (&q.indices, q.material, &q.variant_materials, q.double_sided)
+            );
+        }
+        assert_eq!(format!("{:?}", a.materials), format!("{:?}", b.materials));
+        for (s, t) in a.textures.iter().zip(&b.textures) {
+            assert_eq!((s.width, s.height, s.srgb), (t.width, t.height, t.srgb));
+            assert!(s.rgba().unwrap() == t.rgba().unwrap(), "texture {} differs", s.name);
+        }
     }
 }

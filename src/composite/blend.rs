@@ -249,6 +249,40 @@ mod tests {
     use super::*;
 
     #[test]
+    fn poisson_of_a_flat_object_over_a_ramp_is_the_ramp() {
+        // Boundary values that are linear in x and y, a different slope per channel, and a
+        // flat object: the harmonic interpolant is the ramp itself, so every pixel the object
+        // covers becomes the ramp (the canvas under it starts black: a blend that writes
+        // nothing leaves it black).
+        let ramp = |x: usize, y: usize| [(40 + 10 * x) as u8, (200 - 8 * y) as u8, (30 + 5 * x + 6 * y) as u8];
+        let mut canvas = Canvas { width: 16, height: 16, rgb: (0..256).map(|i| ramp(i % 16, i / 16)).collect() };
+        let (x0, y0, side) = (4usize, 5usize, 8usize);
+        let mut inside = vec![false; side * side];
+        for y in 1..side - 1 {
+            for x in 1..side - 1 {
+                inside[y * side + x] = true;
+                canvas.rgb[(y0 + y) * 16 + x0 + x] = [0, 0, 0];
+            }
+        }
+        let l = Layer {
+            x0: x0 as i64,
+            y0: y0 as i64,
+            w: side,
+            h: side,
+            inside: inside.clone(),
+            sharp: vec![[250.0, 10.0, 128.0]; side * side],
+            premult: vec![[0.0; 4]; side * side],
+        };
+        poisson(&mut canvas, &l, 400);
+        for y in 1..side - 1 {
+            for x in 1..side - 1 {
+                let (got, want) = (canvas.rgb[(y0 + y) * 16 + x0 + x], ramp(x0 + x, y0 + y));
+                assert!((0..3).all(|c| got[c].abs_diff(want[c]) <= 1), "({x}, {y}): {got:?}, the ramp is {want:?}");
+            }
+        }
+    }
+
+    #[test]
     fn poisson_of_a_flat_object_takes_the_background() {
         // A constant-colour object has zero gradient: the seamless clone is the boundary value.
         let mut canvas = Canvas { width: 12, height: 12, rgb: vec![[100, 50, 25]; 144] };
@@ -262,7 +296,7 @@ mod tests {
         let l = Layer { x0: 3, y0: 3, w: 6, h: 6, inside, sharp: vec![[255.0, 255.0, 255.0]; 36], premult: vec![[0.0; 4]; 36] };
         poisson(&mut canvas, &l, 200);
         for p in &canvas.rgb {
-            assert!(p[0].abs_diff(100) <= 1 && p[1].abs_diff(50) <= 1, "{p:?}");
+            assert!(p[0].abs_diff(100) <= 1 && p[1].abs_diff(50) <= 1 && p[2].abs_diff(25) <= 1, "{p:?}");
         }
     }
 }

@@ -188,13 +188,23 @@ mod tests {
                 }
             })
             .collect();
-        for value in [1u16, 2] {
+        // Value 1: pixel (0, 0); value 2: columns 3 and 4 of rows 1 to 4. Each with its tight
+        // bbox [x, y, width, height], and a crop ([u0, v0, u1, v1]) around it, not the image.
+        for (value, bbox, crop) in [(1u16, [0.0, 0.0, 1.0, 1.0], [0.0, 0.0, 1.0, 1.0]), (2, [3.0, 1.0, 2.0, 4.0], [2.5, 0.6, 5.2, 5.0])] {
             let binary: Vec<bool> = mask.iter().map(|&v| v == value).collect();
-            let (rle, area, _) = annotation(&mask, w, h, value, [0.0, 0.0, w as f64, h as f64]).unwrap();
-            assert_eq!(annotation(&mask, w, h, value, [0.0, 0.0, w as f64, h as f64]).unwrap().0.counts, rle.counts);
+            let (rle, area, found) = annotation(&mask, w, h, value, [0.0, 0.0, w as f64, h as f64]).unwrap();
             assert_eq!(rle_from_string(&rle.counts), rle_counts(&binary, w, h));
             assert_eq!(area, binary.iter().filter(|b| **b).count() as u64);
+            assert_eq!(found, bbox);
+            let (cropped, cropped_area, cropped_bbox) = annotation(&mask, w, h, value, crop).unwrap();
+            assert_eq!(
+                (cropped.counts, cropped_area, cropped_bbox),
+                (rle.counts, area, bbox),
+                "the crop gives the whole image's annotation"
+            );
         }
+        // A crop that misses the pixels finds none.
+        assert!(annotation(&mask, w, h, 2, [5.0, 0.0, 7.0, 5.0]).is_none());
         assert!(annotation(&mask, w, h, 3, [0.0, 0.0, w as f64, h as f64]).is_none());
     }
 

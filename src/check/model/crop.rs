@@ -100,9 +100,15 @@ mod tests {
         let at = |i: usize, j: usize| &c[(j * CROP_SIZE + i) * 3..][..3];
         assert_eq!(at(0, 0), [10.0 / 255.0, 20.0 / 255.0, 7.0 / 255.0]);
         assert_eq!(at(5, 9), [15.0 / 255.0, 29.0 / 255.0, 7.0 / 255.0]);
-        // Outside the image: the border pixel.
+        // Outside the image: the border pixel (zero padding would give black).
         let w = CropWindow { origin: DVec2::new(-100.0, 0.0), side: 224.0 };
         let c = crop(&img, &w);
-        assert_eq!(c[0], 0.0);
+        let at = |i: usize, j: usize| &c[(j * CROP_SIZE + i) * 3..][..3];
+        assert_eq!(at(0, 9), [0.0, 9.0 / 255.0, 7.0 / 255.0], "left of the image: column 0's pixel");
+        let w = CropWindow { origin: DVec2::new(300.0, -50.0), side: 224.0 };
+        let c = crop(&img, &w);
+        let at = |i: usize, j: usize| &c[(j * CROP_SIZE + i) * 3..][..3];
+        assert_eq!(at(3, 0), [47.0 / 255.0, 0.0, 7.0 / 255.0], "above the image: row 0's pixel");
+        assert_eq!(at(200, 60), [(447 % 256) as f32 / 255.0, 10.0 / 255.0, 7.0 / 255.0], "right of the image: column 447's");
     }
 }
