@@ -18,6 +18,7 @@ pub mod commands;
 mod composite;
 mod config;
 pub mod conventions;
+mod cpu_time;
 mod draw;
 mod filter;
 pub mod formats;

@@ -58,8 +58,10 @@ fn undistort(rgb: Vec<u8>, w: u32, h: u32, k: &Intrinsics, d: &super::Distortion
 }
 
 /// A JPEG's bytes without the segments that carry location and other metadata (APP1
-/// Exif/XMP, APP3–APP13, APP15, comments); APP0 (JFIF), APP2 (the ICC profile) and APP14
-/// (Adobe's colour transform) stay, as does everything from the first scan on.
+/// Exif/XMP, APP2 but the ICC profile (MPF indexes secondary images), APP3–APP13, APP15,
+/// comments), and without anything after the primary image's end (MPO secondary images, gain
+/// maps: each with its own Exif). APP0 (JFIF), the ICC profile and APP14 (Adobe's colour
+/// transform) stay, as do the scans.
 pub(crate) fn strip_jpeg_metadata(bytes: &[u8]) -> Result<Vec<u8>> {
     if bytes.len() < 4 || bytes[0..2] != [0xFF, 0xD8] {
         bail!("not a JPEG");
@@ -72,7 +74,8 @@ pub(crate) fn strip_jpeg_metadata(bytes: &[u8]) -> Result<Vec<u8>> {
         }
         let marker = bytes[i + 1];
         if marker == 0xDA {
-            out.extend_from_slice(&bytes[i..]);
+            let end = primary_end(bytes, i)?;
+            out.extend_from_slice(&bytes[i..end]);
             return Ok(out);
         }
         let len = u16::from_be_bytes([bytes[i + 2], bytes[i + 3]]) as usize;
@@ -80,13 +83,34 @@ pub(crate) fn strip_jpeg_metadata(bytes: &[u8]) -> Result<Vec<u8>> {
         if end > bytes.len() {
             bail!("a JPEG segment runs past the end of the file");
         }
-        let keep = !matches!(marker, 0xE1 | 0xE3..=0xED | 0xEF | 0xFE);
+        let icc = marker == 0xE2 && bytes[i + 4..end].starts_with(b"ICC_PROFILE\0");
+        let keep = icc || !matches!(marker, 0xE1..=0xED | 0xEF | 0xFE);
         if keep {
             out.extend_from_slice(&bytes[i..end]);
         }
         i = end;
     }
     bail!("a JPEG without image data")
+}
+
+/// The end (one past its EOI marker) of the image whose first scan starts at `sos`: entropy-
+/// coded data is walked over (stuffed 0xFF00, restart markers), the segments between a
+/// progressive JPEG's scans skipped by their lengths.
+fn primary_end(bytes: &[u8], sos: usize) -> Result<usize> {
+    let mut i = sos;
+    while i + 1 < bytes.len() {
+        if bytes[i] != 0xFF {
+            i += 1;
+            continue;
+        }
+        match bytes[i + 1] {
+            0x00 | 0xD0..=0xD7 | 0xFF => i += 1,
+            0xD9 => return Ok(i + 2),
+            _ if i + 4 <= bytes.len() => i += 2 + u16::from_be_bytes([bytes[i + 2], bytes[i + 3]]) as usize,
+            _ => break,
+        }
+    }
+    bail!("a JPEG without the end of its image")
 }
 
 /// Writes every `opts.every`-th imaged frame into `dir/frames/`; what each became.
@@ -136,6 +160,9 @@ fn write_one(f: &CaptureFrame, index: usize, size: Option<(u32, u32)>, dir: &Pat
         let bytes = source.read()?;
         if is_jpeg(&bytes) {
             let rgb = image::load_from_memory(&bytes).with_context(|| format!("decoding {}", source.name()))?.to_rgb8();
+            if rgb.dimensions() != f.size {
+                bail!("{} is {}×{}, but the capture says {}×{}", source.name(), rgb.width(), rgb.height(), f.size.0, f.size.1);
+            }
             let name = crate::scene::frame_image_name(index, "jpg");
             let stripped = strip_jpeg_metadata(&bytes).with_context(|| source.name())?;
             crate::io::fs::write_atomic(&dir.join(&name), &stripped)?;

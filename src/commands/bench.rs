@@ -54,6 +54,8 @@ pub(crate) struct Workload {
     /// Of the first mesh, in full.
     pub triangles: usize,
     pub lod_max_error_px: f32,
+    /// CPU every thread of the process spent in the run (start-up included), milliseconds.
+    pub process_cpu_ms: f64,
 }
 
 /// Runs the workload; returns the summary, the workload and the (temporary) dataset it wrote.
@@ -73,9 +75,12 @@ pub(crate) fn run(opts: &BenchOptions) -> Result<(Summary, Workload, tempfile::T
     let scenes = inputs.scenes.into_iter().take(1).collect();
     config.sequences.frames = opts.frames.min(scene_frames);
     config.sequences.per_scene = opts.frames.div_ceil(scene_frames).max(1);
-    let workload = Workload { triangles: inputs.meshes[0].triangle_count(), lod_max_error_px: config.render.lod_max_error_px };
+    let mut workload =
+        Workload { triangles: inputs.meshes[0].triangle_count(), lod_max_error_px: config.render.lod_max_error_px, process_cpu_ms: 0.0 };
     let job = plan::plan(config, scenes, inputs.meshes, inputs.warnings)?;
+    let cpu = crate::cpu_time::process_ms();
     let summary = generate::run(job, out.path(), true, true)?;
+    workload.process_cpu_ms = crate::cpu_time::process_ms() - cpu;
     Ok((summary, workload, out))
 }
 
@@ -87,6 +92,7 @@ pub(crate) fn report(s: &Summary, workload: &Workload) -> String {
          end to end: {:.2} frames/s ({:.1} ms/frame wall)\n\
          per frame (ms): placement {:.3} | decode bg {:.2} | render {:.2} | readback {:.2} | composite+labels {:.2} | encode {:.2} | write {:.2}\n\
          (render and readback run on the calling thread; decode, composite, encode and write overlap them on other threads)\n\
+         {}\n\
          {}",
         s.adapter,
         s.frames,
@@ -104,6 +110,23 @@ pub(crate) fn report(s: &Summary, workload: &Workload) -> String {
         per(st.encode),
         per(st.write),
         pass_times(st),
+        cpu_times(s, workload),
+    )
+}
+
+/// Thread CPU per stage per frame, and what they leave of the process's CPU: the
+/// rasterizer's and the driver's threads (on a software adapter, the rendering itself).
+fn cpu_times(s: &Summary, workload: &Workload) -> String {
+    let n = s.frames.max(1) as f64;
+    let stages = s.stages.cpu.named();
+    let sum: f64 = stages.iter().map(|(_, ms)| ms).sum();
+    let each: Vec<String> = stages.iter().map(|(name, ms)| format!("{name} {:.2}", ms / n)).collect();
+    format!(
+        "thread CPU per frame (ms-core): {} | sum {:.1}\nprocess CPU per frame (ms-core, every thread): {:.1}; {:.1} outside those stages (rasterizer and driver threads, start-up)",
+        each.join(" | "),
+        sum / n,
+        workload.process_cpu_ms / n,
+        (workload.process_cpu_ms - sum) / n
     )
 }
 

@@ -3,6 +3,7 @@
 //! its files. Every file is written atomically.
 
 use crate::config::OutputConfig;
+use crate::cpu_time::{thread_ms, CpuStages};
 use crate::io::codec::{encode_depth, encode_mask, encode_nocs, encode_npy, encode_rgb};
 use crate::io::fs::write_atomic;
 use crate::io::journal::FileRecord;
@@ -13,11 +14,12 @@ use anyhow::{Context, Result};
 use std::path::Path;
 use std::time::Instant;
 
-/// Milliseconds spent encoding and writing one frame.
+/// Milliseconds spent encoding and writing one frame, wall and (`cpu`) this thread's CPU.
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct WriteTimes {
     pub encode_ms: f64,
     pub write_ms: f64,
+    pub cpu: CpuStages,
 }
 
 /// Encodes and writes the frame into its sequence folder `dataset/rel_dir`; the records of
@@ -32,12 +34,23 @@ pub(crate) fn write_frame(
 ) -> Result<(WriteTimes, Vec<FileRecord>)> {
     let (w, h) = (render.width, render.height);
     let t0 = Instant::now();
-    let mut out: Vec<(String, Vec<u8>)> = vec![
-        (files.rgb(cfg.rgb_format), encode_rgb(&products.rgb, w, h, cfg.rgb_format, products.jpeg_quality.unwrap_or(cfg.jpeg_quality))?),
-        (files.mask.clone(), encode_mask(&render.ids, w, h)?),
-        (files.nocs.clone(), encode_nocs(&render.nocs, w, h, cfg.exr_compression)?),
-        (files.depth.clone(), encode_depth(&render.depth, w, h, cfg.exr_compression)?),
-    ];
+    let mut cpu = CpuStages::default();
+    let mut clock = thread_ms();
+    let mut lap = |slot: &mut f64| {
+        let now = thread_ms();
+        *slot += now - clock;
+        clock = now;
+    };
+    let rgb = encode_rgb(&products.rgb, w, h, cfg.rgb_format, products.jpeg_quality.unwrap_or(cfg.jpeg_quality))?;
+    lap(&mut cpu.encode_rgb);
+    let mask = encode_mask(&render.ids, w, h)?;
+    lap(&mut cpu.encode_mask);
+    let nocs = encode_nocs(&render.nocs, w, h, cfg.exr_compression)?;
+    lap(&mut cpu.encode_nocs);
+    let depth = encode_depth(&render.depth, w, h, cfg.exr_compression)?;
+    lap(&mut cpu.encode_depth);
+    let mut out: Vec<(String, Vec<u8>)> =
+        vec![(files.rgb(cfg.rgb_format), rgb), (files.mask.clone(), mask), (files.nocs.clone(), nocs), (files.depth.clone(), depth)];
     if let Some(t) = &products.targets {
         out.push((files.heatmap.clone(), encode_npy(&t.heatmap, &[t.rows as u64, t.cols as u64])?));
         out.push((files.offsets.clone(), encode_npy(&t.offsets, &[t.rows as u64, t.cols as u64, NUM_OFFSETS as u64])?));
@@ -46,11 +59,13 @@ pub(crate) fn write_frame(
     // Labels last: a frame with labels has all its files.
     out.push((files.labels.clone(), serde_json::to_vec_pretty(&products.labels).context("serializing labels")?));
     let records: Vec<FileRecord> = out.iter().map(|(name, bytes)| FileRecord::of(format!("{rel_dir}/{name}"), bytes)).collect();
+    lap(&mut cpu.encode_other);
     let t1 = Instant::now();
     let dir = dataset.join(rel_dir);
     for (name, bytes) in &out {
         write_atomic(&dir.join(name), bytes)?;
     }
+    lap(&mut cpu.write);
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
-    Ok((WriteTimes { encode_ms: ms(t0, t1), write_ms: ms(t1, Instant::now()) }, records))
+    Ok((WriteTimes { encode_ms: ms(t0, t1), write_ms: ms(t1, Instant::now()), cpu }, records))
 }

@@ -7,7 +7,7 @@ Exit 1 with the offending lines."""
 import pathlib, re, sys
 
 LAYERS = [
-    {"conventions", "io", "geometry", "formats", "config", "color", "filter", "rng", "draw", "progress", "words", "shard", "signals", "testing"},
+    {"conventions", "io", "geometry", "formats", "config", "color", "filter", "rng", "draw", "progress", "words", "cpu_time", "shard", "signals", "testing"},
     {"scene", "assets", "lighting", "capture"},
     {"plan"},
     {"render"},

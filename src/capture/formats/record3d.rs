@@ -57,6 +57,9 @@ pub(crate) fn read(archive: &Path) -> Result<Capture> {
     // Column-major: [fx 0 0, 0 fy 0, cx cy 1].
     let intrinsics = Intrinsics { fx: k[0], fy: k[4], cx: k[6], cy: k[7] };
     let (w, h) = (meta["w"].as_u64().context("metadata has no w")? as u32, meta["h"].as_u64().context("metadata has no h")? as u32);
+    if !intrinsics.is_valid() || w == 0 || h == 0 {
+        bail!("{}: metadata K {k:?} for {w}×{h} is not a finite K for a non-empty image", archive.display());
+    }
     let depth_size = (meta["dw"].as_u64().unwrap_or(0) as u32, meta["dh"].as_u64().unwrap_or(0) as u32);
     let fps = meta["fps"].as_f64().filter(|f| *f > 0.0).unwrap_or(30.0);
     let Some(list) = meta["poses"].as_array() else {

@@ -55,6 +55,22 @@ pub(crate) fn read(dir: &Path) -> Result<Capture> {
     if missing > 0 {
         notes.push(format!("{missing} odometry rows have no video frame: not scene frames"));
     }
+    // Frames without an image still give depth: at the imaged frames' size, K's.
+    if let Some(size) = frames.iter().find(|f| f.image.is_some()).map(|f| f.size) {
+        for f in frames.iter_mut().filter(|f| f.image.is_none()) {
+            f.size = size;
+        }
+        if (k.cx - size.0 as f64 / 2.0).abs() > 0.15 * size.0 as f64 || (k.cy - size.1 as f64 / 2.0).abs() > 0.15 * size.1 as f64 {
+            bail!(
+                "{}: its principal point ({:.0}, {:.0}) is far from the centre of the {}×{} frames: are they extracted at another size than the video's?",
+                dir.join("camera_matrix.csv").display(),
+                k.cx,
+                k.cy,
+                size.0,
+                size.1
+            );
+        }
+    }
     if frames.is_empty() {
         bail!("{}: no poses", odometry.display());
     }

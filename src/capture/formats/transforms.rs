@@ -59,7 +59,7 @@ fn read_frame(json: &Value, f: &Value, base: &Path, what: &str) -> Result<Captur
     let image = resolve_image(base, file_path).with_context(|| what.to_string())?;
     let size = image_size(&image)?;
     let get = |k: &str| field(json, f, k);
-    let (fx, fy) = (get("fl_x").with_context(|| format!("{what}: no fl_x"))?, get("fl_y").or(get("fl_x")).unwrap_or(0.0));
+    let (fx, fy) = focal_lengths(&get, size).with_context(|| format!("{what}: no fl_x, and no camera_angle_x to find it from"))?;
     let k = Intrinsics { fx, fy, cx: get("cx").unwrap_or(size.0 as f64 / 2.0), cy: get("cy").unwrap_or(size.1 as f64 / 2.0) };
     if !k.is_valid() {
         bail!("{what}: intrinsics fl_x {fx}, fl_y {fy}, cx {}, cy {} are not a finite K", k.cx, k.cy);
@@ -70,6 +70,9 @@ fn read_frame(json: &Value, f: &Value, base: &Path, what: &str) -> Result<Captur
         }
     }
     let model = f.get("camera_model").or(json.get("camera_model")).and_then(Value::as_str).unwrap_or("OPENCV");
+    if f.get("is_fisheye").or(json.get("is_fisheye")).and_then(Value::as_bool) == Some(true) || model.contains("FISHEYE") {
+        bail!("{what}: a fisheye camera (is_fisheye / {model}) is not supported (OpenCV's k1 k2 p1 p2 only): undistort the frames first");
+    }
     if !MODELS.contains(&model) {
         bail!("{what}: camera_model {model} is not supported (arsynth takes {MODELS:?}): undistort the frames first");
     }
@@ -97,6 +100,15 @@ fn read_frame(json: &Value, f: &Value, base: &Path, what: &str) -> Result<Captur
     })
 }
 
+/// `fl_x`/`fl_y`, or from the fields of view `camera_angle_x`/`camera_angle_y` (radians across
+/// the image, as the NeRF-synthetic and instant-ngp files give them): f = w/2 / tan(angle/2).
+/// A missing `fl_y` (or `camera_angle_y`) means square pixels.
+fn focal_lengths(get: &dyn Fn(&str) -> Option<f64>, size: (u32, u32)) -> Option<(f64, f64)> {
+    let from_angle = |key: &str, side: u32| get(key).map(|a| 0.5 * side as f64 / (0.5 * a).tan());
+    let fx = get("fl_x").or_else(|| from_angle("camera_angle_x", size.0))?;
+    Some((fx, get("fl_y").or_else(|| from_angle("camera_angle_y", size.1)).unwrap_or(fx)))
+}
+
 /// `file_path` as written, or with an image extension when it has none that exists (as
 /// instant-ngp and TensoRF accept `train/0002` for `train/0002.png`).
 fn resolve_image(base: &Path, file_path: &str) -> Result<PathBuf> {
@@ -122,21 +134,37 @@ fn read_ply_points(path: &Path) -> Result<Vec<DVec3>> {
     let mut props: Vec<(String, String)> = Vec::new();
     let mut in_vertex = false;
     let mut binary = false;
+    let mut elements = 0;
     for line in header.lines() {
         let w: Vec<&str> = line.split_whitespace().collect();
         match w.as_slice() {
-            ["format", f, ..] => binary = *f == "binary_little_endian",
+            ["format", f, ..] => {
+                binary = *f == "binary_little_endian";
+                if !binary && *f != "ascii" {
+                    bail!("{}: PLY format {f} is not read (ascii or binary_little_endian)", path.display());
+                }
+            }
             ["element", "vertex", n] => {
+                if elements > 0 {
+                    bail!("{}: the vertex element is not the PLY's first", path.display());
+                }
                 count = n.parse().context("vertex count")?;
                 in_vertex = true;
+                elements += 1;
             }
-            ["element", ..] => in_vertex = false,
+            ["element", ..] => {
+                in_vertex = false;
+                elements += 1;
+            }
             ["property", ty, name] if in_vertex => props.push((ty.to_string(), name.to_string())),
             _ => {}
         }
     }
     let index = |n: &str| props.iter().position(|(_, p)| p == n).with_context(|| format!("no vertex property {n}"));
     let (ix, iy, iz) = (index("x")?, index("y")?, index("z")?);
+    if let Some(i) = [ix, iy, iz].into_iter().find(|&i| !matches!(props[i].0.as_str(), "float" | "float32" | "double" | "float64")) {
+        bail!("{}: vertex property {} is {}; x, y and z must be float or double", path.display(), props[i].1, props[i].0);
+    }
     let size = |t: &str| match t {
         "double" | "float64" | "int64" | "uint64" => 8,
         "float" | "float32" | "int" | "int32" | "uint" | "uint32" => 4,
@@ -169,4 +197,34 @@ fn read_ply_points(path: &Path) -> Result<Vec<DVec3>> {
         bail!("{}: no vertices", path.display());
     }
     Ok(points)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_nerf_synthetic_file_gives_its_focal_length_as_a_field_of_view() {
+        let dir = tempfile::tempdir().unwrap();
+        image::RgbImage::new(80, 60).save(dir.path().join("r_0.png")).unwrap();
+        let angle = 2.0 * (40.0f64 / 100.0).atan(); // fx = 100 px over 80 px
+        let frame = r#"{"file_path": "./r_0", "transform_matrix": [[1, 0, 0, 0], [0, 1, 0, 1], [0, 0, 1, 0], [0, 0, 0, 1]]}"#;
+        let json = format!(r#"{{"camera_angle_x": {angle}, "frames": [{frame}]}}"#);
+        std::fs::write(dir.path().join("transforms.json"), json).unwrap();
+        let c = read(&dir.path().join("transforms.json")).unwrap();
+        let k = c.frames[0].k;
+        assert!((k.fx - 100.0).abs() < 1e-9 && (k.fy - 100.0).abs() < 1e-9 && k.cx == 40.0 && k.cy == 30.0, "{k:?}");
+        // Neither fl_x nor camera_angle_x: refused by name.
+        std::fs::write(dir.path().join("transforms.json"), format!(r#"{{"frames": [{frame}]}}"#)).unwrap();
+        let e = format!("{:#}", read(&dir.path().join("transforms.json")).err().unwrap());
+        assert!(e.contains("frame 0") && e.contains("camera_angle_x"), "{e}");
+        // colmap2nerf's fisheye models: refused, not undistorted as OpenCV's.
+        std::fs::write(
+            dir.path().join("transforms.json"),
+            format!(r#"{{"fl_x": 50, "is_fisheye": true, "k1": 0.1, "frames": [{frame}]}}"#),
+        )
+        .unwrap();
+        let e = format!("{:#}", read(&dir.path().join("transforms.json")).err().unwrap());
+        assert!(e.contains("fisheye"), "{e}");
+    }
 }

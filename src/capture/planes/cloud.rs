@@ -135,6 +135,7 @@ fn back_project(depth: &DepthMap, k: &Intrinsics, world_from_camera: &glam::DMat
         let d = depth.metres[i];
         (depth.confidence[i] >= 2 && (MIN_DEPTH_M..=MAX_DEPTH_M).contains(&d))
             .then(|| world_from_camera.transform_point3(k.unproject(DVec2::new(x as f64 + 0.5, y as f64 + 0.5), d as f64)))
+            .filter(|p| p.is_finite())
     };
     let cos = HORIZONTAL_DEG.to_radians().cos();
     let mut out = Vec::with_capacity(w * h / 2);

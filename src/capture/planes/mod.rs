@@ -78,6 +78,9 @@ pub(crate) struct Found {
     pub notes: Vec<String>,
 }
 
+/// Points farther than this beyond the cameras' bounding box are not used for the planes.
+const REACH_M: f64 = 15.0;
+
 /// The free horizontal planes of `capture` (metric, +y up by now).
 pub(crate) fn find(capture: &Capture, progress: bool) -> Result<Found> {
     let mut notes = Vec::new();
@@ -93,6 +96,17 @@ pub(crate) fn find(capture: &Capture, progress: bool) -> Result<Found> {
             (triangulated.points.as_slice(), Some(triangulated.seen_from.as_slice()))
         }
     };
+    // Points far from every camera (outliers of a COLMAP cloud) would only stretch the grid.
+    let (lo, hi) = cameras.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), c| (lo.min(*c), hi.max(*c)));
+    let near = |p: &DVec3| (*p - lo).min_element() > -REACH_M && (hi - *p).min_element() > -REACH_M;
+    let kept: Vec<usize> = (0..points.len()).filter(|&i| near(&points[i])).collect();
+    if kept.len() < points.len() {
+        notes
+            .push(format!("{} more than {REACH_M} m from every camera: ignored", crate::words::plural(points.len() - kept.len(), "point")));
+    }
+    let near_points: Vec<DVec3> = kept.iter().map(|&i| points[i]).collect();
+    let near_seen: Option<Vec<[usize; 2]>> = seen_from.map(|s| kept.iter().map(|&i| s[i]).collect());
+    let (points, seen_from) = (near_points.as_slice(), near_seen.as_deref());
     let voxels = if depth { cloud::from_depth(capture, progress, &mut notes)? } else { cloud::from_points(points) };
     let mut first_notes = Vec::new();
     let (mut planes, mut obstacles) = surface::planes(&voxels, &cameras, &mut first_notes);

@@ -129,6 +129,8 @@ pub(crate) struct StageTimes {
     pub composite_labels: f64,
     pub encode: f64,
     pub write: f64,
+    /// The same stages' thread CPU time (`bench` reports it beside the wall times).
+    pub cpu: crate::cpu_time::CpuStages,
 }
 
 /// What a run did.

@@ -7,6 +7,7 @@
 //! frames, after the frames in flight.
 
 use super::StageTimes;
+use crate::cpu_time::thread_ms;
 use crate::gpu_job::Renderers;
 use crate::io::journal::{FileRecord, Journal, UnitRecord};
 use crate::io::layout::{sequence_path, FrameFiles};
@@ -54,6 +55,7 @@ struct FrameResult {
     composite_labels_ms: f64,
     encode_ms: f64,
     write_ms: f64,
+    cpu: crate::cpu_time::CpuStages,
 }
 
 /// Renders, produces and writes every frame of `job` into `out`, journaling each finished
@@ -88,18 +90,27 @@ pub(super) fn stream(
             if tally.first_error.is_some() || stop.signal().is_some() {
                 break;
             }
-            let (background, decode_ms) = backgrounds.recv().context("background decoder stopped")?;
+            let (background, decode_ms, decode_cpu) = backgrounds.recv().context("background decoder stopped")?;
             tally.stages.decode += decode_ms;
+            tally.stages.cpu.decode += decode_cpu;
+            let c = thread_ms();
             let submitted = submit(job, renderers, frame, background?)?;
+            tally.stages.cpu.submit += thread_ms() - c;
             if let Some(previous) = pending.replace(submitted) {
-                encoders.dispatch(scope, collect(renderers, previous)?, &mut tally.stages);
+                let c = thread_ms();
+                let rendered = collect(renderers, previous)?;
+                tally.stages.cpu.collect += thread_ms() - c;
+                encoders.dispatch(scope, rendered, &mut tally.stages);
             }
             while let Ok(r) = done_rx.try_recv() {
                 tally.add(r);
             }
         }
         if let Some(last) = pending.take() {
-            encoders.dispatch(scope, collect(renderers, last)?, &mut tally.stages);
+            let c = thread_ms();
+            let rendered = collect(renderers, last)?;
+            tally.stages.cpu.collect += thread_ms() - c;
+            encoders.dispatch(scope, rendered, &mut tally.stages);
         }
         Ok(())
     });
@@ -134,16 +145,17 @@ fn yield_to_rendering() {
 }
 
 /// Background decoding runs ahead on its own thread, in frame order.
-type Decoded = (Result<Background>, f64);
+/// A background, and its decode's wall and thread CPU milliseconds.
+type Decoded = (Result<Background>, f64, f64);
 
 fn spawn_decoder(job: Arc<Job>, work: Vec<FrameRef>) -> Result<(Receiver<Decoded>, std::thread::JoinHandle<()>)> {
     let (tx, rx) = crossbeam_channel::bounded::<Decoded>(4);
     let handle = std::thread::Builder::new().name("arsynth-decode".into()).spawn(move || {
         for frame in work {
             let scene = job.scene_of(&job.sequences[frame.sequence]);
-            let t = Instant::now();
+            let (t, c) = (Instant::now(), thread_ms());
             let img = background::decode(&scene.frames[frame.scene_frame].image, scene.width, scene.height, job.config.camera.enabled);
-            if tx.send((img, t.elapsed().as_secs_f64() * 1e3)).is_err() {
+            if tx.send((img, t.elapsed().as_secs_f64() * 1e3, thread_ms() - c)).is_err() {
                 return;
             }
         }
@@ -204,10 +216,12 @@ fn finish(job: &Job, out: &Path, f: Rendered) -> Result<FrameResult> {
     let sequence = f.spec.frame.sequence;
     let rel_dir = sequence_path(&ctx.scene.name, &ctx.sequence.name);
     let files = FrameFiles::new(f.spec.frame.index);
-    let t0 = Instant::now();
+    let (t0, c0) = (Instant::now(), thread_ms());
     let products = produce(&ctx, f.spec, f.background, &f.render, files.rgb(job.config.output.rgb_format))?;
     let composite_labels_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let (times, files) = write_frame(out, &rel_dir, &files, &products, &f.render, &job.config.output)?;
+    let produce_cpu = thread_ms() - c0;
+    let (mut times, files) = write_frame(out, &rel_dir, &files, &products, &f.render, &job.config.output)?;
+    times.cpu.produce = produce_cpu;
     Ok(FrameResult {
         sequence,
         objects: products.labels.objects.len(),
@@ -215,6 +229,7 @@ fn finish(job: &Job, out: &Path, f: Rendered) -> Result<FrameResult> {
         composite_labels_ms,
         encode_ms: times.encode_ms,
         write_ms: times.write_ms,
+        cpu: times.cpu,
     })
 }
 
@@ -251,6 +266,7 @@ impl<'a> Tally<'a> {
         self.stages.composite_labels += fr.composite_labels_ms;
         self.stages.encode += fr.encode_ms;
         self.stages.write += fr.write_ms;
+        self.stages.cpu.add(&fr.cpu);
         self.bar.inc(1);
         let open = &mut self.open[fr.sequence];
         open.0 -= 1;
