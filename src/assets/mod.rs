@@ -204,6 +204,46 @@ pub(crate) struct MeshAsset {
 }
 
 impl MeshAsset {
+    /// Double-sided scenery made in code (what `make-assets` renders its scenes from): its
+    /// `parts` (primitives, materials, textures) as modelled, +y up and +z front, no levels
+    /// of detail, no resting poses.
+    pub(crate) fn scenery(
+        id: &str,
+        category: &str,
+        parts: (Vec<Primitive>, Vec<Material>, Vec<Texture>),
+        box_size: DVec3,
+        centre_of_mass: DVec3,
+    ) -> MeshAsset {
+        let (primitives, materials, textures) = parts;
+        let procedural = || "procedural".to_string();
+        MeshAsset {
+            detail: Vec::new(),
+            id: id.into(),
+            path: procedural().into(),
+            category: category.into(),
+            primitives,
+            materials,
+            textures,
+            variants: vec![],
+            box_size,
+            frame: CanonicalFrame {
+                up: Axis::PosY,
+                front: Axis::PosZ,
+                scale: 1.0,
+                up_from: procedural(),
+                front_from: procedural(),
+                scale_from: procedural(),
+                centre_offset: [0.0; 3],
+            },
+            attribution: None,
+            warnings: vec![],
+            winding: "procedural (double-sided)".into(),
+            centre_of_mass,
+            resting: vec![],
+            weight: 1.0,
+        }
+    }
+
     /// The materials instances drawn with `variants` use (sorted, no repeats).
     pub(crate) fn materials_drawn(&self, variants: impl IntoIterator<Item = Option<usize>> + Clone) -> Vec<usize> {
         let mut used: Vec<usize> = self.primitives.iter().flat_map(|p| variants.clone().into_iter().map(|v| p.material_for(v))).collect();

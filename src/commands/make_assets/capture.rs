@@ -18,11 +18,11 @@
 //! fields (`truth.json` says which values), so that the import's privacy can be tested.
 
 use super::capture_formats::{self, Synth, SynthFrame, DEPTH_SIZE, DISTORTION, GPS};
-use crate::assets::{CanonicalFrame, Material, MeshAsset, Primitive, Texture, Vertex};
+use crate::assets::{Material, MeshAsset, Primitive, Texture, Vertex};
 use crate::capture::Format;
 use crate::color::composite_covered;
 use crate::config::{BackendChoice, LightingConfig};
-use crate::conventions::{mat4_to_rows, Axis, Intrinsics};
+use crate::conventions::{mat4_to_rows, Intrinsics};
 use crate::lighting::{lighting_for, Lighting};
 use crate::render::{DrawInstance, FrameRequest, GpuContext, Renderer};
 use crate::scene::LightEstimate;
@@ -244,32 +244,13 @@ fn world_mesh(world: &World) -> MeshAsset {
         .collect();
     let (lo, hi) =
         world.blocks.iter().fold((DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)), |(a, b), k| (a.min(k.min), b.max(k.max)));
-    MeshAsset {
-        detail: Vec::new(),
-        id: world.name.into(),
-        path: "procedural".into(),
-        category: "scene".into(),
-        primitives,
-        materials,
-        textures: vec![grey_texture(false), grey_texture(true)],
-        variants: vec![],
-        box_size: hi - lo,
-        frame: CanonicalFrame {
-            up: Axis::PosY,
-            front: Axis::PosZ,
-            scale: 1.0,
-            up_from: "procedural".into(),
-            front_from: "procedural".into(),
-            scale_from: "procedural".into(),
-            centre_offset: [0.0; 3],
-        },
-        attribution: None,
-        warnings: vec![],
-        winding: "procedural (double-sided)".into(),
-        centre_of_mass: (lo + hi) / 2.0,
-        resting: vec![],
-        weight: 1.0,
-    }
+    MeshAsset::scenery(
+        world.name,
+        "scene",
+        (primitives, materials, vec![grey_texture(false), grey_texture(true)]),
+        hi - lo,
+        (lo + hi) / 2.0,
+    )
 }
 
 /// The COLMAP-like world of the table's poses: capture = SCALE · ROTATION · truth + SHIFT.

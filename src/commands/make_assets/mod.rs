@@ -7,10 +7,10 @@
 mod capture;
 mod capture_formats;
 
-use crate::assets::{procedural_shoe, CanonicalFrame, Material, MeshAsset, Primitive, Texture, Vertex};
+use crate::assets::{procedural_shoe, Material, MeshAsset, Primitive, Texture, Vertex};
 use crate::color::composite_covered;
 use crate::config::{BackendChoice, LightingConfig};
-use crate::conventions::{mat4_to_rows, Axis, Intrinsics};
+use crate::conventions::{mat4_to_rows, Intrinsics};
 use crate::io::fs::write_atomic;
 use crate::lighting::lighting_for;
 use crate::lighting::Lighting;
@@ -102,38 +102,9 @@ fn floor_mesh(half: f64, centre: DVec3) -> MeshAsset {
         .collect();
     let mut material = Material::plain("oak", [1.0; 4], 0.55);
     material.base_color_texture = Some(0);
-    MeshAsset {
-        detail: Vec::new(),
-        id: "floor".into(),
-        path: "procedural".into(),
-        category: "floor".into(),
-        primitives: vec![Primitive {
-            vertices,
-            indices: vec![0, 2, 1, 0, 3, 2],
-            material: 0,
-            variant_materials: vec![],
-            double_sided: true,
-        }],
-        materials: vec![material],
-        textures: vec![floor_texture()],
-        variants: vec![],
-        box_size: DVec3::new(2.0 * half, 1e-3, 2.0 * half),
-        frame: CanonicalFrame {
-            up: Axis::PosY,
-            front: Axis::PosZ,
-            scale: 1.0,
-            up_from: "procedural".into(),
-            front_from: "procedural".into(),
-            scale_from: "procedural".into(),
-            centre_offset: [0.0; 3],
-        },
-        attribution: None,
-        warnings: vec![],
-        winding: "procedural (double-sided)".into(),
-        centre_of_mass: centre,
-        resting: vec![],
-        weight: 1.0,
-    }
+    let primitive = Primitive { vertices, indices: vec![0, 2, 1, 0, 3, 2], material: 0, variant_materials: vec![], double_sided: true };
+    let parts = (vec![primitive], vec![material], vec![floor_texture()]);
+    MeshAsset::scenery("floor", "floor", parts, DVec3::new(2.0 * half, 1e-3, 2.0 * half), centre)
 }
 
 fn look_at(eye: DVec3, target: DVec3, roll: f64) -> DMat4 {
