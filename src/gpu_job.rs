@@ -2,8 +2,10 @@
 //! meshes uploaded when a frame first draws them and freed, least recently used first, when
 //! the uploaded ones would pass `render.mesh_memory_mb` (a catalog of hundreds of scans
 //! starts at once and stays within it); each scene's planes and environment map uploaded the
-//! first time a frame needs them; a frame's spec turned into the renderer's request.
+//! first time a frame needs them; a frame's spec turned into the renderer's request. A mesh
+//! on the GPU keeps its CPU side (the catalog's copy) for as long as it stays there.
 
+use crate::assets::MeshAsset;
 use crate::plan::{FrameSpec, Job};
 use crate::render::{AdapterReport, DrawInstance};
 use crate::render::{
@@ -12,6 +14,7 @@ use crate::render::{
 use anyhow::Result;
 use std::collections::HashMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 /// A renderer for frames of one size, with the meshes, planes and maps frames have needed.
 pub(crate) struct PreparedRenderer {
@@ -38,6 +41,8 @@ struct ResidentMeshes {
 
 struct Resident {
     handle: MeshHandle,
+    /// Its CPU side (materials, textures, geometry to upload again).
+    mesh: Arc<MeshAsset>,
     /// The materials uploaded with it (sorted): those of the variants drawn so far.
     materials: Vec<usize>,
     bytes: u64,
@@ -59,14 +64,21 @@ impl ResidentMeshes {
         self.uploaded.values().map(|r| r.bytes).sum()
     }
 
-    /// The handles of `wanted` (job mesh index, the materials its instances draw), uploading
-    /// those that are not on the GPU and adding the materials those that are lack, after
-    /// freeing the least recently used others while the budget would be passed.
-    fn handles(&mut self, renderer: &mut Renderer, job: &Job, wanted: &[(usize, Vec<usize>)]) -> HashMap<usize, MeshHandle> {
+    /// Job mesh `m`: the resident copy, else the catalog's (loaded now if it holds none).
+    fn asset(&self, job: &Job, m: usize) -> Result<Arc<MeshAsset>> {
+        match self.uploaded.get(&m) {
+            Some(r) => Ok(Arc::clone(&r.mesh)),
+            None => job.catalog.mesh(m),
+        }
+    }
+
+    /// The handles of `wanted` (job mesh index, the mesh, the materials its instances draw),
+    /// uploading those that are not on the GPU and adding the materials those that are lack,
+    /// after freeing the least recently used others while the budget would be passed.
+    fn handles(&mut self, renderer: &mut Renderer, wanted: &[Wanted]) -> HashMap<usize, MeshHandle> {
         self.clock += 1;
-        for (m, materials) in wanted {
+        for (m, mesh, materials) in wanted {
             let m = *m;
-            let mesh = &job.meshes[m];
             let have = self.uploaded.get(&m).map(|r| r.materials.clone());
             if let Some(r) = self.uploaded.get_mut(&m) {
                 r.last_used = self.clock;
@@ -80,7 +92,7 @@ impl ResidentMeshes {
             let extra = mesh.gpu_bytes(&union) - have.as_ref().map_or(0, |h| mesh.gpu_bytes(h));
             while self.used() + extra > self.budget {
                 let Some((&lru, _)) =
-                    self.uploaded.iter().filter(|(k, _)| !wanted.iter().any(|(w, _)| w == *k)).min_by_key(|(k, r)| (r.last_used, **k))
+                    self.uploaded.iter().filter(|(k, _)| !wanted.iter().any(|(w, ..)| w == *k)).min_by_key(|(k, r)| (r.last_used, **k))
                 else {
                     break; // this frame's own meshes stay, even past the budget
                 };
@@ -98,7 +110,8 @@ impl ResidentMeshes {
                 }
                 None => {
                     let up = renderer.add_mesh(mesh, &union);
-                    let resident = Resident { handle: up.handle, materials: union, bytes: up.bytes, last_used: self.clock };
+                    let resident =
+                        Resident { handle: up.handle, mesh: Arc::clone(mesh), materials: union, bytes: up.bytes, last_used: self.clock };
                     self.uploaded.insert(m, resident);
                     self.stats.uploads += 1;
                     up
@@ -112,9 +125,12 @@ impl ResidentMeshes {
             }
             self.stats.peak_bytes = self.stats.peak_bytes.max(self.used());
         }
-        wanted.iter().map(|(m, _)| (*m, self.uploaded[m].handle)).collect()
+        wanted.iter().map(|(m, ..)| (*m, self.uploaded[m].handle)).collect()
     }
 }
+
+/// A mesh a frame draws: its job index, the mesh, the materials its instances draw.
+type Wanted = (usize, Arc<MeshAsset>, Vec<usize>);
 
 impl PreparedRenderer {
     pub(crate) fn new(ctx: GpuContext, job: &Job, width: u32, height: u32) -> Result<Self> {
@@ -143,14 +159,15 @@ impl PreparedRenderer {
         let mut meshes: Vec<usize> = spec.instances.iter().map(|i| i.mesh).collect();
         meshes.sort_unstable();
         meshes.dedup();
-        let wanted: Vec<(usize, Vec<usize>)> = meshes
+        let wanted: Vec<Wanted> = meshes
             .into_iter()
             .map(|m| {
-                let variants = spec.instances.iter().filter(|i| i.mesh == m).map(|i| i.variant);
-                (m, job.meshes[m].materials_drawn(variants))
+                let mesh = self.meshes.asset(job, m)?;
+                let materials = mesh.materials_drawn(spec.instances.iter().filter(|i| i.mesh == m).map(|i| i.variant));
+                Ok((m, mesh, materials))
             })
-            .collect();
-        let handles = self.meshes.handles(&mut self.renderer, job, &wanted);
+            .collect::<Result<_>>()?;
+        let handles = self.meshes.handles(&mut self.renderer, &wanted);
         let instances: Vec<DrawInstance> = spec
             .instances
             .iter()
@@ -288,7 +305,7 @@ mod tests {
     #[test]
     fn an_occluded_object_has_visibility_below_one() {
         let config = Config::bundled();
-        let load::Inputs { scenes, meshes, .. } = load::inputs(&config).unwrap();
+        let load::Inputs { scenes, catalog, .. } = load::inputs(&config, None).unwrap();
         let scene = &scenes[0];
         let plane = &scene.planes[0];
         let frame = &scene.frames[0];
@@ -307,7 +324,7 @@ mod tests {
         stand.world_from_plane = glam::DMat4::from_translation(DVec3::new(0.0, 0.06, 0.0)) * plane.world_from_plane;
         // Broadside to the camera: the shoe's +z across the view direction.
         let yaw = (-away.y).atan2(away.x);
-        let size = meshes[0].box_size;
+        let size = catalog.meshes[0].box_size;
         let object = |id: u16, xz: DVec2, on: &crate::scene::Plane| PlacedObject {
             id,
             mesh: 0,
@@ -333,7 +350,7 @@ mod tests {
         let job = Job {
             config: config.clone(),
             scenes: scenes.clone(),
-            meshes: meshes.clone(),
+            catalog,
             sequences: vec![plan],
             environments: vec![None],
             warnings: vec![],

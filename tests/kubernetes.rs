@@ -52,6 +52,9 @@ fn the_indexed_job_and_its_merge_write_what_one_process_writes() {
     let completions = shards["spec"]["completions"].as_u64().unwrap();
     let env = container(&shards)["env"].as_array().unwrap();
     let count = env.iter().find(|e| e["name"] == "ARSYNTH_SHARDS").expect("ARSYNTH_SHARDS is set")["value"].as_str().unwrap();
+    let cache = env.iter().find(|e| e["name"] == "ARSYNTH_CACHE_DIR").expect("the mesh cache is on the volume")["value"].as_str().unwrap();
+    let merge_env = container(&merge)["env"].as_array().unwrap();
+    assert!(merge_env.iter().any(|e| e["name"] == "ARSYNTH_CACHE_DIR" && e["value"] == cache), "the merge reads the shards' cache");
     assert_eq!(count, completions.to_string(), "ARSYNTH_SHARDS must equal completions");
     // Both Jobs mount the one claim the volume manifest makes, at the same path.
     let claim = volume["metadata"]["name"].as_str().unwrap();
@@ -83,11 +86,14 @@ fn the_indexed_job_and_its_merge_write_what_one_process_writes() {
     let single = dir.path().join("single");
     assert_ok(&run_generate(&config, &single, &[]));
 
+    let cache_dir = PathBuf::from(&mapped(&[cache.to_string()], &data, &volume_dir)[0]);
+    assert!(cache_dir.starts_with(&volume_dir), "{cache} is not on the volume {data}");
     for index in 0..completions {
         let o = Command::new(env!("CARGO_BIN_EXE_arsynth"))
             .args(&pod_args)
             .env("JOB_COMPLETION_INDEX", index.to_string())
             .env("ARSYNTH_SHARDS", count)
+            .env("ARSYNTH_CACHE_DIR", &cache_dir)
             .output()
             .unwrap();
         assert_ok(&o);
@@ -95,7 +101,13 @@ fn the_indexed_job_and_its_merge_write_what_one_process_writes() {
         assert!(said.contains(&format!("shard {index}/{completions} (JOB_COMPLETION_INDEX")), "pod {index} said: {said}");
     }
     let merge_args = mapped(&strings(&container(&merge)["args"]), &data, &volume_dir);
-    assert_ok(&Command::new(env!("CARGO_BIN_EXE_arsynth")).args(&merge_args).output().unwrap());
+    assert_ok(&Command::new(env!("CARGO_BIN_EXE_arsynth")).args(&merge_args).env("ARSYNTH_CACHE_DIR", &cache_dir).output().unwrap());
     let dataset = PathBuf::from(merge_args.last().unwrap());
     assert_same_dataset(&single, &dataset);
+    // The pods shared one cache beside the dataset, never inside it: the mesh's summary and
+    // levels of detail, derived once.
+    assert!(!cache_dir.starts_with(&dataset));
+    let entries: Vec<String> = files_under(&cache_dir).iter().map(|p| p.file_name().unwrap().to_string_lossy().into_owned()).collect();
+    assert_eq!(entries.iter().filter(|e| e.starts_with("summary-")).count(), 1, "{entries:?}");
+    assert_eq!(entries.iter().filter(|e| e.starts_with("detail-")).count(), 1, "{entries:?}");
 }

@@ -259,6 +259,7 @@ fn a_mesh_budget_too_small_for_the_catalog_changes_no_byte() {
         r#"
         [render]
         mesh_memory_mb = 0
+        mesh_cpu_memory_mb = 0
         "#,
         "tight",
     );

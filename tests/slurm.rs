@@ -61,20 +61,19 @@ fn an_array_job_and_its_merge_write_what_one_process_writes() {
     let single = dir.path().join("single");
     assert_ok(&run_generate(&cfg, &single, &[]));
     let out = dir.path().join("sharded");
-    let o = run(Command::new(slurm_script("submit.sh")).env("SBATCH_FLAGS", sbatch_flags(dir.path())).args([
-        "--wait",
-        "4",
-        out.to_str().unwrap(),
-        "--",
-        "generate",
-        "--config",
-        cfg.to_str().unwrap(),
-    ]));
+    let o = run(Command::new(slurm_script("submit.sh"))
+        .env("SBATCH_FLAGS", sbatch_flags(dir.path()))
+        .env_remove("ARSYNTH_CACHE_DIR")
+        .args(["--wait", "4", out.to_str().unwrap(), "--", "generate", "--config", cfg.to_str().unwrap()]));
     assert!(String::from_utf8_lossy(&o.stdout).contains("merge job"), "{}", String::from_utf8_lossy(&o.stdout));
     let journals: Vec<String> =
         std::fs::read_dir(out.join(".arsynth/journal")).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
     assert_eq!(journals.len(), 4, "one journal per array task: {journals:?}");
     assert_same_dataset(&single, &out);
+    // The tasks shared the mesh cache beside the dataset: one summary, one set of levels.
+    let entries: Vec<String> =
+        files_under(&dir.path().join("arsynth-cache")).iter().map(|p| p.file_name().unwrap().to_string_lossy().into_owned()).collect();
+    assert_eq!(entries.iter().filter(|e| e.starts_with("summary-") || e.starts_with("detail-")).count(), 2, "{entries:?}");
 }
 
 /// The lines of shard `index`'s journal beyond its header (0 before it exists).

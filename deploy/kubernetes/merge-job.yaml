@@ -19,6 +19,10 @@ spec:
         - name: merge
           image: arsynth:latest
           args: ["merge", "/data/shoes"]
+          env:
+            # The shards' mesh cache (the BOP export reads the levels of detail they derived).
+            - name: ARSYNTH_CACHE_DIR
+              value: /data/arsynth-cache
           volumeMounts:
             - { name: dataset, mountPath: /data }
       volumes:

@@ -9,7 +9,8 @@
 # its own journal. An evicted or failed pod is retried (backoffLimitPerIndex) with the same
 # index and resumes: finished sequences are checked against its journal and skipped.
 # Eviction sends SIGTERM: arsynth finishes the frame in flight, records its journal and
-# exits 143 within terminationGracePeriodSeconds.
+# exits 143 within terminationGracePeriodSeconds. The mesh cache is on the shared volume beside
+# the dataset (ARSYNTH_CACHE_DIR): what one pod derives from a mesh, the others read.
 apiVersion: batch/v1
 kind: Job
 metadata:
@@ -32,6 +33,8 @@ spec:
           env:
             - name: ARSYNTH_SHARDS
               value: "16"
+            - name: ARSYNTH_CACHE_DIR
+              value: /data/arsynth-cache
           resources:
             requests: { cpu: "2", memory: 2Gi }
           volumeMounts:

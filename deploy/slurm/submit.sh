@@ -9,7 +9,10 @@
 # SBATCH_FLAGS adds sbatch options to both jobs (partition, account, --output, --chdir …).
 # With --wait it returns when the merge has finished, with the merge's status.
 # The tasks get ARSYNTH_SHARDS=SHARDS, so each task's ID is its shard index, also when one is
-# resubmitted alone. Prints the two job ids. A failed task I: resubmit it and then the merge,
+# resubmitted alone. The mesh cache (ARSYNTH_CACHE_DIR) defaults to arsynth-cache beside
+# DATASET, on the same shared filesystem: the first task to derive a mesh's levels of detail
+# and resting poses stores them, and every other task, or a later run, reads them. Prints the
+# two job ids. A failed task I: resubmit it and then the merge,
 #   ARSYNTH_SHARDS=SHARDS sbatch --array=I deploy/slurm/shard.sbatch ARGS --out DATASET
 #   sbatch deploy/slurm/merge.sbatch DATASET
 # finished units are checked and skipped.
@@ -24,6 +27,7 @@ fi
 shards="$1" dataset="$2"; shift 3
 if ! [[ "$shards" =~ ^[1-9][0-9]*$ ]]; then echo "SHARDS must be a positive number, not '$shards'" >&2; exit 2; fi
 export ARSYNTH_SHARDS="$shards"
+export ARSYNTH_CACHE_DIR="${ARSYNTH_CACHE_DIR:-$(dirname "$dataset")/arsynth-cache}"
 # shellcheck disable=SC2206
 extra=(${SBATCH_FLAGS:-})
 array=$(sbatch --parsable "${extra[@]}" --array="0-$((shards - 1))" "$here/shard.sbatch" "$@" --out "$dataset")

@@ -16,9 +16,13 @@ pub(super) fn load(path: &Path) -> Result<RawMesh> {
         gltf::import_buffers(&document, Some(base), gltf.blob).with_context(|| format!("reading the buffers of {}", path.display()))?;
     let mut warnings = Vec::new();
     let variants: Vec<String> = document.variants().map(|vs| vs.map(|v| v.name().to_string()).collect()).unwrap_or_default();
-    let mut images = Images { path, base, buffers: &buffers, textures: Vec::new(), slots: HashMap::new() };
+    let buffer_files = document.buffers().filter_map(|b| match b.source() {
+        gltf::buffer::Source::Uri(uri) if !uri.starts_with("data:") => Some(base.join(percent_decode(uri))),
+        _ => None,
+    });
+    let mut images = Images { path, base, buffers: &buffers, textures: Vec::new(), slots: HashMap::new(), files: buffer_files.collect() };
     let mut materials: Vec<Material> = document.materials().map(|m| material(&m, &mut images, &mut warnings)).collect();
-    let textures = images.textures;
+    let (textures, files) = (images.textures, images.files);
     let default_material = materials.len();
     materials.push(Material::plain("default", [0.8, 0.8, 0.8, 1.0], 0.6));
 
@@ -50,7 +54,7 @@ pub(super) fn load(path: &Path) -> Result<RawMesh> {
             stack.push((child, world));
         }
     }
-    Ok(RawMesh { primitives, materials, textures, variants, warnings, up_known: Some(Axis::PosY), winding_from_geometry: false })
+    Ok(RawMesh { primitives, materials, textures, variants, warnings, up_known: Some(Axis::PosY), winding_from_geometry: false, files })
 }
 
 /// The file's images, probed once per (image, colour space) on first use.
@@ -60,6 +64,8 @@ struct Images<'a> {
     buffers: &'a [gltf::buffer::Data],
     textures: Vec<Texture>,
     slots: HashMap<(usize, bool), Option<usize>>,
+    /// The files read besides the glTF: its buffers, then its images as they are probed.
+    files: Vec<std::path::PathBuf>,
 }
 
 impl Images<'_> {
@@ -75,11 +81,15 @@ impl Images<'_> {
     }
 
     fn decode(&mut self, image: &gltf::Image, srgb: bool, warnings: &mut Vec<String>) -> Option<usize> {
-        let (name, bytes, source) = match image.source() {
+        let probed = match image.source() {
             gltf::image::Source::Uri { uri, .. } => {
                 let file = self.base.join(percent_decode(uri));
-                match std::fs::read(&file) {
-                    Ok(b) => (file.display().to_string(), b, TextureSource::File(file.clone())),
+                self.files.push(file.clone());
+                // Only as far as its header: a catalog's textures are decoded when drawn.
+                match std::fs::File::open(&file) {
+                    Ok(f) => {
+                        probe_texture(&file.display().to_string(), std::io::BufReader::new(f), srgb, TextureSource::File(file.clone()))
+                    }
                     Err(e) => {
                         warnings.push(format!(
                             "mesh {}: texture {} cannot be read ({e}); rendering with the base colour",
@@ -92,12 +102,12 @@ impl Images<'_> {
             }
             gltf::image::Source::View { view, .. } => {
                 let data = &self.buffers[view.buffer().index()];
-                let bytes = data[view.offset()..view.offset() + view.length()].to_vec();
-                let shared = std::sync::Arc::new(bytes.clone());
-                (format!("{} (embedded image {})", self.path.display(), image.index()), bytes, TextureSource::Encoded(shared))
+                let shared = std::sync::Arc::new(data[view.offset()..view.offset() + view.length()].to_vec());
+                let name = format!("{} (embedded image {})", self.path.display(), image.index());
+                probe_texture(&name, std::io::Cursor::new(shared.as_slice()), srgb, TextureSource::Encoded(std::sync::Arc::clone(&shared)))
             }
         };
-        keep_texture(probe_texture(&name, &bytes, srgb, source), &mut self.textures, warnings, self.path)
+        keep_texture(probed, &mut self.textures, warnings, self.path)
     }
 }
 

@@ -1,7 +1,9 @@
 //! Meshes and materials, brought into the canonical object frame of DESIGN.md
 //! (+y up out of the sole, +z toward the toe, metres, box centred on the origin).
 
+pub(crate) mod cache;
 mod canonical;
+pub(crate) mod catalog;
 pub(crate) mod detail;
 mod gltf_loader;
 mod obj_loader;
@@ -324,6 +326,9 @@ pub(crate) struct RawMesh {
     pub up_known: Option<Axis>,
     /// OBJ has no double-sided flag: find the winding from the geometry.
     pub winding_from_geometry: bool,
+    /// Every file the loader read, or tried to, besides the mesh file: buffers, material
+    /// libraries, textures (whether a cached summary still holds).
+    pub files: Vec<PathBuf>,
 }
 
 /// Loads a glTF (.gltf/.glb) or OBJ mesh and moves it into the canonical frame, with its
@@ -333,8 +338,21 @@ pub(crate) fn load_mesh(path: &Path, overrides: &MeshOverrides) -> Result<MeshAs
 }
 
 /// `load_mesh`, finding the resting poses only when `find_resting` (a convex hull per mesh:
-/// a job that places everything upright leaves it out, so a large catalog loads sooner).
+/// a job that places everything upright leaves it out), and its levels of detail.
 pub(crate) fn load_mesh_with(path: &Path, overrides: &MeshOverrides, find_resting: bool) -> Result<MeshAsset> {
+    let (mut asset, _) = load_geometry(path, overrides)?;
+    let (levels, resting) = rayon::join(|| detail::detail_levels(&asset), || find_resting.then(|| resting_of(&asset)));
+    asset.detail = levels;
+    if let Some(found) = resting {
+        keep_resting(&mut asset, found);
+    }
+    Ok(asset)
+}
+
+/// A mesh in its canonical frame, without its levels of detail or resting poses (derived
+/// from this, and cached: `catalog`), with every file it was read from: the mesh file, what
+/// the loader read beside it, its sidecar and attribution files (those that exist or not).
+pub(crate) fn load_geometry(path: &Path, overrides: &MeshOverrides) -> Result<(MeshAsset, Vec<PathBuf>)> {
     // The loaders' own errors for a missing file lose the system's reason ("open file failed").
     std::fs::metadata(path).with_context(|| format!("mesh {}", path.display()))?;
     let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
@@ -357,6 +375,8 @@ pub(crate) fn load_mesh_with(path: &Path, overrides: &MeshOverrides, find_restin
         }
     }
     let mut raw = raw;
+    let mut files = vec![path.to_path_buf()];
+    files.append(&mut raw.files);
     let winding = if raw.winding_from_geometry {
         let w = analyze_winding(&raw.primitives);
         for p in &mut raw.primitives {
@@ -377,30 +397,39 @@ pub(crate) fn load_mesh_with(path: &Path, overrides: &MeshOverrides, find_restin
         "glTF doubleSided flags".to_string()
     };
     let sidecar = find_sidecar(path)?;
+    files.push(canonical::sidecar_path(path));
     let mut asset = canonical::canonicalize(raw, path, overrides, sidecar.as_ref())
         .with_context(|| format!("mesh {}: its canonical frame", path.display()))?;
     asset.winding = winding;
     asset.attribution = read_attribution(path);
-    // From the vertices the triangles use (stray ones would lift the mesh off the plane).
-    let used = asset.primitives.iter().flat_map(|p| p.indices.iter().map(|&i| Vec3::from_array(p.vertices[i as usize].position)));
-    let (levels, resting) =
-        rayon::join(|| detail::detail_levels(&asset), || find_resting.then(|| resting::resting_poses(used, asset.centre_of_mass)));
-    asset.detail = levels;
-    match resting {
-        None => {}
-        Some(Ok(poses)) if !poses.is_empty() => asset.resting = poses,
-        Some(Ok(_)) => asset.warnings.push(format!("mesh {}: no resting pose found; it is only placed upright", path.display())),
-        Some(Err(e)) => {
-            asset.warnings.push(format!("mesh {}: its resting poses cannot be found ({e:#}); it is only placed upright", path.display()))
-        }
-    }
-    Ok(asset)
+    files.extend(ATTRIBUTION_FILES.iter().filter_map(|name| Some(path.parent()?.join(name))));
+    Ok((asset, files))
 }
+
+/// The mesh's resting poses, from the vertices its triangles use (stray ones would lift the
+/// mesh off the plane).
+pub(crate) fn resting_of(asset: &MeshAsset) -> Result<Vec<resting::RestingPose>> {
+    let used = asset.primitives.iter().flat_map(|p| p.indices.iter().map(|&i| Vec3::from_array(p.vertices[i as usize].position)));
+    resting::resting_poses(used, asset.centre_of_mass)
+}
+
+/// Keeps the resting poses found, or says why the mesh is only placed upright.
+pub(crate) fn keep_resting(asset: &mut MeshAsset, found: Result<Vec<resting::RestingPose>>) {
+    let path = asset.path.display();
+    match found {
+        Ok(poses) if !poses.is_empty() => asset.resting = poses,
+        Ok(_) => asset.warnings.push(format!("mesh {path}: no resting pose found; it is only placed upright")),
+        Err(e) => asset.warnings.push(format!("mesh {path}: its resting poses cannot be found ({e:#}); it is only placed upright")),
+    }
+}
+
+/// The files beside a mesh its attribution is read from, in order.
+const ATTRIBUTION_FILES: [&str; 3] = ["SOURCE.txt", "LICENSE", "LICENSE.txt"];
 
 /// Attribution from SOURCE.txt (or LICENSE) beside the mesh: third-party assets carry one.
 fn read_attribution(path: &Path) -> Option<String> {
     let dir = path.parent()?;
-    for name in ["SOURCE.txt", "LICENSE", "LICENSE.txt"] {
+    for name in ATTRIBUTION_FILES {
         if let Ok(text) = std::fs::read_to_string(dir.join(name)) {
             return Some(text.trim().to_string());
         }
@@ -408,11 +437,15 @@ fn read_attribution(path: &Path) -> Option<String> {
     None
 }
 
-/// A texture from its encoded bytes, checked as far as its header (format, size) without
+/// A texture from its encoded bytes, read as far as its header (format, size) without
 /// decoding the pixels; `Err` carries the reason for the caller's warning.
-pub(crate) fn probe_texture(name: &str, bytes: &[u8], srgb: bool, source: TextureSource) -> Result<Texture> {
-    let reader =
-        image::ImageReader::new(std::io::Cursor::new(bytes)).with_guessed_format().with_context(|| format!("reading texture {name}"))?;
+pub(crate) fn probe_texture(
+    name: &str,
+    encoded: impl std::io::BufRead + std::io::Seek,
+    srgb: bool,
+    source: TextureSource,
+) -> Result<Texture> {
+    let reader = image::ImageReader::new(encoded).with_guessed_format().with_context(|| format!("reading texture {name}"))?;
     if reader.format().is_none() {
         bail!("texture {name} is not an image this build reads (PNG, JPEG, WebP)");
     }

@@ -8,8 +8,17 @@ use std::path::Path;
 
 pub(super) fn load(path: &Path) -> Result<RawMesh> {
     let options = tobj::LoadOptions { triangulate: true, single_index: true, ignore_points: true, ignore_lines: true };
-    let (models, mtl) = tobj::load_obj(path, &options).with_context(|| format!("parsing OBJ {}", path.display()))?;
     let base = path.parent().unwrap_or(Path::new("."));
+    // tobj::load_obj, with the material libraries it reads recorded (as it finds them: beside the OBJ).
+    let mtl_files = std::cell::RefCell::new(Vec::new());
+    let file = std::fs::File::open(path).with_context(|| format!("opening OBJ {}", path.display()))?;
+    let (models, mtl) = tobj::load_obj_buf(&mut std::io::BufReader::new(file), &options, |mtl: &Path| {
+        let full = base.join(mtl);
+        mtl_files.borrow_mut().push(full.clone());
+        tobj::load_mtl(full)
+    })
+    .with_context(|| format!("parsing OBJ {}", path.display()))?;
+    let mut files = mtl_files.into_inner();
     let mut warnings = Vec::new();
     let mtl_materials = match mtl {
         Ok(m) => m,
@@ -25,9 +34,10 @@ pub(super) fn load(path: &Path) -> Result<RawMesh> {
             // MTL maps may carry options (`-bm 1 file.png`): the file is the last word.
             let file_name = name.split_whitespace().last().unwrap_or(name);
             let file = base.join(file_name);
-            let loaded = std::fs::read(&file)
-                .with_context(|| format!("texture {} cannot be read", file.display()))
-                .and_then(|bytes| probe_texture(&file.display().to_string(), &bytes, srgb, TextureSource::File(file.clone())));
+            files.push(file.clone());
+            let loaded = std::fs::File::open(&file).with_context(|| format!("texture {} cannot be read", file.display())).and_then(|f| {
+                probe_texture(&file.display().to_string(), std::io::BufReader::new(f), srgb, TextureSource::File(file.clone()))
+            });
             keep_texture(loaded, &mut textures, warnings, path)
         })
     };
@@ -70,5 +80,5 @@ pub(super) fn load(path: &Path) -> Result<RawMesh> {
         let material = m.material_id.filter(|&i| i < default_material).unwrap_or(default_material);
         primitives.push(Primitive { vertices, indices: m.indices.clone(), material, variant_materials: vec![], double_sided: true });
     }
-    Ok(RawMesh { primitives, materials, textures, variants: vec![], warnings, up_known: None, winding_from_geometry: true })
+    Ok(RawMesh { primitives, materials, textures, variants: vec![], warnings, up_known: None, winding_from_geometry: true, files })
 }

@@ -8,14 +8,14 @@
 
 use anyhow::{bail, Result};
 use glam::{DMat3, DQuat, DVec3, Vec3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
 /// Poses less likely than this are left out (slivers of the hull).
 const MIN_PROBABILITY: f64 = 0.005;
 
 /// One stable way to rest, in the canonical frame.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub(crate) struct RestingPose {
     /// Unit direction that points into the plane (−y for a shoe on its sole).
     pub down: DVec3,

@@ -35,6 +35,8 @@ pub struct BenchOptions {
     /// With --check: also time the reference model (crops/s).
     #[arg(long, requires = "check")]
     pub model: Option<PathBuf>,
+    #[command(flatten)]
+    pub cache: super::cache_args::MeshCacheArgs,
 }
 
 /// The whole command: the workload (its figures printed as soon as they are known), then
@@ -68,7 +70,7 @@ pub(crate) fn run(opts: &BenchOptions) -> Result<(Summary, Workload, tempfile::T
     config.threads = opts.threads;
     config.validate().context("bench --objects")?;
     let out = tempfile::Builder::new().prefix("arsynth-bench").tempdir()?;
-    let inputs = load::inputs(&config)?;
+    let inputs = load::inputs(&config, opts.cache.open(None)?)?;
     // As many sequences of the first scene as the frame count needs.
     let scene_frames = inputs.scenes[0].frames.len().max(1);
     config.scenes.truncate(1);
@@ -76,8 +78,8 @@ pub(crate) fn run(opts: &BenchOptions) -> Result<(Summary, Workload, tempfile::T
     config.sequences.frames = opts.frames.min(scene_frames);
     config.sequences.per_scene = opts.frames.div_ceil(scene_frames).max(1);
     let mut workload =
-        Workload { triangles: inputs.meshes[0].triangle_count(), lod_max_error_px: config.render.lod_max_error_px, process_cpu_ms: 0.0 };
-    let job = plan::plan(config, scenes, inputs.meshes, inputs.warnings)?;
+        Workload { triangles: inputs.catalog.meshes[0].triangles, lod_max_error_px: config.render.lod_max_error_px, process_cpu_ms: 0.0 };
+    let job = plan::plan(config, scenes, inputs.catalog, inputs.warnings)?;
     let cpu = crate::cpu_time::process_ms();
     let summary = generate::run(job, out.path(), true, true)?;
     workload.process_cpu_ms = crate::cpu_time::process_ms() - cpu;

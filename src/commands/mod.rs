@@ -6,6 +6,7 @@
 
 pub mod bench;
 pub mod bop;
+pub mod cache_args;
 pub mod capture;
 pub mod check;
 pub mod choices;

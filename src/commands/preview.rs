@@ -42,6 +42,8 @@ pub struct PreviewOptions {
     /// Print nothing but the summary.
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub cache: super::cache_args::MeshCacheArgs,
 }
 
 /// What `preview` wrote.
@@ -82,7 +84,7 @@ pub(crate) fn outcome(opts: &PreviewOptions) -> Result<PreviewOutcome> {
     if let Some(env) = &opts.environment {
         config.lighting.environment = Some(env.clone());
     }
-    let inputs = load::inputs(&config)?;
+    let inputs = load::inputs(&config, opts.cache.open(None)?)?;
     for w in &inputs.warnings {
         eprintln!("warning: {w}");
     }
@@ -94,15 +96,15 @@ pub(crate) fn outcome(opts: &PreviewOptions) -> Result<PreviewOutcome> {
         );
     };
     if !opts.compare_realism {
-        let job = plan::plan(config, inputs.scenes, inputs.meshes, inputs.warnings)?;
+        let job = plan::plan(config, inputs.scenes, inputs.catalog, inputs.warnings)?;
         return Ok(PreviewOutcome::Sheet(preview(&job, index, opts.frames, &opts.out, !opts.quiet)?));
     }
     let name = match &config.lighting.environment {
         Some(e) => format!("{}-{}", inputs.scenes[index].name, e.file_stem().and_then(|s| s.to_str()).unwrap_or("environment")),
         None => inputs.scenes[index].name.clone(),
     };
-    let plain = plan::plan(config.without_realism(), inputs.scenes.clone(), inputs.meshes.clone(), vec![])?;
-    let job = plan::plan(config, inputs.scenes, inputs.meshes, inputs.warnings)?;
+    let plain = plan::plan(config.without_realism(), inputs.scenes.clone(), inputs.catalog.clone(), vec![])?;
+    let job = plan::plan(config, inputs.scenes, inputs.catalog, inputs.warnings)?;
     let path = realism_sheet(&plain, &job, index, opts.frames, &opts.out, &name)?;
     Ok(PreviewOutcome::Realism { path, frames: opts.frames })
 }

@@ -1,4 +1,4 @@
-//! `[render]`: anti-aliasing, the GPU backend, levels of detail and the mesh memory budget.
+//! `[render]`: anti-aliasing, the GPU backend, levels of detail and the mesh memory budgets.
 
 use anyhow::{bail, Result};
 use serde::{Deserialize, Serialize};
@@ -18,6 +18,10 @@ pub struct RenderConfig {
     /// it. Outputs do not depend on it, so the manifest leaves it out.
     #[serde(skip_serializing)]
     pub mesh_memory_mb: u64,
+    /// CPU memory (MiB) the meshes loaded for frames may hold beyond those on the GPU (which
+    /// keep theirs); the least recently drawn are freed past it. Outputs do not depend on it.
+    #[serde(skip_serializing)]
+    pub mesh_cpu_memory_mb: u64,
 }
 
 /// `render.lod_max_error_px` by default: a quarter of a pixel, below what the mask's and the
@@ -28,7 +32,13 @@ const MAX_LOD_ERROR_PX: f32 = 4.0;
 
 impl Default for RenderConfig {
     fn default() -> Self {
-        RenderConfig { msaa: 4, backend: BackendChoice::Auto, lod_max_error_px: DEFAULT_LOD_MAX_ERROR_PX, mesh_memory_mb: 1024 }
+        RenderConfig {
+            msaa: 4,
+            backend: BackendChoice::Auto,
+            lod_max_error_px: DEFAULT_LOD_MAX_ERROR_PX,
+            mesh_memory_mb: 1024,
+            mesh_cpu_memory_mb: 256,
+        }
     }
 }
 

@@ -21,6 +21,16 @@ pub(crate) fn write_atomic_shared(path: &Path, data: &[u8]) -> Result<()> {
     write_via(path, &path.with_file_name(format!(".{name}.{}.partial", std::process::id())), data, true)
 }
 
+/// [`write_atomic`] for a file that any thread of any process may write at the same moment
+/// with the same content (a content-addressed cache entry): a temp name of the writer's own
+/// (process and call), not synced (its readers verify what they read).
+pub(crate) fn write_atomic_concurrent(path: &Path, data: &[u8]) -> Result<()> {
+    static CALLS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
+    write_via(path, &path.with_file_name(format!(".{name}.{}-{call}.partial", std::process::id())), data, false)
+}
+
 /// [`write_atomic`] that also syncs the file before the rename (and the folder after), so a
 /// machine that loses power keeps the old file or the new one: for the journals.
 pub(crate) fn write_atomic_durable(path: &Path, data: &[u8]) -> Result<()> {

@@ -4,7 +4,8 @@
 //! at the end of a one-process run), and written last: a dataset without one did not finish.
 //! The journals carry what it needs: [`RunInputs`] in each header, a [`SequenceUnit`] per line.
 
-use crate::assets::{CanonicalFrame, MeshAsset};
+use crate::assets::catalog::MeshSummary;
+use crate::assets::CanonicalFrame;
 use crate::config::Config;
 use crate::conventions::mat3_to_rows;
 use crate::plan::{Job, SequencePlan};
@@ -165,14 +166,14 @@ impl RunInputs {
         RunInputs {
             adapter,
             environment_warnings: job.environment_warnings.clone(),
-            ..RunInputs::read(&job.config, &job.scenes, &job.meshes, &job.warnings)
+            ..RunInputs::read(&job.config, &job.scenes, &job.catalog.meshes, &job.warnings)
         }
     }
 
     /// What a run reads (known before planning or rendering): every field but the adapter and
     /// the environment maps' warnings, which [`crate::io::journal::input_differences`] leaves
     /// out when it compares two runs.
-    pub(crate) fn read(config: &Config, scenes: &[Scene], meshes: &[MeshAsset], warnings: &[String]) -> RunInputs {
+    pub(crate) fn read(config: &Config, scenes: &[Scene], meshes: &[MeshSummary], warnings: &[String]) -> RunInputs {
         RunInputs {
             adapter: AdapterReport::default(),
             scenes: scenes.iter().map(|s| SceneInfo::of(s, crate::plan::load::environment_path(config, s).as_deref())).collect(),
@@ -306,8 +307,8 @@ impl SequenceInfo {
                 .zip(&p.materials)
                 .map(|(o, material)| PlacedInfo {
                     id: o.id,
-                    mesh: job.meshes[o.mesh].id.clone(),
-                    variant: o.variant.map(|v| job.meshes[o.mesh].variants[v].clone()),
+                    mesh: job.catalog.meshes[o.mesh].id.clone(),
+                    variant: o.variant.map(|v| job.catalog.meshes[o.mesh].variants[v].clone()),
                     world_rotation: mat3_to_rows(&o.world_box.rotation),
                     world_translation: o.world_box.translation.to_array(),
                     scale: o.world_box.scale.to_array(),
@@ -333,12 +334,12 @@ impl SceneInfo {
 }
 
 impl MeshInfo {
-    pub(crate) fn of(mesh: &MeshAsset) -> Self {
+    pub(crate) fn of(mesh: &MeshSummary) -> Self {
         MeshInfo {
             id: mesh.id.clone(),
             path: mesh.path.display().to_string(),
             category: mesh.category.clone(),
-            triangles: mesh.triangle_count(),
+            triangles: mesh.triangles,
             variants: mesh.variants.clone(),
             box_size: mesh.box_size.to_array(),
             canonical_frame: mesh.frame.clone(),
@@ -350,7 +351,7 @@ impl MeshInfo {
 
 /// Attribution lines for every third-party asset used (meshes with a SOURCE/LICENSE file,
 /// scenes that name a source).
-pub(crate) fn attributions(scenes: &[Scene], meshes: &[MeshAsset]) -> Vec<String> {
+pub(crate) fn attributions(scenes: &[Scene], meshes: &[MeshSummary]) -> Vec<String> {
     let mut out: Vec<String> = Vec::new();
     for m in meshes {
         if let Some(a) = &m.attribution {

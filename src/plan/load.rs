@@ -2,7 +2,8 @@
 //! here, before anything renders (textures as far as their headers: one damaged past its
 //! header is found when first drawn, and warned about then).
 
-use crate::assets::{load_mesh_with, MeshAsset};
+use crate::assets::cache::MeshCache;
+use crate::assets::catalog::{summarize, Catalog, MeshSummary};
 use crate::config::Config;
 use crate::lighting::environment::Environment;
 use crate::lighting::PreparedEnvironment;
@@ -16,12 +17,13 @@ use std::sync::Arc;
 /// The config's scenes and meshes, validated, with the warnings loading them gave.
 pub(crate) struct Inputs {
     pub scenes: Vec<Scene>,
-    pub meshes: Vec<MeshAsset>,
+    /// Each mesh's summary; the meshes themselves load when frames draw them.
+    pub catalog: Catalog,
     pub warnings: Vec<String>,
 }
 
-/// Loads scenes and meshes.
-pub(crate) fn inputs(config: &Config) -> Result<Inputs> {
+/// Loads scenes and each mesh's summary (through `cache`, when there is one).
+pub(crate) fn inputs(config: &Config, cache: Option<Arc<MeshCache>>) -> Result<Inputs> {
     config.validate()?;
     let mut warnings = Vec::new();
     let mut scenes = Vec::new();
@@ -39,25 +41,45 @@ pub(crate) fn inputs(config: &Config) -> Result<Inputs> {
         warnings.extend(recorded_light_warning(&scene, &config.lighting)?);
         scenes.push(scene);
     }
-    // Loaded side by side (a catalog may hold hundreds), kept in the config's order.
+    // Read side by side (a catalog may hold thousands), kept in the config's order.
     let entries = config.mesh_files()?;
     let resting = config.placement.poses.resting > 0.0;
-    let loaded: Vec<Result<MeshAsset>> = entries.par_iter().map(|e| load_mesh_with(&e.path, &e.overrides, resting)).collect();
-    let mut meshes: Vec<MeshAsset> = Vec::new();
+    let loaded: Vec<Result<MeshSummary>> =
+        entries.par_iter().map(|e| summarize(&e.path, &e.overrides, resting, cache.as_deref())).collect();
+    let mut meshes: Vec<MeshSummary> = Vec::new();
+    let mut ids = DistinctIds::default();
     for (entry, mesh) in entries.iter().zip(loaded) {
         let mut mesh = mesh?;
         mesh.weight = entry.weight;
-        // Two entries may load the same file; ids stay distinct.
-        let base = mesh.id.clone();
-        let mut n = 1;
-        while meshes.iter().any(|m| m.id == mesh.id) {
-            n += 1;
-            mesh.id = format!("{base}-{n}");
-        }
+        // Two entries may load the same file (or files of one name); ids stay distinct.
+        mesh.id = ids.take(&mesh.id);
         warnings.extend(mesh.warnings.iter().cloned());
         meshes.push(mesh);
     }
-    Ok(Inputs { scenes, meshes, warnings })
+    let budget = config.render.mesh_cpu_memory_mb.saturating_mul(1 << 20);
+    Ok(Inputs { scenes, catalog: Catalog::new(meshes, cache, budget), warnings })
+}
+
+/// Mesh ids handed out: each the first of `base`, `base-2`, `base-3`, … not taken yet.
+#[derive(Default)]
+struct DistinctIds {
+    taken: std::collections::HashSet<String>,
+    /// Per base, the lowest suffix that may be free (it only moves on): a catalog of
+    /// thousands of files of one name is not rescanned per file.
+    next: HashMap<String, usize>,
+}
+
+impl DistinctIds {
+    fn take(&mut self, base: &str) -> String {
+        let n = self.next.entry(base.to_string()).or_insert(1);
+        let named = |n: usize| if n == 1 { base.to_string() } else { format!("{base}-{n}") };
+        while self.taken.contains(&named(*n)) {
+            *n += 1;
+        }
+        let id = named(*n);
+        self.taken.insert(id.clone());
+        id
+    }
 }
 
 /// Frames of a scene whose recorded light estimates are compared with what they show.
@@ -167,6 +189,13 @@ mod tests {
         );
         std::fs::write(dir.join(crate::scene::SCENE_FILE), json).unwrap();
         Scene::load(dir).unwrap()
+    }
+
+    #[test]
+    fn ids_of_meshes_of_one_name_are_distinct_and_in_order() {
+        let mut ids = DistinctIds::default();
+        let got: Vec<String> = ["a", "a", "a-2", "a", "b", "a-3"].iter().map(|b| ids.take(b)).collect();
+        assert_eq!(got, ["a", "a-2", "a-2-2", "a-3", "b", "a-3-2"]);
     }
 
     #[test]

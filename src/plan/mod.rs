@@ -9,8 +9,8 @@ pub(crate) mod frame;
 pub(crate) mod load;
 pub(crate) mod placement;
 
+use crate::assets::catalog::{Catalog, MeshSummary};
 use crate::assets::MaterialJitter;
-use crate::assets::MeshAsset;
 use crate::config::{Config, MaterialConfig};
 use crate::io::layout::sequence_name;
 use crate::lighting::PreparedEnvironment;
@@ -27,7 +27,7 @@ use std::time::Instant;
 pub(crate) struct Job {
     pub config: Config,
     pub scenes: Vec<Scene>,
-    pub meshes: Vec<MeshAsset>,
+    pub catalog: Catalog,
     /// The planned sequences (all of the dataset's, or one shard's), in unit order.
     pub sequences: Vec<SequencePlan>,
     /// Per scene: its environment map (the config's wins over the scene's), if any.
@@ -100,31 +100,25 @@ impl Job {
 }
 
 /// Chooses the frames and places the objects of every sequence.
-pub(crate) fn plan(config: Config, scenes: Vec<Scene>, meshes: Vec<MeshAsset>, warnings: Vec<String>) -> Result<Job> {
+pub(crate) fn plan(config: Config, scenes: Vec<Scene>, catalog: Catalog, warnings: Vec<String>) -> Result<Job> {
     let all: Vec<usize> = (0..units(&config, &scenes).len()).collect();
-    plan_units(config, scenes, meshes, warnings, &all)
+    plan_units(config, scenes, catalog, warnings, &all)
 }
 
 /// Chooses the frames and places the objects of the sequences `selected` (unit indices, in
 /// order), as [`plan`] would have for them.
-pub(crate) fn plan_units(
-    config: Config,
-    scenes: Vec<Scene>,
-    meshes: Vec<MeshAsset>,
-    warnings: Vec<String>,
-    selected: &[usize],
-) -> Result<Job> {
+pub(crate) fn plan_units(config: Config, scenes: Vec<Scene>, catalog: Catalog, warnings: Vec<String>, selected: &[usize]) -> Result<Job> {
     let t0 = Instant::now();
     let all = units(&config, &scenes);
     let mut sequences = Vec::new();
     for &unit in selected {
         let u = all[unit];
-        sequences.push(plan_sequence(&config, (u, unit), &scenes[u.scene], &meshes)?);
+        sequences.push(plan_sequence(&config, (u, unit), &scenes[u.scene], &catalog.meshes)?);
     }
     let mut environment_warnings = Vec::new();
     let environments = load::environments(&config, &scenes, &mut environment_warnings)?;
     let placement_ms = t0.elapsed().as_secs_f64() * 1e3;
-    Ok(Job { config, scenes, meshes, sequences, environments, warnings, environment_warnings, placement_ms })
+    Ok(Job { config, scenes, catalog, sequences, environments, warnings, environment_warnings, placement_ms })
 }
 
 /// The scene frames sequence `s` of `scene` renders: a run of its (strided) frames.
@@ -142,7 +136,7 @@ pub(crate) fn sequence_frames(config: &Config, scene: &Scene, s: usize) -> Vec<u
 
 /// A sequence (`u`, unit `unit`): its frames, the objects placed on its scene's planes,
 /// their materials.
-fn plan_sequence(config: &Config, (u, unit): (UnitRef, usize), scene: &Scene, meshes: &[MeshAsset]) -> Result<SequencePlan> {
+fn plan_sequence(config: &Config, (u, unit): (UnitRef, usize), scene: &Scene, meshes: &[MeshSummary]) -> Result<SequencePlan> {
     let (si, s) = (u.scene, u.sequence);
     let name = sequence_name(s);
     let frames = sequence_frames(config, scene, s);

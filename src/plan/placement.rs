@@ -4,7 +4,9 @@
 //! normal, footprint inside the plane's polygon, footprints apart, and in view in enough of
 //! the frames. Objects are static in the world for the whole sequence.
 
-use crate::assets::{category_length_prior, MeshAsset};
+use crate::assets::catalog::MeshSummary;
+use crate::assets::category_length_prior;
+use crate::assets::resting::RestingPose;
 use crate::config::{PlacementConfig, PoseShares, SizeSource};
 use crate::conventions::OrientedBox;
 use crate::scene::{Plane, Scene};
@@ -43,23 +45,23 @@ impl PlacedObject {
 pub(crate) enum Lying {
     /// On its sole: canonical −y down, box centre half its height up.
     Upright,
-    /// On the mesh's resting pose `index` (`MeshAsset::resting`).
+    /// On the mesh's resting pose `index` (`MeshSummary::resting`).
     Resting { index: usize, tilt: DMat3, lift: f64 },
 }
 
 impl Lying {
     /// Draws upright or resting by the configured shares, and the resting pose by its
-    /// probability. No draw is made when only one kind is configured.
-    pub(crate) fn draw(shares: PoseShares, mesh: &MeshAsset, scale: f64, rng: &mut ChaCha12Rng) -> Lying {
-        if shares.resting <= 0.0 || mesh.resting.is_empty() {
+    /// probability (`resting`: the mesh's poses). No draw is made when only one kind is configured.
+    pub(crate) fn draw(shares: PoseShares, resting: &[RestingPose], scale: f64, rng: &mut ChaCha12Rng) -> Lying {
+        if shares.resting <= 0.0 || resting.is_empty() {
             return Lying::Upright;
         }
         if shares.upright > 0.0 && rng.random::<f64>() * (shares.upright + shares.resting) < shares.upright {
             return Lying::Upright;
         }
-        let weights: Vec<f64> = mesh.resting.iter().map(|p| p.probability).collect();
+        let weights: Vec<f64> = resting.iter().map(|p| p.probability).collect();
         let index = pick_weighted(&weights, rng);
-        let pose = &mesh.resting[index];
+        let pose = &resting[index];
         Lying::Resting { index, tilt: pose.rotation(), lift: pose.depth * scale }
     }
 
@@ -148,7 +150,7 @@ pub(crate) fn visible_fraction(scene: &Scene, frames: &[usize], b: &OrientedBox,
 pub(crate) struct PlacementRequest<'a> {
     pub scene: &'a Scene,
     pub frames: &'a [usize],
-    pub meshes: &'a [MeshAsset],
+    pub meshes: &'a [MeshSummary],
     pub weights: &'a [f64],
     pub count: usize,
     pub config: &'a PlacementConfig,
@@ -174,7 +176,7 @@ pub(crate) fn place(req: &PlacementRequest, rng: &mut ChaCha12Rng, warnings: &mu
             _ => 1.0,
         };
         let size = asset.box_size * scale;
-        let lying = Lying::draw(cfg.poses, asset, scale, rng);
+        let lying = Lying::draw(cfg.poses, &asset.resting, scale, rng);
         match (0..cfg.max_attempts).find_map(|_| attempt(req, &planes, &footprints, size, &lying, rng)) {
             Some(Spot { plane, xz, world_box, footprint }) => {
                 footprints.push((plane, footprint));
@@ -309,7 +311,7 @@ mod tests {
     }
 
     /// Every shoe kind, loaded from an OBJ the way a user's mesh is.
-    fn shoe_kinds() -> Vec<MeshAsset> {
+    fn shoe_kinds() -> Vec<crate::assets::MeshAsset> {
         use crate::assets::shoe_kinds::{obj_text, ShoeKind};
         let dir = tempfile::tempdir().unwrap();
         ShoeKind::ALL
@@ -347,7 +349,7 @@ mod tests {
                 holes: vec![],
             };
             let scale = rng.random_range(0.8..1.2);
-            let lying = Lying::draw(shares, mesh, scale, &mut rng);
+            let lying = Lying::draw(shares, &mesh.resting, scale, &mut rng);
             resting += usize::from(lying != Lying::Upright);
             let xz = DVec2::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
             let b = lying_box(&plane, xz, rng.random_range(0.0..std::f64::consts::TAU), mesh.box_size * scale, &lying);
@@ -380,7 +382,7 @@ mod tests {
         let meshes = shoe_kinds();
         let mut a = ChaCha12Rng::seed_from_u64(3);
         let b = a.clone();
-        assert_eq!(Lying::draw(PoseShares::default(), &meshes[0], 1.0, &mut a), Lying::Upright);
+        assert_eq!(Lying::draw(PoseShares::default(), &meshes[0].resting, 1.0, &mut a), Lying::Upright);
         assert_eq!(a, b);
         // Every kind has more than one way to rest, its sole among them.
         for m in &meshes {

@@ -1,7 +1,7 @@
 //! What producing a frame reads besides its spec: its scene, its sequence's objects, the
 //! meshes and the products' settings.
 
-use crate::assets::MeshAsset;
+use crate::assets::catalog::MeshSummary;
 use crate::config::{CameraConfig, MobilePoseTargetConfig, TargetsKind};
 use crate::plan::{FrameRef, Job, SequencePlan};
 use crate::scene::Scene;
@@ -10,7 +10,7 @@ use crate::scene::Scene;
 pub(crate) struct FrameContext<'a> {
     pub scene: &'a Scene,
     pub sequence: &'a SequencePlan,
-    pub meshes: &'a [MeshAsset],
+    pub meshes: &'a [MeshSummary],
     pub camera: &'a CameraConfig,
     /// MobilePose targets' settings, when they are written.
     pub targets: Option<&'a MobilePoseTargetConfig>,
@@ -23,7 +23,7 @@ impl<'a> FrameContext<'a> {
         FrameContext {
             scene: job.scene_of(sequence),
             sequence,
-            meshes: &job.meshes,
+            meshes: &job.catalog.meshes,
             camera: &job.config.camera,
             targets: (output.targets == TargetsKind::Mobilepose).then_some(&output.mobilepose),
         }

@@ -2,7 +2,7 @@
 //! boxes, the camera and the rendered id mask.
 
 use super::context::FrameContext;
-use crate::assets::MeshAsset;
+use crate::assets::catalog::MeshSummary;
 use crate::conventions::{mat3_to_rows, mat4_to_rows, normalized_point, Intrinsics};
 use crate::plan::placement::PlacedObject;
 use crate::plan::FrameSpec;
@@ -156,7 +156,7 @@ pub(crate) fn frame_labels(ctx: &FrameContext, spec: &FrameSpec, render: &Render
 fn object_label(
     obj: &PlacedObject,
     rendered: &RenderedObject,
-    mesh: &MeshAsset,
+    mesh: &MeshSummary,
     stats: &[Option<MaskStats>],
     camera_from_world: &glam::DMat4,
     k: &Intrinsics,

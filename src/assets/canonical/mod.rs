@@ -292,6 +292,7 @@ mod tests {
             warnings: vec![],
             up_known: None,
             winding_from_geometry: true,
+            files: vec![],
         }
     }
 
@@ -337,6 +338,7 @@ mod tests {
             warnings: vec![],
             up_known: None,
             winding_from_geometry: true,
+            files: vec![],
         }
     }
 

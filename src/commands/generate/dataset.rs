@@ -25,7 +25,7 @@ pub(super) fn config_value(config: &Config) -> Result<Value> {
 
 /// What the run reads, as journals compare it (the adapter is known only once rendering starts).
 pub(super) fn read_inputs(config: &Config, inputs: &Inputs) -> Result<Value> {
-    serde_json::to_value(RunInputs::read(config, &inputs.scenes, &inputs.meshes, &inputs.warnings))
+    serde_json::to_value(RunInputs::read(config, &inputs.scenes, &inputs.catalog.meshes, &inputs.warnings))
         .context("recording the inputs in the journal (is every path valid UTF-8?)")
 }
 

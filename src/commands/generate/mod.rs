@@ -73,6 +73,8 @@ pub struct GenerateOptions {
     pub bop: bool,
     #[command(flatten)]
     pub batch: BatchArgs,
+    #[command(flatten)]
+    pub cache: super::cache_args::MeshCacheArgs,
 }
 
 /// `N` or `MIN-MAX`.
@@ -150,6 +152,8 @@ pub(crate) struct Summary {
     pub stages: StageTimes,
     /// Mesh uploads and frees within `render.mesh_memory_mb`.
     pub uploads: UploadStats,
+    /// Seconds from the command's start to the first frame written.
+    pub first_frame_s: Option<f64>,
     /// The run's last line: what the merge said, or what to do once every shard has finished.
     pub merged: Option<String>,
 }
@@ -169,6 +173,7 @@ impl Summary {
             placement_ms: 0.0,
             stages: StageTimes::default(),
             uploads: UploadStats::default(),
+            first_frame_s: None,
             merged: None,
         }
     }
@@ -193,6 +198,9 @@ impl std::fmt::Display for Summary {
             self.fps(),
             self.adapter
         )?;
+        if let Some(s) = self.first_frame_s {
+            write!(f, "; first frame {s:.2} s after start")?;
+        }
         if self.skipped > 0 {
             write!(f, "; {} {} already finished and checked, so skipped", plural(self.skipped, "sequence"), were(self.skipped))?;
         }
@@ -214,11 +222,12 @@ impl std::fmt::Display for Summary {
 /// The whole command: config, shard, inputs (warnings on stderr), what earlier runs
 /// finished, plan, run, and for a one-process run the merge; the summary.
 pub fn command(opts: &GenerateOptions) -> Result<String> {
+    let started = Instant::now();
     let config = opts.config()?;
     let shard = opts.batch.shard()?;
     // Opening the GPU takes as long as loading a mesh: one beside the other.
     let gpu = (!opts.batch.dry_run).then(|| OpeningGpu::start(config.render.backend));
-    let inputs = load::inputs(&config)?;
+    let inputs = load::inputs(&config, opts.cache.open(Some(&config.out))?)?;
     for w in &inputs.warnings {
         eprintln!("warning: {w}");
     }
@@ -236,9 +245,9 @@ pub fn command(opts: &GenerateOptions) -> Result<String> {
     let mut summary = if work.todo.is_empty() {
         Summary::nothing(&out)
     } else {
-        let job = plan::plan_units(config, inputs.scenes, inputs.meshes, inputs.warnings, &work.todo)?;
+        let job = plan::plan_units(config, inputs.scenes, inputs.catalog, inputs.warnings, &work.todo)?;
         let gpu = gpu.expect("opened unless a dry run");
-        let shard_run = ShardRun { shard, unit_frames, kept: work.kept, progress: !opts.quiet, time_passes: false };
+        let shard_run = ShardRun { shard, unit_frames, kept: work.kept, progress: !opts.quiet, time_passes: false, started };
         run_shard(job, gpu, &out, shard_run, &stop)?
     };
     summary.skipped = work.skipped;
@@ -266,7 +275,7 @@ fn dry_run(config: &Config, scenes: &[Scene], unit_frames: &[usize], shard: Shar
 /// `progress` shows a bar on stderr; `time_passes` times each GPU pass (`bench`).
 pub(crate) fn run(job: Job, out: &Path, progress: bool, time_passes: bool) -> Result<Summary> {
     let unit_frames = job.sequences.iter().map(|s| s.frames.len()).collect();
-    let run = ShardRun { shard: Shard::WHOLE, unit_frames, kept: Vec::new(), progress, time_passes };
+    let run = ShardRun { shard: Shard::WHOLE, unit_frames, kept: Vec::new(), progress, time_passes, started: Instant::now() };
     let gpu = OpeningGpu::start(job.config.render.backend);
     let mut summary = run_shard(job, gpu, out, run, &StopFlag::default())?;
     summary.merged = Some(merge(out, false, progress)?);
@@ -305,6 +314,8 @@ struct ShardRun {
     progress: bool,
     /// GPU time per pass in the summary (`bench`).
     time_passes: bool,
+    /// When the command started (its time to the first frame is reported).
+    started: Instant,
 }
 
 /// Renders the job's sequences into `out`, journaling each finished one.
@@ -345,6 +356,7 @@ fn run_shard(job: Job, gpu: OpeningGpu, out: &Path, run: ShardRun, stop: &StopFl
         placement_ms: job.placement_ms,
         stages: streamed.stages,
         uploads: renderers.upload_stats(),
+        first_frame_s: streamed.first_frame.map(|t| t.duration_since(run.started).as_secs_f64()),
         merged: None,
     })
 }

@@ -30,6 +30,8 @@ pub(super) struct Streamed {
     pub frames: usize,
     pub objects: usize,
     pub stages: StageTimes,
+    /// When the first frame was written.
+    pub first_frame: Option<Instant>,
 }
 
 /// A frame submitted to renderer `slot`, not yet read back.
@@ -80,6 +82,7 @@ pub(super) fn stream(
         .context("starting encoder threads")?;
     let work = job.frames();
     let (backgrounds, decoder) = spawn_decoder(Arc::clone(job), work.clone())?;
+    let (sequence_started, loader) = spawn_mesh_loader(Arc::clone(job))?;
     let mut tally = Tally::new(job, bar, journal);
     let (done_tx, done_rx) = crossbeam_channel::unbounded::<Result<FrameResult>>();
     let (token_tx, token_rx) = crossbeam_channel::bounded::<()>(job.config.output.max_in_flight);
@@ -89,6 +92,9 @@ pub(super) fn stream(
         for &frame in &work {
             if tally.first_error.is_some() || stop.signal().is_some() {
                 break;
+            }
+            if frame.index == 0 {
+                let _ = sequence_started.send(frame.sequence);
             }
             let (background, decode_ms, decode_cpu) = backgrounds.recv().context("background decoder stopped")?;
             tally.stages.decode += decode_ms;
@@ -119,7 +125,9 @@ pub(super) fn stream(
         tally.add(r);
     }
     drop(backgrounds);
+    drop(sequence_started);
     let _ = decoder.join();
+    let _ = loader.join();
     if let Err(e) = rendered {
         tally.first_error.get_or_insert(e);
     }
@@ -130,7 +138,7 @@ pub(super) fn stream(
         let detail = format!("{} of {} frames written", tally.frames, work.len());
         return Err(Stopped { signal, detail }.into());
     }
-    Ok(Streamed { frames: tally.frames, objects: tally.objects, stages: tally.stages })
+    Ok(Streamed { frames: tally.frames, objects: tally.objects, stages: tally.stages, first_frame: tally.first_frame })
 }
 
 /// Encoder threads run at the lowest priority: rendering (this thread, the driver's and a
@@ -161,6 +169,26 @@ fn spawn_decoder(job: Arc<Job>, work: Vec<FrameRef>) -> Result<(Receiver<Decoded
         }
     })?;
     Ok((rx, handle))
+}
+
+/// Meshes load ahead on their own thread: the first sequence's at once, and each next
+/// sequence's when the renderer starts the one before (told through the channel), so a
+/// mesh's CPU side (its levels of detail derived, on a cold cache) is ready when its frames
+/// come. A mesh that fails to load is left for the renderer to report.
+fn spawn_mesh_loader(job: Arc<Job>) -> Result<(Sender<usize>, std::thread::JoinHandle<()>)> {
+    let (tx, rx) = crossbeam_channel::unbounded::<usize>();
+    let load = move |s: usize| {
+        for o in job.sequences.get(s).map(|p| p.objects.as_slice()).unwrap_or_default() {
+            let _ = job.catalog.mesh(o.mesh);
+        }
+    };
+    let handle = std::thread::Builder::new().name("arsynth-meshes".into()).spawn(move || {
+        load(0);
+        for started in rx {
+            load(started + 1);
+        }
+    })?;
+    Ok((tx, handle))
 }
 
 /// Derives the frame's spec and submits it to the renderer for its size.
@@ -241,6 +269,7 @@ struct Tally<'a> {
     objects: usize,
     stages: StageTimes,
     first_error: Option<anyhow::Error>,
+    first_frame: Option<Instant>,
     bar: &'a ProgressBar,
     journal: &'a mut Journal,
     /// Per sequence: frames still to come, files written, objects labelled.
@@ -250,7 +279,7 @@ struct Tally<'a> {
 impl<'a> Tally<'a> {
     fn new(job: &'a Job, bar: &'a ProgressBar, journal: &'a mut Journal) -> Tally<'a> {
         let open = job.sequences.iter().map(|p| (p.frames.len(), Vec::new(), 0)).collect();
-        Tally { job, frames: 0, objects: 0, stages: StageTimes::default(), first_error: None, bar, journal, open }
+        Tally { job, frames: 0, objects: 0, stages: StageTimes::default(), first_error: None, first_frame: None, bar, journal, open }
     }
 
     fn add(&mut self, r: Result<FrameResult>) {
@@ -262,6 +291,7 @@ impl<'a> Tally<'a> {
             }
         };
         self.frames += 1;
+        self.first_frame.get_or_insert_with(Instant::now);
         self.objects += fr.objects;
         self.stages.composite_labels += fr.composite_labels_ms;
         self.stages.encode += fr.encode_ms;

@@ -2,7 +2,9 @@
 //! written as binary PLY in millimetres in BOP's model frame (z up, origin at the box centre),
 //! with vertex normals and vertex colours, and their `models_info.json` entries.
 
-use crate::assets::{load_mesh_with, MeshAsset};
+use crate::assets::cache::{CacheLocation, MeshCache};
+use crate::assets::catalog::detail_of;
+use crate::assets::{load_geometry, MeshAsset};
 use crate::color::{linear_to_srgb, srgb_to_linear};
 use crate::config::Config;
 use crate::conventions::BOP_MODEL_FROM_CANONICAL;
@@ -22,10 +24,12 @@ pub(super) fn load_meshes(config: &Config, input_root: &Path, infos: &[MeshInfo]
         m.path = crate::io::fs::absolute_path(&input_root.join(&m.path));
     }
     let entries = rooted.mesh_files()?;
-    infos.iter().map(|info| load_recorded(info, &entries, input_root)).collect()
+    // The levels of detail generate derived are in the user's cache, where it has one.
+    let cache = MeshCache::open(&CacheLocation::choose(None), None).ok().flatten();
+    infos.iter().map(|info| load_recorded(info, &entries, input_root, cache.as_ref())).collect()
 }
 
-fn load_recorded(info: &MeshInfo, entries: &[crate::config::MeshEntry], input_root: &Path) -> Result<MeshAsset> {
+fn load_recorded(info: &MeshInfo, entries: &[crate::config::MeshEntry], input_root: &Path, cache: Option<&MeshCache>) -> Result<MeshAsset> {
     let path = crate::io::fs::absolute_path(&input_root.join(&info.path));
     let recorded = DVec3::from_array(info.box_size);
     let as_recorded = |m: &MeshAsset| {
@@ -33,8 +37,9 @@ fn load_recorded(info: &MeshInfo, entries: &[crate::config::MeshEntry], input_ro
     };
     let mut first = None;
     for entry in entries.iter().filter(|e| e.path == path) {
-        let mut mesh = load_mesh_with(&path, &entry.overrides, false)?;
+        let (mut mesh, _) = load_geometry(&path, &entry.overrides)?;
         if as_recorded(&mesh) {
+            mesh.detail = detail_of(&mesh, cache);
             mesh.id = info.id.clone();
             return Ok(mesh);
         }
