@@ -185,6 +185,16 @@ impl OrientedBox {
         out
     }
 
+    /// Where a camera at `eye` (in the box's frame of reference) is seen from the object:
+    /// azimuth in degrees in [0, 360) about its +y, 0 in front of its toe (+z), 90 toward +x;
+    /// elevation in degrees above its horizon (its xz plane), 90 straight above.
+    pub fn viewpoint_of(&self, eye: DVec3) -> (f64, f64) {
+        let c = self.rotation.transpose() * (eye - self.translation);
+        let azimuth = c.x.atan2(c.z).to_degrees().rem_euclid(360.0);
+        let elevation = (c.y / c.length().max(1e-12)).clamp(-1.0, 1.0).asin().to_degrees();
+        (azimuth, elevation)
+    }
+
     /// The same box seen from another frame: `frame_from_here · box`.
     pub fn transformed(&self, frame_from_here: &DMat4) -> Self {
         let r = DMat3::from_mat4(*frame_from_here);

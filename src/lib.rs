@@ -35,6 +35,7 @@ mod rng;
 mod scene;
 mod shard;
 mod signals;
+mod stats;
 #[cfg(test)]
 mod testing;
 mod words;

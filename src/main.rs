@@ -2,7 +2,9 @@
 //! once, as a `clap::Args` struct beside the command (`arsynth::commands`).
 
 use anyhow::Result;
-use arsynth::commands::{bench, bop, capture, check, composite, generate, inspect, make_assets, merge, objectron, preview, webdataset};
+use arsynth::commands::{
+    bench, bop, capture, check, composite, generate, inspect, make_assets, merge, objectron, preview, stats, webdataset,
+};
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
@@ -26,6 +28,9 @@ enum Command {
     /// Check a dataset's labels: self-consistency, EPnP round trip, and agreement with a
     /// reference model. Exits non-zero when a self-consistency check fails.
     Check(check::CheckCommandOptions),
+    /// How a dataset's objects are distributed (distance, on-screen size, viewpoint,
+    /// visibility, truncation, per frame and per mesh), from its labels: stats.json and a sheet.
+    Stats(stats::StatsOptions),
     /// Synthetic-2D: paste alpha-cut photos onto backgrounds; COCO instances with RLE masks.
     Composite(composite::CompositeOptions),
     /// Import a capture recorded with a phone app (3D Scanner App, Record3D, Stray Scanner,
@@ -75,6 +80,7 @@ fn run(command: Command) -> Result<String> {
         Command::Merge(o) => merge::command(&o),
         Command::Preview(o) => preview::command(&o),
         Command::Check(o) => check::command(&o),
+        Command::Stats(o) => stats::command(&o),
         Command::Composite(o) => composite::command(&o),
         Command::ImportCapture(o) => capture::command(&o),
         Command::ImportObjectron(o) => objectron::import_command(&o),

@@ -258,8 +258,34 @@ fn check_with_the_reference_model_reports_ap_and_2d_error() {
         assert_eq!(p["keypoints_2d"].as_array().unwrap().len(), 9);
         assert!((0.0..=1.0).contains(&f(&p["score"])));
     }
+    // By distance and by on-screen size: every evaluated object in one bucket of each, the
+    // bucket's recovered share from the objects' own IoUs, its distance from its labels.
+    for key in ["by_distance", "by_box_area"] {
+        let buckets = m[key].as_array().unwrap();
+        let total: u64 = buckets.iter().map(|b| b["evaluated"].as_u64().unwrap()).sum();
+        assert_eq!(total, m["evaluated"].as_u64().unwrap(), "{key}");
+    }
+    let objects = report["objects"].as_array().unwrap();
+    for b in m["by_distance"].as_array().unwrap() {
+        let lo = f(&b["range"][0]);
+        let hi = b["range"][1].as_f64().unwrap_or(f64::INFINITY);
+        let inside: Vec<&Value> = objects
+            .iter()
+            .filter(|o| {
+                let labels = json(&clean.join(o["frame"].as_str().unwrap()));
+                let label = labels["objects"].as_array().unwrap().iter().find(|l| l["id"] == o["id"]).unwrap().clone();
+                let d = vec3(&label["translation"]).iter().map(|c| c * c).sum::<f64>().sqrt();
+                assert!((d - f(&o["distance_m"])).abs() < 1e-9);
+                d >= lo && d < hi
+            })
+            .collect();
+        assert_eq!(inside.len() as u64, b["evaluated"].as_u64().unwrap(), "{b}");
+        let recovered = inside.iter().filter(|o| f(&o["prediction"]["iou_oracle"]) >= 0.5).count();
+        let share = recovered as f64 / inside.len().max(1) as f64;
+        assert!((share - f(&b["recovered_at_50"])).abs() < 1e-12, "{b}: {share}");
+    }
     let html = std::fs::read_to_string(report_dir.join("report.html")).unwrap();
-    assert!(html.contains("<svg") && html.contains("AP@0.5"));
+    assert!(html.contains("<svg") && html.contains("AP@0.5") && html.contains("By camera distance"));
 }
 
 #[test]

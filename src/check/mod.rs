@@ -68,6 +68,10 @@ pub(crate) struct ObjectReport {
     pub frame: String,
     pub id: u16,
     pub mesh: String,
+    /// From the camera to its box centre, metres.
+    pub distance_m: f64,
+    /// Its mask's bounding box as a share of the frame.
+    pub box_area: f64,
     pub consistency: ObjectCheck,
     pub prediction: Option<Prediction>,
 }
@@ -86,6 +90,49 @@ pub(crate) struct ModelSummary {
     pub median_azimuth_error_deg: Option<f64>,
     pub median_elevation_error_deg: Option<f64>,
     pub mean_score: f64,
+    /// The same agreement by camera distance and by on-screen size.
+    pub by_distance: Vec<Bucket>,
+    pub by_box_area: Vec<Bucket>,
+}
+
+/// The model's agreement over the objects whose distance (or box area) is in `range`.
+#[derive(Clone, Debug, Serialize)]
+pub(crate) struct Bucket {
+    pub range: [f64; 2],
+    /// Objects big enough to evaluate, and those the model predicted.
+    pub evaluated: usize,
+    pub detected: usize,
+    /// Share of the evaluated objects recovered at 3D IoU ≥ 0.5 (oracle scale).
+    pub recovered_at_50: f64,
+    /// AP@0.5 (oracle scale) over these objects; a false positive belongs to no bucket.
+    pub ap_at_50: f64,
+    pub mean_error_2d: Option<f64>,
+}
+
+/// Bucket edges: camera distance (m) and box area (share of the frame).
+const DISTANCE_EDGES: [f64; 8] = [0.0, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, f64::INFINITY];
+const AREA_EDGES: [f64; 7] = [0.0, 0.01, 0.03, 0.06, 0.12, 0.25, 1.0];
+
+/// The agreement per bucket of `of` (an object's distance or area) over `edges`.
+fn buckets(eligible: &[&ObjectReport], edges: &[f64], of: fn(&ObjectReport) -> f64) -> Vec<Bucket> {
+    edges
+        .windows(2)
+        .map(|w| {
+            let inside: Vec<&&ObjectReport> =
+                eligible.iter().filter(|o| of(o) >= w[0] && (of(o) < w[1] || w[1] == edges[edges.len() - 1])).collect();
+            let preds: Vec<&Prediction> = inside.iter().filter_map(|o| o.prediction.as_ref()).collect();
+            let matches: Vec<ScoredMatch> = preds.iter().map(|p| ScoredMatch { score: p.score, iou: p.iou_oracle }).collect();
+            let errors: Vec<f64> = preds.iter().map(|p| p.error_2d).collect();
+            Bucket {
+                range: [w[0], w[1]],
+                evaluated: inside.len(),
+                detected: preds.len(),
+                recovered_at_50: preds.iter().filter(|p| p.iou_oracle >= 0.5).count() as f64 / inside.len().max(1) as f64,
+                ap_at_50: metrics::ap_summary(&matches, inside.len()).ap_at_50,
+                mean_error_2d: (!errors.is_empty()).then(|| errors.iter().sum::<f64>() / errors.len() as f64),
+            }
+        })
+        .collect()
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -212,10 +259,14 @@ impl Findings {
         self.check_ids_stable(files, &labels);
         self.unmatched_scores.extend(r.unmatched_scores);
         for ((o, c), p) in labels.objects.iter().zip(r.objects).zip(r.predictions) {
+            let [x0, y0, x1, y1] = o.bbox_mask;
+            let frame_area = f64::from(labels.image.width) * f64::from(labels.image.height);
             self.objects.push(ObjectReport {
                 frame: relative(dataset, &files.labels),
                 id: o.id,
                 mesh: o.mesh.clone(),
+                distance_m: glam::DVec3::from_array(o.translation).length(),
+                box_area: (x1 - x0).max(0.0) * (y1 - y0).max(0.0) / frame_area.max(1.0),
                 consistency: c,
                 prediction: p,
             });
@@ -311,5 +362,7 @@ fn model_summary(model: &ReferenceModel, path: &Path, objects: &[ObjectReport], 
         median_azimuth_error_deg: median(preds.iter().filter_map(|p| p.azimuth_error).collect()),
         median_elevation_error_deg: median(preds.iter().filter_map(|p| p.elevation_error).collect()),
         mean_score: preds.iter().map(|p| p.score).sum::<f64>() / n,
+        by_distance: buckets(&eligible, &DISTANCE_EDGES, |o| o.distance_m),
+        by_box_area: buckets(&eligible, &AREA_EDGES, |o| o.box_area),
     }
 }

@@ -191,9 +191,34 @@ fn summary_table(html: &mut String, s: &super::Summary) {
     }
     html.push_str("</table>");
     if let Some(m) = &s.model {
+        bucket_table(html, "By camera distance (m)", &m.by_distance);
+        bucket_table(html, "By on-screen size (mask box, share of the frame)", &m.by_box_area);
         html.push_str("<h2>AP against 3D IoU threshold</h2>");
         html.push_str(&ap_plot(&[("oracle scale", &m.ap_oracle_scale, "#1f77b4"), ("plane scale", &m.ap_plane_scale, "#ff7f0e")]));
     }
+}
+
+/// The model's agreement per bucket: a row each.
+fn bucket_table(html: &mut String, title: &str, buckets: &[super::Bucket]) {
+    let _ = write!(
+        html,
+        "<h2>{}</h2><table><tr><th>range</th><th>objects</th><th>predicted</th><th>recovered at 3D IoU ≥ 0.5</th><th>AP@0.5</th><th>mean 2D error</th></tr>",
+        esc(title)
+    );
+    for b in buckets {
+        let hi = if b.range[1].is_finite() { format!("{}", b.range[1]) } else { "∞".into() };
+        let _ = write!(
+            html,
+            "<tr><td>{}–{hi}</td><td>{}</td><td>{}</td><td>{:.0} %</td><td>{:.3}</td><td>{}</td></tr>",
+            b.range[0],
+            b.evaluated,
+            b.detected,
+            100.0 * b.recovered_at_50,
+            b.ap_at_50,
+            fmt_opt(b.mean_error_2d, 4)
+        );
+    }
+    html.push_str("</table>");
 }
 
 /// The flagged items, the first 500 of them.

@@ -18,4 +18,5 @@ pub mod merge;
 pub mod objectron;
 pub mod preview;
 pub mod shard_run;
+pub mod stats;
 pub mod webdataset;

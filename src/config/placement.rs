@@ -16,10 +16,16 @@ pub enum SizeSource {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlacementConfig {
-    /// Each object must be in view (box centre inside the image, and `camera_distance_m` from the camera) in at least this share of its sequence's frames.
+    /// Each object must be in view in at least this share of its sequence's frames: its box centre inside the image, in front of the camera, and the frame within every range below (distance, elevation, azimuth, on-screen height).
     pub min_visible_fraction: f64,
     /// Distance from the camera to an object's box centre, metres, [min, max], for a frame to count as showing it (and for the frame a placement is aimed from): keeps objects where the camera path sees them, not metres down a walked corridor.
     pub camera_distance_m: [f64; 2],
+    /// The camera's elevation above each object's horizon (its canonical xz plane), degrees, [min, max], for a frame to count as showing it: 90 is straight above.
+    pub elevation_deg: [f64; 2],
+    /// The camera's azimuth around each object, degrees from its toe (+z) toward its +x side, [from, to], for a frame to count as showing it; may run past 360 (e.g. [300, 420] is the 120° around the toe).
+    pub azimuth_deg: [f64; 2],
+    /// Height of an object's projected box as a share of the image height, [min, max], for a frame to count as showing it.
+    pub screen_height: [f64; 2],
     /// Gap kept between object footprints and to the plane's boundary, metres.
     pub margin_m: f64,
     /// Tries per object before giving up on it.
@@ -36,6 +42,9 @@ impl Default for PlacementConfig {
         PlacementConfig {
             min_visible_fraction: 0.5,
             camera_distance_m: [0.2, 3.0],
+            elevation_deg: [-90.0, 90.0],
+            azimuth_deg: [0.0, 360.0],
+            screen_height: [0.0, 100.0],
             margin_m: 0.01,
             max_attempts: 300,
             size: SizeSource::Mesh,
@@ -63,9 +72,21 @@ impl Default for PoseShares {
 }
 
 impl PlacementConfig {
+    /// Whether a camera at `azimuth` degrees (any turn) lies within `azimuth_deg`.
+    pub(crate) fn azimuth_within(&self, azimuth: f64) -> bool {
+        let [from, to] = self.azimuth_deg;
+        (azimuth - from).rem_euclid(360.0) <= to - from
+    }
+
     pub(super) fn validate(&self) -> Result<()> {
         within("placement.min_visible_fraction", self.min_visible_fraction, 0.0, 1.0)?;
         range("placement.camera_distance_m", self.camera_distance_m, 0.0, 1000.0)?;
+        range("placement.elevation_deg", self.elevation_deg, -90.0, 90.0)?;
+        range("placement.screen_height", self.screen_height, 0.0, 100.0)?;
+        let [from, to] = self.azimuth_deg;
+        if !(from.is_finite() && to.is_finite() && (-360.0..=360.0).contains(&from) && from < to && to - from <= 360.0) {
+            bail!("placement.azimuth_deg = {:?} must be [from, to] with from in [-360, 360] and 0 < to - from ≤ 360", self.azimuth_deg);
+        }
         if !(self.target_region > 0.0 && self.target_region <= 1.0) {
             bail!("placement.target_region must lie in (0, 1], got {}", self.target_region);
         }

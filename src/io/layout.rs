@@ -38,6 +38,9 @@ pub(crate) const CHECKSUMS_FILE: &str = "BLAKE3SUMS";
 /// The folder `check` writes its report into by default, relative to the dataset.
 pub(crate) const CHECK_DIR: &str = "check";
 
+/// The folder `stats` writes into by default, relative to the dataset.
+pub(crate) const STATS_DIR: &str = "stats";
+
 /// Suffix of a frame's labels file; its presence means every other file of the frame is there.
 pub(crate) const LABELS_SUFFIX: &str = ".labels.json";
 pub(crate) const MASK_SUFFIX: &str = ".mask.png";

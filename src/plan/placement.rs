@@ -130,21 +130,38 @@ pub(crate) fn lying_box(plane: &Plane, xz: DVec2, yaw: f64, size: DVec3, lying: 
 }
 
 /// Share of `frames` that show the box: its centre projects inside the image, in front of
-/// the camera, within `distance` (metres, [min, max]) of it.
-pub(crate) fn visible_fraction(scene: &Scene, frames: &[usize], b: &OrientedBox, distance: [f64; 2]) -> f64 {
-    let seen = frames
-        .iter()
-        .filter(|&&f| {
-            let frame = &scene.frames[f];
-            let p = frame.world_from_camera.inverse().transform_point3(b.translation);
-            let near = (distance[0]..=distance[1]).contains(&p.length());
-            match frame.intrinsics.project(p) {
-                Some(uv) => near && -p.z > 0.1 && uv.x >= 0.0 && uv.y >= 0.0 && uv.x < scene.width as f64 && uv.y < scene.height as f64,
-                None => false,
-            }
-        })
-        .count();
+/// the camera, and the frame is within the config's distance, elevation, azimuth and
+/// on-screen height ranges.
+pub(crate) fn visible_fraction(scene: &Scene, frames: &[usize], b: &OrientedBox, cfg: &PlacementConfig) -> f64 {
+    let seen = frames.iter().filter(|&&f| shows(scene, &scene.frames[f], b, cfg)).count();
     seen as f64 / frames.len().max(1) as f64
+}
+
+fn shows(scene: &Scene, frame: &crate::scene::Frame, b: &OrientedBox, cfg: &PlacementConfig) -> bool {
+    let camera_from_world = frame.world_from_camera.inverse();
+    let p = camera_from_world.transform_point3(b.translation);
+    let [near, far] = cfg.camera_distance_m;
+    let centre_in = match frame.intrinsics.project(p) {
+        Some(uv) => -p.z > 0.1 && uv.x >= 0.0 && uv.y >= 0.0 && uv.x < scene.width as f64 && uv.y < scene.height as f64,
+        None => false,
+    };
+    if !(centre_in && (near..=far).contains(&p.length())) {
+        return false;
+    }
+    let (azimuth, elevation) = b.viewpoint_of(frame.world_from_camera.transform_point3(DVec3::ZERO));
+    let [lo, hi] = cfg.elevation_deg;
+    if !((lo..=hi).contains(&elevation) && cfg.azimuth_within(azimuth)) {
+        return false;
+    }
+    if cfg.screen_height == PlacementConfig::default().screen_height {
+        return true;
+    }
+    // The projected box's height (its corners in front of the camera).
+    let ys: Vec<f64> =
+        b.keypoints()[1..].iter().filter_map(|k| frame.intrinsics.project(camera_from_world.transform_point3(*k)).map(|uv| uv.y)).collect();
+    let height = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max) - ys.iter().copied().fold(f64::INFINITY, f64::min);
+    let [lo, hi] = cfg.screen_height;
+    ys.len() == 8 && (lo..=hi).contains(&(height / scene.height as f64))
 }
 
 pub(crate) struct PlacementRequest<'a> {
@@ -194,12 +211,37 @@ pub(crate) fn place(req: &PlacementRequest, rng: &mut ChaCha12Rng, warnings: &mu
     }
     if placed.is_empty() {
         bail!(
-            "scene {:?}: no object could be placed on its planes in view of the cameras (min_visible_fraction {})",
+            "scene {:?}: no object could be placed on its planes in view of the cameras (placement.min_visible_fraction {}, camera_distance_m {:?}, elevation_deg {:?}, azimuth_deg {:?}, screen_height {:?}); {}",
             req.scene.name,
-            cfg.min_visible_fraction
+            cfg.min_visible_fraction,
+            cfg.camera_distance_m,
+            cfg.elevation_deg,
+            cfg.azimuth_deg,
+            cfg.screen_height,
+            reach(req, &planes)
         );
     }
     Ok(placed)
+}
+
+/// How near the sequence's cameras come to its planes: each plane's range of camera heights
+/// above it (an object on a plane is never nearer than the camera's height, nor seen from
+/// higher than it allows).
+fn reach(req: &PlacementRequest, planes: &[(usize, &Plane)]) -> String {
+    let heights: Vec<String> = planes
+        .iter()
+        .map(|(_, p)| {
+            let (origin, normal) = (p.world_point(DVec2::ZERO), p.normal());
+            let h: Vec<f64> = req
+                .frames
+                .iter()
+                .map(|&f| (req.scene.frames[f].world_from_camera.transform_point3(DVec3::ZERO) - origin).dot(normal))
+                .collect();
+            let (lo, hi) = (h.iter().copied().fold(f64::INFINITY, f64::min), h.iter().copied().fold(f64::NEG_INFINITY, f64::max));
+            format!("{lo:.2}–{hi:.2} m above plane {:?}", p.id)
+        })
+        .collect();
+    format!("this sequence's cameras are {}, so no object on it is nearer than that height", heights.join(", "))
 }
 
 /// An index drawn with probability proportional to its weight.
@@ -267,7 +309,7 @@ fn attempt(
         let eye = req.scene.frames[fi].world_from_camera.transform_point3(DVec3::ZERO);
         (eye - world_box.translation).length() > size.length() * 0.5 + 0.15
     });
-    if !clear || visible_fraction(req.scene, req.frames, &world_box, cfg.camera_distance_m) < cfg.min_visible_fraction {
+    if !clear || visible_fraction(req.scene, req.frames, &world_box, cfg) < cfg.min_visible_fraction {
         return None;
     }
     Some(Spot { plane: pi, xz, world_box, footprint: fp })

@@ -13,7 +13,7 @@ LAYERS = [
     {"render"},
     {"gpu_job", "products"},
     {"output"},
-    {"check", "composite"},
+    {"check", "composite", "stats"},
     {"commands"},
 ]
 LEAF_EXTERNAL_BANNED = {"clap", "wgpu"}

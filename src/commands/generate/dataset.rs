@@ -5,7 +5,9 @@
 use crate::config::Config;
 use crate::io::dataset_files::write_checksums;
 use crate::io::fs::write_atomic;
-use crate::io::layout::{BOP_DIR, CHECKSUMS_FILE, CHECK_DIR, DATASET_FORMAT_VERSION, MANIFEST_FILE, OBJECTRON_DIR, WEBDATASET_DIR};
+use crate::io::layout::{
+    BOP_DIR, CHECKSUMS_FILE, CHECK_DIR, DATASET_FORMAT_VERSION, MANIFEST_FILE, OBJECTRON_DIR, STATS_DIR, WEBDATASET_DIR,
+};
 use crate::io::ledger::Ledger;
 use crate::output::manifest::{Manifest, RunInputs, SequenceUnit};
 use crate::output::{bop, objectron, webdataset};
@@ -16,7 +18,7 @@ use serde_json::Value;
 use std::path::Path;
 
 /// The dataset-wide files of a Synthetic-3D dataset: written by the merge only.
-pub(super) const MERGED: [&str; 6] = [MANIFEST_FILE, CHECKSUMS_FILE, OBJECTRON_DIR, WEBDATASET_DIR, BOP_DIR, CHECK_DIR];
+pub(super) const MERGED: [&str; 7] = [MANIFEST_FILE, CHECKSUMS_FILE, OBJECTRON_DIR, WEBDATASET_DIR, BOP_DIR, CHECK_DIR, STATS_DIR];
 
 /// The config as journals record it (and compare it).
 pub(super) fn config_value(config: &Config) -> Result<Value> {
