@@ -122,6 +122,31 @@ fn distance_and_viewpoint_ranges_hold_for_the_frames_that_show_each_object() {
 }
 
 #[test]
+fn on_an_object_centric_scene_close_ranges_hold_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("orbit");
+    let made = arsynth(&["make-assets", "--scene-only", "--orbit", "0.35,0.6", "--frames", "48", "--scene-dir", scene.to_str().unwrap()]);
+    assert_ok(&made);
+    let cfg = dir.path().join("close.toml");
+    write(
+        &cfg,
+        &config_text(
+            "seed = 2\n[sequences]\nper_scene = 3\nframes = 16\nobjects = [1, 2]\n[placement]\nmin_visible_fraction = 1.0\ncamera_distance_m = [0.3, 0.8]\nelevation_deg = [10, 60]",
+        ),
+    );
+    let out = dir.path().join("out");
+    assert_ok(&run_generate(&cfg, &out, &["--scene", scene.to_str().unwrap()]));
+    let obs = observations(&out);
+    assert!(obs.len() >= 48, "{} objects", obs.len());
+    let within = obs.iter().filter(|(d, e, _)| (0.3..=0.8).contains(d) && (10.0..=60.0).contains(e)).count();
+    assert!(within as f64 >= 0.95 * obs.len() as f64, "{within} of {} within the ranges", obs.len());
+    // The orbit sees its objects from all around: a third of the turn at least per sequence.
+    let (lo, hi) = obs.iter().fold((f64::MAX, f64::MIN), |(lo, hi), o| (lo.min(o.2), hi.max(o.2)));
+    assert!(hi - lo > 100.0, "azimuths {lo:.0}–{hi:.0}°");
+    assert_ok(&arsynth(&["check", out.to_str().unwrap(), "--quiet"]));
+}
+
+#[test]
 fn ranges_the_camera_path_cannot_meet_or_that_contradict_are_refused_by_key() {
     let dir = tempfile::tempdir().unwrap();
     // The bundled camera is about 0.7 m above the floor: nothing on it is 0.2–0.4 m away.

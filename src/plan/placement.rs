@@ -137,6 +137,8 @@ pub(crate) fn visible_fraction(scene: &Scene, frames: &[usize], b: &OrientedBox,
     seen as f64 / frames.len().max(1) as f64
 }
 
+/// Whether `frame` shows the box as the config asks (see [`visible_fraction`]); the
+/// on-screen height is measured only when a range is set.
 fn shows(scene: &Scene, frame: &crate::scene::Frame, b: &OrientedBox, cfg: &PlacementConfig) -> bool {
     let camera_from_world = frame.world_from_camera.inverse();
     let p = camera_from_world.transform_point3(b.translation);
@@ -225,8 +227,7 @@ pub(crate) fn place(req: &PlacementRequest, rng: &mut ChaCha12Rng, warnings: &mu
 }
 
 /// How near the sequence's cameras come to its planes: each plane's range of camera heights
-/// above it (an object on a plane is never nearer than the camera's height, nor seen from
-/// higher than it allows).
+/// above it (an object on a plane is never nearer than the camera's height above it).
 fn reach(req: &PlacementRequest, planes: &[(usize, &Plane)]) -> String {
     let heights: Vec<String> = planes
         .iter()

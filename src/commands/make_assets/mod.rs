@@ -29,6 +29,9 @@ pub(crate) enum CameraPath<'a> {
     Handheld { frames: usize },
     /// A real ARKit trajectory file (`timestamp r11 r12 r13 tx r21 ... tz`, nanoseconds).
     Arkit { file: &'a Path, start: usize, step: usize, frames: usize },
+    /// Once around a spot on the floor, `height` above it and `radius` away, looking at it:
+    /// the path of an object-centric capture.
+    Orbit { frames: usize, height: f64, radius: f64 },
 }
 
 pub(crate) struct SceneSpec<'a> {
@@ -138,6 +141,23 @@ fn handheld_path(frames: usize) -> Vec<(f64, DMat4)> {
         .collect()
 }
 
+/// (timestamp, world_from_camera) once around a spot on the floor, `height` (metres) above
+/// it and `radius` away, looking at it, with the handheld path's breathing and tremor.
+fn orbit_path(frames: usize, height: f64, radius: f64) -> Vec<(f64, DMat4)> {
+    let target = DVec3::new(0.0, FLOOR_Y, -0.8);
+    (0..frames)
+        .map(|i| {
+            let t = i as f64 / 30.0;
+            let phi = std::f64::consts::TAU * i as f64 / frames.max(1) as f64;
+            let r = radius * (1.0 + 0.04 * (t * 1.3).sin());
+            let h = height * (1.0 + 0.04 * (t * 0.9).cos());
+            let eye = target + DVec3::new(r * phi.sin(), h, r * phi.cos());
+            let jitter = DVec3::new(0.01 * (t * 2.3).sin(), 0.008 * (t * 1.7).cos(), 0.01 * (t * 3.1).cos());
+            (t, look_at(eye, target + jitter, 0.03 * (t * 1.9).sin()))
+        })
+        .collect()
+}
+
 /// Reads an ARKit trajectory; the phone was held upright, so each landscape sensor pose is
 /// turned by 90° about its optical axis to give an upright portrait camera.
 fn arkit_path(file: &Path, start: usize, step: usize, frames: usize) -> Result<Vec<(f64, DMat4)>> {
@@ -204,6 +224,9 @@ pub struct MakeAssetsOptions {
     /// Only the scene, not the shoe.
     #[arg(long)]
     pub scene_only: bool,
+    /// Circle a spot on the floor once instead, HEIGHT metres above it and RADIUS away, looking at it (an object-centric capture), e.g. 0.4,0.6.
+    #[arg(long, value_name = "HEIGHT,RADIUS", value_parser = parse_orbit, conflicts_with = "trajectory")]
+    pub orbit: Option<(f64, f64)>,
     /// Frame size WIDTHxHEIGHT, the same field of view [default: 640x480; 480x640 along a trajectory, as ARKit logs are held; a capture's app's own size].
     #[arg(long, value_parser = parse_size)]
     pub size: Option<(u32, u32)>,
@@ -213,6 +236,17 @@ pub struct MakeAssetsOptions {
     /// Folder the --capture export is written to (new or empty).
     #[arg(long, requires = "capture")]
     pub out: Option<PathBuf>,
+}
+
+/// `HEIGHT,RADIUS` in metres, each in (0, 10].
+fn parse_orbit(text: &str) -> std::result::Result<(f64, f64), String> {
+    let (h, r) = text.split_once(',').ok_or_else(|| format!("{text:?}: expected HEIGHT,RADIUS in metres, e.g. 0.4,0.6"))?;
+    let number = |s: &str| match s.trim().parse::<f64>() {
+        Ok(v) if v > 0.0 && v <= 10.0 => Ok(v),
+        Ok(v) => Err(format!("{text:?}: {v} m is not in (0, 10]")),
+        Err(e) => Err(format!("{text:?}: {e}")),
+    };
+    Ok((number(h)?, number(r)?))
 }
 
 /// `WIDTHxHEIGHT`, e.g. `1920x1440`.
@@ -250,7 +284,10 @@ pub fn command(opts: &MakeAssetsOptions) -> Result<String> {
         Some(file) => {
             (CameraPath::Arkit { file, start: opts.start, step: opts.step, frames: opts.frames }, opts.size.unwrap_or((480, 640)))
         }
-        None => (CameraPath::Handheld { frames: opts.frames }, opts.size.unwrap_or((640, 480))),
+        None => match opts.orbit {
+            Some((height, radius)) => (CameraPath::Orbit { frames: opts.frames, height, radius }, opts.size.unwrap_or((640, 480))),
+            None => (CameraPath::Handheld { frames: opts.frames }, opts.size.unwrap_or((640, 480))),
+        },
     };
     if width < 16 || height < 16 {
         bail!("make-assets --size {width}x{height}: frames must be at least 16×16");
@@ -265,6 +302,7 @@ pub(crate) fn make_scene(dir: &Path, spec: &SceneSpec) -> Result<usize> {
     let poses = match &spec.path {
         CameraPath::Handheld { frames } => handheld_path(*frames),
         CameraPath::Arkit { file, start, step, frames } => arkit_path(file, *start, *step, *frames)?,
+        CameraPath::Orbit { frames, height, radius } => orbit_path(*frames, *height, *radius),
     };
     let (w, h) = (spec.width, spec.height);
     // A phone-like field of view (~63° across the long side), principal point a little off-centre.
@@ -293,6 +331,11 @@ pub(crate) fn make_scene(dir: &Path, spec: &SceneSpec) -> Result<usize> {
     };
     let source = match &spec.path {
         CameraPath::Handheld { .. } => "procedural: floor and camera path made by `arsynth make-assets`".to_string(),
+        CameraPath::Orbit { height, radius, .. } => {
+            format!(
+                "procedural: floor made by `arsynth make-assets`, the camera once around a spot {height} m above it and {radius} m away"
+            )
+        }
         CameraPath::Arkit { file, .. } => format!(
             "frames rendered by arsynth along the ARKit trajectory {} (MIT, © 2019 Pyojin Kim, github.com/PyojinKim/ARKit-Data-Logger)",
             file.display()
