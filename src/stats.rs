@@ -123,17 +123,15 @@ pub(crate) fn camera_in_object(rotation: &[[f64; 3]; 3], translation: [f64; 3]) 
 }
 
 fn observe(labels: &FrameLabels) -> Vec<Observation> {
-    let (w, h) = (labels.image.width as f64, labels.image.height as f64);
     labels
         .objects
         .iter()
         .map(|o| {
-            let [x0, y0, x1, y1] = o.bbox_mask;
-            let (bw, bh) = ((x1 - x0).max(0.0), (y1 - y0).max(0.0));
+            let (bw, bh) = o.mask_box_size();
             let (azimuth, elevation) = camera_in_object(&o.rotation, o.translation);
             Observation {
-                distance: DVec3::from_array(o.translation).length(),
-                area_share: bw * bh / (w * h),
+                distance: o.camera_distance(),
+                area_share: o.mask_box_share(&labels.image),
                 height_px: bh,
                 aspect: if bh > 0.0 { bw / bh } else { f64::NAN },
                 azimuth,

@@ -259,14 +259,12 @@ impl Findings {
         self.check_ids_stable(files, &labels);
         self.unmatched_scores.extend(r.unmatched_scores);
         for ((o, c), p) in labels.objects.iter().zip(r.objects).zip(r.predictions) {
-            let [x0, y0, x1, y1] = o.bbox_mask;
-            let frame_area = f64::from(labels.image.width) * f64::from(labels.image.height);
             self.objects.push(ObjectReport {
                 frame: relative(dataset, &files.labels),
                 id: o.id,
                 mesh: o.mesh.clone(),
-                distance_m: glam::DVec3::from_array(o.translation).length(),
-                box_area: (x1 - x0).max(0.0) * (y1 - y0).max(0.0) / frame_area.max(1.0),
+                distance_m: o.camera_distance(),
+                box_area: o.mask_box_share(&labels.image),
                 consistency: c,
                 prediction: p,
             });

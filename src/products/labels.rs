@@ -84,6 +84,25 @@ pub struct ObjectLabel {
     pub resting: bool,
 }
 
+impl ObjectLabel {
+    /// From the camera to its box centre, metres.
+    pub fn camera_distance(&self) -> f64 {
+        glam::DVec3::from_array(self.translation).length()
+    }
+
+    /// Width and height of its mask's bounding box, pixels.
+    pub fn mask_box_size(&self) -> (f64, f64) {
+        let [x0, y0, x1, y1] = self.bbox_mask;
+        ((x1 - x0).max(0.0), (y1 - y0).max(0.0))
+    }
+
+    /// Its mask's bounding box as a share of its `image`.
+    pub fn mask_box_share(&self, image: &ImageInfo) -> f64 {
+        let (w, h) = self.mask_box_size();
+        w * h / (f64::from(image.width) * f64::from(image.height)).max(1.0)
+    }
+}
+
 /// Per-id mask statistics: pixel count and pixel bounds.
 #[derive(Clone, Copy, Debug)]
 struct MaskStats {
