@@ -141,7 +141,8 @@ impl MeshCache {
         Ok(Some(cache))
     }
 
-    fn entry_path(&self, kind: &str, key: &blake3::Hash) -> PathBuf {
+    /// The file entry `key` of `kind` is kept in.
+    pub(crate) fn path_of(&self, kind: &str, key: &blake3::Hash) -> PathBuf {
         self.dir.join(ENTRIES).join(format!("{kind}-{}", key.to_hex()))
     }
 
@@ -149,7 +150,7 @@ impl MeshCache {
     /// another format, a hash that does not match) is reported and removed: its caller
     /// recomputes and writes it again.
     pub(crate) fn read(&self, kind: &str, key: &blake3::Hash) -> Option<Vec<u8>> {
-        let path = self.entry_path(kind, key);
+        let path = self.path_of(kind, key);
         let bytes = std::fs::read(&path).ok()?;
         match payload(&bytes) {
             Ok(p) => {
@@ -158,7 +159,7 @@ impl MeshCache {
                 Some(p.to_vec())
             }
             Err(why) => {
-                self.damaged(&path, &why);
+                self.damaged(kind, key, &why);
                 None
             }
         }
@@ -166,14 +167,10 @@ impl MeshCache {
 
     /// Reports a damaged entry (its payload read but not understood, or `payload`'s verdict)
     /// and removes it.
-    pub(crate) fn damaged(&self, path: &Path, why: &str) {
+    pub(crate) fn damaged(&self, kind: &str, key: &blake3::Hash, why: &str) {
+        let path = self.path_of(kind, key);
         eprintln!("warning: mesh cache entry {} is damaged ({why}); recomputed", path.display());
         let _ = std::fs::remove_file(path);
-    }
-
-    /// The path entry `key` of `kind` is read from (for [`MeshCache::damaged`]).
-    pub(crate) fn path_of(&self, kind: &str, key: &blake3::Hash) -> PathBuf {
-        self.entry_path(kind, key)
     }
 
     /// Stores `data` as entry `key` of `kind`, then evicts the least recently used entries
@@ -184,7 +181,7 @@ impl MeshCache {
         bytes.extend_from_slice(&(data.len() as u64).to_le_bytes());
         bytes.extend_from_slice(blake3::hash(data).as_bytes());
         bytes.extend_from_slice(data);
-        if let Err(e) = crate::io::fs::write_atomic_concurrent(&self.entry_path(kind, key), &bytes) {
+        if let Err(e) = crate::io::fs::write_atomic_concurrent(&self.path_of(kind, key), &bytes) {
             let note = format!("the mesh cache {} cannot be written ({e:#}); meshes are derived anew", self.dir.display());
             if self.said.lock().expect("unpoisoned").insert(note.clone()) {
                 eprintln!("warning: {note}");

@@ -130,7 +130,7 @@ fn cached_summary(cache: &MeshCache, key: &blake3::Hash) -> Option<MeshSummary> 
     let entry: SummaryEntry = match serde_json::from_slice(&bytes) {
         Ok(e) => e,
         Err(e) => {
-            cache.damaged(&cache.path_of(SUMMARY, key), &format!("not a mesh summary: {e}"));
+            cache.damaged(SUMMARY, key, &format!("not a mesh summary: {e}"));
             return None;
         }
     };
@@ -179,7 +179,7 @@ pub(crate) fn detail_of(asset: &MeshAsset, cache: Option<&MeshCache>) -> Vec<Det
     if let Some(bytes) = cache.read(DETAIL, &key) {
         match decode_levels(&bytes, asset) {
             Some(levels) => return levels,
-            None => cache.damaged(&cache.path_of(DETAIL, &key), "levels of detail that do not fit the mesh"),
+            None => cache.damaged(DETAIL, &key, "levels of detail that do not fit the mesh"),
         }
     }
     let levels = detail::detail_levels(asset);

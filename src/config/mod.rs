@@ -20,7 +20,7 @@ pub(crate) use lighting::LightingConfig;
 pub(crate) use materials::MaterialConfig;
 pub(crate) use output::{MobilePoseTargetConfig, ObjectronExportConfig, OutputConfig, TargetsKind, WebDatasetConfig};
 pub(crate) use paths::scene_folder;
-pub(crate) use placement::{PlacementConfig, PoseShares, SizeSource};
+pub(crate) use placement::{PlacementConfig, PoseShares, SizeSource, ANY_SCREEN_HEIGHT};
 pub(crate) use render::{BackendChoice, RenderConfig};
 pub(crate) use sequences::SequenceConfig;
 

@@ -37,6 +37,9 @@ pub struct PlacementConfig {
     pub poses: PoseShares,
 }
 
+/// `screen_height` that holds for every frame (the default): the widest range allowed.
+pub(crate) const ANY_SCREEN_HEIGHT: [f64; 2] = [0.0, 100.0];
+
 impl Default for PlacementConfig {
     fn default() -> Self {
         PlacementConfig {
@@ -44,7 +47,7 @@ impl Default for PlacementConfig {
             camera_distance_m: [0.2, 3.0],
             elevation_deg: [-90.0, 90.0],
             azimuth_deg: [0.0, 360.0],
-            screen_height: [0.0, 100.0],
+            screen_height: ANY_SCREEN_HEIGHT,
             margin_m: 0.01,
             max_attempts: 300,
             size: SizeSource::Mesh,
@@ -82,7 +85,7 @@ impl PlacementConfig {
         within("placement.min_visible_fraction", self.min_visible_fraction, 0.0, 1.0)?;
         range("placement.camera_distance_m", self.camera_distance_m, 0.0, 1000.0)?;
         range("placement.elevation_deg", self.elevation_deg, -90.0, 90.0)?;
-        range("placement.screen_height", self.screen_height, 0.0, 100.0)?;
+        range("placement.screen_height", self.screen_height, ANY_SCREEN_HEIGHT[0], ANY_SCREEN_HEIGHT[1])?;
         let [from, to] = self.azimuth_deg;
         if !(from.is_finite() && to.is_finite() && (-360.0..=360.0).contains(&from) && from < to && to - from <= 360.0) {
             bail!("placement.azimuth_deg = {:?} must be [from, to] with from in [-360, 360] and 0 < to - from ≤ 360", self.azimuth_deg);

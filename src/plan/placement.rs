@@ -155,7 +155,7 @@ fn shows(scene: &Scene, frame: &crate::scene::Frame, b: &OrientedBox, cfg: &Plac
     if !((lo..=hi).contains(&elevation) && cfg.azimuth_within(azimuth)) {
         return false;
     }
-    if cfg.screen_height == PlacementConfig::default().screen_height {
+    if cfg.screen_height == crate::config::ANY_SCREEN_HEIGHT {
         return true;
     }
     // The projected box's height (its corners in front of the camera).
