@@ -334,6 +334,7 @@ mod tests {
             lying: Lying::Upright,
             plane_xz: xz,
             world_box: lying_box(on, xz, yaw, size, &Lying::Upright),
+            pair: None,
         };
         let objects = vec![object(1, near_xz, &stand), object(2, far_xz, plane)];
         let materials = vec![Default::default(); objects.len()];
@@ -346,6 +347,7 @@ mod tests {
             objects,
             materials,
             warnings: vec![],
+            camera_distance_m: [0.2, 3.0],
         };
         let job = Job {
             config: config.clone(),

@@ -121,6 +121,30 @@ fn distance_and_viewpoint_ranges_hold_for_the_frames_that_show_each_object() {
     assert_ok(&check);
 }
 
+/// Left out, `camera_distance_m` is each sequence's nearest band: on the bundled scene, whose
+/// camera is 0.72–0.76 m above the floor and shows it from about 0.8 m, 0.3–1.1 m.
+#[test]
+fn left_out_the_distance_range_keeps_objects_near_the_camera_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = placed_with(dir.path(), "");
+    assert_ok(&run);
+    let out = dir.path().join("out");
+    let manifest = json(&out.join("manifest.json"));
+    assert!(manifest["config"]["placement"].get("camera_distance_m").is_none(), "left out, it stays out of the config");
+    for seq in manifest["sequences"].as_array().unwrap() {
+        let [near, far] = [f(&seq["camera_distance_m"][0]), f(&seq["camera_distance_m"][1])];
+        assert!(near == 0.3 && (0.95..1.25).contains(&far), "{}: {near}–{far} m", seq["sequence"]);
+    }
+    let obs = observations(&out);
+    let near = obs.iter().filter(|o| o.0 <= 1.25).count();
+    assert!(near as f64 >= 0.9 * obs.len() as f64, "{near} of {} objects within 1.25 m", obs.len());
+    // The old default, 0.2–3 m, put a fifth of them past 1.25 m (README, *The frames it makes*).
+    let wide = placed_with(&dir.path().join("wide"), "camera_distance_m = [0.2, 3.0]");
+    assert_ok(&wide);
+    let far = observations(&dir.path().join("wide/out")).iter().filter(|o| o.0 > 1.25).count();
+    assert!(far as f64 > 0.1 * obs.len() as f64, "only {far} objects past 1.25 m with 0.2–3 m");
+}
+
 #[test]
 fn on_an_object_centric_scene_close_ranges_hold_too() {
     let dir = tempfile::tempdir().unwrap();
@@ -160,6 +184,13 @@ fn ranges_the_camera_path_cannot_meet_or_that_contradict_are_refused_by_key() {
         ("azimuth_deg = [90, 30]", "placement.azimuth_deg"),
         ("azimuth_deg = [0, 400]", "placement.azimuth_deg"),
         ("screen_height = [0.5, 0.2]", "placement.screen_height"),
+        ("pairs = { share = 1.5 }", "placement.pairs.share"),
+        ("pairs = { share = 0.5, gap_m = [0.1, 0.05] }", "placement.pairs.gap_m"),
+        ("pairs = { share = 0.5, toe_out_deg = [0, 90] }", "placement.pairs.toe_out_deg"),
+        ("pairs = { share = 0.5, lying = -1 }", "placement.pairs.lying"),
+        ("clusters = { share = 1, occluded = 2 }", "placement.clusters.occluded"),
+        ("clusters = { share = 1, offset = [0.5, 0.1] }", "placement.clusters.offset"),
+        ("clusters = { share = 1, spacing = 2 }", "spacing"),
     ] {
         let run = placed_with(dir.path(), ranges);
         assert!(!run.status.success(), "{ranges} accepted");

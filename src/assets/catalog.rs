@@ -41,9 +41,34 @@ pub(crate) struct MeshSummary {
     pub weight: f64,
     /// The mesh as loaded, hashed ([`fingerprint`]): what loading it again must give.
     pub fingerprint: String,
+    /// Which foot it is for, where its sidecar or the config says.
+    #[serde(default)]
+    pub foot: Option<crate::config::Foot>,
+    /// The mirror image of the mesh its files hold (`mirror`): loaded, then mirrored.
+    #[serde(default)]
+    pub mirrored: bool,
+    /// Index in the run's catalog of its mirror image (or, for a mirror image, of the
+    /// original), where pairs are placed.
+    #[serde(skip)]
+    pub twin: Option<usize>,
 }
 
 impl MeshSummary {
+    /// The summary of this mesh's mirror image, named `id`: what [`super::mirror::mirror`]
+    /// does to the mesh, done to what placement knows of it. Its fingerprint stays this one's:
+    /// it is made from the same files, and loading them must give this mesh.
+    pub(crate) fn mirrored(&self, id: String) -> MeshSummary {
+        use super::mirror::{mirror_pose, FLIP};
+        MeshSummary {
+            id,
+            centre_of_mass: self.centre_of_mass * FLIP,
+            resting: self.resting.iter().map(mirror_pose).collect(),
+            foot: self.foot.map(|f| f.other()),
+            mirrored: !self.mirrored,
+            ..self.clone()
+        }
+    }
+
     fn of(asset: &MeshAsset, overrides: &MeshOverrides, fingerprint: String) -> MeshSummary {
         MeshSummary {
             id: asset.id.clone(),
@@ -61,6 +86,9 @@ impl MeshSummary {
             triangles: asset.triangle_count(),
             weight: asset.weight,
             fingerprint,
+            foot: asset.foot,
+            mirrored: false,
+            twin: None,
         }
     }
 }
@@ -291,6 +319,9 @@ impl Catalog {
             );
         }
         asset.detail = detail_of(&asset, self.cache.as_deref());
+        if s.mirrored {
+            asset = super::mirror::mirror(asset);
+        }
         (asset.id, asset.weight, asset.resting, asset.warnings) = (s.id.clone(), s.weight, s.resting.clone(), s.warnings.clone());
         Ok(asset)
     }

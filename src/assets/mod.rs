@@ -6,13 +6,14 @@ mod canonical;
 pub(crate) mod catalog;
 pub(crate) mod detail;
 mod gltf_loader;
+pub(crate) mod mirror;
 mod obj_loader;
 pub(crate) mod procedural_shoe;
 pub(crate) mod resting;
 #[cfg(test)]
 pub(crate) mod shoe_kinds;
 
-use crate::config::MeshOverrides;
+use crate::config::{Foot, MeshOverrides};
 use crate::conventions::Axis;
 pub(crate) use canonical::{category_length_prior, find_sidecar, CanonicalFrame};
 
@@ -203,6 +204,10 @@ pub(crate) struct MeshAsset {
     pub detail: Vec<detail::DetailLevel>,
     /// How often it is drawn relative to the job's other meshes (its `[[meshes]]` weight).
     pub weight: f64,
+    /// Which foot it is for, where its sidecar or the config says (`mirror` turns it).
+    pub foot: Option<Foot>,
+    /// The mirror image of the mesh its files hold (`mirror`).
+    pub mirrored: bool,
 }
 
 impl MeshAsset {
@@ -243,6 +248,8 @@ impl MeshAsset {
             centre_of_mass,
             resting: vec![],
             weight: 1.0,
+            foot: None,
+            mirrored: false,
         }
     }
 

@@ -70,6 +70,26 @@ pub struct MeshOverrides {
     /// `up` wins even where it contradicts the source's convention (glTF's +y, GSO's +z).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub override_source: Option<bool>,
+    /// Which foot the scanned shoe is for; unknown unless said (a scan does not tell it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub foot: Option<Foot>,
+}
+
+/// A shoe's foot. A mesh's mirror image is the other foot's shoe.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Foot {
+    Left,
+    Right,
+}
+
+impl Foot {
+    pub(crate) fn other(self) -> Foot {
+        match self {
+            Foot::Left => Foot::Right,
+            Foot::Right => Foot::Left,
+        }
+    }
 }
 
 impl MeshOverrides {
@@ -83,6 +103,7 @@ impl MeshOverrides {
             scale: self.scale.or(o.scale),
             category: self.category.clone().or(o.category),
             override_source: self.override_source.or(o.override_source),
+            foot: self.foot.or(o.foot),
         }
     }
 }

@@ -15,12 +15,12 @@ mod render;
 mod sequences;
 
 pub(crate) use camera::CameraConfig;
-pub(crate) use inputs::{MeshEntry, MeshOverrides, SceneEntry};
+pub(crate) use inputs::{Foot, MeshEntry, MeshOverrides, SceneEntry};
 pub(crate) use lighting::LightingConfig;
 pub(crate) use materials::MaterialConfig;
 pub(crate) use output::{MobilePoseTargetConfig, ObjectronExportConfig, OutputConfig, TargetsKind, WebDatasetConfig};
 pub(crate) use paths::scene_folder;
-pub(crate) use placement::{PlacementConfig, PoseShares, SizeSource, ANY_SCREEN_HEIGHT};
+pub(crate) use placement::{PlacementConfig, PoseShares, SizeSource, ANY_SCREEN_HEIGHT, FARTHEST_M, NEAR_BAND_M, NEAR_MIN_M};
 pub(crate) use render::{BackendChoice, RenderConfig};
 pub(crate) use sequences::SequenceConfig;
 

@@ -18,8 +18,9 @@ pub enum SizeSource {
 pub struct PlacementConfig {
     /// Each object must be in view in at least this share of its sequence's frames: its box centre inside the image, in front of the camera, and the frame within every range below (distance, elevation, azimuth, on-screen height).
     pub min_visible_fraction: f64,
-    /// Distance from the camera to an object's box centre, metres, [min, max], for a frame to count as showing it (and for the frame a placement is aimed from): keeps objects where the camera path sees them, not metres down a walked corridor.
-    pub camera_distance_m: [f64; 2],
+    /// Distance from the camera to an object's box centre, metres, [min, max], for a frame to count as showing it (and for the frame a placement is aimed from): keeps objects where the camera path sees them, not metres down a walked corridor. Left out, each sequence takes [`NEAR_MIN_M`, the median over its frames of the nearest plane point the frame shows + `NEAR_BAND_M`], the band doubled up to `FARTHEST_M` where nothing fits (`plan::placement::distance_ranges`): shoes as close as the path can show them, as real footage has them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub camera_distance_m: Option<[f64; 2]>,
     /// The camera's elevation above each object's horizon (its canonical xz plane), degrees, [min, max], for a frame to count as showing it: 90 is straight above.
     pub elevation_deg: [f64; 2],
     /// The camera's azimuth around each object, degrees from its toe (+z) toward its +x side, [from, to], for a frame to count as showing it; may run past 360 (e.g. [300, 420] is the 120° around the toe).
@@ -35,7 +36,82 @@ pub struct PlacementConfig {
     pub target_region: f64,
     /// How objects lie on their plane: shares of upright and resting poses.
     pub poses: PoseShares,
+    /// A left and a right shoe side by side: a mesh and its mirror image.
+    #[serde(skip_serializing_if = "PairConfig::is_off")]
+    pub pairs: PairConfig,
+    /// Objects stood close, one behind another as a camera sees them, so that they hide each other.
+    #[serde(skip_serializing_if = "ClusterConfig::is_off")]
+    pub clusters: ClusterConfig,
 }
+
+/// `[placement.pairs]`. A pair is two of a sequence's `sequences.objects`: the drawn mesh and
+/// its mirror image (`assets::mirror`), the same size and variant, standing side by side.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PairConfig {
+    /// Chance that an object is placed with its mirror image as a pair (while two of the
+    /// sequence's objects are left to place); 0: no pairs (the default).
+    pub share: f64,
+    /// Gap between the two shoes' inner sides, metres, [min, max].
+    pub gap_m: [f64; 2],
+    /// Each shoe's toe turned outward from the pair's heading, degrees, [min, max].
+    pub toe_out_deg: [f64; 2],
+    /// At most this far one shoe stands ahead of the other along the heading, metres.
+    pub stagger_m: f64,
+    /// Share of pairs with one shoe lying on a resting pose other than its sole (kicked off).
+    pub lying: f64,
+}
+
+impl Default for PairConfig {
+    fn default() -> Self {
+        PairConfig { share: 0.0, gap_m: [0.02, 0.08], toe_out_deg: [0.0, 15.0], stagger_m: 0.05, lying: 0.0 }
+    }
+}
+
+impl PairConfig {
+    pub(crate) fn is_off(&self) -> bool {
+        self.share == 0.0
+    }
+}
+
+/// `[placement.clusters]`. In a clustered sequence every object after the first stands
+/// against one placed before it, behind it as one of the sequence's frames sees it or beside it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ClusterConfig {
+    /// Share of sequences whose objects are placed as one cluster; 0: none (the default).
+    pub share: f64,
+    /// Target share of a cluster's later objects put behind another on a frame's line of sight
+    /// (the rest stand beside one): the share that is partly hidden where the camera saw it so.
+    pub occluded: f64,
+    /// How far a hidden object is set off sideways from that line, as a share of the width of
+    /// the object in front: 0 is straight behind it, 1 past its edge.
+    pub offset: [f64; 2],
+    /// Gap between an object's footprint and the one it stands against, metres, [min, max].
+    pub gap_m: [f64; 2],
+}
+
+impl Default for ClusterConfig {
+    fn default() -> Self {
+        ClusterConfig { share: 0.0, occluded: 0.7, offset: [0.0, 0.7], gap_m: [0.0, 0.04] }
+    }
+}
+
+impl ClusterConfig {
+    pub(crate) fn is_off(&self) -> bool {
+        self.share == 0.0
+    }
+}
+
+/// The nearest an object's centre comes to the camera where `camera_distance_m` is left out.
+pub(crate) const NEAR_MIN_M: f64 = 0.3;
+/// How far past the nearest point a sequence's frames show objects may stand where
+/// `camera_distance_m` is left out: the reference model, trained on real shoe footage, recovers
+/// the bundled scene's shoes 2.2 times as often within it (README, *The frames it makes*).
+pub(crate) const NEAR_BAND_M: f64 = 0.3;
+
+/// The farthest the ranges tried where `camera_distance_m` is left out reach (the old default's).
+pub(crate) const FARTHEST_M: f64 = 3.0;
 
 /// `screen_height` that holds for every frame (the default): the widest range allowed.
 pub(crate) const ANY_SCREEN_HEIGHT: [f64; 2] = [0.0, 100.0];
@@ -44,7 +120,7 @@ impl Default for PlacementConfig {
     fn default() -> Self {
         PlacementConfig {
             min_visible_fraction: 0.5,
-            camera_distance_m: [0.2, 3.0],
+            camera_distance_m: None,
             elevation_deg: [-90.0, 90.0],
             azimuth_deg: [0.0, 360.0],
             screen_height: ANY_SCREEN_HEIGHT,
@@ -53,6 +129,8 @@ impl Default for PlacementConfig {
             size: SizeSource::Mesh,
             target_region: 0.9,
             poses: PoseShares::default(),
+            pairs: PairConfig::default(),
+            clusters: ClusterConfig::default(),
         }
     }
 }
@@ -75,6 +153,11 @@ impl Default for PoseShares {
 }
 
 impl PlacementConfig {
+    /// `camera_distance_m`, once a sequence has resolved it (`plan::placement::distance_ranges`).
+    pub(crate) fn distance(&self) -> [f64; 2] {
+        self.camera_distance_m.expect("the sequence's distance range is resolved before placement")
+    }
+
     /// Whether a camera at `azimuth` degrees (any turn) lies within `azimuth_deg`.
     pub(crate) fn azimuth_within(&self, azimuth: f64) -> bool {
         let [from, to] = self.azimuth_deg;
@@ -83,7 +166,9 @@ impl PlacementConfig {
 
     pub(super) fn validate(&self) -> Result<()> {
         within("placement.min_visible_fraction", self.min_visible_fraction, 0.0, 1.0)?;
-        range("placement.camera_distance_m", self.camera_distance_m, 0.0, 1000.0)?;
+        if let Some(d) = self.camera_distance_m {
+            range("placement.camera_distance_m", d, 0.0, 1000.0)?;
+        }
         range("placement.elevation_deg", self.elevation_deg, -90.0, 90.0)?;
         range("placement.screen_height", self.screen_height, ANY_SCREEN_HEIGHT[0], ANY_SCREEN_HEIGHT[1])?;
         let [from, to] = self.azimuth_deg;
@@ -99,6 +184,17 @@ impl PlacementConfig {
         if !(upright.is_finite() && resting.is_finite() && upright >= 0.0 && resting >= 0.0 && upright + resting > 0.0) {
             bail!("placement.poses = {{ upright = {upright}, resting = {resting} }}: shares must be ≥ 0 and not both 0");
         }
+        let p = &self.pairs;
+        within("placement.pairs.share", p.share, 0.0, 1.0)?;
+        range("placement.pairs.gap_m", p.gap_m, 0.0, 1.0)?;
+        range("placement.pairs.toe_out_deg", p.toe_out_deg, -45.0, 45.0)?;
+        within("placement.pairs.stagger_m", p.stagger_m, 0.0, 1.0)?;
+        within("placement.pairs.lying", p.lying, 0.0, 1.0)?;
+        let c = &self.clusters;
+        within("placement.clusters.share", c.share, 0.0, 1.0)?;
+        within("placement.clusters.occluded", c.occluded, 0.0, 1.0)?;
+        range("placement.clusters.offset", c.offset, 0.0, 2.0)?;
+        range("placement.clusters.gap_m", c.gap_m, 0.0, 1.0)?;
         Ok(())
     }
 }

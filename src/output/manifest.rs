@@ -117,6 +117,12 @@ pub(crate) struct MeshInfo {
     pub canonical_frame: CanonicalFrame,
     pub winding: String,
     pub warnings: Vec<String>,
+    /// Which foot it is for, where said.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub foot: Option<crate::config::Foot>,
+    /// The mirror image of the mesh at `path` (the other shoe of a pair).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mirrored: bool,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -127,6 +133,9 @@ pub(crate) struct SequenceInfo {
     /// Scene frame indices used, in order.
     pub scene_frames: Vec<usize>,
     pub objects: Vec<PlacedInfo>,
+    /// The camera distances its objects were placed within (`SequencePlan::camera_distance_m`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera_distance_m: Option<[f64; 2]>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -139,6 +148,9 @@ pub(crate) struct PlacedInfo {
     pub scale: [f64; 3],
     /// Its material variation (base-colour tint, roughness and specular multipliers).
     pub material: crate::assets::MaterialJitter,
+    /// The id of the other shoe of its pair.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pair: Option<u16>,
 }
 
 /// How a Synthetic-3D dataset identifies itself to its journals: the header's `inputs` is a
@@ -313,8 +325,10 @@ impl SequenceInfo {
                     world_translation: o.world_box.translation.to_array(),
                     scale: o.world_box.scale.to_array(),
                     material: *material,
+                    pair: o.pair,
                 })
                 .collect(),
+            camera_distance_m: Some(p.camera_distance_m),
         }
     }
 }
@@ -345,6 +359,8 @@ impl MeshInfo {
             canonical_frame: mesh.frame.clone(),
             winding: mesh.winding.clone(),
             warnings: mesh.warnings.clone(),
+            foot: mesh.foot,
+            mirrored: mesh.mirrored,
         }
     }
 }

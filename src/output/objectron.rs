@@ -341,7 +341,9 @@ mod tests {
                 world_translation: [1.0, -1.3, 0.5],
                 scale: [0.1, 0.08, 0.28],
                 material: Default::default(),
+                pair: None,
             }],
+            camera_distance_m: None,
         };
         let cats = BTreeMap::from([("m".to_string(), "shoe".to_string())]);
         let objs = sequence_objects(&seq, &cats).unwrap();

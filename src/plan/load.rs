@@ -43,7 +43,7 @@ pub(crate) fn inputs(config: &Config, cache: Option<Arc<MeshCache>>) -> Result<I
     }
     // Read side by side (a catalog may hold thousands), kept in the config's order.
     let entries = config.mesh_files()?;
-    let resting = config.placement.poses.resting > 0.0;
+    let resting = config.placement.poses.resting > 0.0 || config.placement.pairs.lying > 0.0;
     let loaded: Vec<Result<MeshSummary>> =
         entries.par_iter().map(|e| summarize(&e.path, &e.overrides, resting, cache.as_deref())).collect();
     let mut meshes: Vec<MeshSummary> = Vec::new();
@@ -56,8 +56,23 @@ pub(crate) fn inputs(config: &Config, cache: Option<Arc<MeshCache>>) -> Result<I
         warnings.extend(mesh.warnings.iter().cloned());
         meshes.push(mesh);
     }
+    if !config.placement.pairs.is_off() {
+        add_mirror_images(&mut meshes, &mut ids);
+    }
     let budget = config.render.mesh_cpu_memory_mb.saturating_mul(1 << 20);
     Ok(Inputs { scenes, catalog: Catalog::new(meshes, cache, budget), warnings })
+}
+
+/// Appends each mesh's mirror image (`<id>-mirrored`), drawn only as the other shoe of a pair
+/// (weight 0), and links the two.
+fn add_mirror_images(meshes: &mut Vec<MeshSummary>, ids: &mut DistinctIds) {
+    let originals = meshes.len();
+    for i in 0..originals {
+        let mut twin = meshes[i].mirrored(ids.take(&format!("{}-mirrored", meshes[i].id)));
+        (twin.weight, twin.twin) = (0.0, Some(i));
+        meshes[i].twin = Some(meshes.len());
+        meshes.push(twin);
+    }
 }
 
 /// Mesh ids handed out: each the first of `base`, `base-2`, `base-3`, … not taken yet.

@@ -16,7 +16,7 @@ use crate::io::layout::sequence_name;
 use crate::lighting::PreparedEnvironment;
 use crate::rng;
 use crate::scene::Scene;
-use anyhow::{Context, Result};
+use anyhow::Result;
 pub(crate) use frame::FrameSpec;
 use placement::{place, PlacedObject, PlacementRequest};
 use rand::Rng;
@@ -66,6 +66,9 @@ pub(crate) struct SequencePlan {
     pub materials: Vec<MaterialJitter>,
     /// What placing its objects had to say (objects that did not fit).
     pub warnings: Vec<String>,
+    /// The camera distances its objects were placed within (`placement.camera_distance_m`,
+    /// or where that is left out, the range near its camera path).
+    pub camera_distance_m: [f64; 2],
 }
 
 /// One frame of the job: its sequence (index into [`Job::sequences`]), its index within the
@@ -140,16 +143,31 @@ fn plan_sequence(config: &Config, (u, unit): (UnitRef, usize), scene: &Scene, me
     let (si, s) = (u.scene, u.sequence);
     let name = sequence_name(s);
     let frames = sequence_frames(config, scene, s);
-    let mut warnings = Vec::new();
     let mut place_rng = rng::stream(config.seed, &scene.name, s, None, "placement");
     let [lo, hi] = config.sequences.objects;
     let count = place_rng.random_range(lo..=hi);
     let weights: Vec<f64> = meshes.iter().map(|m| m.weight).collect();
-    let request = PlacementRequest { scene, frames: &frames, meshes, weights: &weights, count, config: &config.placement };
-    let objects = place(&request, &mut place_rng, &mut warnings).with_context(|| format!("placing objects for {}/{name}", scene.name))?;
+    // The nearest distance range in which any object fits.
+    let mut ranges = placement::distance_ranges(&config.placement, scene, &frames).into_iter().peekable();
+    let (objects, placement, warnings) = loop {
+        let placement = ranges.next().expect("at least one range");
+        let request = PlacementRequest { scene, frames: &frames, meshes, weights: &weights, count, config: &placement };
+        let mut warnings = Vec::new();
+        match place(&request, &mut place_rng, &mut warnings) {
+            Ok(objects) => break (objects, placement, warnings),
+            Err(_) if ranges.peek().is_some() => continue,
+            Err(e) => return Err(e.context(format!("placing objects for {}/{name}", scene.name))),
+        }
+    };
     let mut material_rng = rng::stream(config.seed, &scene.name, s, None, "materials");
-    let materials = objects.iter().map(|_| material_jitter(&config.materials, &mut material_rng)).collect();
-    Ok(SequencePlan { unit, scene: si, sequence: s, name, frames, objects, materials, warnings })
+    // The second shoe of a pair has the first one's (one pair of shoes).
+    let mut materials: Vec<MaterialJitter> = Vec::with_capacity(objects.len());
+    for o in &objects {
+        let partner = o.pair.filter(|&p| p < o.id).map(|p| materials[usize::from(p) - 1]);
+        materials.push(partner.unwrap_or_else(|| material_jitter(&config.materials, &mut material_rng)));
+    }
+    let camera_distance_m = placement.distance();
+    Ok(SequencePlan { unit, scene: si, sequence: s, name, frames, objects, materials, warnings, camera_distance_m })
 }
 
 fn material_jitter(cfg: &MaterialConfig, rng: &mut impl Rng) -> MaterialJitter {

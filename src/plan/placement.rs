@@ -30,6 +30,8 @@ pub(crate) struct PlacedObject {
     pub plane_xz: DVec2,
     /// The object's box in the world frame (scale included).
     pub world_box: OrientedBox,
+    /// The id of the other shoe of its pair, when it is one of a pair.
+    pub pair: Option<u16>,
 }
 
 impl PlacedObject {
@@ -63,6 +65,26 @@ impl Lying {
         let index = pick_weighted(&weights, rng);
         let pose = &resting[index];
         Lying::Resting { index, tilt: pose.rotation(), lift: pose.depth * scale }
+    }
+
+    /// A resting pose on a side (its down within 45° of ±x), drawn by probability; else any
+    /// pose more than 30° from the sole; none when the mesh has neither.
+    pub(crate) fn on_a_side(resting: &[RestingPose], scale: f64, rng: &mut ChaCha12Rng) -> Option<Lying> {
+        let on_side = |p: &RestingPose| p.down.x.abs() > 45f64.to_radians().cos();
+        let off_sole = |p: &RestingPose| p.down.dot(DVec3::NEG_Y) < 30f64.to_radians().cos();
+        let weights_of = |keep: &dyn Fn(&RestingPose) -> bool| -> Vec<f64> {
+            resting.iter().map(|p| if keep(p) { p.probability } else { 0.0 }).collect()
+        };
+        let mut weights = weights_of(&on_side);
+        if weights.iter().sum::<f64>() <= 0.0 {
+            weights = weights_of(&off_sole);
+        }
+        if weights.iter().sum::<f64>() <= 0.0 {
+            return None;
+        }
+        let index = pick_weighted(&weights, rng);
+        let pose = &resting[index];
+        Some(Lying::Resting { index, tilt: pose.rotation(), lift: pose.depth * scale })
     }
 
     /// Half extents, along the plane's frame before yaw, of the turned box of `size`.
@@ -142,7 +164,7 @@ pub(crate) fn visible_fraction(scene: &Scene, frames: &[usize], b: &OrientedBox,
 fn shows(scene: &Scene, frame: &crate::scene::Frame, b: &OrientedBox, cfg: &PlacementConfig) -> bool {
     let camera_from_world = frame.world_from_camera.inverse();
     let p = camera_from_world.transform_point3(b.translation);
-    let [near, far] = cfg.camera_distance_m;
+    let [near, far] = cfg.distance();
     let centre_in = match frame.intrinsics.project(p) {
         Some(uv) => -p.z > 0.1 && uv.x >= 0.0 && uv.y >= 0.0 && uv.x < scene.width as f64 && uv.y < scene.height as f64,
         None => false,
@@ -175,7 +197,9 @@ pub(crate) struct PlacementRequest<'a> {
     pub config: &'a PlacementConfig,
 }
 
-/// Places up to `count` objects; fewer when the plane is full (a warning says so), at least one.
+/// Places up to `count` objects; fewer when the plane is full (a warning says so), at least
+/// one. Objects come one at a time or as a pair (`placement.pairs`); in a clustered sequence
+/// (`placement.clusters`) each one after the first stands against one placed before it.
 pub(crate) fn place(req: &PlacementRequest, rng: &mut ChaCha12Rng, warnings: &mut Vec<String>) -> Result<Vec<PlacedObject>> {
     let planes: Vec<(usize, &Plane)> =
         req.scene.planes.iter().enumerate().filter(|(_, p)| p.alignment == crate::scene::Alignment::Horizontal).collect();
@@ -185,38 +209,49 @@ pub(crate) fn place(req: &PlacementRequest, rng: &mut ChaCha12Rng, warnings: &mu
     let mut placed: Vec<PlacedObject> = Vec::new();
     let mut footprints: Vec<(usize, Footprint)> = Vec::new();
     let cfg = req.config;
-    for k in 0..req.count {
-        // Mesh by weight, variant uniformly, size from the mesh or the prior.
-        let mesh = pick_weighted(req.weights, rng);
-        let asset = &req.meshes[mesh];
-        let variant = (!asset.variants.is_empty()).then(|| rng.random_range(0..asset.variants.len()));
-        let scale = match (cfg.size, category_length_prior(&asset.category)) {
-            (SizeSource::Prior, Some((lo, hi))) => rng.random_range(lo..=hi) / asset.box_size.z,
-            _ => 1.0,
-        };
-        let size = asset.box_size * scale;
-        let lying = Lying::draw(cfg.poses, &asset.resting, scale, rng);
-        match (0..cfg.max_attempts).find_map(|_| attempt(req, &planes, &footprints, size, &lying, rng)) {
-            Some(Spot { plane, xz, world_box, footprint }) => {
-                footprints.push((plane, footprint));
-                let id = (placed.len() + 1) as u16;
-                placed.push(PlacedObject { id, mesh, variant, plane, scale, lying, plane_xz: xz, world_box });
+    // Drawn only where clusters are asked for, so that other configs keep their placements.
+    let clustered = !cfg.clusters.is_off() && rng.random::<f64>() < cfg.clusters.share;
+    let mut k = 0;
+    while k < req.count {
+        let group = draw_group(req, req.count - k, rng);
+        let near = clustered.then_some(placed.as_slice());
+        match (0..cfg.max_attempts).find_map(|_| attempt(req, &planes, &footprints, &group, near, rng)) {
+            Some(spots) => {
+                let first = (placed.len() + 1) as u16;
+                for (m, spot) in group.iter().zip(spots) {
+                    footprints.push((spot.plane, spot.footprint));
+                    let id = (placed.len() + 1) as u16;
+                    let pair = (group.len() == 2).then(|| if id == first { first + 1 } else { first });
+                    let (mesh, variant, scale, lying) = (m.mesh, m.variant, m.scale, m.lying);
+                    placed.push(PlacedObject {
+                        id,
+                        mesh,
+                        variant,
+                        plane: spot.plane,
+                        scale,
+                        lying,
+                        plane_xz: spot.xz,
+                        world_box: spot.world_box,
+                        pair,
+                    });
+                }
             }
             None => warnings.push(format!(
-                "scene {:?}: object {} of {} could not be placed in {} attempts (plane full or out of view); the sequence has fewer objects",
+                "scene {:?}: {} of {} could not be placed in {} attempts (plane full or out of view); the sequence has fewer objects",
                 req.scene.name,
-                k + 1,
+                if group.len() == 2 { format!("the pair of objects {} and {}", k + 1, k + 2) } else { format!("object {}", k + 1) },
                 req.count,
                 cfg.max_attempts
             )),
         }
+        k += group.len();
     }
     if placed.is_empty() {
         bail!(
             "scene {:?}: no object could be placed on its planes in view of the cameras (placement.min_visible_fraction {}, camera_distance_m {:?}, elevation_deg {:?}, azimuth_deg {:?}, screen_height {:?}); {}",
             req.scene.name,
             cfg.min_visible_fraction,
-            cfg.camera_distance_m,
+            cfg.distance(),
             cfg.elevation_deg,
             cfg.azimuth_deg,
             cfg.screen_height,
@@ -224,6 +259,113 @@ pub(crate) fn place(req: &PlacementRequest, rng: &mut ChaCha12Rng, warnings: &mu
         );
     }
     Ok(placed)
+}
+
+/// One object of a group placed in one go, where it stands in the group's frame: `at` (x
+/// toward the group's left, its canonical +x; y along its heading) and `turn` (its yaw past
+/// the group's heading).
+#[derive(Clone, Copy)]
+struct Member {
+    mesh: usize,
+    variant: Option<usize>,
+    scale: f64,
+    size: DVec3,
+    lying: Lying,
+    at: DVec2,
+    turn: f64,
+}
+
+/// The next object to place, or a pair (the mesh and its mirror image, the same size and
+/// variant, side by side) when pairs are asked for and `left` allows two.
+fn draw_group(req: &PlacementRequest, left: usize, rng: &mut ChaCha12Rng) -> Vec<Member> {
+    let cfg = req.config;
+    // Mesh by weight, variant uniformly, size from the mesh or the prior.
+    let mesh = pick_weighted(req.weights, rng);
+    let asset = &req.meshes[mesh];
+    let variant = (!asset.variants.is_empty()).then(|| rng.random_range(0..asset.variants.len()));
+    let scale = match (cfg.size, category_length_prior(&asset.category)) {
+        (SizeSource::Prior, Some((lo, hi))) => rng.random_range(lo..=hi) / asset.box_size.z,
+        _ => 1.0,
+    };
+    let size = asset.box_size * scale;
+    let lying = Lying::draw(cfg.poses, &asset.resting, scale, rng);
+    let one = Member { mesh, variant, scale, size, lying, at: DVec2::ZERO, turn: 0.0 };
+    let p = &cfg.pairs;
+    let Some(twin) = asset.twin.filter(|_| !p.is_off() && left >= 2 && rng.random::<f64>() < p.share) else { return vec![one] };
+    let mut members = [one, Member { mesh: twin, lying: Lying::draw(cfg.poses, &req.meshes[twin].resting, scale, rng), ..one }];
+    if rng.random::<f64>() < p.lying {
+        let kicked = rng.random_range(0..2);
+        let m = &mut members[kicked];
+        m.lying = Lying::on_a_side(&req.meshes[m.mesh].resting, scale, rng).unwrap_or(m.lying);
+    }
+    // The original stands on its own foot's side (either, when its foot is not known).
+    let original_left = match asset.foot {
+        Some(foot) => foot == crate::config::Foot::Left,
+        None => rng.random::<bool>(),
+    };
+    let [gap, toe_out] = [crate::rng::in_range(rng, p.gap_m), crate::rng::in_range(rng, p.toe_out_deg).to_radians()];
+    let stagger = rng.random_range(-p.stagger_m..=p.stagger_m);
+    let [left_shoe, right_shoe] = if original_left { [0, 1] } else { [1, 0] };
+    (members[left_shoe].turn, members[right_shoe].turn) = (toe_out, -toe_out);
+    // Apart by the least distance at which their footprints (margins and all) clear, toes
+    // turned out and one ahead, then the gap.
+    let mut spread = |d: f64| {
+        members[left_shoe].at = DVec2::new(d / 2.0, stagger / 2.0);
+        members[right_shoe].at = DVec2::new(-d / 2.0, -stagger / 2.0);
+        let [a, b] = members.map(|m| footprint(m.at, m.turn, m.lying.half_extents(m.size), cfg.margin_m));
+        !a.overlaps(&b)
+    };
+    let touching = (0..400).map(|i| i as f64 * 0.002).find(|&d| spread(d)).unwrap_or(0.8);
+    spread(touching + gap);
+    members.into()
+}
+
+/// The distance ranges a sequence over `frames` of `scene` tries, nearest first: the config's
+/// own, or where it leaves it out, from `NEAR_MIN_M` to `NEAR_BAND_M` past the median over the
+/// frames of the nearest point of a horizontal plane (within its boundary) the frame shows
+/// through the central `target_region` of its image, then that band doubled while it stays
+/// under `FARTHEST_M`, then `FARTHEST_M`: as close as objects fit (a camera walking a corridor
+/// keeps nothing that near in view for long).
+pub(crate) fn distance_ranges(config: &PlacementConfig, scene: &Scene, frames: &[usize]) -> Vec<PlacementConfig> {
+    use crate::config::{FARTHEST_M, NEAR_BAND_M, NEAR_MIN_M};
+    let with = |range: [f64; 2]| PlacementConfig { camera_distance_m: Some(range), ..config.clone() };
+    if let Some(range) = config.camera_distance_m {
+        return vec![with(range)];
+    }
+    let mut nearest = nearest_shown(config, scene, frames);
+    nearest.sort_by(f64::total_cmp);
+    let Some(&median) = nearest.get(nearest.len() / 2) else { return vec![with([NEAR_MIN_M, FARTHEST_M])] };
+    let mut ranges = Vec::new();
+    let mut band = NEAR_BAND_M;
+    while median + band < FARTHEST_M {
+        ranges.push(with([NEAR_MIN_M, (median + band).max(NEAR_MIN_M + NEAR_BAND_M)]));
+        band *= 2.0;
+    }
+    ranges.push(with([NEAR_MIN_M, FARTHEST_M.max(median + NEAR_BAND_M)]));
+    ranges
+}
+
+/// Per frame of `frames`, the distance to the nearest point of a horizontal plane (within its
+/// boundary) seen through a grid of pixels over the image's central `target_region`.
+fn nearest_shown(config: &PlacementConfig, scene: &Scene, frames: &[usize]) -> Vec<f64> {
+    const GRID: usize = 9;
+    let planes: Vec<&Plane> = scene.horizontal_planes().collect();
+    let (w, h, r) = (scene.width as f64, scene.height as f64, config.target_region);
+    let at = |k: usize| 0.5 + r * ((k as f64 + 0.5) / GRID as f64 - 0.5);
+    frames
+        .iter()
+        .filter_map(|&f| {
+            let frame = &scene.frames[f];
+            let origin = frame.world_from_camera.transform_point3(DVec3::ZERO);
+            let pixels = (0..GRID * GRID).map(|i| DVec2::new(w * at(i % GRID), h * at(i / GRID)));
+            let distances = pixels.filter_map(|uv| {
+                let dir = frame.world_from_camera.transform_vector3(frame.intrinsics.ray(uv));
+                let hits = planes.iter().filter_map(|p| p.intersect_ray(origin, dir).filter(|xz| p.bounds(*xz)).map(|xz| (p, xz)));
+                hits.map(|(p, xz)| (p.world_point(xz) - origin).length()).min_by(f64::total_cmp)
+            });
+            distances.min_by(f64::total_cmp)
+        })
+        .collect()
 }
 
 /// How near the sequence's cameras come to its planes: each plane's range of camera heights
@@ -245,7 +387,8 @@ fn reach(req: &PlacementRequest, planes: &[(usize, &Plane)]) -> String {
     format!("this sequence's cameras are {}, so no object on it is nearer than that height", heights.join(", "))
 }
 
-/// An index drawn with probability proportional to its weight.
+/// An index drawn with probability proportional to its weight (never one of weight 0: a
+/// mirror image is drawn only with its original).
 fn pick_weighted(weights: &[f64], rng: &mut ChaCha12Rng) -> usize {
     let total: f64 = weights.iter().sum();
     let mut pick = rng.random::<f64>() * total;
@@ -255,7 +398,7 @@ fn pick_weighted(weights: &[f64], rng: &mut ChaCha12Rng) -> usize {
         }
         pick -= w;
     }
-    weights.len() - 1
+    weights.iter().rposition(|&w| w > 0.0).unwrap_or(weights.len() - 1)
 }
 
 /// Where an object was placed: its plane, footprint centre, box (its yaw in it) and footprint.
@@ -266,25 +409,77 @@ struct Spot {
     footprint: Footprint,
 }
 
-/// One try at placing an object of `size`: aimed through a random pixel of a random frame,
-/// kept when its footprint lies inside the plane, clear of the others and of every camera,
-/// and in view often enough.
+/// Where a group goes in one try: its plane, its centre there and its heading.
+type Aim<'p> = (usize, &'p Plane, DVec2, f64);
+
+/// One try at placing `group`: aimed through a random pixel of a random frame, or (`near`:
+/// the cluster so far, in a clustered sequence) against one of the objects placed before; kept when every member's
+/// footprint lies inside the plane, clear of the others and of every camera, and the member
+/// is in view often enough.
 fn attempt(
     req: &PlacementRequest,
     planes: &[(usize, &Plane)],
     taken: &[(usize, Footprint)],
-    size: DVec3,
-    lying: &Lying,
+    group: &[Member],
+    near: Option<&[PlacedObject]>,
     rng: &mut ChaCha12Rng,
-) -> Option<Spot> {
+) -> Option<Vec<Spot>> {
+    let (pi, plane, centre, heading) = match near {
+        Some(cluster) if !cluster.is_empty() => against(req, planes, taken, group, cluster, rng)?,
+        _ => aim(req, planes, rng)?,
+    };
+    let mut spots: Vec<Spot> = Vec::with_capacity(group.len());
+    for m in group {
+        let (xz, yaw) = member_spot(centre, heading, m);
+        let fp = footprint(xz, yaw, m.lying.half_extents(m.size), margin(req.config, near.is_some()));
+        let apart = |other: &Footprint| !other.overlaps(&fp);
+        if !plane.holds(&fp.corners())
+            || !taken.iter().all(|(p, other)| *p != pi || apart(other))
+            || !spots.iter().all(|s| apart(&s.footprint))
+        {
+            return None;
+        }
+        let world_box = lying_box(plane, xz, yaw, m.size, &m.lying);
+        // The camera must stay clear of the object in every frame.
+        let clear = req.frames.iter().all(|&fi| {
+            let eye = req.scene.frames[fi].world_from_camera.transform_point3(DVec3::ZERO);
+            (eye - world_box.translation).length() > m.size.length() * 0.5 + 0.15
+        });
+        if !clear || visible_fraction(req.scene, req.frames, &world_box, req.config) < req.config.min_visible_fraction {
+            return None;
+        }
+        spots.push(Spot { plane: pi, xz, world_box, footprint: fp });
+    }
+    Some(spots)
+}
+
+/// The gap footprints keep: `placement.margin_m`, but none against a cluster (which keeps
+/// `clusters.gap_m` from the object it stands against instead).
+fn margin(cfg: &PlacementConfig, in_cluster: bool) -> f64 {
+    if in_cluster {
+        0.0
+    } else {
+        cfg.margin_m
+    }
+}
+
+/// A member's footprint centre and yaw where its group stands at `centre` with `heading`.
+fn member_spot(centre: DVec2, heading: f64, m: &Member) -> (DVec2, f64) {
+    let (s, c) = heading.sin_cos();
+    (centre + DVec2::new(c, -s) * m.at.x + DVec2::new(s, c) * m.at.y, heading + m.turn)
+}
+
+/// A random frame's ray through a random pixel of the image's central region, to the first
+/// plane it meets within that plane's boundary, with a random heading; none when that point
+/// is outside the distances the config allows from the frame it was aimed from.
+fn aim<'p>(req: &PlacementRequest, planes: &[(usize, &'p Plane)], rng: &mut ChaCha12Rng) -> Option<Aim<'p>> {
     let cfg = req.config;
     let (w, h) = (req.scene.width as f64, req.scene.height as f64);
-    // Aim: a random frame of the sequence, a random pixel of the central region.
     let f = req.frames[rng.random_range(0..req.frames.len())];
     let frame = &req.scene.frames[f];
     let r = cfg.target_region;
     let uv = DVec2::new(w * (0.5 + r * (rng.random::<f64>() - 0.5)), h * (0.5 + r * (rng.random::<f64>() - 0.5)));
-    let yaw = rng.random_range(0.0..std::f64::consts::TAU);
+    let heading = rng.random_range(0.0..std::f64::consts::TAU);
     let origin = frame.world_from_camera.transform_point3(DVec3::ZERO);
     let dir = frame.world_from_camera.transform_vector3(frame.intrinsics.ray(uv));
     // The first surface the ray meets: a plane's boundary, not its infinite extension (a
@@ -296,24 +491,51 @@ fn attempt(
         da.total_cmp(&db)
     })?;
     // Aimed from this frame: it must be a frame that shows it.
-    let [near, far] = cfg.camera_distance_m;
-    if !(near..=far).contains(&(plane.world_point(xz) - origin).length()) {
-        return None;
-    }
-    let fp = footprint(xz, yaw, lying.half_extents(size), cfg.margin_m);
-    if !plane.holds(&fp.corners()) || taken.iter().any(|(p, other)| *p == pi && other.overlaps(&fp)) {
-        return None;
-    }
-    let world_box = lying_box(plane, xz, yaw, size, lying);
-    // The camera must stay clear of the object in every frame.
-    let clear = req.frames.iter().all(|&fi| {
-        let eye = req.scene.frames[fi].world_from_camera.transform_point3(DVec3::ZERO);
-        (eye - world_box.translation).length() > size.length() * 0.5 + 0.15
-    });
-    if !clear || visible_fraction(req.scene, req.frames, &world_box, cfg) < cfg.min_visible_fraction {
-        return None;
-    }
-    Some(Spot { plane: pi, xz, world_box, footprint: fp })
+    let [near, far] = cfg.distance();
+    (near..=far).contains(&(plane.world_point(xz) - origin).length()).then_some((pi, plane, xz, heading))
+}
+
+/// A spot against a random object of the cluster: behind it on the line of sight of a random
+/// frame, set off sideways by `clusters.offset` of its width (with the chance
+/// `clusters.occluded`), else beside it across that line; moved out along the way until the
+/// group's footprints clear every other, then `clusters.gap_m` further.
+fn against<'p>(
+    req: &PlacementRequest,
+    planes: &[(usize, &'p Plane)],
+    taken: &[(usize, Footprint)],
+    group: &[Member],
+    cluster: &[PlacedObject],
+    rng: &mut ChaCha12Rng,
+) -> Option<Aim<'p>> {
+    let c = &req.config.clusters;
+    let front = &cluster[rng.random_range(0..cluster.len())];
+    let &(pi, plane) = planes.iter().find(|(i, _)| *i == front.plane)?;
+    // The line of sight along the plane from the camera's mean direction over the sequence
+    // (from a random frame where the cameras stand all around, as on an orbit).
+    let away = |f: usize| {
+        let eye = plane.local_xz(req.scene.frames[f].world_from_camera.transform_point3(DVec3::ZERO));
+        (front.plane_xz - eye).try_normalize().unwrap_or(DVec2::ZERO)
+    };
+    let mean = req.frames.iter().map(|&f| away(f)).sum::<DVec2>() / req.frames.len() as f64;
+    let f = req.frames[rng.random_range(0..req.frames.len())];
+    let sight = if mean.length() > 0.5 { mean.normalize() } else { away(f).try_normalize()? };
+    let across = sight.perp() * if rng.random::<bool>() { 1.0 } else { -1.0 };
+    let hidden = rng.random::<f64>() < c.occluded;
+    let offset = crate::rng::in_range(rng, c.offset);
+    let (heading, gap) = (rng.random_range(0.0..std::f64::consts::TAU), crate::rng::in_range(rng, c.gap_m));
+    let front_fp = taken.iter().find(|(p, fp)| *p == pi && fp.centre == front.plane_xz)?.1;
+    // Half the front object's width across the line of sight.
+    let half_across = front_fp.half.x * front_fp.axes[0].dot(across).abs() + front_fp.half.y * front_fp.axes[1].dot(across).abs();
+    let (start, out) = if hidden { (front.plane_xz + across * offset * 2.0 * half_across, sight) } else { (front.plane_xz, across) };
+    let clears = |centre: DVec2| {
+        group.iter().all(|m| {
+            let (xz, yaw) = member_spot(centre, heading, m);
+            let fp = footprint(xz, yaw, m.lying.half_extents(m.size), 0.0);
+            taken.iter().all(|(p, other)| *p != pi || !other.overlaps(&fp))
+        })
+    };
+    let step = (0..200).map(|i| i as f64 * 0.005).find(|&t| clears(start + out * t))?;
+    Some((pi, plane, start + out * (step + gap), heading))
 }
 
 #[cfg(test)]
@@ -417,6 +639,44 @@ mod tests {
             );
         }
         assert!((400..600).contains(&resting), "{resting} of 1000 resting with a 50 % share");
+    }
+
+    #[test]
+    fn a_pair_is_the_mesh_and_its_mirror_left_on_the_left_toes_out_and_just_apart() {
+        use crate::config::{Foot, MeshOverrides};
+        use rand::SeedableRng;
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let scene = Scene::load(&root.join("scenes/procedural-floor")).unwrap();
+        let overrides = MeshOverrides { foot: Some(Foot::Right), ..Default::default() };
+        let mut scan = crate::assets::catalog::summarize(&root.join("meshes/procedural-shoe/shoe.obj"), &overrides, true, None).unwrap();
+        let mut twin = scan.mirrored("shoe-mirrored".into());
+        (scan.twin, twin.twin, twin.weight) = (Some(1), Some(0), 0.0);
+        let meshes = [scan, twin];
+        let mut config = PlacementConfig::default();
+        (config.pairs.share, config.pairs.lying) = (1.0, 0.5);
+        let req = PlacementRequest { scene: &scene, frames: &[0], meshes: &meshes, weights: &[1.0, 0.0], count: 2, config: &config };
+        let mut rng = ChaCha12Rng::seed_from_u64(9);
+        let mut kicked = 0;
+        for _ in 0..200 {
+            let group = draw_group(&req, 2, &mut rng);
+            let [a, b] = [group[0], group[1]];
+            let (left, right) = if a.at.x > 0.0 { (a, b) } else { (b, a) };
+            assert_eq!((meshes[left.mesh].foot, meshes[right.mesh].foot), (Some(Foot::Left), Some(Foot::Right)));
+            assert_eq!((meshes[left.mesh].mirrored, left.scale, left.variant), (true, right.scale, right.variant));
+            // Toes turned out (yaw turns +z toward +x, the shoe's left) by the same angle.
+            assert!(left.turn >= 0.0 && left.turn <= 15f64.to_radians() + 1e-12 && right.turn == -left.turn, "{}", left.turn);
+            assert!((left.at.y + right.at.y).abs() < 1e-12 && left.at.y.abs() <= config.pairs.stagger_m / 2.0 + 1e-12);
+            // Their footprints (margins and all) clear each other; each 42 mm nearer (more than
+            // the widest gap, 80 mm, and a 2 mm step of the search) they would not.
+            let fp = |m: &Member, closer: f64| {
+                footprint(m.at - DVec2::new(closer * m.at.x.signum(), 0.0), m.turn, m.lying.half_extents(m.size), config.margin_m)
+            };
+            assert!(!fp(&left, 0.0).overlaps(&fp(&right, 0.0)));
+            assert!(fp(&left, 0.042).overlaps(&fp(&right, 0.042)), "{:.3} m apart", left.at.x - right.at.x);
+            kicked += usize::from(a.lying != Lying::Upright || b.lying != Lying::Upright);
+        }
+        assert!((70..130).contains(&kicked), "{kicked} of 200 pairs with a shoe on its side at a 50 % share");
+        assert_eq!(draw_group(&req, 1, &mut rng).len(), 1, "one object left: no pair");
     }
 
     #[test]

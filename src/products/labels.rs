@@ -82,6 +82,16 @@ pub struct ObjectLabel {
     /// is not on the plane. Written only when true.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub resting: bool,
+    /// Which foot the shoe is for, where its mesh's sidecar or the config says (a mirror image
+    /// is the other foot). Written only when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub foot: Option<crate::config::Foot>,
+    /// Its mesh is the mirror image of the scan it names (`placement.pairs`). Written only when true.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mirrored: bool,
+    /// The id of the other shoe of its pair. Written only for a pair's shoes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pair: Option<u16>,
 }
 
 impl ObjectLabel {
@@ -225,6 +235,9 @@ fn object_label(
         visibility: (pixels as f64 / solo as f64).min(1.0),
         truncated: behind || rendered.mesh_bounds.is_none_or(outside),
         resting: obj.lying != crate::plan::placement::Lying::Upright,
+        foot: mesh.foot,
+        mirrored: mesh.mirrored,
+        pair: obj.pair,
     })
 }
 

@@ -242,6 +242,11 @@ impl Plane {
     pub(crate) fn world_point(&self, xz: DVec2) -> DVec3 {
         self.world_from_plane.transform_point3(DVec3::new(xz.x, 0.0, xz.y))
     }
+    /// The plane-local (x, z) of the world point `p` dropped onto the plane.
+    pub(crate) fn local_xz(&self, p: DVec3) -> DVec2 {
+        let q = self.world_from_plane.inverse().transform_point3(p);
+        DVec2::new(q.x, q.z)
+    }
     /// Whether plane point `xz` is free surface: inside the boundary, in no hole.
     #[cfg(test)]
     pub(crate) fn contains(&self, xz: DVec2) -> bool {

@@ -120,6 +120,8 @@ pub(super) fn canonicalize(raw: RawMesh, path: &Path, overrides: &MeshOverrides,
         resting: Vec::new(),
         detail: Vec::new(),
         weight: 1.0,
+        foot: settings.foot,
+        mirrored: false,
     })
 }
 

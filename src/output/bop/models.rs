@@ -40,6 +40,9 @@ fn load_recorded(info: &MeshInfo, entries: &[crate::config::MeshEntry], input_ro
         let (mut mesh, _) = load_geometry(&path, &entry.overrides)?;
         if as_recorded(&mesh) {
             mesh.detail = detail_of(&mesh, cache);
+            if info.mirrored {
+                mesh = crate::assets::mirror::mirror(mesh);
+            }
             mesh.id = info.id.clone();
             return Ok(mesh);
         }
