@@ -10,7 +10,7 @@
 use crate::check::dataset::{dataset_frames, Unfinished};
 use crate::conventions::{mat3_from_rows, OrientedBox};
 use crate::draw::{draw_line, draw_text, text_width};
-use crate::products::labels::FrameLabels;
+use crate::products::labels::{FrameLabels, ObjectLabel};
 use crate::words::plural;
 use anyhow::{Context, Result};
 use glam::DVec3;
@@ -93,6 +93,12 @@ pub(crate) struct Stats {
     pub unfinished: Option<Unfinished>,
     /// Share of observations cut by the image edge.
     pub truncated_share: f64,
+    /// Share of observations partly hidden: visibility in (`PARTLY_HIDDEN`).
+    pub partly_hidden_share: f64,
+    /// Instances that are one shoe of a pair (`placement.pairs`).
+    pub paired_instances: usize,
+    /// Instances by foot (`left`, `right`, `unknown`), from the labels' `foot`.
+    pub instances_per_foot: BTreeMap<&'static str, usize>,
     /// Frames by the number of objects they label.
     pub objects_per_frame: BTreeMap<usize, usize>,
     /// Instances per mesh, and per mesh and variant (`mesh/variant`, `mesh` without one).
@@ -101,6 +107,9 @@ pub(crate) struct Stats {
     /// By quantity name, in the sheet's order.
     pub histograms: BTreeMap<&'static str, Histogram>,
 }
+
+/// The visibilities, exclusive, of an object `stats` counts as partly hidden by others.
+pub(crate) const PARTLY_HIDDEN: (f64, f64) = (0.2, 0.9);
 
 /// One labelled object's quantities.
 struct Observation {
@@ -161,18 +170,24 @@ pub(crate) fn collect(dataset: &Path) -> Result<Stats> {
         .collect::<Result<_>>()?;
     let obs: Vec<Observation> = read.par_iter().flat_map_iter(observe).collect();
     let mut objects_per_frame = BTreeMap::new();
-    let mut placed: BTreeMap<(String, String, u16), (String, Option<String>)> = BTreeMap::new();
+    let mut placed: BTreeMap<(String, String, u16), &ObjectLabel> = BTreeMap::new();
     for l in &read {
         *objects_per_frame.entry(l.objects.len()).or_insert(0) += 1;
         for o in &l.objects {
-            placed.insert((l.frame.scene.clone(), l.frame.sequence.clone(), o.id), (o.mesh.clone(), o.variant.clone()));
+            placed.insert((l.frame.scene.clone(), l.frame.sequence.clone(), o.id), o);
         }
     }
-    let (mut per_mesh, mut per_variant) = (BTreeMap::new(), BTreeMap::new());
-    for (mesh, variant) in placed.values() {
-        *per_mesh.entry(mesh.clone()).or_insert(0) += 1;
-        let key = variant.as_ref().map_or_else(|| mesh.clone(), |v| format!("{mesh}/{v}"));
+    let (mut per_mesh, mut per_variant, mut per_foot) = (BTreeMap::new(), BTreeMap::new(), BTreeMap::new());
+    for o in placed.values() {
+        *per_mesh.entry(o.mesh.clone()).or_insert(0) += 1;
+        let key = o.variant.as_ref().map_or_else(|| o.mesh.clone(), |v| format!("{}/{v}", o.mesh));
         *per_variant.entry(key).or_insert(0) += 1;
+        let foot = match o.foot {
+            Some(crate::config::Foot::Left) => "left",
+            Some(crate::config::Foot::Right) => "right",
+            None => "unknown",
+        };
+        *per_foot.entry(foot).or_insert(0) += 1;
     }
     let tallest = read.iter().map(|l| l.image.height).max().unwrap_or(480) as f64;
     let column = |f: fn(&Observation) -> f64| obs.iter().map(f).collect::<Vec<f64>>();
@@ -190,6 +205,10 @@ pub(crate) fn collect(dataset: &Path) -> Result<Stats> {
         instances: placed.len(),
         unfinished: found.unfinished,
         truncated_share: obs.iter().filter(|o| o.truncated).count() as f64 / obs.len().max(1) as f64,
+        partly_hidden_share: obs.iter().filter(|o| PARTLY_HIDDEN.0 < o.visibility && o.visibility < PARTLY_HIDDEN.1).count() as f64
+            / obs.len().max(1) as f64,
+        paired_instances: placed.values().filter(|o| o.pair.is_some()).count(),
+        instances_per_foot: per_foot,
         objects_per_frame,
         instances_per_mesh: per_mesh,
         instances_per_variant: per_variant,

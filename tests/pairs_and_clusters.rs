@@ -122,6 +122,11 @@ fn pairs_are_a_left_and_a_right_shoe_and_the_mirror_image_is_the_scans() {
         }
     }
     assert!(pairs >= 8 && pairs % 2 == 0, "{pairs} shoes in pairs");
+    // `stats` counts them and their feet the same way.
+    assert_ok(&arsynth(&["stats", out.to_str().unwrap()]));
+    let stats = json(&out.join("stats/stats.json"));
+    assert_eq!(stats["paired_instances"], pairs);
+    assert_eq!(stats["instances_per_foot"]["left"], pairs / 2, "{}", stats["instances_per_foot"]);
     assert!(singles <= 4, "{singles} objects without a partner");
     let (mut scan_points, mut mirror_points) = (Vec::new(), Vec::new());
     for fr in frames(&out) {
@@ -175,6 +180,8 @@ fn clustered_shoes_hide_each_other_and_their_visibility_is_the_bop_exports() {
     let all: Vec<f64> = labelled.iter().flatten().map(|o| o.0).collect();
     let occluded = all.iter().filter(|&&v| v > 0.2 && v < 0.9).count() as f64 / all.len() as f64;
     eprintln!("{occluded:.3} of {} objects have visibility in (0.2, 0.9)", all.len());
+    assert_ok(&arsynth(&["stats", out.to_str().unwrap()]));
+    assert!((f(&json(&out.join("stats/stats.json"))["partly_hidden_share"]) - occluded).abs() < 1e-12, "stats counts the same");
     assert!(all.len() >= 80 && occluded >= 0.3, "{occluded:.3} of {} objects have visibility in (0.2, 0.9)", all.len());
 
     // BOP's visib_fract comes from its own silhouettes, drawn alone on a canvas past the

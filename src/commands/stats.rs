@@ -37,6 +37,11 @@ pub fn command(o: &StatsOptions) -> Result<String> {
         h("visibility").median,
         100.0 * s.truncated_share
     );
+    text +=
+        &format!(", {:.0} % partly hidden ({}–{} visible)", 100.0 * s.partly_hidden_share, stats::PARTLY_HIDDEN.0, stats::PARTLY_HIDDEN.1);
+    if s.paired_instances > 0 {
+        text += &format!(", {} of the {} placed in pairs", s.paired_instances, s.instances);
+    }
     if let Some(u) = &s.unfinished {
         text += &format!("\nnote: the dataset is unfinished ({u}): these are its finished units");
     }

@@ -75,14 +75,15 @@ impl PairConfig {
 }
 
 /// `[placement.clusters]`. In a clustered sequence every object after the first stands
-/// against one placed before it, behind it as one of the sequence's frames sees it or beside it.
+/// against one placed before it: behind it, as the sequence's camera sees it on average, or
+/// beside it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ClusterConfig {
     /// Share of sequences whose objects are placed as one cluster; 0: none (the default).
     pub share: f64,
-    /// Target share of a cluster's later objects put behind another on a frame's line of sight
-    /// (the rest stand beside one): the share that is partly hidden where the camera saw it so.
+    /// Target share of a cluster's later objects put behind another on the line of sight from
+    /// the camera's mean direction (the rest stand beside one): the share partly hidden there.
     pub occluded: f64,
     /// How far a hidden object is set off sideways from that line, as a share of the width of
     /// the object in front: 0 is straight behind it, 1 past its edge.
@@ -106,8 +107,9 @@ impl ClusterConfig {
 /// The nearest an object's centre comes to the camera where `camera_distance_m` is left out.
 pub(crate) const NEAR_MIN_M: f64 = 0.3;
 /// How far past the nearest point a sequence's frames show objects may stand where
-/// `camera_distance_m` is left out: the reference model, trained on real shoe footage, recovers
-/// the bundled scene's shoes 2.2 times as often within it (README, *The frames it makes*).
+/// `camera_distance_m` is left out: on the bundled scene the reference model, trained on real
+/// shoe footage, finds the boxes with 1.7 times the AP it has on 0.2–3 m (2.2 times at plane
+/// scale; README, *The frames it makes*).
 pub(crate) const NEAR_BAND_M: f64 = 0.3;
 
 /// The farthest the ranges tried where `camera_distance_m` is left out reach (the old default's).

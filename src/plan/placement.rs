@@ -413,9 +413,9 @@ struct Spot {
 type Aim<'p> = (usize, &'p Plane, DVec2, f64);
 
 /// One try at placing `group`: aimed through a random pixel of a random frame, or (`near`:
-/// the cluster so far, in a clustered sequence) against one of the objects placed before; kept when every member's
-/// footprint lies inside the plane, clear of the others and of every camera, and the member
-/// is in view often enough.
+/// the cluster so far, in a clustered sequence) against one of the objects placed before;
+/// kept when every member's footprint lies inside the plane, clear of the others and of
+/// every camera, and the member is in view often enough.
 fn attempt(
     req: &PlacementRequest,
     planes: &[(usize, &Plane)],
@@ -495,10 +495,10 @@ fn aim<'p>(req: &PlacementRequest, planes: &[(usize, &'p Plane)], rng: &mut ChaC
     (near..=far).contains(&(plane.world_point(xz) - origin).length()).then_some((pi, plane, xz, heading))
 }
 
-/// A spot against a random object of the cluster: behind it on the line of sight of a random
-/// frame, set off sideways by `clusters.offset` of its width (with the chance
-/// `clusters.occluded`), else beside it across that line; moved out along the way until the
-/// group's footprints clear every other, then `clusters.gap_m` further.
+/// A spot against a random object of the cluster: behind it on the line of sight from the
+/// sequence's mean camera direction, set off sideways by `clusters.offset` of its width (with
+/// the chance `clusters.occluded`), else beside it across that line; moved out along the way
+/// until the group's footprints clear every other, then `clusters.gap_m` further.
 fn against<'p>(
     req: &PlacementRequest,
     planes: &[(usize, &'p Plane)],
