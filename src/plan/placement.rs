@@ -201,8 +201,7 @@ pub(crate) struct PlacementRequest<'a> {
 /// one. Objects come one at a time or as a pair (`placement.pairs`); in a clustered sequence
 /// (`placement.clusters`) each one after the first stands against one placed before it.
 pub(crate) fn place(req: &PlacementRequest, rng: &mut ChaCha12Rng, warnings: &mut Vec<String>) -> Result<Vec<PlacedObject>> {
-    let planes: Vec<(usize, &Plane)> =
-        req.scene.planes.iter().enumerate().filter(|(_, p)| p.alignment == crate::scene::Alignment::Horizontal).collect();
+    let planes = horizontal(req.scene);
     if planes.is_empty() {
         bail!("scene {:?} has no horizontal plane to place objects on", req.scene.name);
     }
@@ -349,7 +348,7 @@ pub(crate) fn distance_ranges(config: &PlacementConfig, scene: &Scene, frames: &
 /// boundary) seen through a grid of pixels over the image's central `target_region`.
 fn nearest_shown(config: &PlacementConfig, scene: &Scene, frames: &[usize]) -> Vec<f64> {
     const GRID: usize = 9;
-    let planes: Vec<&Plane> = scene.horizontal_planes().collect();
+    let planes = horizontal(scene);
     let (w, h, r) = (scene.width as f64, scene.height as f64, config.target_region);
     let at = |k: usize| 0.5 + r * ((k as f64 + 0.5) / GRID as f64 - 0.5);
     frames
@@ -360,8 +359,7 @@ fn nearest_shown(config: &PlacementConfig, scene: &Scene, frames: &[usize]) -> V
             let pixels = (0..GRID * GRID).map(|i| DVec2::new(w * at(i % GRID), h * at(i / GRID)));
             let distances = pixels.filter_map(|uv| {
                 let dir = frame.world_from_camera.transform_vector3(frame.intrinsics.ray(uv));
-                let hits = planes.iter().filter_map(|p| p.intersect_ray(origin, dir).filter(|xz| p.bounds(*xz)).map(|xz| (p, xz)));
-                hits.map(|(p, xz)| (p.world_point(xz) - origin).length()).min_by(f64::total_cmp)
+                first_hit(&planes, origin, dir).map(|hit| hit.3)
             });
             distances.min_by(f64::total_cmp)
         })
@@ -482,17 +480,23 @@ fn aim<'p>(req: &PlacementRequest, planes: &[(usize, &'p Plane)], rng: &mut ChaC
     let heading = rng.random_range(0.0..std::f64::consts::TAU);
     let origin = frame.world_from_camera.transform_point3(DVec3::ZERO);
     let dir = frame.world_from_camera.transform_vector3(frame.intrinsics.ray(uv));
-    // The first surface the ray meets: a plane's boundary, not its infinite extension (a
-    // table top's plane passes over the floor everywhere else).
-    let hits = planes.iter().filter_map(|(pi, p)| p.intersect_ray(origin, dir).map(|xz| (*pi, *p, xz)));
-    let (pi, plane, xz) = hits.filter(|(_, p, xz)| p.bounds(*xz)).min_by(|a, b| {
-        let da = (a.1.world_point(a.2) - origin).length();
-        let db = (b.1.world_point(b.2) - origin).length();
-        da.total_cmp(&db)
-    })?;
+    let (pi, plane, xz, distance) = first_hit(planes, origin, dir)?;
     // Aimed from this frame: it must be a frame that shows it.
     let [near, far] = cfg.distance();
-    (near..=far).contains(&(plane.world_point(xz) - origin).length()).then_some((pi, plane, xz, heading))
+    (near..=far).contains(&distance).then_some((pi, plane, xz, heading))
+}
+
+/// The first surface a ray meets: the nearest plane it crosses within that plane's boundary,
+/// not its infinite extension (a table top's plane passes over the floor everywhere else);
+/// the plane, where on it (x, z), and how far from `origin`.
+fn first_hit<'p>(planes: &[(usize, &'p Plane)], origin: DVec3, dir: DVec3) -> Option<(usize, &'p Plane, DVec2, f64)> {
+    let hits = planes.iter().filter_map(|&(pi, p)| p.intersect_ray(origin, dir).filter(|xz| p.bounds(*xz)).map(|xz| (pi, p, xz)));
+    hits.map(|(pi, p, xz)| (pi, p, xz, (p.world_point(xz) - origin).length())).min_by(|a, b| a.3.total_cmp(&b.3))
+}
+
+/// The scene's horizontal planes with their indices: where objects are placed.
+fn horizontal(scene: &Scene) -> Vec<(usize, &Plane)> {
+    scene.planes.iter().enumerate().filter(|(_, p)| p.alignment == crate::scene::Alignment::Horizontal).collect()
 }
 
 /// A spot against a random object of the cluster: behind it on the line of sight from the
