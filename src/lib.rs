@@ -30,6 +30,7 @@ mod output;
 mod plan;
 mod products;
 mod progress;
+mod reader;
 mod render;
 mod rng;
 mod scene;
@@ -40,14 +41,18 @@ mod stats;
 mod testing;
 mod words;
 
-pub use render::gpu::skip_window_system_probe;
-pub use signals::Stopped;
+pub use config::set_bundled_root;
+pub use render::gpu::{skip_window_system_probe, NoAdapter};
+pub use shard::Shard;
+pub use signals::{StopFlag, Stopped, SIGINT};
 
 /// Reading a dataset back: a frame's files as arrays and its labels, the MobilePose targets'
 /// decoder, and the config a dataset records.
 pub mod dataset {
     pub use crate::config::Config;
     pub use crate::io::codec::{read_depth, read_mask, read_nocs};
+    pub use crate::output::frame_arrays::{Frame, FrameTargets};
     pub use crate::products::labels::{CameraInfo, FrameInfo, FrameLabels, ImageInfo, ObjectLabel, PlaneInfo};
     pub use crate::products::mobilepose::{decode, DecoderConfig, Detection, Heads};
+    pub use crate::reader::Dataset;
 }

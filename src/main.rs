@@ -73,15 +73,22 @@ fn main() {
     }
 }
 
+/// SIGTERM and SIGINT stop a long run between frames (a second SIGINT ends the process): the
+/// CLI's choice, which the library leaves to its caller.
+fn stop_on_signals() -> Result<arsynth::StopFlag> {
+    use anyhow::Context;
+    arsynth::StopFlag::on_signals().context("installing the SIGTERM and SIGINT handlers")
+}
+
 /// Dispatches to the command; what it returns is printed on stdout.
 fn run(command: Command) -> Result<String> {
     match command {
-        Command::Generate(o) => generate::command(&o),
+        Command::Generate(o) => generate::command(&o, &stop_on_signals()?),
         Command::Merge(o) => merge::command(&o),
         Command::Preview(o) => preview::command(&o),
         Command::Check(o) => check::command(&o),
         Command::Stats(o) => stats::command(&o),
-        Command::Composite(o) => composite::command(&o),
+        Command::Composite(o) => composite::command(&o, &stop_on_signals()?),
         Command::ImportCapture(o) => capture::command(&o),
         Command::ImportObjectron(o) => objectron::import_command(&o),
         Command::ExportObjectron(o) => objectron::export_command(&o),

@@ -1,20 +1,24 @@
-//! Stopping cleanly when asked: SIGTERM (what Slurm preemption and Kubernetes eviction send)
-//! and SIGINT (Ctrl-C) set a flag; a long run checks it between frames, finishes the frames in
-//! flight, records its journal and returns [`Stopped`], which the CLI turns into the exit
-//! status 128 + signal, so a requeued task resumes where this one stopped. A second SIGINT
-//! ends the process at once.
+//! Stopping cleanly when asked: a long run checks a [`StopFlag`] between frames, finishes the
+//! frames in flight, records its journal and returns [`Stopped`]. The caller owns the flag: the
+//! CLI has SIGTERM (what Slurm preemption and Kubernetes eviction send) and SIGINT (Ctrl-C) set
+//! it ([`StopFlag::on_signals`]) and turns [`Stopped`] into the exit status 128 + signal, so a
+//! requeued task resumes where this one stopped; the Python package raises it on
+//! `KeyboardInterrupt`, with no process-wide handler. The library never installs one.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 
-/// The signal that asked the run to stop (0: none yet).
+/// The signal that asked the run to stop (0: none yet); clones share it.
 #[derive(Clone, Debug, Default)]
-pub(crate) struct StopFlag(Arc<AtomicUsize>);
+pub struct StopFlag(Arc<AtomicUsize>);
+
+/// SIGINT's number, which a caller without signals (Python's `KeyboardInterrupt`) raises.
+pub const SIGINT: i32 = signal_hook::consts::SIGINT;
 
 impl StopFlag {
     /// A flag set by SIGTERM and SIGINT from now on; a second SIGINT ends the process at
-    /// once (exit status 130).
-    pub(crate) fn on_signals() -> std::io::Result<StopFlag> {
+    /// once (exit status 130). Process-wide: only the CLI calls it.
+    pub fn on_signals() -> std::io::Result<StopFlag> {
         use signal_hook::consts::{SIGINT, SIGTERM};
         let flag = StopFlag::default();
         let stopping = Arc::new(AtomicBool::new(false));
@@ -27,8 +31,13 @@ impl StopFlag {
         Ok(flag)
     }
 
+    /// Asks the run to stop, as if `signal` had arrived.
+    pub fn raise(&self, signal: i32) {
+        let _ = self.0.compare_exchange(0, signal.max(1) as usize, Ordering::SeqCst, Ordering::SeqCst);
+    }
+
     /// The signal received, if any.
-    pub(crate) fn signal(&self) -> Option<i32> {
+    pub fn signal(&self) -> Option<i32> {
         match self.0.load(Ordering::SeqCst) {
             0 => None,
             s => Some(s as i32),

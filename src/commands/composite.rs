@@ -65,7 +65,7 @@ impl CompositeOptions {
 }
 
 /// The whole command; what to print.
-pub fn command(c: &CompositeOptions) -> Result<String> {
+pub fn command(c: &CompositeOptions, stop: &StopFlag) -> Result<String> {
     if c.threads > 0 {
         rayon::ThreadPoolBuilder::new().num_threads(c.threads).build_global().context("starting the thread pool")?;
     }
@@ -91,7 +91,6 @@ pub fn command(c: &CompositeOptions) -> Result<String> {
     if c.batch.dry_run {
         return Ok(dry_run(&job, &units, shard));
     }
-    let stop = StopFlag::on_signals().context("installing the SIGTERM handler")?;
     let run_config = serde_json::to_value(job.run_config()).context("recording the config in the journal (are the paths valid UTF-8?)")?;
     let inputs = serde_json::to_value(job.inputs()).context("recording the inputs in the journal")?;
     let run = DatasetRun { out: &c.out, kind: &JOB, config: &run_config, inputs: &inputs, merged: &MERGED };
@@ -102,7 +101,7 @@ pub fn command(c: &CompositeOptions) -> Result<String> {
         crate::io::earlier_runs::remove_partial_files(&c.out, |file| file.split('.').next().is_some_and(|stem| stems.contains(stem)))?;
     }
     let header = Header::new(JOB.name, shard, units.iter().map(|u| u.len()).collect(), run_config, inputs);
-    let s = composite::run::run_shard(&job, &c.out, header, &work.todo, work.kept, !c.quiet, &stop)?;
+    let s = composite::run::run_shard(&job, &c.out, header, &work.todo, work.kept, !c.quiet, stop)?;
     let mut text = format!(
         "wrote {} ({} images, {}, {} dropped as covered) to {} in {:.1} s ({:.1} images/s); {} of {} inputs rejected (see {REJECTED_FILE})",
         plural(s.composites, "composite"),

@@ -10,6 +10,7 @@ mod lighting;
 mod materials;
 mod output;
 mod paths;
+pub use paths::set_bundled_root;
 mod placement;
 mod render;
 mod sequences;

@@ -63,10 +63,24 @@ pub(crate) fn scene_folder(path: &Path) -> PathBuf {
     }
 }
 
+/// Where a package that carries the bundled assets keeps them (the Python wheel), once set.
+static BUNDLED_ROOT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+
+/// Says where the bundled `scenes/` and `meshes/` travel with their package (the Python
+/// wheel's data folder); they are looked for there first. Set once, before any config is read;
+/// false when it was set already.
+pub fn set_bundled_root(folder: PathBuf) -> bool {
+    BUNDLED_ROOT.set(folder).is_ok()
+}
+
 /// Bundled assets (`scenes/`, `meshes/` of this repository), for a default path: from the
-/// current folder when it holds them, else up to two folders above the binary's
-/// (`target/release/arsynth` in a clone), else in the source tree the binary was built from.
+/// package that carries them ([`set_bundled_root`]), else from the current folder when it
+/// holds them, else up to two folders above the binary's (`target/release/arsynth` in a
+/// clone), else in the source tree the binary was built from.
 pub(super) fn locate_bundled(rel: &Path) -> PathBuf {
+    if let Some(packaged) = BUNDLED_ROOT.get().map(|root| root.join(rel)).filter(|p| p.exists()) {
+        return packaged;
+    }
     if rel.exists() {
         return absolute_path(rel);
     }

@@ -116,6 +116,11 @@ impl FrameFiles {
         }
     }
 
+    /// The frame's index, read from its files' stem.
+    pub(crate) fn index(&self) -> Option<usize> {
+        self.stem.parse().ok()
+    }
+
     /// The RGB image's name in `format` (the labels name the one written).
     pub(crate) fn rgb(&self, format: RgbFormat) -> String {
         format!("{}.rgb.{}", self.stem, rgb_extension(format))

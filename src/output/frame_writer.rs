@@ -10,7 +10,7 @@ use crate::io::journal::FileRecord;
 use crate::io::layout::FrameFiles;
 use crate::products::{mobilepose::NUM_OFFSETS, FrameProducts};
 use crate::render::RenderOutput;
-use anyhow::{Context, Result};
+use anyhow::Result;
 use std::path::Path;
 use std::time::Instant;
 
@@ -57,7 +57,7 @@ pub(crate) fn write_frame(
         out.push((files.shape.clone(), encode_npy(&t.shape, &[t.shape_rows as u64, t.shape_cols as u64, 4])?));
     }
     // Labels last: a frame with labels has all its files.
-    out.push((files.labels.clone(), serde_json::to_vec_pretty(&products.labels).context("serializing labels")?));
+    out.push((files.labels.clone(), super::frame_arrays::labels_json(&products.labels)?));
     let records: Vec<FileRecord> = out.iter().map(|(name, bytes)| FileRecord::of(format!("{rel_dir}/{name}"), bytes)).collect();
     lap(&mut cpu.encode_other);
     let t1 = Instant::now();

@@ -4,6 +4,7 @@
 //! encodings from `io::codec`.
 
 pub(crate) mod bop;
+pub(crate) mod frame_arrays;
 pub(crate) mod frame_writer;
 pub(crate) mod manifest;
 pub(crate) mod objectron;

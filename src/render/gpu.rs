@@ -1,7 +1,7 @@
 //! The wgpu device: every backend requested, Vulkan preferred, a clear error when none exists.
 
 use crate::config::BackendChoice;
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
 /// What the manifest and logs say about the adapter.
@@ -50,6 +50,19 @@ pub(crate) struct GpuContext {
     pub backend: wgpu::Backend,
 }
 
+/// No adapter could be opened: the message says why and what to install (the Python package
+/// raises `RuntimeError` for it).
+#[derive(Debug)]
+pub struct NoAdapter(String);
+
+impl std::fmt::Display for NoAdapter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for NoAdapter {}
+
 const INSTALL_HINT: &str = "install a driver: `apt-get install mesa-vulkan-drivers` (Vulkan, lavapipe) \
 or Mesa's EGL/GL (`apt-get install libegl1 libgl1-mesa-dri`, llvmpipe)";
 
@@ -74,7 +87,7 @@ impl GpuContext {
         let instance = wgpu::Instance::new(desc);
         let mut adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()));
         if adapters.is_empty() {
-            bail!("no GPU adapter found for {}; {INSTALL_HINT}", describe(backends));
+            return Err(NoAdapter(format!("no GPU adapter found for {}; {INSTALL_HINT}", describe(backends))).into());
         }
         // Vulkan first, then GL; within a backend a real GPU before a software one.
         let rank = |a: &wgpu::Adapter| {
@@ -128,6 +141,7 @@ impl GpuContext {
                 Err(e) => errors.push(format!("{} ({:?}): {e}", info.name, info.backend)),
             }
         }
-        Err(anyhow!("no usable GPU adapter: {}; {INSTALL_HINT}", errors.join("; "))).context("opening the GPU device")
+        Err(anyhow::Error::from(NoAdapter(format!("no usable GPU adapter: {}; {INSTALL_HINT}", errors.join("; ")))))
+            .context("opening the GPU device")
     }
 }

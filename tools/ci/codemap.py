@@ -7,7 +7,7 @@ import pathlib, re, sys
 
 ROOT = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else ".")
 SRC = ROOT / "src"
-TOP_LEVEL = {"shaders/", "tests/", "deploy/", "tools/", "docs/"}
+TOP_LEVEL = {"shaders/", "tests/", "deploy/", "tools/", "docs/", "python/"}
 
 
 def code_map_rows(text: str):

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The layer rule of ARCHITECTURE.md, checked: a module imports only modules of its own layer
 or below (leaves -> inputs -> plan -> render -> gpu_job/products -> output -> check/composite
--> commands), and the leaves import neither clap nor wgpu. Reads `use crate::x`, `crate::x::`,
+-> commands; reader beside check), and the leaves import neither clap nor wgpu. Reads `use crate::x`, `crate::x::`,
 `super::` paths resolved from the file's place, and `use clap`/`use wgpu`/`clap::`/`wgpu::`.
 Exit 1 with the offending lines."""
 import pathlib, re, sys
@@ -13,7 +13,7 @@ LAYERS = [
     {"render"},
     {"gpu_job", "products"},
     {"output"},
-    {"check", "composite", "stats"},
+    {"check", "composite", "stats", "reader"},
     {"commands"},
 ]
 LEAF_EXTERNAL_BANNED = {"clap", "wgpu"}

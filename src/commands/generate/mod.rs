@@ -7,6 +7,7 @@
 mod dataset;
 pub(crate) use dataset::merge;
 mod scheduler;
+pub mod stream;
 
 use super::shard_run::{self, BatchArgs, DatasetRun};
 use crate::config::{BackendChoice, Config, SceneEntry, TargetsKind, WebDatasetConfig};
@@ -89,7 +90,11 @@ fn parse_objects(text: &str) -> std::result::Result<[usize; 2], String> {
 impl GenerateOptions {
     /// The config with the command line's overrides applied, validated.
     pub fn config(&self) -> Result<Config> {
-        let mut config = Config::load_or_bundled(self.config.as_deref())?;
+        self.apply(Config::load_or_bundled(self.config.as_deref())?)
+    }
+
+    /// `config` (read from elsewhere: the Python package's dict) with these overrides applied, validated.
+    pub fn apply(&self, mut config: Config) -> Result<Config> {
         if let Some(t) = self.targets {
             config.output.targets = t;
         }
@@ -220,17 +225,58 @@ impl std::fmt::Display for Summary {
 }
 
 /// The whole command: config, shard, inputs (warnings on stderr), what earlier runs
-/// finished, plan, run, and for a one-process run the merge; the summary.
-pub fn command(opts: &GenerateOptions) -> Result<String> {
-    let started = Instant::now();
-    let config = opts.config()?;
-    let shard = opts.batch.shard()?;
-    // Opening the GPU takes as long as loading a mesh: one beside the other.
-    let gpu = (!opts.batch.dry_run).then(|| OpeningGpu::start(config.render.backend));
-    let inputs = load::inputs(&config, opts.cache.open(Some(&config.out))?)?;
-    for w in &inputs.warnings {
-        eprintln!("warning: {w}");
+/// finished, plan, run, and for a one-process run the merge; the summary. `stop` (the
+/// caller's: signals in the CLI) ends the run between frames.
+pub fn command(opts: &GenerateOptions, stop: &StopFlag) -> Result<String> {
+    Prepared::new(opts, opts.config()?)?.run(stop)
+}
+
+/// A run whose shard and inputs are read and checked, so that what went wrong so far is the
+/// input's (the Python package raises `ValueError` for it), with the GPU opening beside.
+pub struct Prepared {
+    opts: GenerateOptions,
+    config: Config,
+    shard: Shard,
+    inputs: load::Inputs,
+    gpu: Option<OpeningGpu>,
+    started: Instant,
+}
+
+impl Prepared {
+    /// Resolves the shard and reads the inputs of `config` (warnings on stderr).
+    pub fn new(opts: &GenerateOptions, config: Config) -> Result<Prepared> {
+        let started = Instant::now();
+        let shard = opts.batch.shard()?;
+        // Opening the GPU takes as long as loading a mesh: one beside the other.
+        let gpu = (!opts.batch.dry_run).then(|| OpeningGpu::start(config.render.backend));
+        let inputs = load::inputs(&config, opts.cache.open(Some(&config.out))?)?;
+        for w in &inputs.warnings {
+            eprintln!("warning: {w}");
+        }
+        Ok(Prepared { opts: opts.clone(), config, shard, inputs, gpu, started })
     }
+
+    /// The dataset folder it writes.
+    pub fn out(&self) -> &Path {
+        &self.config.out
+    }
+
+    /// What earlier runs finished, plan, run, and for a one-process run the merge; the summary.
+    pub fn run(self, stop: &StopFlag) -> Result<String> {
+        let Prepared { opts, config, shard, inputs, gpu, started } = self;
+        run_prepared(&opts, config, shard, inputs, gpu, started, stop)
+    }
+}
+
+fn run_prepared(
+    opts: &GenerateOptions,
+    config: Config,
+    shard: Shard,
+    inputs: load::Inputs,
+    gpu: Option<OpeningGpu>,
+    started: Instant,
+    stop: &StopFlag,
+) -> Result<String> {
     let units = plan::units(&config, &inputs.scenes);
     let unit_frames: Vec<usize> = units.iter().map(|u| plan::sequence_frames(&config, &inputs.scenes[u.scene], u.sequence).len()).collect();
     if opts.batch.dry_run {
@@ -238,7 +284,6 @@ pub fn command(opts: &GenerateOptions) -> Result<String> {
     }
     let out = config.out.clone();
     ensure_writable_dir(&out)?;
-    let stop = StopFlag::on_signals().context("installing the SIGTERM handler")?;
     let (config_value, read_inputs) = (dataset::config_value(&config)?, dataset::read_inputs(&config, &inputs)?);
     let run = DatasetRun { out: &out, kind: &JOB, config: &config_value, inputs: &read_inputs, merged: &dataset::MERGED };
     let work = run.begin(shard, units.len(), opts.batch.overwrite)?;
@@ -248,7 +293,7 @@ pub fn command(opts: &GenerateOptions) -> Result<String> {
         let job = plan::plan_units(config, inputs.scenes, inputs.catalog, inputs.warnings, &work.todo)?;
         let gpu = gpu.expect("opened unless a dry run");
         let shard_run = ShardRun { shard, unit_frames, kept: work.kept, progress: !opts.quiet, time_passes: false, started };
-        run_shard(job, gpu, &out, shard_run, &stop)?
+        run_shard(job, gpu, &out, shard_run, stop)?
     };
     summary.skipped = work.skipped;
     summary.merged = Some(shard_run::finish(shard, &out, || merge(&out, false, !opts.quiet))?);
@@ -335,7 +380,8 @@ fn run_shard(job: Job, gpu: OpeningGpu, out: &Path, run: ShardRun, stop: &StopFl
     }
     let bar = progress_bar(job.frame_count(), run.progress);
     bar.println(format!("adapter: {adapter}"));
-    let streamed = scheduler::stream(&job, out, &mut renderers, &bar, &mut journal, stop);
+    let mut sink = scheduler::Journaling::new(&job, &mut journal);
+    let streamed = scheduler::stream(&job, Some(out), &mut renderers, &bar, &mut sink, stop);
     bar.finish_and_clear();
     let streamed = streamed.map_err(|e| {
         e.context(format!(

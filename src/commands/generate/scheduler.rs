@@ -1,10 +1,12 @@
-//! The streaming pipeline of `generate`: a decoder thread reads background frames ahead,
-//! the calling thread derives each frame's spec and renders it (submitting a frame, then
-//! reading back the previous one while the GPU works), a pool of encoder threads produces
-//! and writes the frames. At most `output.max_in_flight` rendered frames wait for their
-//! encoder, so memory stays bounded however long the run. When a sequence's last frame is
-//! written, the sequence (a unit) goes into the journal; a stop signal ends the run between
-//! frames, after the frames in flight.
+//! The streaming pipeline of `generate` and of `stream`: a decoder thread reads background
+//! frames ahead, the calling thread derives each frame's spec and renders it (submitting a
+//! frame, then reading back the previous one while the GPU works), a pool of encoder threads
+//! produces the frames and hands them to the sink. At most `output.max_in_flight` rendered
+//! frames wait for their encoder, so memory stays bounded however long the run. The sink
+//! ([`FrameSink`]) is what differs: `generate` writes each frame's files and journals a
+//! sequence (a unit) when its last frame is written ([`Journaling`]); `stream` hands the
+//! arrays to its caller in frame order. A stop signal ends the run between frames, after the
+//! frames in flight.
 
 use super::StageTimes;
 use crate::cpu_time::thread_ms;
@@ -15,7 +17,7 @@ use crate::output::frame_writer::write_frame;
 use crate::output::manifest::SequenceUnit;
 use crate::plan::{FrameRef, FrameSpec, Job};
 use crate::products::background::{self, Background};
-use crate::products::{produce, FrameContext};
+use crate::products::{produce, FrameContext, FrameProducts};
 use crate::render::{RenderOutput, Ticket};
 use crate::signals::{StopFlag, Stopped};
 use anyhow::{Context, Result};
@@ -36,6 +38,8 @@ pub(super) struct Streamed {
 
 /// A frame submitted to renderer `slot`, not yet read back.
 struct Submitted {
+    /// Its place in the run's frames.
+    ordinal: usize,
     slot: usize,
     ticket: Ticket,
     spec: FrameSpec,
@@ -44,52 +48,121 @@ struct Submitted {
 
 /// A frame handed from the renderer to an encoder.
 struct Rendered {
+    ordinal: usize,
     spec: FrameSpec,
     background: Background,
     render: RenderOutput,
 }
 
-struct FrameResult {
+/// A produced frame on its way back to the rendering thread.
+pub(super) struct FrameResult<D> {
+    /// Its place in the run's frames.
+    pub ordinal: usize,
     /// Index into the job's sequences.
-    sequence: usize,
-    objects: usize,
-    files: Vec<FileRecord>,
-    composite_labels_ms: f64,
-    encode_ms: f64,
-    write_ms: f64,
-    cpu: crate::cpu_time::CpuStages,
+    pub sequence: usize,
+    pub objects: usize,
+    /// What the sink made of it.
+    pub done: D,
+    pub composite_labels_ms: f64,
+    pub encode_ms: f64,
+    pub write_ms: f64,
+    pub cpu: crate::cpu_time::CpuStages,
 }
 
-/// Renders, produces and writes every frame of `job` into `out`, journaling each finished
-/// sequence; stops between frames when `stop` is raised.
-pub(super) fn stream(
+/// What becomes of each produced frame.
+pub(super) trait FrameSink {
+    /// What a frame leaves for [`FrameSink::take`].
+    type Done: Send + 'static;
+    /// On an encoder thread: frame `index` of the sequence in `rel_dir` (its files named
+    /// `files`), its products and what the renderer drew, written or kept; the encode and
+    /// write ms.
+    fn finish(
+        out: Option<&Path>,
+        rel_dir: &str,
+        index: usize,
+        files: &FrameFiles,
+        products: FrameProducts,
+        render: RenderOutput,
+        job: &Job,
+    ) -> Result<(Self::Done, crate::output::frame_writer::WriteTimes)>;
+    /// On the rendering thread, as frames finish (in any order).
+    fn take(&mut self, frame: FrameResult<Self::Done>) -> Result<()>;
+    /// Finished frames the sink holds back for an earlier one: rendering waits while more
+    /// than `output.max_in_flight` are, so memory stays bounded.
+    fn held(&self) -> usize {
+        0
+    }
+}
+
+/// `generate`'s sink: each frame's files written, and each sequence journaled when its last
+/// frame is.
+pub(super) struct Journaling<'a> {
+    pub job: &'a Job,
+    pub journal: &'a mut Journal,
+    /// Per sequence: frames still to come, files written, objects labelled.
+    open: Vec<(usize, Vec<FileRecord>, usize)>,
+}
+
+impl<'a> Journaling<'a> {
+    pub(super) fn new(job: &'a Job, journal: &'a mut Journal) -> Journaling<'a> {
+        let open = job.sequences.iter().map(|p| (p.frames.len(), Vec::new(), 0)).collect();
+        Journaling { job, journal, open }
+    }
+}
+
+impl FrameSink for Journaling<'_> {
+    type Done = Vec<FileRecord>;
+
+    fn finish(
+        out: Option<&Path>,
+        rel_dir: &str,
+        _index: usize,
+        files: &FrameFiles,
+        products: FrameProducts,
+        render: RenderOutput,
+        job: &Job,
+    ) -> Result<(Vec<FileRecord>, crate::output::frame_writer::WriteTimes)> {
+        let out = out.expect("generate writes into a dataset folder");
+        let (times, records) = write_frame(out, rel_dir, files, &products, &render, &job.config.output)?;
+        Ok((records, times))
+    }
+
+    fn take(&mut self, fr: FrameResult<Vec<FileRecord>>) -> Result<()> {
+        let open = &mut self.open[fr.sequence];
+        open.0 -= 1;
+        open.1.extend(fr.done);
+        open.2 += fr.objects;
+        if open.0 == 0 {
+            let plan = &self.job.sequences[fr.sequence];
+            let data = serde_json::to_value(SequenceUnit::of(self.job, plan, open.2)).expect("a sequence serializes");
+            self.journal.append(UnitRecord { unit: plan.unit, files: std::mem::take(&mut open.1), data })?;
+        }
+        Ok(())
+    }
+}
+
+/// Renders and produces every frame of `job`, handing each to `sink` (files written into
+/// `out` where the sink writes); stops between frames when `stop` is raised.
+pub(super) fn stream<S: FrameSink>(
     job: &Arc<Job>,
-    out: &Path,
+    out: Option<&Path>,
     renderers: &mut Renderers,
     bar: &ProgressBar,
-    journal: &mut Journal,
+    sink: &mut S,
     stop: &StopFlag,
 ) -> Result<Streamed> {
-    let threads = match job.config.threads {
-        0 => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
-        n => n,
-    };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .thread_name(|i| format!("arsynth-encode-{i}"))
-        .start_handler(|_| yield_to_rendering())
-        .build()
-        .context("starting encoder threads")?;
+    let pool = encoder_pool(job.config.threads)?;
     let work = job.frames();
     let (backgrounds, decoder) = spawn_decoder(Arc::clone(job), work.clone())?;
     let (sequence_started, loader) = spawn_mesh_loader(Arc::clone(job))?;
-    let mut tally = Tally::new(job, bar, journal);
-    let (done_tx, done_rx) = crossbeam_channel::unbounded::<Result<FrameResult>>();
-    let (token_tx, token_rx) = crossbeam_channel::bounded::<()>(job.config.output.max_in_flight);
+    let mut tally = Tally::new(bar, sink);
+    let max_in_flight = job.config.output.max_in_flight;
+    let (done_tx, done_rx) = crossbeam_channel::unbounded::<Result<FrameResult<S::Done>>>();
+    let (token_tx, token_rx) = crossbeam_channel::bounded::<()>(max_in_flight);
     let encoders = Encoders { job, out, done: done_tx, tokens: (token_tx, token_rx) };
     let rendered = pool.in_place_scope(|scope| -> Result<()> {
         let mut pending: Option<Submitted> = None;
-        for &frame in &work {
+        for (ordinal, &frame) in work.iter().enumerate() {
             if tally.first_error.is_some() || stop.signal().is_some() {
                 break;
             }
@@ -100,23 +173,21 @@ pub(super) fn stream(
             tally.stages.decode += decode_ms;
             tally.stages.cpu.decode += decode_cpu;
             let c = thread_ms();
-            let submitted = submit(job, renderers, frame, background?)?;
+            let submitted = submit(job, renderers, ordinal, frame, background?)?;
             tally.stages.cpu.submit += thread_ms() - c;
             if let Some(previous) = pending.replace(submitted) {
                 let c = thread_ms();
                 let rendered = collect(renderers, previous)?;
                 tally.stages.cpu.collect += thread_ms() - c;
-                encoders.dispatch(scope, rendered, &mut tally.stages);
+                encoders.dispatch::<S>(scope, rendered, &mut tally.stages);
             }
-            while let Ok(r) = done_rx.try_recv() {
-                tally.add(r);
-            }
+            tally.take_finished(&done_rx, max_in_flight);
         }
         if let Some(last) = pending.take() {
             let c = thread_ms();
             let rendered = collect(renderers, last)?;
             tally.stages.cpu.collect += thread_ms() - c;
-            encoders.dispatch(scope, rendered, &mut tally.stages);
+            encoders.dispatch::<S>(scope, rendered, &mut tally.stages);
         }
         Ok(())
     });
@@ -139,6 +210,20 @@ pub(super) fn stream(
         return Err(Stopped { signal, detail }.into());
     }
     Ok(Streamed { frames: tally.frames, objects: tally.objects, stages: tally.stages, first_frame: tally.first_frame })
+}
+
+/// `threads` encoder threads (0: one per core).
+fn encoder_pool(threads: usize) -> Result<rayon::ThreadPool> {
+    let threads = match threads {
+        0 => std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        n => n,
+    };
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("arsynth-encode-{i}"))
+        .start_handler(|_| yield_to_rendering())
+        .build()
+        .context("starting encoder threads")
 }
 
 /// Encoder threads run at the lowest priority: rendering (this thread, the driver's and a
@@ -192,30 +277,30 @@ fn spawn_mesh_loader(job: Arc<Job>) -> Result<(Sender<usize>, std::thread::JoinH
 }
 
 /// Derives the frame's spec and submits it to the renderer for its size.
-fn submit(job: &Job, renderers: &mut Renderers, frame: FrameRef, background: Background) -> Result<Submitted> {
+fn submit(job: &Job, renderers: &mut Renderers, ordinal: usize, frame: FrameRef, background: Background) -> Result<Submitted> {
     let scene = job.scene_of(&job.sequences[frame.sequence]);
     let slot = renderers.slot(job, (scene.width, scene.height))?;
     let spec = job.frame_spec(frame);
     let ticket = renderers.get(slot).submit(job, &spec)?;
-    Ok(Submitted { slot, ticket, spec, background })
+    Ok(Submitted { ordinal, slot, ticket, spec, background })
 }
 
 fn collect(renderers: &mut Renderers, s: Submitted) -> Result<Rendered> {
     let render = renderers.get(s.slot).renderer.collect(s.ticket)?;
-    Ok(Rendered { spec: s.spec, background: s.background, render })
+    Ok(Rendered { ordinal: s.ordinal, spec: s.spec, background: s.background, render })
 }
 
 /// Hands rendered frames to the encoder threads, at most `max_in_flight` at a time.
-struct Encoders<'a> {
+struct Encoders<'a, D> {
     job: &'a Arc<Job>,
-    out: &'a Path,
-    done: Sender<Result<FrameResult>>,
+    out: Option<&'a Path>,
+    done: Sender<Result<FrameResult<D>>>,
     tokens: (Sender<()>, Receiver<()>),
 }
 
-impl Encoders<'_> {
+impl<D: Send + 'static> Encoders<'_, D> {
     /// Waits while `max_in_flight` frames are queued, then queues this one.
-    fn dispatch<'s>(&self, scope: &rayon::Scope<'s>, frame: Rendered, stages: &mut StageTimes) {
+    fn dispatch<'s, S: FrameSink<Done = D>>(&self, scope: &rayon::Scope<'s>, frame: Rendered, stages: &mut StageTimes) {
         stages.render += frame.render.gpu_ms;
         stages.readback += frame.render.readback_ms;
         stages.objects_drawn += frame.render.objects.len();
@@ -229,31 +314,33 @@ impl Encoders<'_> {
         let job = Arc::clone(self.job);
         let done = self.done.clone();
         let tokens = self.tokens.1.clone();
-        let out: PathBuf = self.out.to_path_buf();
+        let out: Option<PathBuf> = self.out.map(Path::to_path_buf);
         scope.spawn(move |_| {
-            let r = finish(&job, &out, frame);
+            let r = finish::<S>(&job, out.as_deref(), frame);
             let _ = done.send(r);
             let _ = tokens.recv();
         });
     }
 }
 
-/// Produces a rendered frame's RGB, labels and targets, and writes its files.
-fn finish(job: &Job, out: &Path, f: Rendered) -> Result<FrameResult> {
+/// Produces a rendered frame's RGB, labels and targets, and hands them to the sink.
+fn finish<S: FrameSink>(job: &Job, out: Option<&Path>, f: Rendered) -> Result<FrameResult<S::Done>> {
     let ctx = FrameContext::of(job, f.spec.frame);
-    let sequence = f.spec.frame.sequence;
+    let (sequence, index) = (f.spec.frame.sequence, f.spec.frame.index);
     let rel_dir = sequence_path(&ctx.scene.name, &ctx.sequence.name);
-    let files = FrameFiles::new(f.spec.frame.index);
+    let files = FrameFiles::new(index);
     let (t0, c0) = (Instant::now(), thread_ms());
     let products = produce(&ctx, f.spec, f.background, &f.render, files.rgb(job.config.output.rgb_format))?;
     let composite_labels_ms = t0.elapsed().as_secs_f64() * 1e3;
     let produce_cpu = thread_ms() - c0;
-    let (mut times, files) = write_frame(out, &rel_dir, &files, &products, &f.render, &job.config.output)?;
+    let objects = products.labels.objects.len();
+    let (done, mut times) = S::finish(out, &rel_dir, index, &files, products, f.render, job)?;
     times.cpu.produce = produce_cpu;
     Ok(FrameResult {
+        ordinal: f.ordinal,
         sequence,
-        objects: products.labels.objects.len(),
-        files,
+        objects,
+        done,
         composite_labels_ms,
         encode_ms: times.encode_ms,
         write_ms: times.write_ms,
@@ -261,28 +348,37 @@ fn finish(job: &Job, out: &Path, f: Rendered) -> Result<FrameResult> {
     })
 }
 
-/// Frames done so far: counts, stage times, the first error; each sequence's files until
-/// its last frame is written and it goes into the journal.
-struct Tally<'a> {
-    job: &'a Job,
+/// Frames done so far: counts, stage times, the first error; the sink they go to.
+struct Tally<'a, S> {
     frames: usize,
     objects: usize,
     stages: StageTimes,
     first_error: Option<anyhow::Error>,
     first_frame: Option<Instant>,
     bar: &'a ProgressBar,
-    journal: &'a mut Journal,
-    /// Per sequence: frames still to come, files written, objects labelled.
-    open: Vec<(usize, Vec<FileRecord>, usize)>,
+    sink: &'a mut S,
 }
 
-impl<'a> Tally<'a> {
-    fn new(job: &'a Job, bar: &'a ProgressBar, journal: &'a mut Journal) -> Tally<'a> {
-        let open = job.sequences.iter().map(|p| (p.frames.len(), Vec::new(), 0)).collect();
-        Tally { job, frames: 0, objects: 0, stages: StageTimes::default(), first_error: None, first_frame: None, bar, journal, open }
+impl<'a, S: FrameSink> Tally<'a, S> {
+    fn new(bar: &'a ProgressBar, sink: &'a mut S) -> Tally<'a, S> {
+        Tally { frames: 0, objects: 0, stages: StageTimes::default(), first_error: None, first_frame: None, bar, sink }
     }
 
-    fn add(&mut self, r: Result<FrameResult>) {
+    /// The frames finished so far; then, while the sink holds back more than
+    /// `max_in_flight`, the next ones as they finish.
+    fn take_finished(&mut self, done: &Receiver<Result<FrameResult<S::Done>>>, max_in_flight: usize) {
+        while let Ok(r) = done.try_recv() {
+            self.add(r);
+        }
+        while self.sink.held() > max_in_flight && self.first_error.is_none() {
+            match done.recv() {
+                Ok(r) => self.add(r),
+                Err(_) => break,
+            }
+        }
+    }
+
+    fn add(&mut self, r: Result<FrameResult<S::Done>>) {
         let fr = match r {
             Ok(fr) => fr,
             Err(e) => {
@@ -298,16 +394,8 @@ impl<'a> Tally<'a> {
         self.stages.write += fr.write_ms;
         self.stages.cpu.add(&fr.cpu);
         self.bar.inc(1);
-        let open = &mut self.open[fr.sequence];
-        open.0 -= 1;
-        open.1.extend(fr.files);
-        open.2 += fr.objects;
-        if open.0 == 0 {
-            let plan = &self.job.sequences[fr.sequence];
-            let data = serde_json::to_value(SequenceUnit::of(self.job, plan, open.2)).expect("a sequence serializes");
-            if let Err(e) = self.journal.append(UnitRecord { unit: plan.unit, files: std::mem::take(&mut open.1), data }) {
-                self.first_error.get_or_insert(e);
-            }
+        if let Err(e) = self.sink.take(fr) {
+            self.first_error.get_or_insert(e);
         }
     }
 }
