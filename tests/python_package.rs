@@ -36,12 +36,9 @@ fn python_package_tests_pass() {
     assert!(native.status.success(), "the venv has no arsynth package: {install}\n{}", String::from_utf8_lossy(&native.stderr));
     let native = PathBuf::from(String::from_utf8_lossy(&native.stdout).trim());
     let built = std::fs::metadata(&native).and_then(|m| m.modified()).unwrap();
-    let sources = newest(&root.join("src"), "rs").max(newest(&root.join("python/src"), "rs"));
-    assert!(
-        built >= sources,
-        "{} is older than the Rust sources: reinstall it (target/python-venv/bin/pip install ./python)",
-        native.display()
-    );
+    let sources =
+        newest(&root.join("src"), "rs").max(newest(&root.join("python/src"), "rs")).max(newest(&root.join("python/arsynth"), "py"));
+    assert!(built >= sources, "{} is older than the sources: reinstall it (target/python-venv/bin/pip install ./python)", native.display());
     let r = Command::new(&python)
         .args(["-m", "pytest", "-q", "-p", "no:cacheprovider", "python/tests"])
         .current_dir(root)

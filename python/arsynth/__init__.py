@@ -215,5 +215,9 @@ def stream(
     Raises ``ValueError`` for a bad config or input at once; ``RuntimeError`` while
     iterating when no GPU adapter opens.
     """
+    if int(epoch) < 0:
+        raise ValueError(f"epoch must be 0 or more, not {epoch}")
+    if frames is not None and int(frames) < 0:
+        raise ValueError(f"frames must be 0 or more, not {frames}")
     native = _native.stream(**_config_args(config), seed=seed, shard=_shard(shard), frames=frames, epoch=int(epoch))
     return Stream(native)

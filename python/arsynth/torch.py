@@ -13,6 +13,7 @@ is indexed by the DataLoader's sampler (a ``DistributedSampler`` across ranks).
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple, Union
 
@@ -98,12 +99,19 @@ class StreamDataset(IterableDataset):
         super().__init__()
         self.config = config
         self.seed = seed
-        self.epoch = epoch
         self.transform = transform
+        # Shared with the workers, so that persistent workers see set_epoch too.
+        self._epoch = multiprocessing.RawValue("q", int(epoch))
+
+    @property
+    def epoch(self) -> int:
+        return int(self._epoch.value)
 
     def set_epoch(self, epoch: int) -> None:
-        """Render epoch ``epoch``'s frames from the next iteration on."""
-        self.epoch = epoch
+        """Render epoch ``epoch``'s frames from the next iteration on (in persistent workers too)."""
+        if int(epoch) < 0:
+            raise ValueError(f"epoch must be 0 or more, not {epoch}")
+        self._epoch.value = int(epoch)
 
     def __iter__(self) -> Iterator[Dict[str, Any]]:
         with arsynth.stream(self.config, seed=self.seed, shard=worker_shard(), epoch=self.epoch) as frames:

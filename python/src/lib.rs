@@ -154,7 +154,8 @@ fn generate(
         .map_err(|e| PyRuntimeError::new_err(format!("starting the generate thread: {e}")))?;
     let mut interrupted = None;
     while !run.is_finished() {
-        py.detach(|| std::thread::sleep(INTERRUPT_POLL.min(Duration::from_millis(20))));
+        // Shorter than INTERRUPT_POLL: the call returns this long after the run ends, at most.
+        py.detach(|| std::thread::sleep(Duration::from_millis(20)));
         if interrupted.is_none() {
             if let Err(e) = py.check_signals() {
                 // The run finishes its frames in flight and records its journal.
@@ -203,6 +204,15 @@ fn frame_dict(py: Python<'_>, frame: Frame) -> PyResult<Bound<'_, PyDict>> {
 #[pyclass(module = "arsynth._native", name = "Stream")]
 struct PyStream {
     inner: FrameStream,
+}
+
+impl Drop for PyStream {
+    /// The wait for the frames in flight, without holding other Python threads up.
+    fn drop(&mut self) {
+        let inner = &mut self.inner;
+        // Where Python is shutting down, the plain wait (FrameStream's own drop) is left.
+        let _ = Python::try_attach(|py| py.detach(|| inner.close()));
+    }
 }
 
 #[pymethods]

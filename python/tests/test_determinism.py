@@ -54,15 +54,18 @@ def test_open_equals_the_files(cli_dataset):
 
 
 def test_generate_writes_the_cli_bytes(cli_dataset, tmp_path):
+    """Every file, the manifest and checksums included (the journals in .arsynth/ aside)."""
     config, dataset = cli_dataset
     out = arsynth.generate(config, out=tmp_path / "py")
     assert out == tmp_path / "py"
-    ours = sorted(p.relative_to(out) for p in out.rglob("*") if p.is_file() and p.parts[len(out.parts)] == "procedural-floor")
-    theirs = sorted(p.relative_to(dataset) for p in dataset.rglob("*") if p.is_file() and p.parts[len(dataset.parts)] == "procedural-floor")
-    assert ours == theirs and len(ours) == 6 * 8
+
+    def files(root):
+        return sorted(p.relative_to(root) for p in root.rglob("*") if p.is_file() and ".arsynth" not in p.relative_to(root).parts)
+
+    ours, theirs = files(out), files(dataset)
+    assert ours == theirs and len(ours) >= 6 * 8 + 1
     for rel in ours:
         assert (out / rel).read_bytes() == (dataset / rel).read_bytes(), rel
-    assert json.loads((out / "manifest.json").read_text())["sequences"] == json.loads((dataset / "manifest.json").read_text())["sequences"]
 
 
 def test_shards_of_a_stream_partition_it(cli_dataset):

@@ -13,7 +13,7 @@ THREADS = "len(os.listdir('/proc/self/task'))"
 
 def test_keyboard_interrupt_stops_a_stream_and_its_threads(tmp_path):
     config = tmp_path / "config.toml"
-    config.write_text(config_toml(sequences=2, frames=6))
+    config.write_text(config_toml(sequences=8, frames=6))
     script = f"""
 import json, os, signal, threading, time
 import arsynth
@@ -27,7 +27,8 @@ def settle(target):
 handler = signal.getsignal(signal.SIGINT)
 # The process's own worker pool starts with the first stream and stays.
 list(arsynth.stream({str(config)!r}, frames=1))
-before = settle(0)
+time.sleep(1)
+before = threads()
 said = {{"before": before}}
 # Ctrl-C in the loop's body, the stream closed by its with block.
 seen, during = 0, 0
@@ -60,7 +61,7 @@ print(json.dumps(said))
     assert r.returncode == 0, r.stderr
     said = json.loads(r.stdout.strip().splitlines()[-1])
     body = said["body"]
-    assert body["seen"] == 1 and body["total"] == 12 and body["during"] > said["before"], said
+    assert body["seen"] == 1 and body["total"] == 48 and body["during"] > said["before"], said
     assert body["after"] == said["before"], f"threads left behind: {said}"
     assert said["waiting"] == {"after": said["before"]}, f"threads left behind: {said}"
     assert said["handler_kept"], said

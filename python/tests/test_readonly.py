@@ -52,3 +52,26 @@ print(json.dumps({{"writable": writable, "tmpdir": tempfile.gettempdir(), "label
             for d in dirs:
                 os.chmod(os.path.join(root, d), 0o755)
         shutil.rmtree(base, ignore_errors=True)
+
+
+def test_stream_reads_the_mesh_cache_and_leaves_it_unchanged(tmp_path):
+    config = tmp_path / "config.toml"
+    config.write_text(config_toml(sequences=1, frames=2))
+    cache = tmp_path / "cache"
+    from conftest import cli
+
+    cli("generate", "--quiet", "--config", config, "--out", tmp_path / "out", env={**os.environ, "ARSYNTH_CACHE_DIR": str(cache)})
+
+    def snapshot():
+        return sorted((str(p.relative_to(cache)), p.stat().st_size, p.stat().st_mtime_ns) for p in cache.rglob("*"))
+
+    before = snapshot()
+    assert len(before) > 2, "generate filled the cache"
+    script = f"""
+import arsynth
+print(len([f for f in arsynth.stream({str(config)!r})]))
+"""
+    r = run_python(script, env={"ARSYNTH_CACHE_DIR": str(cache)})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "2"
+    assert snapshot() == before

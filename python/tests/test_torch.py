@@ -10,7 +10,7 @@ from torch.utils.data import DataLoader
 
 import arsynth
 import arsynth.torch as at
-from conftest import frame_files, run_python
+from conftest import cli, config_toml, frame_files, run_python
 
 
 def key(frame):
@@ -34,8 +34,18 @@ def test_frame_dataset_under_workers_gives_every_frame_once(cli_dataset):
     assert sorted(seen) == sorted(want) and len(seen) == len(set(seen))
 
 
-def test_stream_dataset_two_workers_times_two_ranks_cover_every_frame_once(cli_dataset):
-    config, dataset = cli_dataset
+@pytest.fixture(scope="module")
+def four_sequences(tmp_path_factory):
+    """(config, dataset) with a unit for each of 2 workers × 2 ranks."""
+    root = tmp_path_factory.mktemp("four")
+    config = root / "config.toml"
+    config.write_text(config_toml(sequences=4, frames=2, seed=9))
+    cli("generate", "--quiet", "--config", config, "--out", root / "dataset")
+    return config, root / "dataset"
+
+
+def test_stream_dataset_two_workers_times_two_ranks_cover_every_frame_once(four_sequences):
+    config, dataset = four_sequences
     script = f"""
 import json, torch
 from torch.utils.data import DataLoader
@@ -50,7 +60,9 @@ print(json.dumps(seen))
     for rank in range(2):
         r = run_python(script, env={"RANK": str(rank), "WORLD_SIZE": "2"})
         assert r.returncode == 0, r.stderr
-        seen += json.loads(r.stdout.strip().splitlines()[-1])
+        mine = json.loads(r.stdout.strip().splitlines()[-1])
+        assert len(mine) == 4, f"rank {rank}: {len(mine)} frames, one unit for each worker expected"
+        seen += mine
     want = {str(p.relative_to(dataset)).removesuffix(".labels.json"): json.loads(p.read_text()) for p in frame_files(dataset)}
     keys = [k for k, _ in seen]
     assert len(keys) == len(set(keys)), "a frame produced twice"
@@ -65,6 +77,26 @@ def test_worker_shards_follow_ranks_and_workers(monkeypatch):
     monkeypatch.setenv("RANK", "3")
     with pytest.raises(ValueError):
         at.rank_and_world()
+
+
+def test_set_epoch_reaches_persistent_workers(four_sequences):
+    config, _ = four_sequences
+    script = f"""
+import json
+from torch.utils.data import DataLoader
+import arsynth.torch as at
+data = at.StreamDataset({str(config)!r}, seed=9)
+loader = DataLoader(data, batch_size=2, num_workers=2, persistent_workers=True, collate_fn=at.collate)
+epochs = []
+for epoch in range(3):
+    data.set_epoch(epoch % 2)
+    epochs.append(sorted(json.dumps(l["objects"]) for batch in loader for l in batch["labels"]))
+print(json.dumps(epochs))
+"""
+    r = run_python(script)
+    assert r.returncode == 0, r.stderr
+    first, second, third = json.loads(r.stdout.strip().splitlines()[-1])
+    assert len(first) == len(second) == 8 and first != second and third == first
 
 
 def test_set_epoch_renders_new_frames(cli_dataset):

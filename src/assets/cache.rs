@@ -101,6 +101,8 @@ pub(crate) struct MeshCache {
     used: Mutex<u64>,
     /// Problems said once each (a read-only cache warns once, not per mesh).
     said: Mutex<std::collections::HashSet<String>>,
+    /// Read, never written, touched or pruned (Python's `stream`, which writes no file).
+    read_only: bool,
 }
 
 impl MeshCache {
@@ -127,8 +129,8 @@ impl MeshCache {
             eprintln!("warning: the mesh cache {} cannot be made ({e}); every mesh is derived anew", dir.display());
             return Ok(None);
         }
-        let cache =
-            MeshCache { dir: dir.clone(), max_bytes: max_mb.saturating_mul(1 << 20), used: Mutex::new(0), said: Default::default() };
+        let max_bytes = max_mb.saturating_mul(1 << 20);
+        let cache = MeshCache { dir: dir.clone(), max_bytes, used: Mutex::new(0), said: Default::default(), read_only: false };
         let mut used = 0;
         for e in cache.entries() {
             // What a writer killed mid-write left (a live writer renames its file in moments).
@@ -139,6 +141,19 @@ impl MeshCache {
         }
         *cache.used.lock().expect("unpoisoned") = used;
         Ok(Some(cache))
+    }
+
+    /// The cache at `location` to read only: what earlier runs derived is used, nothing is
+    /// written, touched or removed; `None` where there is no cache yet.
+    pub(crate) fn open_read_only(location: &CacheLocation) -> Option<MeshCache> {
+        let CacheLocation::At(dir) = location else { return None };
+        dir.join(ENTRIES).is_dir().then(|| MeshCache {
+            dir: dir.clone(),
+            max_bytes: u64::MAX,
+            used: Mutex::new(0),
+            said: Default::default(),
+            read_only: true,
+        })
     }
 
     /// The file entry `key` of `kind` is kept in.
@@ -153,6 +168,7 @@ impl MeshCache {
         let path = self.path_of(kind, key);
         let bytes = std::fs::read(&path).ok()?;
         match payload(&bytes) {
+            Ok(p) if self.read_only => Some(p.to_vec()),
             Ok(p) => {
                 // Recently used: evicted last.
                 let _ = std::fs::File::options().write(true).open(&path).and_then(|f| f.set_modified(std::time::SystemTime::now()));
@@ -170,12 +186,17 @@ impl MeshCache {
     pub(crate) fn damaged(&self, kind: &str, key: &blake3::Hash, why: &str) {
         let path = self.path_of(kind, key);
         eprintln!("warning: mesh cache entry {} is damaged ({why}); recomputed", path.display());
-        let _ = std::fs::remove_file(path);
+        if !self.read_only {
+            let _ = std::fs::remove_file(path);
+        }
     }
 
     /// Stores `data` as entry `key` of `kind`, then evicts the least recently used entries
     /// while the cache is over its cap. Failing to write costs time only: said once.
     pub(crate) fn write(&self, kind: &str, key: &blake3::Hash, data: &[u8]) {
+        if self.read_only {
+            return;
+        }
         let mut bytes = Vec::with_capacity(HEADER + data.len());
         bytes.extend_from_slice(MAGIC);
         bytes.extend_from_slice(&(data.len() as u64).to_le_bytes());
@@ -292,6 +313,28 @@ mod tests {
             assert_eq!(cache.read("t", &key), None);
             assert!(!path.exists(), "a damaged entry is removed");
         }
+    }
+
+    #[test]
+    fn a_read_only_cache_reads_and_changes_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let location = CacheLocation::At(dir.path().join("cache"));
+        assert!(MeshCache::open_read_only(&location).is_none(), "no cache yet: none, and no folder made");
+        assert!(!dir.path().join("cache").exists());
+        let writer = MeshCache::open(&location, None).unwrap().expect("opened");
+        let (key, other) = (blake3::hash(b"k"), blake3::hash(b"other"));
+        writer.write("t", &key, b"payload");
+        let path = writer.path_of("t", &key);
+        let old = std::time::SystemTime::now() - std::time::Duration::from_secs(100);
+        std::fs::File::options().write(true).open(&path).unwrap().set_modified(old).unwrap();
+        let reader = MeshCache::open_read_only(&location).expect("there");
+        assert_eq!(reader.read("t", &key).as_deref(), Some(&b"payload"[..]));
+        assert_eq!(std::fs::metadata(&path).unwrap().modified().unwrap(), old, "not touched");
+        reader.write("t", &other, b"new");
+        assert!(!reader.path_of("t", &other).exists(), "not written");
+        std::fs::write(&path, b"not an entry").unwrap();
+        assert_eq!(reader.read("t", &key), None);
+        assert!(path.exists(), "a damaged entry is left for a writer to replace");
     }
 
     #[test]

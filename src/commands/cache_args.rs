@@ -21,4 +21,9 @@ impl MeshCacheArgs {
         let location = CacheLocation::choose(self.cache_dir.as_deref());
         Ok(MeshCache::open(&location, dataset)?.map(Arc::new))
     }
+
+    /// The cache to read only (nothing written), where there is one.
+    pub(crate) fn open_read_only(&self) -> Option<Arc<MeshCache>> {
+        MeshCache::open_read_only(&CacheLocation::choose(self.cache_dir.as_deref())).map(Arc::new)
+    }
 }

@@ -67,20 +67,18 @@ pub(crate) fn scene_folder(path: &Path) -> PathBuf {
 static BUNDLED_ROOT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
 
 /// Says where the bundled `scenes/` and `meshes/` travel with their package (the Python
-/// wheel's data folder); they are looked for there first. Set once, before any config is read;
-/// false when it was set already.
+/// wheel's data folder), for where the CLI's places have none (the source tree the package was
+/// built from, deleted). Set once, before any config is read; false when it was set already.
 pub fn set_bundled_root(folder: PathBuf) -> bool {
     BUNDLED_ROOT.set(folder).is_ok()
 }
 
 /// Bundled assets (`scenes/`, `meshes/` of this repository), for a default path: from the
-/// package that carries them ([`set_bundled_root`]), else from the current folder when it
-/// holds them, else up to two folders above the binary's (`target/release/arsynth` in a
-/// clone), else in the source tree the binary was built from.
+/// current folder when it holds them, else up to two folders above the binary's
+/// (`target/release/arsynth` in a clone), else in the source tree the binary was built from,
+/// else in the package that carries them ([`set_bundled_root`]). The CLI and a package built
+/// from the same clone find the same files, so their manifests and journals agree.
 pub(super) fn locate_bundled(rel: &Path) -> PathBuf {
-    if let Some(packaged) = BUNDLED_ROOT.get().map(|root| root.join(rel)).filter(|p| p.exists()) {
-        return packaged;
-    }
     if rel.exists() {
         return absolute_path(rel);
     }
@@ -91,9 +89,11 @@ pub(super) fn locate_bundled(rel: &Path) -> PathBuf {
     }
     let in_tree = Path::new(env!("CARGO_MANIFEST_DIR")).join(rel);
     if in_tree.exists() {
-        in_tree
-    } else {
-        absolute_path(rel)
+        return in_tree;
+    }
+    match BUNDLED_ROOT.get().map(|root| root.join(rel)).filter(|p| p.exists()) {
+        Some(packaged) => packaged,
+        None => absolute_path(rel),
     }
 }
 

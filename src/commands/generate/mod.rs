@@ -283,6 +283,10 @@ fn run_prepared(
         return Ok(dry_run(&config, &inputs.scenes, &unit_frames, shard));
     }
     let out = config.out.clone();
+    // Asked to stop while the inputs were read: before anything is written.
+    if let Some(signal) = stop.signal() {
+        return Err(crate::signals::Stopped { signal, detail: "before the first frame; nothing written".into() }.into());
+    }
     ensure_writable_dir(&out)?;
     let (config_value, read_inputs) = (dataset::config_value(&config)?, dataset::read_inputs(&config, &inputs)?);
     let run = DatasetRun { out: &out, kind: &JOB, config: &config_value, inputs: &read_inputs, merged: &dataset::MERGED };

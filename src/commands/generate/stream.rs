@@ -47,8 +47,8 @@ impl FrameStream {
     /// the units of `shard` (at most `limit` frames) on a thread of its own.
     pub fn start(config: Config, shard: Shard, limit: Option<usize>) -> Result<FrameStream> {
         let gpu = OpeningGpu::start(config.render.backend);
-        // No dataset folder: the mesh cache is the user's, or none where it cannot be made.
-        let inputs = load::inputs(&config, MeshCacheArgs::default().open(None)?)?;
+        // Nothing written: the user's mesh cache read (what generate or inspect derived), never written.
+        let inputs = load::inputs(&config, MeshCacheArgs::default().open_read_only())?;
         for w in &inputs.warnings {
             eprintln!("warning: {w}");
         }
@@ -117,11 +117,16 @@ fn render_all(job: Job, gpu: OpeningGpu, total: usize, tx: Sender<Result<Frame>>
     let run = || -> Result<()> {
         let job = Arc::new(job);
         let mut renderers = Renderers::new(gpu.wait()?, job.config.render.backend);
-        let mut sink = Delivery { next: 0, total, held: BTreeMap::new(), to: tx.clone(), stop: stop.clone() };
+        let mut sink = Delivery { next: 0, total, held: BTreeMap::new(), to: tx.clone(), stop: stop.clone(), finished: false };
         let bar = indicatif::ProgressBar::hidden();
         scheduler::stream(&job, None, &mut renderers, &bar, &mut sink, &stop).map(|_| ())
     };
-    if let Err(e) = run() {
+    // A panic is an error the caller sees, not a stream that ends early.
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(run)).unwrap_or_else(|panic| {
+        let why = panic.downcast_ref::<&str>().map(|s| s.to_string()).or_else(|| panic.downcast_ref::<String>().cloned());
+        Err(anyhow::anyhow!("the rendering thread panicked: {}", why.unwrap_or_else(|| "(no message)".into())))
+    });
+    if let Err(e) = result {
         if stop.signal().is_none() {
             let _ = tx.send(Err(e));
         }
@@ -129,13 +134,23 @@ fn render_all(job: Job, gpu: OpeningGpu, total: usize, tx: Sender<Result<Frame>>
 }
 
 /// `stream`'s sink: frames handed on in frame order (those that finish early held back), the
-/// stream stopped once `total` are.
+/// stream stopped once `total` are, or once the caller is gone; frames that finish after that
+/// are dropped, so that nothing waits for them.
 struct Delivery {
     next: usize,
     total: usize,
     held: BTreeMap<usize, Frame>,
     to: Sender<Result<Frame>>,
     stop: StopFlag,
+    finished: bool,
+}
+
+impl Delivery {
+    fn finish(&mut self) {
+        self.finished = true;
+        self.held.clear();
+        self.stop.raise(SIGINT);
+    }
 }
 
 impl FrameSink for Delivery {
@@ -156,19 +171,20 @@ impl FrameSink for Delivery {
     }
 
     fn take(&mut self, frame: FrameResult<Frame>) -> Result<()> {
+        if self.finished {
+            return Ok(());
+        }
         self.held.insert(frame.ordinal, frame.done);
         while let Some(next) = self.held.remove(&self.next) {
-            if self.next >= self.total {
-                break;
-            }
-            // The caller gone: stop.
+            // The caller gone, or every frame handed on: stop.
             if self.to.send(Ok(next)).is_err() {
-                self.stop.raise(SIGINT);
-                return Ok(());
+                self.finish();
+                break;
             }
             self.next += 1;
             if self.next == self.total {
-                self.stop.raise(SIGINT);
+                self.finish();
+                break;
             }
         }
         Ok(())
