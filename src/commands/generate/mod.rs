@@ -264,44 +264,33 @@ impl Prepared {
     /// What earlier runs finished, plan, run, and for a one-process run the merge; the summary.
     pub fn run(self, stop: &StopFlag) -> Result<String> {
         let Prepared { opts, config, shard, inputs, gpu, started } = self;
-        run_prepared(&opts, config, shard, inputs, gpu, started, stop)
+        let units = plan::units(&config, &inputs.scenes);
+        let unit_frames: Vec<usize> =
+            units.iter().map(|u| plan::sequence_frames(&config, &inputs.scenes[u.scene], u.sequence).len()).collect();
+        if opts.batch.dry_run {
+            return Ok(dry_run(&config, &inputs.scenes, &unit_frames, shard));
+        }
+        let out = config.out.clone();
+        // Asked to stop while the inputs were read: before anything is written.
+        if let Some(signal) = stop.signal() {
+            return Err(crate::signals::Stopped { signal, detail: "before the first frame; nothing written".into() }.into());
+        }
+        ensure_writable_dir(&out)?;
+        let (config_value, read_inputs) = (dataset::config_value(&config)?, dataset::read_inputs(&config, &inputs)?);
+        let run = DatasetRun { out: &out, kind: &JOB, config: &config_value, inputs: &read_inputs, merged: &dataset::MERGED };
+        let work = run.begin(shard, units.len(), opts.batch.overwrite)?;
+        let mut summary = if work.todo.is_empty() {
+            Summary::nothing(&out)
+        } else {
+            let job = plan::plan_units(config, inputs.scenes, inputs.catalog, inputs.warnings, &work.todo)?;
+            let gpu = gpu.expect("opened unless a dry run");
+            let shard_run = ShardRun { shard, unit_frames, kept: work.kept, progress: !opts.quiet, time_passes: false, started };
+            run_shard(job, gpu, &out, shard_run, stop)?
+        };
+        summary.skipped = work.skipped;
+        summary.merged = Some(shard_run::finish(shard, &out, || merge(&out, false, !opts.quiet))?);
+        Ok(summary.to_string())
     }
-}
-
-fn run_prepared(
-    opts: &GenerateOptions,
-    config: Config,
-    shard: Shard,
-    inputs: load::Inputs,
-    gpu: Option<OpeningGpu>,
-    started: Instant,
-    stop: &StopFlag,
-) -> Result<String> {
-    let units = plan::units(&config, &inputs.scenes);
-    let unit_frames: Vec<usize> = units.iter().map(|u| plan::sequence_frames(&config, &inputs.scenes[u.scene], u.sequence).len()).collect();
-    if opts.batch.dry_run {
-        return Ok(dry_run(&config, &inputs.scenes, &unit_frames, shard));
-    }
-    let out = config.out.clone();
-    // Asked to stop while the inputs were read: before anything is written.
-    if let Some(signal) = stop.signal() {
-        return Err(crate::signals::Stopped { signal, detail: "before the first frame; nothing written".into() }.into());
-    }
-    ensure_writable_dir(&out)?;
-    let (config_value, read_inputs) = (dataset::config_value(&config)?, dataset::read_inputs(&config, &inputs)?);
-    let run = DatasetRun { out: &out, kind: &JOB, config: &config_value, inputs: &read_inputs, merged: &dataset::MERGED };
-    let work = run.begin(shard, units.len(), opts.batch.overwrite)?;
-    let mut summary = if work.todo.is_empty() {
-        Summary::nothing(&out)
-    } else {
-        let job = plan::plan_units(config, inputs.scenes, inputs.catalog, inputs.warnings, &work.todo)?;
-        let gpu = gpu.expect("opened unless a dry run");
-        let shard_run = ShardRun { shard, unit_frames, kept: work.kept, progress: !opts.quiet, time_passes: false, started };
-        run_shard(job, gpu, &out, shard_run, stop)?
-    };
-    summary.skipped = work.skipped;
-    summary.merged = Some(shard_run::finish(shard, &out, || merge(&out, false, !opts.quiet))?);
-    Ok(summary.to_string())
 }
 
 /// `--dry-run`: the dataset's and this shard's units and frames.
