@@ -99,6 +99,11 @@ fn lut_to_srgb() -> &'static [u8; ENCODE_STEPS + 1] {
     })
 }
 
+/// [`encode_fast`]'s table, for the GPU's compositing (which looks values up the same way).
+pub(crate) fn encode_fast_table() -> &'static [u8; ENCODE_STEPS + 1] {
+    lut_to_srgb()
+}
+
 pub(crate) fn encode_fast(l: f32) -> u8 {
     let s = l.clamp(0.0, 1.0).sqrt();
     lut_to_srgb()[(s * ENCODE_STEPS as f32 + 0.5) as usize]

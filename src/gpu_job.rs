@@ -7,7 +7,8 @@
 
 use crate::assets::MeshAsset;
 use crate::plan::{FrameSpec, Job};
-use crate::render::{AdapterReport, DrawInstance};
+use crate::products::background::Background;
+use crate::render::{AdapterReport, CompositeRequest, DrawInstance, FrameEffects};
 use crate::render::{
     EnvironmentHandle, FrameRequest, GpuContext, HoldoutHandle, MeshHandle, PlaneHandle, RenderOutput, Renderer, ShadowCatcher, Ticket,
 };
@@ -134,7 +135,8 @@ type Wanted = (usize, Arc<MeshAsset>, Vec<usize>);
 
 impl PreparedRenderer {
     pub(crate) fn new(ctx: GpuContext, job: &Job, width: u32, height: u32) -> Result<Self> {
-        let renderer = Renderer::new(ctx, width, height, job.config.render.msaa, job.config.lighting.shadows.map_size)?;
+        let gpu_compositing = compositing_on_cpu(&ctx, job, &[(width, height)]).is_none();
+        let renderer = Renderer::new(ctx, width, height, job.config.render.msaa, job.config.lighting.shadows.map_size, gpu_compositing)?;
         let meshes = ResidentMeshes {
             uploaded: HashMap::new(),
             budget: job.config.render.mesh_memory_mb.saturating_mul(1 << 20),
@@ -150,12 +152,13 @@ impl PreparedRenderer {
         self.meshes.stats
     }
 
-    pub(crate) fn render(&mut self, job: &Job, spec: &FrameSpec) -> Result<RenderOutput> {
-        let ticket = self.submit(job, spec)?;
+    /// Renders a frame; with its `background`, composited on the GPU where the renderer can.
+    pub(crate) fn render(&mut self, job: &Job, spec: &FrameSpec, background: Option<&Background>) -> Result<RenderOutput> {
+        let ticket = self.submit(job, spec, background)?;
         self.renderer.collect(ticket)
     }
 
-    pub(crate) fn submit(&mut self, job: &Job, spec: &FrameSpec) -> Result<Ticket> {
+    pub(crate) fn submit(&mut self, job: &Job, spec: &FrameSpec, background: Option<&Background>) -> Result<Ticket> {
         let mut meshes: Vec<usize> = spec.instances.iter().map(|i| i.mesh).collect();
         meshes.sort_unstable();
         meshes.dedup();
@@ -203,6 +206,10 @@ impl PreparedRenderer {
             shadow_catcher,
             lod_max_error_px: job.config.render.lod_max_error_px,
             holdouts: &holdouts,
+            composite: background.filter(|_| self.renderer.gpu_compositing()).map(|bg| CompositeRequest {
+                background: bg.image.as_raw(),
+                effects: spec.camera.as_ref().map(|c| FrameEffects::of(&c.draw, bg.noise_sigma, c.noise_key)),
+            }),
         })
     }
 
@@ -253,8 +260,12 @@ pub(crate) struct Renderers {
 }
 
 impl Renderers {
-    pub(crate) fn new(ctx: GpuContext, backend: crate::config::BackendChoice) -> Renderers {
-        Renderers { adapter: ctx.adapter.clone(), by_size: Vec::new(), spare: Some(ctx), backend, time_passes: false }
+    /// The job's renderers, the first on `ctx`; the adapter's report says where frames are
+    /// composited.
+    pub(crate) fn new(ctx: GpuContext, job: &Job) -> Renderers {
+        let mut adapter = ctx.adapter.clone();
+        adapter.compositing = compositing(&ctx, job);
+        Renderers { adapter, by_size: Vec::new(), spare: Some(ctx), backend: job.config.render.backend, time_passes: false }
     }
 
     /// The index of the renderer for `size` frames, made now if needed.
@@ -287,6 +298,29 @@ impl Renderers {
     pub(crate) fn get(&mut self, slot: usize) -> &mut PreparedRenderer {
         &mut self.by_size[slot].1
     }
+}
+
+/// Where the job's frames are composited, as the manifest says it: "gpu", or "cpu" and why.
+fn compositing(ctx: &GpuContext, job: &Job) -> String {
+    let sizes: Vec<(u32, u32)> = job.scenes.iter().map(|s| (s.width, s.height)).collect();
+    match compositing_on_cpu(ctx, job, &sizes) {
+        None => "gpu".into(),
+        Some(why) => format!("cpu ({why})"),
+    }
+}
+
+/// Why frames of `sizes` are composited on the CPU (`render.compositing`), or `None` for the GPU.
+fn compositing_on_cpu(ctx: &GpuContext, job: &Job, sizes: &[(u32, u32)]) -> Option<String> {
+    use crate::config::Compositing;
+    match job.config.render.compositing {
+        Compositing::Cpu => return Some("render.compositing = \"cpu\"".into()),
+        Compositing::Auto if ctx.software => {
+            return Some("render.compositing = \"auto\" on a software rasterizer, where the CPU path is faster".into())
+        }
+        Compositing::Auto | Compositing::Gpu => {}
+    }
+    let why = sizes.iter().find_map(|&(w, h)| crate::render::cannot_composite(ctx, w, h))?;
+    Some(format!("the adapter cannot composite on the GPU: {why}"))
 }
 
 /// Visibility with a planted occlusion: one shoe placed right in front of another along the
@@ -363,7 +397,7 @@ mod tests {
         let mut renderer = PreparedRenderer::new(ctx, &job, scene.width, scene.height).unwrap();
         let frame = FrameRef { sequence: 0, index: 0, scene_frame: 0 };
         let spec = job.frame_spec(frame);
-        let out = renderer.render(&job, &spec).unwrap();
+        let out = renderer.render(&job, &spec, None).unwrap();
         let labels = frame_labels(&FrameContext::of(&job, frame), &spec, &out, String::new());
         assert_eq!(labels.objects.len(), 2);
         let near = &labels.objects[0];

@@ -176,8 +176,8 @@ fn produce_frame(job: &Job, renderer: &mut PreparedRenderer, frame: FrameRef) ->
     let spec = job.frame_spec(frame);
     let scene = ctx.scene;
     let bg = background::decode(&scene.frames[frame.scene_frame].image, scene.width, scene.height, job.config.camera.enabled)?;
-    let render = renderer.render(job, &spec)?;
-    Ok((produce(&ctx, spec, bg, &render, String::new())?, render))
+    let mut render = renderer.render(job, &spec, Some(&bg))?;
+    Ok((produce(&ctx, spec, bg, &mut render, String::new())?, render))
 }
 
 /// Height of a sheet's column titles, pixels.

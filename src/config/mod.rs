@@ -22,7 +22,7 @@ pub(crate) use materials::MaterialConfig;
 pub(crate) use output::{MobilePoseTargetConfig, ObjectronExportConfig, OutputConfig, TargetsKind, WebDatasetConfig};
 pub(crate) use paths::scene_folder;
 pub(crate) use placement::{PlacementConfig, PoseShares, SizeSource, ANY_SCREEN_HEIGHT, FARTHEST_M, NEAR_BAND_M, NEAR_MIN_M};
-pub(crate) use render::{BackendChoice, RenderConfig};
+pub(crate) use render::{BackendChoice, Compositing, RenderConfig};
 pub(crate) use sequences::SequenceConfig;
 
 use anyhow::{bail, Context, Result};

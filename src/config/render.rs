@@ -14,6 +14,11 @@ pub struct RenderConfig {
     /// labels' box is the full mesh's either way; masks, NOCS and depth come from what was
     /// drawn). 0 draws every mesh in full.
     pub lod_max_error_px: f32,
+    /// Where the frame's RGB is composited (the background shaded, the objects blended with
+    /// the camera effects): on the GPU beside the targets, or on the CPU after the readback.
+    /// The two differ only in rounding (docs/rendering.md); an adapter that cannot composite
+    /// falls back to the CPU. The manifest's `adapter.compositing` says which ran, and why.
+    pub compositing: Compositing,
     /// GPU memory (MiB) the uploaded meshes may hold; the least recently drawn are freed past
     /// it. Outputs do not depend on it, so the manifest leaves it out.
     #[serde(skip_serializing)]
@@ -36,10 +41,25 @@ impl Default for RenderConfig {
             msaa: 4,
             backend: BackendChoice::Auto,
             lod_max_error_px: DEFAULT_LOD_MAX_ERROR_PX,
+            compositing: Compositing::Auto,
             mesh_memory_mb: 1024,
             mesh_cpu_memory_mb: 256,
         }
     }
+}
+
+/// `render.compositing`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Compositing {
+    /// On a hardware GPU (as `gpu`); on a software rasterizer (lavapipe, llvmpipe) on the
+    /// CPU, where its compute passes cost several times the CPU path's time (docs/speed.md).
+    #[default]
+    Auto,
+    /// On the GPU where the adapter can (`render::passes::composite`), else on the CPU.
+    Gpu,
+    /// On the CPU (`products::rgb`), the reference the GPU's is measured against.
+    Cpu,
 }
 
 /// Which GPU backend to open (`render::gpu` maps it to wgpu's).

@@ -26,23 +26,38 @@ pub enum ExrCompression {
 
 /// RGB8 as JPEG at `jpeg_quality` (1–100) or as PNG.
 pub(crate) fn encode_rgb(rgb: &[u8], width: u32, height: u32, format: RgbFormat, jpeg_quality: u8) -> Result<Vec<u8>> {
-    let mut out = Vec::with_capacity(rgb.len() / 4);
-    match format {
-        RgbFormat::Jpeg => {
-            // jpeg-encoder (SIMD) is several times faster than image's own encoder.
-            let (w, h) = (u16::try_from(width)?, u16::try_from(height)?);
-            jpeg_encoder::Encoder::new(&mut out, jpeg_quality).encode(rgb, w, h, jpeg_encoder::ColorType::Rgb).context("encoding JPEG")?;
-        }
-        RgbFormat::Png => {
-            let enc = image::codecs::png::PngEncoder::new_with_quality(
-                &mut out,
-                image::codecs::png::CompressionType::Fast,
-                image::codecs::png::FilterType::Adaptive,
-            );
-            image::ImageEncoder::write_image(enc, rgb, width, height, image::ExtendedColorType::Rgb8)?;
-        }
+    if format == RgbFormat::Jpeg {
+        return encode_jpeg(rgb, width, height, jpeg_quality);
     }
+    let mut out = Vec::with_capacity(rgb.len() / 4);
+    let enc = image::codecs::png::PngEncoder::new_with_quality(
+        &mut out,
+        image::codecs::png::CompressionType::Fast,
+        image::codecs::png::FilterType::Adaptive,
+    );
+    image::ImageEncoder::write_image(enc, rgb, width, height, image::ExtendedColorType::Rgb8)?;
     Ok(out)
+}
+
+/// Baseline JPEG, 4:4:4 (no chroma subsampling: object edges keep their colour), through
+/// libjpeg-turbo: the same size and error as jpeg-encoder's at a third of its CPU
+/// (`tools/bench/encoders`). One compressor per thread.
+fn encode_jpeg(rgb: &[u8], width: u32, height: u32, quality: u8) -> Result<Vec<u8>> {
+    thread_local! {
+        static COMPRESSOR: std::cell::RefCell<Option<turbojpeg::Compressor>> = const { std::cell::RefCell::new(None) };
+    }
+    COMPRESSOR.with(|cell| {
+        let mut slot = cell.borrow_mut();
+        let compressor = match slot.as_mut() {
+            Some(c) => c,
+            None => slot.insert(turbojpeg::Compressor::new().context("starting the JPEG encoder")?),
+        };
+        compressor.set_quality(i32::from(quality.clamp(1, 100))).context("setting the JPEG quality")?;
+        compressor.set_subsamp(turbojpeg::Subsamp::None).context("setting JPEG subsampling")?;
+        let (w, h) = (width as usize, height as usize);
+        let image = turbojpeg::Image { pixels: rgb, width: w, pitch: 3 * w, height: h, format: turbojpeg::PixelFormat::RGB };
+        compressor.compress_to_vec(image).context("encoding JPEG")
+    })
 }
 
 /// 16-bit greyscale PNG: 0 = background, k = object k.
@@ -164,19 +179,7 @@ fn rle_block(data: &[u8], scratch: &mut Vec<u8>) -> Vec<u8> {
     let n = data.len();
     scratch.clear();
     scratch.resize(n, 0);
-    let (even, odd) = scratch.split_at_mut(n.div_ceil(2));
-    for ((e, o), pair) in even.iter_mut().zip(odd.iter_mut()).zip(data.chunks_exact(2)) {
-        (*e, *o) = (pair[0], pair[1]);
-    }
-    if n % 2 == 1 {
-        even[even.len() - 1] = data[n - 1];
-    }
-    let mut previous = scratch.first().copied().unwrap_or(0);
-    for b in scratch.iter_mut().skip(1) {
-        let here = *b;
-        *b = here.wrapping_sub(previous).wrapping_add(128);
-        previous = here;
-    }
+    split_and_difference(data, scratch);
     let d = &scratch[..];
     let mut out = Vec::with_capacity(n / 16 + 16);
     let mut start = 0;
@@ -188,15 +191,55 @@ fn rle_block(data: &[u8], scratch: &mut Vec<u8>) -> Vec<u8> {
             continue;
         }
         // A stretch: on until three equal bytes begin (or the end, or 127 bytes).
-        let mut end = start + run;
-        while end < n && end - start < 127 && !(end + 2 < n && d[end] == d[end + 1] && d[end + 1] == d[end + 2]) {
-            end += 1;
-        }
+        let end = stretch_end(d, start, start + run);
         out.push((start as i64 - end as i64) as u8);
         out.extend_from_slice(&d[start..end]);
         start = end;
     }
     out
+}
+
+/// `out` = the even bytes of `data` then the odd ones, each the difference to the byte before
+/// it in that order (+128), the first as it is: both steps in one pass over `data`.
+fn split_and_difference(data: &[u8], out: &mut [u8]) {
+    let n = data.len();
+    if n == 0 {
+        return;
+    }
+    let half = n.div_ceil(2);
+    let (even, odd) = out.split_at_mut(half);
+    even[0] = data[0];
+    for (k, e) in even.iter_mut().enumerate().skip(1) {
+        *e = data[2 * k].wrapping_sub(data[2 * k - 2]).wrapping_add(128);
+    }
+    if let Some(first) = odd.first_mut() {
+        *first = data[1].wrapping_sub(data[2 * (half - 1)]).wrapping_add(128);
+    }
+    for (k, o) in odd.iter_mut().enumerate().skip(1) {
+        *o = data[2 * k + 1].wrapping_sub(data[2 * k - 1]).wrapping_add(128);
+    }
+}
+
+/// Where a stretch of literal bytes begun at `start` ends, scanning from `from`: at the first
+/// place three equal bytes begin (with two more bytes after it), at 127 bytes, or at the end.
+/// Eight places a step: a zero byte of (w ^ w»8) | (w ^ w»16) marks three equal bytes.
+fn stretch_end(d: &[u8], start: usize, from: usize) -> usize {
+    let n = d.len();
+    let limit = n.min(start + 127);
+    let mut end = from;
+    while end + 10 <= n && end + 8 <= limit {
+        let at = |i: usize| u64::from_le_bytes(d[i..i + 8].try_into().expect("eight bytes"));
+        let three = (at(end) ^ at(end + 1)) | (at(end + 1) ^ at(end + 2));
+        let zero = three.wrapping_sub(0x0101_0101_0101_0101) & !three & 0x8080_8080_8080_8080;
+        if zero != 0 {
+            return end + zero.trailing_zeros() as usize / 8;
+        }
+        end += 8;
+    }
+    while end < limit && !(end + 2 < n && d[end] == d[end + 1] && d[end + 1] == d[end + 2]) {
+        end += 1;
+    }
+    end
 }
 
 /// How many of `bytes` (non-empty) from the first are equal to it.

@@ -22,6 +22,13 @@ pub(crate) struct WriteTimes {
     pub cpu: CpuStages,
 }
 
+/// `encode()`'s result and the thread CPU milliseconds it took.
+fn timed(encode: impl FnOnce() -> Result<Vec<u8>>) -> Result<(Vec<u8>, f64)> {
+    let start = thread_ms();
+    let bytes = encode()?;
+    Ok((bytes, thread_ms() - start))
+}
+
 /// Encodes and writes the frame into its sequence folder `dataset/rel_dir`; the records of
 /// the files written (paths relative to the dataset), for the journal.
 pub(crate) fn write_frame(
@@ -35,20 +42,31 @@ pub(crate) fn write_frame(
     let (w, h) = (render.width, render.height);
     let t0 = Instant::now();
     let mut cpu = CpuStages::default();
+    // The image planes two at a time (frames are already encoded side by side, at most
+    // `output.max_in_flight` of them: on many cores that alone leaves cores idle).
+    let quality = products.jpeg_quality.unwrap_or(cfg.jpeg_quality);
+    let (colour, labels) = rayon::join(
+        || {
+            Ok::<_, anyhow::Error>((
+                timed(|| encode_rgb(&products.rgb, w, h, cfg.rgb_format, quality))?,
+                timed(|| encode_mask(&render.ids, w, h))?,
+            ))
+        },
+        || {
+            Ok::<_, anyhow::Error>((
+                timed(|| encode_nocs(&render.nocs, w, h, cfg.exr_compression))?,
+                timed(|| encode_depth(&render.depth, w, h, cfg.exr_compression))?,
+            ))
+        },
+    );
+    let (((rgb, rgb_ms), (mask, mask_ms)), ((nocs, nocs_ms), (depth, depth_ms))) = (colour?, labels?);
+    (cpu.encode_rgb, cpu.encode_mask, cpu.encode_nocs, cpu.encode_depth) = (rgb_ms, mask_ms, nocs_ms, depth_ms);
     let mut clock = thread_ms();
     let mut lap = |slot: &mut f64| {
         let now = thread_ms();
         *slot += now - clock;
         clock = now;
     };
-    let rgb = encode_rgb(&products.rgb, w, h, cfg.rgb_format, products.jpeg_quality.unwrap_or(cfg.jpeg_quality))?;
-    lap(&mut cpu.encode_rgb);
-    let mask = encode_mask(&render.ids, w, h)?;
-    lap(&mut cpu.encode_mask);
-    let nocs = encode_nocs(&render.nocs, w, h, cfg.exr_compression)?;
-    lap(&mut cpu.encode_nocs);
-    let depth = encode_depth(&render.depth, w, h, cfg.exr_compression)?;
-    lap(&mut cpu.encode_depth);
     let mut out: Vec<(String, Vec<u8>)> =
         vec![(files.rgb(cfg.rgb_format), rgb), (files.mask.clone(), mask), (files.nocs.clone(), nocs), (files.depth.clone(), depth)];
     if let Some(t) = &products.targets {

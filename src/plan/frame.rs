@@ -10,7 +10,6 @@ use crate::lighting::Lighting;
 use crate::lighting::{frame_lights, plane_light, to_render, PreparedEnvironment};
 use crate::rng;
 use glam::{DMat4, DVec2, DVec3};
-use rand_chacha::ChaCha12Rng;
 use std::sync::Arc;
 
 /// One object of the frame as the renderer draws it.
@@ -40,11 +39,12 @@ pub(crate) struct CatcherSpec {
     pub sun: f32,
 }
 
-/// The camera effects of a frame: what was drawn, and the stream its noise continues from.
+/// The camera effects of a frame: what was drawn, and the key of its sensor noise
+/// (`rng::pixel_normal`).
 #[derive(Clone)]
 pub(crate) struct CameraSpec {
     pub draw: CameraDraw,
-    pub rng: ChaCha12Rng,
+    pub noise_key: u32,
 }
 
 /// Everything decided about one frame before it renders.
@@ -104,7 +104,7 @@ impl Job {
             let centres: Vec<DVec3> = plan.objects.iter().map(|o| o.world_box.translation).collect();
             // The white balance partly removes a colour temperature's tint (not SH or environment light's).
             let draw = draw_camera(&self.config.camera, scene, frame.scene_frame, &centres, lights.temperature_tint, &mut rng);
-            CameraSpec { draw, rng }
+            CameraSpec { draw, noise_key: rng::noise_key(rand::Rng::random(&mut rng)) }
         });
         FrameSpec {
             frame,

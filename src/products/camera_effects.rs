@@ -6,34 +6,19 @@
 
 use crate::color::{covered_neighbour, encode_fast, srgb_to_linear};
 use crate::plan::camera::CameraDraw;
-use rand::Rng;
-use rand_distr::{Distribution, Normal};
 
-/// The effects drawn for one frame.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct FrameEffects {
-    /// Linear gain per channel (exposure × white balance).
-    pub gain: [f32; 3],
-    /// Image motion over the exposure, pixels (the blur is a line this long, centred).
-    pub motion_px: [f32; 2],
-    /// Gaussian defocus σ, pixels.
-    pub defocus_sigma: f32,
-    /// Noise σ on object pixels, 8-bit sRGB units.
-    pub noise_sigma: f32,
-}
+pub(crate) use crate::render::FrameEffects;
 
 impl FrameEffects {
-    #[cfg(test)]
-    pub(crate) const NONE: FrameEffects = FrameEffects { gain: [1.0; 3], motion_px: [0.0; 2], defocus_sigma: 0.0, noise_sigma: 0.0 };
-
     /// The effects the plan drew for a frame, with the noise at `frame_noise_sigma` (the
-    /// background's own level, 8-bit σ) times the drawn multiple.
-    pub(crate) fn of(drawn: &CameraDraw, frame_noise_sigma: f32) -> FrameEffects {
+    /// background's own level, 8-bit σ) times the drawn multiple, keyed by `noise_key`.
+    pub(crate) fn of(drawn: &CameraDraw, frame_noise_sigma: f32, noise_key: u32) -> FrameEffects {
         FrameEffects {
             gain: drawn.gain,
             motion_px: drawn.motion_px,
             defocus_sigma: drawn.defocus_sigma,
             noise_sigma: frame_noise_sigma * drawn.noise,
+            noise_key,
         }
     }
 }
@@ -44,20 +29,17 @@ pub(crate) fn noise_sigma(rgb: &[u8], width: usize, height: usize) -> f32 {
     if width < 3 || height < 3 {
         return 0.0;
     }
-    let luma = |x: usize, y: usize| {
-        let i = (y * width + x) * 3;
-        0.299 * rgb[i] as f64 + 0.587 * rgb[i + 1] as f64 + 0.114 * rgb[i + 2] as f64
+    // The mask is linear: it runs on each channel in integers, and the luma weights after.
+    let laplacian = |x: usize, y: usize, c: usize| -> i32 {
+        let at = |dx: usize, dy: usize| rgb[((y + dy - 1) * width + x + dx - 1) * 3 + c] as i32;
+        at(0, 0) - 2 * at(1, 0) + at(2, 0) - 2 * at(0, 1) + 4 * at(1, 1) - 2 * at(2, 1) + at(0, 2) - 2 * at(1, 2) + at(2, 2)
     };
     let mut sum = 0.0;
     let mut count = 0usize;
     // Every fourth row and second column: plenty of samples at an eighth of the time.
     for y in (1..height - 1).step_by(4) {
         for x in (1..width - 1).step_by(2) {
-            let v = luma(x - 1, y - 1) - 2.0 * luma(x, y - 1) + luma(x + 1, y - 1) - 2.0 * luma(x - 1, y) + 4.0 * luma(x, y)
-                - 2.0 * luma(x + 1, y)
-                + luma(x - 1, y + 1)
-                - 2.0 * luma(x, y + 1)
-                + luma(x + 1, y + 1);
+            let v = 0.299 * laplacian(x, y, 0) as f64 + 0.587 * laplacian(x, y, 1) as f64 + 0.114 * laplacian(x, y, 2) as f64;
             sum += v.abs();
             count += 1;
         }
@@ -104,9 +86,11 @@ pub(crate) fn jpeg_quality(bytes: &[u8]) -> Option<u8> {
 
 /// Composites the rendered objects over `background` (RGB8, already darkened by the shadow
 /// catcher) with the frame's effects. `color`/`coverage` as [`crate::color::composite_covered`].
-pub(crate) fn composite(color: &[u8], coverage: &[u8], width: usize, background: &[u8], fx: &FrameEffects, rng: &mut impl Rng) -> Vec<u8> {
+/// The GPU's compositing (`render::passes::composite`) follows these steps.
+pub(crate) fn composite(color: &[u8], coverage: &[u8], width: usize, background: Vec<u8>, fx: &FrameEffects) -> Vec<u8> {
     let height = coverage.len() / width.max(1);
-    let mut out = background.to_vec();
+    // In place: each pixel reads its own background before it is written.
+    let mut out = background;
     // The objects' rectangle, grown by the blur's reach.
     let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0usize, 0usize);
     for (i, &a) in coverage.iter().enumerate() {
@@ -119,7 +103,7 @@ pub(crate) fn composite(color: &[u8], coverage: &[u8], width: usize, background:
         return out;
     }
     let m = fx.motion_px;
-    let reach = (3.0 * fx.defocus_sigma + 0.5 * (m[0].abs().max(m[1].abs())) + 2.0).ceil() as usize;
+    let reach = fx.reach() as usize;
     let (x0, y0, x1, y1) = (x0.saturating_sub(reach), y0.saturating_sub(reach), (x1 + reach).min(width), (y1 + reach).min(height));
     let (lw, lh) = (x1 - x0, y1 - y0);
     // Premultiplied linear RGBA of the objects, gain applied; edge pixels whose centre missed
@@ -152,7 +136,7 @@ pub(crate) fn composite(color: &[u8], coverage: &[u8], width: usize, background:
     if fx.defocus_sigma >= 0.05 {
         crate::filter::convolve_separable(&mut layer, lw, lh, &crate::filter::gaussian_kernel(fx.defocus_sigma as f64), Some(&active));
     }
-    let noise = Normal::new(0.0f32, fx.noise_sigma.max(0.0)).expect("finite σ");
+    let mut noise = crate::rng::NoiseDraws::new(fx.noise_key);
     for y in y0..y1 {
         for x in x0..x1 {
             let l = layer[(y - y0) * lw + (x - x0)];
@@ -162,10 +146,10 @@ pub(crate) fn composite(color: &[u8], coverage: &[u8], width: usize, background:
             let i = (y * width + x) * 3;
             let a = l[3].min(1.0);
             for c in 0..3 {
-                let lin = l[c] + (1.0 - a) * srgb_to_linear(background[i + c]);
+                let lin = l[c] + (1.0 - a) * srgb_to_linear(out[i + c]);
                 let mut v = encode_fast(lin) as f32;
                 if fx.noise_sigma > 0.0 {
-                    v += a * noise.sample(rng);
+                    v += a * fx.noise_sigma * noise.at((i + c) as u32);
                 }
                 out[i + c] = v.round().clamp(0.0, 255.0) as u8;
             }
@@ -239,15 +223,15 @@ fn motion_blur(layer: &[[f32; 4]], w: usize, h: usize, m: [f32; 2], active: &[bo
 mod tests {
     use super::*;
     use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
 
     #[test]
     fn jpeg_quality_is_read_back_from_the_quantization_table() {
         let img: Vec<u8> = (0..64 * 64 * 3).map(|i| (i * 7 % 251) as u8).collect();
         for q in [50u8, 75, 90, 95] {
-            let mut bytes = Vec::new();
-            jpeg_encoder::Encoder::new(&mut bytes, q).encode(&img, 64, 64, jpeg_encoder::ColorType::Rgb).unwrap();
+            let bytes = crate::io::codec::encode_rgb(&img, 64, 64, crate::io::codec::RgbFormat::Jpeg, q).unwrap();
             let got = jpeg_quality(&bytes).unwrap();
-            eprintln!("jpeg-encoder quality {q}: read back {got}");
+            eprintln!("libjpeg-turbo quality {q}: read back {got}");
             assert!((got as i32 - q as i32).abs() <= 2, "quality {q} read back as {got}");
             let mut other = Vec::new();
             image::codecs::jpeg::JpegEncoder::new_with_quality(&mut other, q).encode(&img, 64, 64, image::ExtendedColorType::Rgb8).unwrap();
@@ -290,9 +274,8 @@ mod tests {
                 coverage[i] = 255;
             }
         }
-        let fx = FrameEffects { gain: [1.2, 1.0, 0.9], motion_px: [4.0, 1.0], defocus_sigma: 1.0, noise_sigma: 2.0 };
-        let mut rng = rand_chacha::ChaCha12Rng::seed_from_u64(3);
-        let out = composite(&color, &coverage, w, &bg, &fx, &mut rng);
+        let fx = FrameEffects { gain: [1.2, 1.0, 0.9], motion_px: [4.0, 1.0], defocus_sigma: 1.0, noise_sigma: 2.0, noise_key: 3 };
+        let out = composite(&color, &coverage, w, bg.clone(), &fx);
         // Far from the object (beyond the blur's reach) every byte is the frame's.
         for y in 0..h {
             for x in 0..w {
@@ -305,7 +288,7 @@ mod tests {
         // With no effects the object pixels are exactly the plain composite.
         let mut plain = vec![0u8; w * h * 3];
         crate::color::composite_covered(&color, &coverage, w, &bg, &mut plain);
-        let same = composite(&color, &coverage, w, &bg, &FrameEffects::NONE, &mut rng);
+        let same = composite(&color, &coverage, w, bg.clone(), &FrameEffects::NONE);
         let diff = plain.iter().zip(&same).map(|(a, b)| (*a as i32 - *b as i32).abs()).max().unwrap();
         assert!(diff <= 1, "no-effect composite differs by {diff}");
     }

@@ -28,12 +28,13 @@ pub(crate) struct FrameProducts {
     pub targets: Option<mobilepose::Targets>,
 }
 
-/// The frame's RGB, labels (naming `image_file`) and targets.
+/// The frame's RGB (taken from `render` where the GPU composited it), labels (naming
+/// `image_file`) and targets.
 pub(crate) fn produce(
     ctx: &FrameContext,
     spec: FrameSpec,
     background: Background,
-    render: &RenderOutput,
+    render: &mut RenderOutput,
     image_file: String,
 ) -> Result<FrameProducts> {
     let labels = frame_labels(ctx, &spec, render, image_file);

@@ -9,21 +9,26 @@ use crate::plan::FrameSpec;
 use crate::render::RenderOutput;
 
 /// The RGB bytes, and the JPEG quality to encode them with when it must match the background's.
-pub(super) fn compose(ctx: &FrameContext, spec: FrameSpec, background: Background, render: &RenderOutput) -> (Vec<u8>, Option<u8>) {
+pub(super) fn compose(ctx: &FrameContext, spec: FrameSpec, background: Background, render: &mut RenderOutput) -> (Vec<u8>, Option<u8>) {
     let (w, h) = (render.width, render.height);
     let noise_sigma = background.noise_sigma;
     let jpeg = background.jpeg_quality;
+    // The objects get the frame's own compression.
+    let quality = jpeg.filter(|_| spec.camera.is_some() && ctx.camera.match_jpeg).map(|q| q.clamp(30, 100));
+    if let Some(rgb) = render.rgb.take() {
+        // Composited on the GPU (`render::passes::composite`), the same steps as below.
+        return (rgb, quality);
+    }
     let mut bg = background.image.into_raw();
     if let Some(shade) = &render.shade {
         darken(&mut bg, shade);
     }
-    let Some(mut camera) = spec.camera else {
+    let Some(camera) = spec.camera else {
         let mut rgb = vec![0u8; (w * h * 3) as usize];
         composite_covered(&render.color, &render.coverage, w as usize, &bg, &mut rgb);
         return (rgb, None);
     };
-    let fx = FrameEffects::of(&camera.draw, noise_sigma);
-    let rgb = camera_effects::composite(&render.color, &render.coverage, w as usize, &bg, &fx, &mut camera.rng);
-    // The objects get the frame's own compression.
-    (rgb, jpeg.filter(|_| ctx.camera.match_jpeg).map(|q| q.clamp(30, 100)))
+    let fx = FrameEffects::of(&camera.draw, noise_sigma, camera.noise_key);
+    let rgb = camera_effects::composite(&render.color, &render.coverage, w as usize, bg, &fx);
+    (rgb, quality)
 }

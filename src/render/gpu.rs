@@ -12,6 +12,9 @@ pub(crate) struct AdapterReport {
     pub device_type: String,
     pub driver: String,
     pub driver_info: String,
+    /// Where frames were composited: "gpu", or "cpu" and why (`gpu_job::Renderers`).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub compositing: String,
 }
 
 impl std::fmt::Display for AdapterReport {
@@ -48,6 +51,8 @@ pub(crate) struct GpuContext {
     pub queue: wgpu::Queue,
     pub adapter: AdapterReport,
     pub backend: wgpu::Backend,
+    /// A software rasterizer (lavapipe, llvmpipe): its "GPU" passes run on the CPU's cores.
+    pub software: bool,
 }
 
 /// No adapter could be opened: the message says why and what to install (the Python package
@@ -134,9 +139,11 @@ impl GpuContext {
                         device_type: format!("{:?}", info.device_type),
                         driver: info.driver.clone(),
                         driver_info: info.driver_info.clone(),
+                        compositing: String::new(),
                     };
                     log::info!("GPU adapter: {} ({}, {}, {})", adapter.name, adapter.backend, adapter.device_type, adapter.driver_info);
-                    return Ok(GpuContext { device, queue, adapter, backend: info.backend });
+                    let software = info.device_type == wgpu::DeviceType::Cpu;
+                    return Ok(GpuContext { device, queue, adapter, backend: info.backend, software });
                 }
                 Err(e) => errors.push(format!("{} ({:?}): {e}", info.name, info.backend)),
             }

@@ -23,16 +23,16 @@ use glam::Vec3;
 pub(crate) use gpu::{AdapterReport, GpuContext};
 pub(crate) use passes::Pass;
 use passes::{
-    catcher::CatcherFrame, catcher::CatcherPass, coverage::CoveragePass, main_pass::MainPass, shadow::ShadowPass, visibility::Solo,
-    visibility::VisibilityPass,
+    catcher::CatcherFrame, catcher::CatcherPass, composite::CompositeFrame, composite::CompositePass, coverage::CoveragePass,
+    main_pass::MainPass, shadow::ShadowPass, visibility::Solo, visibility::VisibilityPass,
 };
 use passes::{DrawList, PassContext};
 use pipelines::{EnvironmentBinding, Pipelines};
 use readback::{Copies, InFlight, Readback};
 use request::HOLDOUT_ID;
 pub(crate) use request::{
-    DrawInstance, EnvironmentHandle, FrameRequest, HoldoutHandle, MeshHandle, MeshUpload, PlaneHandle, RenderOutput, RenderedObject,
-    ShadowCatcher,
+    CompositeRequest, DrawInstance, EnvironmentHandle, FrameEffects, FrameRequest, HoldoutHandle, MeshHandle, MeshUpload, PlaneHandle,
+    RenderOutput, RenderedObject, ShadowCatcher,
 };
 use std::time::Instant;
 use targets::Targets;
@@ -49,6 +49,8 @@ pub(crate) struct Renderer {
     catcher: CatcherPass,
     coverage: CoveragePass,
     visibility: VisibilityPass,
+    /// `None`: the CPU composites (`render.compositing = "cpu"`, or the adapter cannot).
+    composite: Option<CompositePass>,
     targets: Targets,
     readback: Readback,
     timer: Option<timing::PassTimer>,
@@ -86,8 +88,16 @@ pub(crate) struct Ticket {
 
 impl Renderer {
     /// Builds pipelines and targets for `width × height` frames with `msaa` colour samples (1 or 4)
-    /// and a `shadow_map_size`² shadow map.
-    pub(crate) fn new(ctx: GpuContext, width: u32, height: u32, msaa: u32, shadow_map_size: u32) -> Result<Renderer> {
+    /// and a `shadow_map_size`² shadow map; with the composite pass when `gpu_compositing`
+    /// and the adapter can ([`Renderer::gpu_compositing`]).
+    pub(crate) fn new(
+        ctx: GpuContext,
+        width: u32,
+        height: u32,
+        msaa: u32,
+        shadow_map_size: u32,
+        gpu_compositing: bool,
+    ) -> Result<Renderer> {
         if width == 0 || height == 0 {
             bail!("cannot render a {width}×{height} image");
         }
@@ -108,6 +118,8 @@ impl Renderer {
         let (shadow, main, catcher) = (ShadowPass::new(device, &shared), MainPass::new(device, &shared), CatcherPass::new(device, &shared));
         let (coverage, visibility) = (CoveragePass::new(device, &shared, &targets, msaa), VisibilityPass::new(device, &shared, &targets));
         let readback = Readback::new(device, width, height);
+        let composite = (gpu_compositing && passes::composite::unsupported(device, width, height).is_none())
+            .then(|| CompositePass::new(device, &ctx.queue, &targets, width, height));
         let default_textures = uploads::default_textures(&ctx);
         let none = uploads::upload_environment(&ctx, &shared, &uploads::no_environment());
         if let Some(e) = pollster::block_on(scope.pop()) {
@@ -125,6 +137,7 @@ impl Renderer {
             catcher,
             coverage,
             visibility,
+            composite,
             targets,
             readback,
             timer: None,
@@ -133,6 +146,11 @@ impl Renderer {
             holdouts,
             environments,
         })
+    }
+
+    /// Whether this renderer composites frames on the GPU (given [`FrameRequest::composite`]).
+    pub(crate) fn gpu_compositing(&self) -> bool {
+        self.composite.is_some()
     }
 
     /// Writes timestamps between the passes from now on, where the adapter can (`bench`'s
@@ -251,6 +269,7 @@ impl Renderer {
             catcher,
             coverage,
             visibility,
+            composite,
             targets,
             readback,
             timer,
@@ -283,8 +302,14 @@ impl Renderer {
         let needs_solo = extents::may_be_occluded(&frame.rects, &frame.holdout_rects);
         visibility.record(&mut cx, &Solo { needed: &needs_solo, rects: &frame.rects });
         stamp(cx.encoder, Some(Pass::Visibility));
-        let copies = Copies { coverage: covered, shade: frame.catcher.is_some(), stamps: timer.is_some() };
-        let slot = readback.record(cx.encoder, targets, &visibility.counts, copies)?;
+        let composited = composite.as_ref().zip(req.composite.as_ref()).map(|(pass, request)| {
+            let shade_rects = frame.catcher.as_ref().map_or(&[][..], |c| &c.rects[..]);
+            pass.record(&mut cx, &CompositeFrame { request, objects: &frame.rects, shade_rects, holdouts: !req.holdouts.is_empty() });
+            pass.rgb()
+        });
+        stamp(cx.encoder, Some(Pass::Composite));
+        let copies = Copies { coverage: covered, shade: frame.catcher.is_some(), stamps: timer.is_some(), rgb: composited.is_some() };
+        let slot = readback.record(cx.encoder, targets, &visibility.counts, composited, copies)?;
         if let Some((t, h)) = timer {
             t.mark(cx.encoder, h, Some(Pass::Readback));
             let offset = t.resolve(cx.encoder, h);
@@ -354,12 +379,18 @@ impl Renderer {
             nocs: out.nocs,
             depth: out.depth,
             shade: out.shade,
+            rgb: out.rgb,
             objects,
             pass_ms: out.stamps.as_deref().zip(self.timer.as_ref()).map(|(s, t)| t.pass_ms(s)),
             gpu_ms: submit_ms + (gpu_done - started).as_secs_f64() * 1e3,
             readback_ms: gpu_done.elapsed().as_secs_f64() * 1e3,
         })
     }
+}
+
+/// Why the adapter of `ctx` cannot composite `width × height` frames on the GPU, if it cannot.
+pub(crate) fn cannot_composite(ctx: &GpuContext, width: u32, height: u32) -> Option<String> {
+    passes::composite::unsupported(&ctx.device, width, height)
 }
 
 /// Where a holdout is nearest (its id): background in the mask, no object coverage (the
@@ -369,7 +400,9 @@ fn hold_out(ids: &mut [u16], coverage: &mut [u8], mut shade: Option<&mut [u8]>) 
     for (i, id) in ids.iter_mut().enumerate() {
         if *id == HOLDOUT_ID {
             *id = 0;
-            coverage[i] = 0;
+            if let Some(c) = coverage.get_mut(i) {
+                *c = 0;
+            }
             if let Some(s) = shade.as_deref_mut() {
                 s[i] = 255;
             }

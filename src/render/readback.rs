@@ -23,6 +23,8 @@ struct Layout {
     depth: Region,
     coverage: Region,
     shade: Region,
+    /// The composited RGB8, packed (`passes::composite`).
+    rgb: u64,
     /// The solo pixel counts (u32 per layer) after the images.
     counts: u64,
     /// Then the pass timestamps (u64 each), when the renderer times its passes.
@@ -40,9 +42,11 @@ impl Layout {
             r
         };
         let (color, ids, nocs, depth, coverage, shade) = (region(4), region(2), region(8), region(4), region(1), region(1));
-        let stamps = offset + 4 * MAX_OBJECTS_PER_FRAME as u64;
+        let rgb = offset;
+        let counts = rgb + super::passes::composite::packed_len(width, height) as u64;
+        let stamps = counts + 4 * MAX_OBJECTS_PER_FRAME as u64;
         let size = stamps + 8 * u64::from(super::timing::STAMPS);
-        Layout { color, ids, nocs, depth, coverage, shade, counts: offset, stamps, size }
+        Layout { color, ids, nocs, depth, coverage, shade, rgb, counts, stamps, size }
     }
 }
 
@@ -55,6 +59,8 @@ pub(super) struct Copies {
     pub stamps: bool,
     /// The shadow catcher's target, when its pass ran.
     pub shade: bool,
+    /// The composited RGB (`Some`: its buffer), instead of the colour, coverage and shade.
+    pub rgb: bool,
 }
 
 /// A frame's targets, copied out of the mapped staging buffer.
@@ -66,6 +72,7 @@ pub(super) struct Readout {
     pub depth: Vec<f32>,
     pub coverage: Option<Vec<u8>>,
     pub shade: Option<Vec<u8>>,
+    pub rgb: Option<Vec<u8>>,
     pub counts: Vec<u32>,
     /// The frame's pass timestamps (raw ticks), when timed.
     pub stamps: Option<Vec<u64>>,
@@ -109,6 +116,7 @@ impl Readback {
         encoder: &mut wgpu::CommandEncoder,
         targets: &Targets,
         counts: &wgpu::Buffer,
+        rgb: Option<&wgpu::Buffer>,
         copies: Copies,
     ) -> Result<usize> {
         let slot = self.next;
@@ -119,19 +127,24 @@ impl Readback {
         self.next = 1 - slot;
         let l = self.layout;
         let all = [
-            (&targets.color, l.color, true),
+            (&targets.color, l.color, !copies.rgb),
             (&targets.id, l.ids, true),
             (&targets.nocs, l.nocs, true),
             (&targets.depth_out, l.depth, true),
-            (&targets.shade, l.shade, copies.shade),
+            (&targets.shade, l.shade, copies.shade && !copies.rgb),
         ];
         for (target, region, _) in all.into_iter().filter(|(_, _, copy)| *copy) {
             self.copy(encoder, slot, target, region);
         }
+        if let Some(rgb) = rgb.filter(|_| copies.rgb) {
+            let bytes = super::passes::composite::packed_len(self.width, self.height) as u64;
+            encoder.copy_buffer_to_buffer(rgb, 0, &self.buffers[slot], l.rgb, bytes);
+        }
         // The coverage is in one of two places, whichever its resolve wrote (`passes::coverage`).
-        if let Some(resolved) = targets.coverage_resolved.as_ref().filter(|_| copies.coverage) {
+        let coverage = copies.coverage && !copies.rgb;
+        if let Some(resolved) = targets.coverage_resolved.as_ref().filter(|_| coverage) {
             self.copy(encoder, slot, resolved, l.coverage);
-        } else if let Some(coverage) = targets.coverage.as_ref().filter(|_| copies.coverage) {
+        } else if let Some(coverage) = targets.coverage.as_ref().filter(|_| coverage) {
             // Resolved in the readback's own row layout: one copy.
             encoder.copy_buffer_to_buffer(coverage, 0, &self.buffers[slot], l.coverage.offset, coverage.size());
         }
@@ -185,13 +198,17 @@ impl Readback {
             let data = self.buffers[slot].slice(..).get_mapped_range().context("reading the mapped readback buffer")?;
             let l = self.layout;
             let c = l.counts as usize;
+            let rgb_len = self.width as usize * self.height as usize * 3;
+            let rgb = frame.copies.rgb.then(|| data[l.rgb as usize..l.rgb as usize + rgb_len].to_vec());
+            let targets = !frame.copies.rgb;
             Readout {
-                color: self.rows(&data, l.color),
+                color: if targets { self.rows(&data, l.color) } else { Vec::new() },
                 ids: self.rows(&data, l.ids),
                 nocs: self.rows(&data, l.nocs),
                 depth: self.rows(&data, l.depth),
-                coverage: frame.copies.coverage.then(|| self.rows(&data, l.coverage)),
-                shade: frame.copies.shade.then(|| self.rows(&data, l.shade)),
+                coverage: (frame.copies.coverage && targets).then(|| self.rows(&data, l.coverage)),
+                shade: (frame.copies.shade && targets).then(|| self.rows(&data, l.shade)),
+                rgb,
                 counts: bytemuck::cast_slice::<u8, u32>(&data[c..c + 4 * MAX_OBJECTS_PER_FRAME]).to_vec(),
                 stamps: frame.copies.stamps.then(|| {
                     let s = l.stamps as usize;
@@ -239,7 +256,8 @@ mod tests {
         for pair in regions.windows(2) {
             assert_eq!(pair[1].offset, pair[0].offset + pair[0].row as u64 * 3);
         }
-        assert_eq!(l.counts, l.shade.offset + l.shade.row as u64 * 3);
+        assert_eq!(l.rgb, l.shade.offset + l.shade.row as u64 * 3);
+        assert_eq!(l.counts, l.rgb + (641 * 3 * 3u64).div_ceil(4) * 4);
         assert_eq!(l.stamps, l.counts + 4 * MAX_OBJECTS_PER_FRAME as u64);
         assert_eq!(l.size, l.stamps + 8 * u64::from(crate::render::timing::STAMPS));
     }

@@ -74,6 +74,44 @@ pub(crate) struct FrameRequest<'a> {
     pub lod_max_error_px: f32,
     /// The scene's real objects: they hide what is behind them (and are not drawn).
     pub holdouts: &'a [HoldoutHandle],
+    /// The background and camera effects, to composite the frame's RGB on the GPU where the
+    /// renderer can (`RenderOutput::rgb`); `None`: the caller composites.
+    pub composite: Option<CompositeRequest<'a>>,
+}
+
+/// What compositing a frame needs beyond what the renderer drew.
+pub(crate) struct CompositeRequest<'a> {
+    /// The frame's photo, RGB8, row-major, the renderer's size.
+    pub background: &'a [u8],
+    /// `None`: the plain composite (camera effects off).
+    pub effects: Option<FrameEffects>,
+}
+
+/// The camera effects drawn for one frame (`products::camera_effects` applies them on the
+/// CPU, `passes::composite` on the GPU).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct FrameEffects {
+    /// Linear gain per channel (exposure × white balance).
+    pub gain: [f32; 3],
+    /// Image motion over the exposure, pixels (the blur is a line this long, centred).
+    pub motion_px: [f32; 2],
+    /// Gaussian defocus σ, pixels.
+    pub defocus_sigma: f32,
+    /// Noise σ on object pixels, 8-bit sRGB units.
+    pub noise_sigma: f32,
+    /// The frame's key into the per-pixel noise (`rng::pixel_normal`).
+    pub noise_key: u32,
+}
+
+impl FrameEffects {
+    pub(crate) const NONE: FrameEffects =
+        FrameEffects { gain: [1.0; 3], motion_px: [0.0; 2], defocus_sigma: 0.0, noise_sigma: 0.0, noise_key: 0 };
+
+    /// How far the blurs can spread an object's colour, pixels: the layer's margin.
+    pub(crate) fn reach(&self) -> u32 {
+        let m = self.motion_px;
+        (3.0 * self.defocus_sigma + 0.5 * (m[0].abs().max(m[1].abs())) + 2.0).ceil() as u32
+    }
 }
 
 /// One drawn instance, by its mask id.
@@ -104,8 +142,11 @@ pub(crate) struct RenderOutput {
     /// −Z in metres, 0 where nothing was rendered.
     pub depth: Vec<f32>,
     /// How much darker the background looks there (255 = untouched), from the plane pass;
-    /// `None` when it did not run.
+    /// `None` when it did not run. `color`, `coverage` and `shade` are empty when the
+    /// renderer composited the frame (`rgb`).
     pub shade: Option<Vec<u8>>,
+    /// The frame's RGB8, composited on the GPU (`FrameRequest::composite`).
+    pub rgb: Option<Vec<u8>>,
     /// What was found about each drawn instance, by its id.
     pub objects: Vec<RenderedObject>,
     /// Time the caller spent on this frame's GPU work: recording and submitting it, then

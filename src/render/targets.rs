@@ -51,7 +51,8 @@ impl Targets {
             })
         };
         let rt = wgpu::TextureUsages::RENDER_ATTACHMENT;
-        let rt_copy = rt | wgpu::TextureUsages::COPY_SRC;
+        // Read back, and read by the composite pass.
+        let rt_copy = rt | wgpu::TextureUsages::COPY_SRC | wgpu::TextureUsages::TEXTURE_BINDING;
         let target = |label: &str, format| {
             let texture = make(label, format, 1, rt_copy, 1);
             Target { view: texture.create_view(&Default::default()), texture }

@@ -360,7 +360,7 @@ struct ShardRun {
 fn run_shard(job: Job, gpu: OpeningGpu, out: &Path, run: ShardRun, stop: &StopFlag) -> Result<Summary> {
     let start = Instant::now();
     let job = Arc::new(job);
-    let mut renderers = Renderers::new(gpu.wait()?, job.config.render.backend);
+    let mut renderers = Renderers::new(gpu.wait()?, &job);
     renderers.time_passes = run.time_passes;
     let adapter = renderers.adapter.clone();
     let inputs = serde_json::to_value(RunInputs::of(&job, adapter.clone())).context("serializing the run's inputs")?;
@@ -372,7 +372,7 @@ fn run_shard(job: Job, gpu: OpeningGpu, out: &Path, run: ShardRun, stop: &StopFl
         earlier_runs::remove_partial_files(&dir, |_| true)?;
     }
     let bar = progress_bar(job.frame_count(), run.progress);
-    bar.println(format!("adapter: {adapter}"));
+    bar.println(format!("adapter: {adapter}; compositing on the {}", adapter.compositing));
     let mut sink = scheduler::Journaling::new(&job, &mut journal);
     let streamed = scheduler::stream(&job, Some(out), &mut renderers, &bar, &mut sink, stop);
     bar.finish_and_clear();
@@ -391,7 +391,7 @@ fn run_shard(job: Job, gpu: OpeningGpu, out: &Path, run: ShardRun, stop: &StopFl
         objects: streamed.objects,
         seconds: start.elapsed().as_secs_f64(),
         bytes: folder_size(out),
-        adapter: adapter.to_string(),
+        adapter: format!("{adapter}; compositing on the {}", adapter.compositing),
         placement_ms: job.placement_ms,
         stages: streamed.stages,
         uploads: renderers.upload_stats(),

@@ -281,7 +281,7 @@ fn submit(job: &Job, renderers: &mut Renderers, ordinal: usize, frame: FrameRef,
     let scene = job.scene_of(&job.sequences[frame.sequence]);
     let slot = renderers.slot(job, (scene.width, scene.height))?;
     let spec = job.frame_spec(frame);
-    let ticket = renderers.get(slot).submit(job, &spec)?;
+    let ticket = renderers.get(slot).submit(job, &spec, Some(&background))?;
     Ok(Submitted { ordinal, slot, ticket, spec, background })
 }
 
@@ -324,13 +324,13 @@ impl<D: Send + 'static> Encoders<'_, D> {
 }
 
 /// Produces a rendered frame's RGB, labels and targets, and hands them to the sink.
-fn finish<S: FrameSink>(job: &Job, out: Option<&Path>, f: Rendered) -> Result<FrameResult<S::Done>> {
+fn finish<S: FrameSink>(job: &Job, out: Option<&Path>, mut f: Rendered) -> Result<FrameResult<S::Done>> {
     let ctx = FrameContext::of(job, f.spec.frame);
     let (sequence, index) = (f.spec.frame.sequence, f.spec.frame.index);
     let rel_dir = sequence_path(&ctx.scene.name, &ctx.sequence.name);
     let files = FrameFiles::new(index);
     let (t0, c0) = (Instant::now(), thread_ms());
-    let products = produce(&ctx, f.spec, f.background, &f.render, files.rgb(job.config.output.rgb_format))?;
+    let products = produce(&ctx, f.spec, f.background, &mut f.render, files.rgb(job.config.output.rgb_format))?;
     let composite_labels_ms = t0.elapsed().as_secs_f64() * 1e3;
     let produce_cpu = thread_ms() - c0;
     let objects = products.labels.objects.len();

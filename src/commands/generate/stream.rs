@@ -116,7 +116,7 @@ impl Drop for FrameStream {
 fn render_all(job: Job, gpu: OpeningGpu, total: usize, tx: Sender<Result<Frame>>, stop: StopFlag) {
     let run = || -> Result<()> {
         let job = Arc::new(job);
-        let mut renderers = Renderers::new(gpu.wait()?, job.config.render.backend);
+        let mut renderers = Renderers::new(gpu.wait()?, &job);
         let mut sink = Delivery { next: 0, total, held: BTreeMap::new(), to: tx.clone(), stop: stop.clone(), finished: false };
         let bar = indicatif::ProgressBar::hidden();
         scheduler::stream(&job, None, &mut renderers, &bar, &mut sink, &stop).map(|_| ())

@@ -308,7 +308,7 @@ fn has_image(kind: Format, i: usize) -> bool {
 
 fn render(world: &World, kind: Format, k: Intrinsics, (w, h): (u32, u32), backend: BackendChoice) -> Result<Vec<SynthFrame>> {
     let mesh = world_mesh(world);
-    let mut renderer = Renderer::new(GpuContext::new(backend)?, w, h, 4, 64)?;
+    let mut renderer = Renderer::new(GpuContext::new(backend)?, w, h, 4, 64, false)?;
     let handle = renderer.add_mesh(&mesh, &mesh.materials_drawn([None])).handle;
     let background = vec![crate::color::linear_to_srgb_exact(0.18); (w * h * 3) as usize];
     let cfg = LightingConfig::default();
@@ -340,6 +340,7 @@ fn render(world: &World, kind: Format, k: Intrinsics, (w, h): (u32, u32), backen
                 shadow_catcher: None,
                 lod_max_error_px: 0.0,
                 holdouts: &[],
+                composite: None,
             })?;
             let mut rgb = vec![0u8; (w * h * 3) as usize];
             composite_covered(&out.color, &out.coverage, w as usize, &background, &mut rgb);

@@ -362,7 +362,7 @@ fn render_frames(dir: &Path, spec: &SceneSpec, k: Intrinsics, poses: &[(f64, DMa
     std::fs::create_dir_all(&frames_dir).with_context(|| format!("creating {}", frames_dir.display()))?;
     let (w, h) = (spec.width, spec.height);
     let floor = floor_mesh(6.0, DVec3::new(floor_centre.x, 0.0, floor_centre.z));
-    let mut renderer = Renderer::new(GpuContext::new(spec.backend)?, w, h, 4, 64)?;
+    let mut renderer = Renderer::new(GpuContext::new(spec.backend)?, w, h, 4, 64, false)?;
     let handle = renderer.add_mesh(&floor, &floor.materials_drawn([None])).handle;
     let floor_pose = DMat4::from_translation(DVec3::new(0.0, FLOOR_Y, 0.0));
     // Above the floor's far edge: a plain wall.
@@ -387,6 +387,7 @@ fn render_frames(dir: &Path, spec: &SceneSpec, k: Intrinsics, poses: &[(f64, DMa
             shadow_catcher: None,
             lod_max_error_px: 0.0,
             holdouts: &[],
+            composite: None,
         })?;
         let mut rgb = vec![0u8; (w * h * 3) as usize];
         composite_covered(&out.color, &out.coverage, w as usize, &wall, &mut rgb);

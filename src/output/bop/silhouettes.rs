@@ -116,7 +116,7 @@ impl Silhouettes {
         if !self.renderers.contains_key(&size) {
             let ctx = GpuContext::new(self.backend)?;
             self.adapter.get_or_insert_with(|| ctx.adapter.clone());
-            self.renderers.insert(size, (Renderer::new(ctx, size.0, size.1, 1, 64)?, HashMap::new()));
+            self.renderers.insert(size, (Renderer::new(ctx, size.0, size.1, 1, 64, false)?, HashMap::new()));
         }
         let (renderer, handles) = self.renderers.get_mut(&size).expect("made above");
         let plain = &self.plain[mesh];
@@ -130,6 +130,7 @@ impl Silhouettes {
             shadow_catcher: None,
             lod_max_error_px: self.lod_max_error_px,
             holdouts: &[],
+            composite: None,
         })?;
         Ok(out.ids)
     }

@@ -3,6 +3,7 @@
 //! the one list the timestamps, `bench`'s names and the docs follow.
 
 pub(super) mod catcher;
+pub(super) mod composite;
 pub(super) mod coverage;
 mod jobs;
 pub(super) mod main_pass;
@@ -28,12 +29,16 @@ pub(crate) enum Pass {
     Coverage,
     /// Solo silhouettes of the objects others may hide, and their pixel counts.
     Visibility,
+    /// The frame's RGB: the background shaded, the objects composited with the camera
+    /// effects (where the renderer composites; else the CPU does, after the readback).
+    Composite,
     /// One copy of every target into a staging buffer.
     Readback,
 }
 
 impl Pass {
-    pub(crate) const ALL: [Pass; 6] = [Pass::Shadow, Pass::Main, Pass::Catcher, Pass::Coverage, Pass::Visibility, Pass::Readback];
+    pub(crate) const ALL: [Pass; 7] =
+        [Pass::Shadow, Pass::Main, Pass::Catcher, Pass::Coverage, Pass::Visibility, Pass::Composite, Pass::Readback];
 
     /// Its name in `bench`'s report.
     pub(crate) fn name(self) -> &'static str {
@@ -43,6 +48,7 @@ impl Pass {
             Pass::Catcher => "catcher",
             Pass::Coverage => "coverage",
             Pass::Visibility => "visibility",
+            Pass::Composite => "composite",
             Pass::Readback => "readback copies",
         }
     }
