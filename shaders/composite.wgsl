@@ -21,7 +21,7 @@ struct Params {
     extra: vec4<u32>,   // coverage words per row, noise key, kernel radius, motion taps
     gain: vec4<f32>,    // linear gain per channel, noise σ (8-bit units)
     motion: vec4<f32>,  // image motion over the exposure (px), 0, 0
-    kernel: array<vec4<f32>, 13>,   // defocus taps, centre first: kernel[r + i] for i in 0..=r
+    kernel: array<vec4<f32>, 13>,   // defocus taps −r..=r, the centre at index r
     to_linear: array<vec4<f32>, 64>, // sRGB byte -> linear (`color::lut_to_linear`)
 };
 
@@ -248,10 +248,12 @@ fn pixel_normal(n: u32) -> f32 {
     let u1 = (f32(hash(key ^ hash(2u * k)) >> 8u) + 0.5) / 16777216.0;
     let u2 = f32(hash(key ^ hash(2u * k + 1u)) >> 8u) / 16777216.0;
     let r = sqrt(-2.0 * log(u1));
+    // The angle in [−π, π), where WGSL specifies sin and cos.
+    let angle = 6.2831855 * u2 - 3.1415927;
     if ((n & 1u) == 0u) {
-        return r * cos(6.2831855 * u2);
+        return r * cos(angle);
     }
-    return r * sin(6.2831855 * u2);
+    return r * sin(angle);
 }
 
 fn byte_of(word: u32, k: u32) -> u32 {
@@ -296,7 +298,8 @@ fn finished(px: u32, bg: vec3<u32>) -> vec3<u32> {
         if (p.gain.w > 0.0) {
             v += a * p.gain.w * pixel_normal(px * 3u + c);
         }
-        out[c] = u32(clamp(round(v), 0.0, 255.0));
+        // Halves away from zero, as Rust's `round` (WGSL's rounds them to even).
+        out[c] = u32(clamp(floor(v + 0.5), 0.0, 255.0));
     }
     return out;
 }

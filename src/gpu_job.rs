@@ -135,7 +135,8 @@ type Wanted = (usize, Arc<MeshAsset>, Vec<usize>);
 
 impl PreparedRenderer {
     pub(crate) fn new(ctx: GpuContext, job: &Job, width: u32, height: u32) -> Result<Self> {
-        let gpu_compositing = compositing_on_cpu(&ctx, job, &[(width, height)]).is_none();
+        // As the manifest says (`compositing`): one answer for the whole job.
+        let gpu_compositing = compositing_on_cpu(&ctx, job, &frame_sizes(job)).is_none();
         let renderer = Renderer::new(ctx, width, height, job.config.render.msaa, job.config.lighting.shadows.map_size, gpu_compositing)?;
         let meshes = ResidentMeshes {
             uploaded: HashMap::new(),
@@ -302,11 +303,18 @@ impl Renderers {
 
 /// Where the job's frames are composited, as the manifest says it: "gpu", or "cpu" and why.
 fn compositing(ctx: &GpuContext, job: &Job) -> String {
-    let sizes: Vec<(u32, u32)> = job.scenes.iter().map(|s| (s.width, s.height)).collect();
-    match compositing_on_cpu(ctx, job, &sizes) {
+    match compositing_on_cpu(ctx, job, &frame_sizes(job)) {
         None => "gpu".into(),
         Some(why) => format!("cpu ({why})"),
     }
+}
+
+/// The sizes of the job's frames, each once.
+fn frame_sizes(job: &Job) -> Vec<(u32, u32)> {
+    let mut sizes: Vec<(u32, u32)> = job.scenes.iter().map(|s| (s.width, s.height)).collect();
+    sizes.sort_unstable();
+    sizes.dedup();
+    sizes
 }
 
 /// Why frames of `sizes` are composited on the CPU (`render.compositing`), or `None` for the GPU.
@@ -319,7 +327,7 @@ fn compositing_on_cpu(ctx: &GpuContext, job: &Job, sizes: &[(u32, u32)]) -> Opti
         }
         Compositing::Auto | Compositing::Gpu => {}
     }
-    let why = sizes.iter().find_map(|&(w, h)| crate::render::cannot_composite(ctx, w, h))?;
+    let why = crate::render::cannot_composite(ctx, sizes)?;
     Some(format!("the adapter cannot composite on the GPU: {why}"))
 }
 

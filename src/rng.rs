@@ -70,7 +70,8 @@ fn normal_pair(key: u32, k: u32) -> [f32; 2] {
     let u1 = ((pixel_hash(key ^ pixel_hash(k.wrapping_mul(2))) >> 8) as f32 + 0.5) / 16_777_216.0;
     let u2 = (pixel_hash(key ^ pixel_hash(k.wrapping_mul(2).wrapping_add(1))) >> 8) as f32 / 16_777_216.0;
     let r = (-2.0 * u1.ln()).sqrt();
-    let (sin, cos) = (std::f32::consts::TAU * u2).sin_cos();
+    // The angle in [−π, π), where the GPU's sine and cosine are specified.
+    let (sin, cos) = (std::f32::consts::TAU * u2 - std::f32::consts::PI).sin_cos();
     [r * cos, r * sin]
 }
 

@@ -56,8 +56,9 @@ fn rgb_difference(pairs: &[(Vec<u8>, Vec<u8>)]) -> ([f64; 3], [u8; 3], f64) {
 }
 
 /// Every file of the two datasets the same but the RGB (within rounding) and the manifest's
-/// note of where it composited; the RGB per channel within 1, on average within 0.05.
-fn assert_same_up_to_rounding(gpu: &Path, cpu: &Path) {
+/// note of where it composited; the RGB per channel within 1, on average within 0.05; the
+/// objects drawn over the background of `scene` (the GPU's RGB differs from it where the mask has them).
+fn assert_same_up_to_rounding(gpu: &Path, cpu: &Path, scene: &Path) {
     let compositing = |d: &Path| json(&d.join("manifest.json"))["adapter"]["compositing"].as_str().unwrap().to_string();
     assert_eq!(compositing(gpu), "gpu", "{}", gpu.display());
     assert!(compositing(cpu).starts_with("cpu (render.compositing"), "{}", compositing(cpu));
@@ -83,9 +84,29 @@ fn assert_same_up_to_rounding(gpu: &Path, cpu: &Path) {
     let (mean, max, share) = rgb_difference(&images);
     println!("{}: RGB against the CPU path: mean |diff| {mean:.4?}, max {max:?}, {:.3} % of pixels differ", gpu.display(), share * 100.0);
     assert!(max.iter().all(|&m| m <= 1) && mean.iter().all(|&m| m < 0.05), "mean {mean:?}, max {max:?}");
-    // The objects really were composited: the frames are not the background alone.
-    let background_only = images.iter().all(|(g, c)| g == c);
-    assert!(!background_only || share == 0.0);
+    assert_objects_drawn(gpu, scene);
+}
+
+/// Where the mask has an object, the RGB is not the scene's background photo (for nearly every
+/// such pixel): the objects really were composited.
+fn assert_objects_drawn(data: &Path, scene: &Path) {
+    let frames_json = json(&scene.join("scene.json"))["frames"].clone();
+    let (mut object_pixels, mut changed) = (0usize, 0usize);
+    for fr in frames(data) {
+        let image = frames_json[fr.labels["frame"]["scene_frame"].as_u64().unwrap() as usize]["image"].as_str().unwrap().to_string();
+        let background = image::open(scene.join(image)).unwrap().to_rgb8().into_raw();
+        let rgb = image::open(fr.dir.join(fr.labels["image"]["file"].as_str().unwrap())).unwrap().to_rgb8().into_raw();
+        for (i, &id) in fr.mask.iter().enumerate() {
+            if id != 0 {
+                object_pixels += 1;
+                changed += (rgb[i * 3..i * 3 + 3] != background[i * 3..i * 3 + 3]) as usize;
+            }
+        }
+    }
+    assert!(
+        object_pixels > 1000 && changed * 10 >= object_pixels * 9,
+        "{changed} of {object_pixels} object pixels differ from the background"
+    );
 }
 
 #[test]
@@ -100,10 +121,33 @@ fn gpu_compositing_gives_the_cpu_paths_frames_up_to_rounding() {
         ("strong-effects", "", "[camera]\nshutter_s = [0.1, 0.1]\ndefocus_px = [3.0, 3.0]\nnoise = 3.0\nexposure_ev = [1.0, 1.0]"),
         ("no-shadows", "", "[lighting.shadows]\nenabled = false\n[lighting.contact_shadow]\nenabled = false"),
     ];
+    let floor = root().join("scenes/procedural-floor");
     for (name, render, rest) in cases {
         let (gpu, cpu) = both(dir.path(), name, render, rest);
-        assert_same_up_to_rounding(&gpu, &cpu);
+        assert_same_up_to_rounding(&gpu, &cpu, &floor);
     }
+    // A frame whose pixel count is no multiple of 4: the packed RGB's last group is partial.
+    let odd = dir.path().join("odd-floor");
+    let made = arsynth(&[
+        "make-assets",
+        "--scene-only",
+        "--size",
+        "321x241",
+        "--frames",
+        "8",
+        "--scene-dir",
+        odd.to_str().unwrap(),
+        "--name",
+        "odd",
+    ]);
+    assert_ok(&made);
+    let scenes = format!(
+        "[[scenes]]\npath = \"{}\"\n[[meshes]]\npath = \"{}\"",
+        odd.display(),
+        root().join("meshes/procedural-shoe/shoe.obj").display()
+    );
+    let (gpu, cpu) = both(dir.path(), "odd", "", &scenes);
+    assert_same_up_to_rounding(&gpu, &cpu, &odd);
 }
 
 #[test]
@@ -133,5 +177,5 @@ fn gpu_compositing_keeps_the_real_objects_of_a_capture_in_front() {
         root().join("meshes/procedural-shoe/shoe.obj").display()
     );
     let (gpu, cpu) = both(dir.path(), "capture", "", &scenes);
-    assert_same_up_to_rounding(&gpu, &cpu);
+    assert_same_up_to_rounding(&gpu, &cpu, &scene);
 }

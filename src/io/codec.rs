@@ -39,8 +39,10 @@ pub(crate) fn encode_rgb(rgb: &[u8], width: u32, height: u32, format: RgbFormat,
     Ok(out)
 }
 
-/// Baseline JPEG, 4:4:4 (no chroma subsampling: object edges keep their colour), through
-/// libjpeg-turbo: the same size and error as jpeg-encoder's at a third of its CPU
+/// Baseline JPEG through libjpeg-turbo, chroma subsampled 4:2:0 below quality 90 and not at
+/// all from 90 (jpeg-encoder's rule, which arsynth used before: the default 92 keeps object
+/// edges' colour; a phone frame's own lower quality, matched by `camera.match_jpeg`, gets a
+/// phone's subsampling too). The same size and error as jpeg-encoder's at a third of its CPU
 /// (`tools/bench/encoders`). One compressor per thread.
 fn encode_jpeg(rgb: &[u8], width: u32, height: u32, quality: u8) -> Result<Vec<u8>> {
     thread_local! {
@@ -53,7 +55,8 @@ fn encode_jpeg(rgb: &[u8], width: u32, height: u32, quality: u8) -> Result<Vec<u
             None => slot.insert(turbojpeg::Compressor::new().context("starting the JPEG encoder")?),
         };
         compressor.set_quality(i32::from(quality.clamp(1, 100))).context("setting the JPEG quality")?;
-        compressor.set_subsamp(turbojpeg::Subsamp::None).context("setting JPEG subsampling")?;
+        let subsampling = if quality < 90 { turbojpeg::Subsamp::Sub2x2 } else { turbojpeg::Subsamp::None };
+        compressor.set_subsamp(subsampling).context("setting JPEG subsampling")?;
         let (w, h) = (width as usize, height as usize);
         let image = turbojpeg::Image { pixels: rgb, width: w, pitch: 3 * w, height: h, format: turbojpeg::PixelFormat::RGB };
         compressor.compress_to_vec(image).context("encoding JPEG")

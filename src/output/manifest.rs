@@ -222,7 +222,10 @@ impl Manifest {
         warnings.extend(units.iter().flat_map(|u| u.warnings.iter().cloned()));
         warnings.extend(inputs.environment_warnings.iter().cloned());
         if shards.iter().any(|s| s.adapter != inputs.adapter) {
-            let all: Vec<String> = shards.iter().map(|s| format!("{} ({})", s.adapter.name, s.adapter.backend)).collect();
+            let all: Vec<String> = shards
+                .iter()
+                .map(|s| format!("{} ({}; compositing on the {})", s.adapter.name, s.adapter.backend, s.adapter.compositing))
+                .collect();
             warnings.push(format!(
                 "shards rendered with different adapters ({}); frames from different adapters may differ in their last bits",
                 all.join(", ")

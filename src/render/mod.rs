@@ -89,7 +89,7 @@ pub(crate) struct Ticket {
 impl Renderer {
     /// Builds pipelines and targets for `width × height` frames with `msaa` colour samples (1 or 4)
     /// and a `shadow_map_size`² shadow map; with the composite pass when `gpu_compositing`
-    /// and the adapter can ([`Renderer::gpu_compositing`]).
+    /// (the caller asks [`cannot_composite`] first).
     pub(crate) fn new(
         ctx: GpuContext,
         width: u32,
@@ -118,8 +118,7 @@ impl Renderer {
         let (shadow, main, catcher) = (ShadowPass::new(device, &shared), MainPass::new(device, &shared), CatcherPass::new(device, &shared));
         let (coverage, visibility) = (CoveragePass::new(device, &shared, &targets, msaa), VisibilityPass::new(device, &shared, &targets));
         let readback = Readback::new(device, width, height);
-        let composite = (gpu_compositing && passes::composite::unsupported(device, width, height).is_none())
-            .then(|| CompositePass::new(device, &ctx.queue, &targets, width, height));
+        let composite = gpu_compositing.then(|| CompositePass::new(device, &ctx.queue, &targets, width, height));
         let default_textures = uploads::default_textures(&ctx);
         let none = uploads::upload_environment(&ctx, &shared, &uploads::no_environment());
         if let Some(e) = pollster::block_on(scope.pop()) {
@@ -348,6 +347,15 @@ impl Renderer {
         if let Some(h) = req.holdouts.iter().find(|h| h.0 >= self.holdouts.len()) {
             bail!("holdout handle {} was never uploaded", h.0);
         }
+        if let Some(c) = req.composite.as_ref().filter(|c| c.background.len() != self.width as usize * self.height as usize * 3) {
+            bail!(
+                "a background of {} bytes to composite a {}×{} frame over (RGB8: {})",
+                c.background.len(),
+                self.width,
+                self.height,
+                self.width * self.height * 3
+            );
+        }
         Ok(())
     }
 
@@ -388,9 +396,9 @@ impl Renderer {
     }
 }
 
-/// Why the adapter of `ctx` cannot composite `width × height` frames on the GPU, if it cannot.
-pub(crate) fn cannot_composite(ctx: &GpuContext, width: u32, height: u32) -> Option<String> {
-    passes::composite::unsupported(&ctx.device, width, height)
+/// Why the adapter of `ctx` cannot composite frames of `sizes` on the GPU, if it cannot.
+pub(crate) fn cannot_composite(ctx: &GpuContext, sizes: &[(u32, u32)]) -> Option<String> {
+    passes::composite::unsupported(&ctx.device, sizes)
 }
 
 /// Where a holdout is nearest (its id): background in the mask, no object coverage (the

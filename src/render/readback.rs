@@ -59,7 +59,7 @@ pub(super) struct Copies {
     pub stamps: bool,
     /// The shadow catcher's target, when its pass ran.
     pub shade: bool,
-    /// The composited RGB (`Some`: its buffer), instead of the colour, coverage and shade.
+    /// The composited RGB (`passes::composite`), instead of the colour, coverage and shade.
     pub rgb: bool,
 }
 

@@ -7,6 +7,7 @@
 //! how each maps.
 
 use super::{JobBuffer, PassContext};
+use crate::conventions::MAX_OBJECTS_PER_FRAME;
 use crate::render::extents::{Rect, MAX_SHADE_RECTS};
 use crate::render::pipelines::{uniform_entry, COVERAGE_FORMAT, ID_FORMAT};
 use crate::render::request::{CompositeRequest, FrameEffects};
@@ -47,18 +48,20 @@ const COVERAGE_WORDS: u32 = 0;
 const COVERAGE_TEXTURE: u32 = 1;
 const COVERAGE_ALPHA: u32 = 2;
 
-/// Why an adapter cannot composite a `width × height` frame on the GPU, if it cannot.
-pub(crate) fn unsupported(device: &wgpu::Device, width: u32, height: u32) -> Option<String> {
+/// Why an adapter cannot composite frames of `sizes` on the GPU, if it cannot.
+pub(crate) fn unsupported(device: &wgpu::Device, sizes: &[(u32, u32)]) -> Option<String> {
     let limits = device.limits();
-    let layer = u64::from(width) * u64::from(height) * 16;
     if limits.max_storage_buffers_per_shader_stage < STORAGE_BUFFERS {
         return Some(format!(
             "{} storage buffers per stage, the pass binds {STORAGE_BUFFERS}",
             limits.max_storage_buffers_per_shader_stage
         ));
     }
-    if limits.max_storage_buffer_binding_size < layer || limits.max_buffer_size < layer {
-        return Some(format!("a {width}×{height} layer is {layer} bytes, past the adapter's storage buffer limit"));
+    for &(width, height) in sizes {
+        let layer = u64::from(width) * u64::from(height) * 16;
+        if limits.max_storage_buffer_binding_size < layer || limits.max_buffer_size < layer {
+            return Some(format!("a {width}×{height} layer is {layer} bytes, past the adapter's storage buffer limit"));
+        }
     }
     // Its pipelines must build (an adapter may refuse a shader for reasons no limit names).
     let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -108,7 +111,8 @@ impl Buffers {
             device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: size.max(16), usage, mapped_at_creation: false })
         };
         let (s, copy_dst) = (wgpu::BufferUsages::STORAGE, wgpu::BufferUsages::COPY_DST);
-        let packed = packed_len(width, height) as u64;
+        // Whole groups of 4 pixels (3 words): `finish` reads and writes the last one whole.
+        let packed = (u64::from(width) * u64::from(height)).div_ceil(4) * 12;
         let layer = u64::from(width) * u64::from(height) * 16;
         let to_srgb = buffer("composite to sRGB", 4100, s | copy_dst);
         let mut table = crate::color::encode_fast_table().to_vec();
@@ -242,7 +246,8 @@ impl CompositePass {
         let steps = Steps::new(device, &layouts);
         let buffers = Buffers::new(device, queue, width, height);
         let (group, coverage) = bind_group(device, &layouts[0], targets, &buffers);
-        let jobs = JobBuffer::dynamic(device, "composite jobs", MAX_SHADE_RECTS + 1);
+        // Every object's rectangle, then every one the catcher shaded.
+        let jobs = JobBuffer::dynamic(device, "composite jobs", MAX_OBJECTS_PER_FRAME + MAX_SHADE_RECTS);
         let job_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("composite jobs"),
             layout: &layouts[1],
@@ -298,6 +303,7 @@ impl CompositePass {
             cx.encoder.clear_buffer(&self.buffers.layer_a, 0, Some(layer_bytes));
             cx.encoder.clear_buffer(&self.buffers.layer_b, 0, Some(layer_bytes));
         }
+        debug_assert_eq!(written, rects.len(), "the job buffer holds every rectangle a frame can have");
         let b = &self.buffers;
         cx.encoder.copy_buffer_to_buffer(&b.background, 0, &b.rgb, 0, b.rgb.size());
         let mut pass = cx.encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("composite"), timestamp_writes: None });
