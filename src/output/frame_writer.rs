@@ -45,7 +45,7 @@ pub(crate) fn write_frame(
     // The image planes two at a time (frames are already encoded side by side, at most
     // `output.max_in_flight` of them: on many cores that alone leaves cores idle).
     let quality = products.jpeg_quality.unwrap_or(cfg.jpeg_quality);
-    let (colour, labels) = rayon::join(
+    let (colour, geometry) = rayon::join(
         || {
             Ok::<_, anyhow::Error>((
                 timed(|| encode_rgb(&products.rgb, w, h, cfg.rgb_format, quality))?,
@@ -59,7 +59,7 @@ pub(crate) fn write_frame(
             ))
         },
     );
-    let (((rgb, rgb_ms), (mask, mask_ms)), ((nocs, nocs_ms), (depth, depth_ms))) = (colour?, labels?);
+    let (((rgb, rgb_ms), (mask, mask_ms)), ((nocs, nocs_ms), (depth, depth_ms))) = (colour?, geometry?);
     (cpu.encode_rgb, cpu.encode_mask, cpu.encode_nocs, cpu.encode_depth) = (rgb_ms, mask_ms, nocs_ms, depth_ms);
     let mut clock = thread_ms();
     let mut lap = |slot: &mut f64| {
